@@ -1,0 +1,23 @@
+add_library(grasp_core
+  src/builtin_hands.cc
+  src/contact_jacobian.cc
+  src/dexterity.cc
+  src/grasp_problem.cc
+  src/hand_model.cc
+  src/human_mapping.cc
+  src/inverse_kinematics.cc
+  src/ipopt_solver.cc
+  src/kinematics.cc
+  src/penalty_solver.cc
+  src/planner.cc
+  src/status.cc
+  src/urdf_loader.cc)
+add_library(grasp::core ALIAS grasp_core)
+target_include_directories(grasp_core
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_compile_features(grasp_core PUBLIC cxx_std_17)
+# Eigen is part of the public headers; Ipopt and urdfdom stay behind the seam.
+target_link_libraries(grasp_core PUBLIC Eigen3::Eigen PRIVATE PkgConfig::IPOPT PkgConfig::URDFDOM)
+set_target_properties(grasp_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+grasp_target_warnings(grasp_core)

@@ -1,0 +1,105 @@
+#pragma once
+
+// PlanGrasp: the robot hand's palm pose and joint angles that put the fingertips exactly on the
+// chosen contacts with the hand's dexterity DXT as large as it can be (Li, Zhang and Guo 2003,
+// solved in the smooth epigraph form of ARCHITECTURE.md §2).
+//
+// Thread safety: PlanGrasp may be called from any number of threads at once with shared models.
+// Ipopt 3.11.9 + MUMPS is not reentrant, so Ipopt solves are serialised process-wide inside the
+// library; the penalty solver runs without a lock.
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <chrono>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "grasp/hand_model.h"
+#include "grasp/human_mapping.h"
+#include "grasp/status.h"
+#include "grasp/stop_token.h"
+
+namespace grasp {
+
+enum class Solver {
+  kAuto,     ///< the default: currently Ipopt
+  kIpopt,    ///< epigraph NLP with exact first and second derivatives, several starts
+  kPenalty,  ///< the paper's baseline: palm position by a penalty method, joints by finger IK
+};
+
+[[nodiscard]] std::string_view ToString(Solver solver);
+
+/// One contact: the finger that must touch it and where, in world.
+struct ContactPoint {
+  std::string finger;
+  Eigen::Vector3d p_WC = Eigen::Vector3d::Zero();  ///< contact position, world (m)
+  std::optional<Eigen::Vector3d> n_W;              ///< outward surface normal, world (optional)
+};
+
+struct PlanOptions {
+  double scale = 0.0;             ///< k of eq. (4); 0 = derive k = k_θ·k_L from the human hand
+  Solver solver = Solver::kAuto;
+  /// Wall-clock budget for the whole call (steady clock); none = no limit but `deadline`.
+  std::optional<std::chrono::nanoseconds> time_budget;
+  /// Absolute deadline; whichever of it and `time_budget` comes first applies.
+  std::optional<std::chrono::steady_clock::time_point> deadline;
+  const StopToken* stop = nullptr;  ///< polled every iteration; may be null
+  int num_starts = 0;               ///< 0 = the default (kDefaultStarts)
+  int max_iterations = 200;         ///< per start
+  std::uint64_t seed = 0x5eed;      ///< for the perturbed starts; same seed, same answer
+
+  static constexpr int kDefaultStarts = 8;
+};
+
+struct PlanRequest {
+  std::vector<ContactPoint> contacts;  ///< one per finger in contact, a subset allowed
+  HumanHand human;
+  PlanOptions options;
+};
+
+/// Per contacting finger, in request order.
+struct FingerOutcome {
+  std::string name;
+  Eigen::Vector3d p_WT = Eigen::Vector3d::Zero();  ///< fingertip reached, world (m)
+  double residual = 0.0;                           ///< |p_WT − p_WC| (m)
+  bool reached = false;                            ///< residual ≤ kContactTolerance
+};
+
+struct SolveStats {
+  std::string solver;          ///< "ipopt" or "penalty"
+  int iterations = 0;          ///< summed over starts
+  int starts = 0;              ///< starts run
+  std::chrono::nanoseconds solve_time{0};
+  double scale = 0.0;          ///< k used
+};
+
+struct PlanResult {
+  PlanStatus status = PlanStatus::kUnreachable;
+  Termination termination = Termination::kConverged;
+  Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();          ///< palm link in world
+  Eigen::Isometry3d X_WL_initial = Eigen::Isometry3d::Identity();  ///< the mapping's start, eq. (6)
+  Eigen::VectorXd q;              ///< hand variables at the answer
+  Eigen::VectorXd theta;          ///< every joint at the answer (size num_joints)
+  Eigen::VectorXd theta_initial;  ///< every joint at the start (finger IK at X_WL_initial)
+  Eigen::VectorXd joint_dexterity, initial_joint_dexterity;
+  double dexterity = 0.0;          ///< DXT at the answer
+  double initial_dexterity = 0.0;  ///< DXT at the start (negative where a joint is outside limits)
+  int limiting_joint = -1;         ///< joint whose dxt equals DXT
+  std::vector<FingerOutcome> fingers;
+  SolveStats stats;
+  std::string message;  ///< one-line human-readable summary
+};
+
+/// A fingertip within this distance (m) of its contact counts as on it.
+inline constexpr double kContactTolerance = 1e-6;
+
+/// Plans a grasp. Fingers without a contact are kept at their most dexterous posture (mid-range)
+/// and still count in DXT. Deterministic: the same model and request give the same answer.
+/// Throws std::invalid_argument for malformed input (unknown or duplicate finger, non-finite
+/// number, no contacts, no way to get the scale, bad options); expected outcomes (unreachable,
+/// limits, time up, cancelled) come back as status and termination.
+[[nodiscard]] PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request);
+
+}  // namespace grasp

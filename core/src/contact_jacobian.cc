@@ -1,0 +1,48 @@
+#include "contact_jacobian.h"
+
+#include "check.h"
+
+namespace grasp {
+
+ContactJacobian::ContactJacobian(const HandModel& model, const std::vector<FingerTarget>& targets,
+                                 const Eigen::Isometry3d& X_WL)
+    : theta(model.num_joints()),
+      r(3 * static_cast<Eigen::Index>(targets.size())),
+      J(3 * static_cast<Eigen::Index>(targets.size()), model.num_variables()),
+      p_LT(targets.size()),
+      fk(targets.size(), FingerKinematics(model)),
+      model_(model),
+      uses_(model.num_variables(), false) {
+  const Eigen::Isometry3d X_LW = X_WL.inverse();
+  for (const FingerTarget& t : targets) {
+    GRASP_CHECK_ARG(t.finger >= 0 && t.finger < static_cast<int>(model.fingers().size()),
+                    "target finger index " << t.finger << " out of range");
+    fingers_.push_back(t.finger);
+    p_LC_.push_back(X_LW * t.p_WC);
+    for (int v : model.fingers()[t.finger].variables) uses_[v] = true;
+  }
+}
+
+void ContactJacobian::Evaluate(const Eigen::VectorXd& q) {
+  model_.JointPositions(q, theta);
+  J.setZero();
+  for (size_t t = 0; t < fingers_.size(); ++t) {
+    const Eigen::Index row = 3 * static_cast<Eigen::Index>(t);
+    ComputeFingerKinematics(model_, fingers_[t], theta, fk[t]);
+    p_LT[t] = fk[t].p_LT;
+    r.segment<3>(row) = fk[t].p_LT - p_LC_[t];
+    const auto& chain = model_.fingers()[fingers_[t]].chain;
+    for (int c = 0; c < fk[t].size; ++c) {
+      const Joint& j = model_.joints()[chain[c]];
+      J.block<3, 1>(row, j.variable) += j.multiplier * fk[t].J_LT.col(c);
+    }
+  }
+}
+
+double ContactJacobian::MaxResidual() const {
+  double m = 0.0;
+  for (Eigen::Index t = 0; t < r.size() / 3; ++t) m = std::max(m, r.segment<3>(3 * t).norm());
+  return m;
+}
+
+}  // namespace grasp

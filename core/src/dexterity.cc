@@ -1,0 +1,70 @@
+#include "grasp/dexterity.h"
+
+#include <Eigen/SVD>
+#include <cmath>
+#include <limits>
+
+#include "check.h"
+#include "grasp/kinematics.h"
+
+namespace grasp {
+
+double JointDexterity(double theta, double lower, double upper) {
+  const double mid = 0.5 * (upper + lower);
+  const double half = 0.5 * (upper - lower);
+  return 1.0 - std::abs(theta - mid) / half;
+}
+
+double HandDexterity(const HandModel& model, const Eigen::VectorXd& theta, int* limiting_joint) {
+  double best = std::numeric_limits<double>::infinity();
+  int arg = -1;
+  for (int i = 0; i < model.num_joints(); ++i) {
+    const Joint& j = model.joints()[i];
+    const double d = JointDexterity(theta[i], j.lower, j.upper);
+    if (d < best) {
+      best = d;
+      arg = i;
+    }
+  }
+  if (limiting_joint != nullptr) *limiting_joint = arg;
+  return best;
+}
+
+DexterityReport EvaluateDexterity(const HandModel& model, const Eigen::VectorXd& theta) {
+  GRASP_CHECK_ARG(theta.size() == model.num_joints(),
+                  "joint positions: expected " << model.num_joints() << " values, got " << theta.size());
+  for (int i = 0; i < theta.size(); ++i)
+    GRASP_CHECK_ARG(std::isfinite(theta[i]),
+                    "joint '" << model.joints()[i].name << "': position is not finite");
+  DexterityReport r;
+  r.joint_dexterity.resize(model.num_joints());
+  r.within_limits = true;
+  for (int i = 0; i < model.num_joints(); ++i) {
+    const Joint& j = model.joints()[i];
+    r.joint_dexterity[i] = JointDexterity(theta[i], j.lower, j.upper);
+    r.within_limits = r.within_limits && theta[i] >= j.lower && theta[i] <= j.upper;
+  }
+  r.dexterity = HandDexterity(model, theta, &r.limiting_joint);
+
+  FingerKinematics fk(model);
+  for (int f = 0; f < static_cast<int>(model.fingers().size()); ++f) {
+    const Finger& finger = model.fingers()[f];
+    ComputeFingerKinematics(model, f, theta, fk);
+    Eigen::MatrixXd J = Eigen::MatrixXd::Zero(3, static_cast<Eigen::Index>(finger.variables.size()));
+    for (int c = 0; c < fk.size; ++c) {
+      const Joint& j = model.joints()[finger.chain[c]];
+      for (size_t v = 0; v < finger.variables.size(); ++v)
+        if (finger.variables[v] == j.variable) J.col(static_cast<Eigen::Index>(v)) += j.multiplier * fk.J_LT.col(c);
+    }
+    const Eigen::VectorXd s = Eigen::JacobiSVD<Eigen::MatrixXd>(J).singularValues();
+    FingerMeasures m;
+    if (s.size() > 0) {
+      m.manipulability = s.prod();
+      m.inverse_condition_number = s[0] > 0.0 ? s[s.size() - 1] / s[0] : 0.0;
+    }
+    r.fingers.push_back(m);
+  }
+  return r;
+}
+
+}  // namespace grasp

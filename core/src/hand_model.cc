@@ -1,0 +1,191 @@
+#include "grasp/hand_model.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <unordered_map>
+
+#include "check.h"
+
+namespace grasp {
+namespace {
+
+bool AllFinite(const Eigen::Isometry3d& X) { return X.matrix().allFinite(); }
+
+bool IsRotation(const Eigen::Matrix3d& R) {
+  return (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-6 &&
+         R.determinant() > 0.0;
+}
+
+void ValidateJoint(const Joint& j, int index, int num_joints) {
+  const std::string where = "joint '" + j.name + "'";
+  GRASP_CHECK_ARG(!j.name.empty(), "joint " << index << ": expected a name, got an empty one");
+  GRASP_CHECK_ARG(j.parent >= -1 && j.parent < index,
+                  where << ": expected a parent index in [-1, " << index - 1 << "] (parents first), got "
+                        << j.parent << " of " << num_joints);
+  GRASP_CHECK_ARG(AllFinite(j.X_AJ), where << ": origin has a non-finite number");
+  GRASP_CHECK_ARG(IsRotation(j.X_AJ.linear()), where << ": origin rotation is not a rotation matrix");
+  GRASP_CHECK_ARG(j.axis_J.allFinite() && j.axis_J.norm() > 1e-9,
+                  where << ": expected a finite non-zero axis, got (" << j.axis_J.transpose() << ")");
+  GRASP_CHECK_ARG(std::isfinite(j.lower) && std::isfinite(j.upper),
+                  where << ": expected finite limits, got [" << j.lower << ", " << j.upper << "]");
+  GRASP_CHECK_ARG(j.lower < j.upper,
+                  where << ": expected lower < upper, got [" << j.lower << ", " << j.upper << "]");
+}
+
+}  // namespace
+
+std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
+  GRASP_CHECK_ARG(!spec.id.empty(), "hand: expected an id, got an empty one");
+  GRASP_CHECK_ARG(!spec.palm_link.empty(), "hand '" << spec.id << "': expected a palm link name");
+  GRASP_CHECK_ARG(!spec.joints.empty(), "hand '" << spec.id << "': expected movable joints, got none");
+  GRASP_CHECK_ARG(!spec.fingers.empty(), "hand '" << spec.id << "': expected fingers, got none");
+  GRASP_CHECK_ARG(AllFinite(spec.X_LF) && IsRotation(spec.X_LF.linear()),
+                  "hand '" << spec.id << "': palm_frame is not a finite rigid transform");
+
+  const int n = static_cast<int>(spec.joints.size());
+  std::unordered_map<std::string, int> joint_index;
+  for (int i = 0; i < n; ++i) {
+    Joint& j = spec.joints[i];
+    ValidateJoint(j, i, n);
+    GRASP_CHECK_ARG(joint_index.emplace(j.name, i).second, "joint '" << j.name << "': duplicate name");
+    j.axis_J.normalize();
+  }
+
+  // Couplings: at most one per joint; resolve chains of couplings to their independent root.
+  std::vector<int> source(n, -1);
+  std::vector<double> mult(n, 1.0), off(n, 0.0);
+  for (const JointCoupling& c : spec.couplings) {
+    const std::string where = "coupling of joint '" + c.joint + "'";
+    const auto jt = joint_index.find(c.joint);
+    GRASP_CHECK_ARG(jt != joint_index.end(), where << ": no movable joint of that name in a finger");
+    const auto st = joint_index.find(c.source_joint);
+    GRASP_CHECK_ARG(st != joint_index.end(),
+                    where << ": source joint '" << c.source_joint << "' is not a movable finger joint");
+    GRASP_CHECK_ARG(jt->second != st->second, where << ": a joint cannot follow itself");
+    GRASP_CHECK_ARG(std::isfinite(c.multiplier) && c.multiplier != 0.0,
+                    where << ": expected a finite non-zero multiplier, got " << c.multiplier);
+    GRASP_CHECK_ARG(std::isfinite(c.offset), where << ": expected a finite offset, got " << c.offset);
+    GRASP_CHECK_ARG(source[jt->second] < 0, where << ": the joint is coupled twice");
+    source[jt->second] = st->second;
+    mult[jt->second] = c.multiplier;
+    off[jt->second] = c.offset;
+  }
+
+  auto model = std::shared_ptr<HandModel>(new HandModel());
+  std::vector<int> root(n, -1);
+  for (int i = 0; i < n; ++i) {
+    double a = 1.0, b = 0.0;
+    int k = i, steps = 0;
+    while (source[k] >= 0) {
+      GRASP_CHECK_ARG(++steps <= n, "coupling of joint '" << spec.joints[i].name << "': the couplings form a cycle");
+      b = a * off[k] + b;  // θ_k = m_k θ_s + o_k; θ_i = a θ_k + b
+      a = a * mult[k];
+      k = source[k];
+    }
+    root[i] = k;
+    spec.joints[i].multiplier = a;
+    spec.joints[i].offset = b;
+  }
+  std::vector<int> variable_of_root(n, -1);
+  for (int i = 0; i < n; ++i) {
+    if (root[i] == i) {
+      variable_of_root[i] = static_cast<int>(model->variable_joint_.size());
+      model->variable_joint_.push_back(i);
+    }
+  }
+  for (int i = 0; i < n; ++i) spec.joints[i].variable = variable_of_root[root[i]];
+
+  // Fingers.
+  std::unordered_map<std::string, int> finger_names;
+  for (Finger& f : spec.fingers) {
+    GRASP_CHECK_ARG(!f.name.empty(), "finger: expected a name, got an empty one");
+    GRASP_CHECK_ARG(finger_names.emplace(f.name, 0).second, "finger '" << f.name << "': duplicate name");
+    GRASP_CHECK_ARG(f.chain.size() == 1 && f.chain[0] >= 0 && f.chain[0] < n,
+                    "finger '" << f.name << "': expected the index of its last movable joint");
+    GRASP_CHECK_ARG(f.p_ET.allFinite(), "finger '" << f.name << "': tip offset has a non-finite number");
+    std::vector<int> chain;
+    for (int j = f.chain[0]; j >= 0; j = spec.joints[j].parent) chain.push_back(j);
+    std::reverse(chain.begin(), chain.end());
+    f.chain = chain;
+    f.variables.clear();
+    for (int j : chain) f.variables.push_back(spec.joints[j].variable);
+    std::sort(f.variables.begin(), f.variables.end());
+    f.variables.erase(std::unique(f.variables.begin(), f.variables.end()), f.variables.end());
+    model->max_chain_length_ = std::max(model->max_chain_length_, static_cast<int>(chain.size()));
+  }
+
+  // Straight finger length L_R: polyline through the joint origins to the tip at θ = 0.
+  double total = 0.0;
+  for (const Finger& f : spec.fingers) {
+    Eigen::Isometry3d X_LE = Eigen::Isometry3d::Identity();
+    Eigen::Vector3d previous = Eigen::Vector3d::Zero();
+    double length = 0.0;
+    for (size_t c = 0; c < f.chain.size(); ++c) {
+      X_LE = X_LE * spec.joints[f.chain[c]].X_AJ;
+      if (c > 0) length += (X_LE.translation() - previous).norm();
+      previous = X_LE.translation();
+    }
+    length += (X_LE * f.p_ET - previous).norm();
+    total += length;
+  }
+
+  model->id_ = std::move(spec.id);
+  model->palm_link_ = std::move(spec.palm_link);
+  model->joints_ = std::move(spec.joints);
+  model->fingers_ = std::move(spec.fingers);
+  model->X_LF_ = spec.X_LF;
+  model->straight_finger_length_ = total / static_cast<double>(model->fingers_.size());
+  GRASP_CHECK_ARG(model->straight_finger_length_ > 0.0,
+                  "hand '" << model->id_ << "': fingers have zero length");
+  return model;
+}
+
+int HandModel::FindFinger(const std::string& name) const {
+  for (size_t i = 0; i < fingers_.size(); ++i)
+    if (fingers_[i].name == name) return static_cast<int>(i);
+  return -1;
+}
+
+int HandModel::FindJoint(const std::string& name) const {
+  for (size_t i = 0; i < joints_.size(); ++i)
+    if (joints_[i].name == name) return static_cast<int>(i);
+  return -1;
+}
+
+void HandModel::JointPositions(const Eigen::VectorXd& q, Eigen::VectorXd& theta) const {
+  GRASP_CHECK_ARG(q.size() == num_variables(),
+                  "hand '" << id_ << "': expected " << num_variables() << " variables, got " << q.size());
+  theta.resize(num_joints());
+  for (int i = 0; i < num_joints(); ++i) {
+    const Joint& j = joints_[i];
+    theta[i] = j.multiplier * q[j.variable] + j.offset;
+  }
+}
+
+Eigen::VectorXd HandModel::JointPositions(const Eigen::VectorXd& q) const {
+  Eigen::VectorXd theta;
+  JointPositions(q, theta);
+  return theta;
+}
+
+Eigen::VectorXd HandModel::MidRangeVariables() const {
+  Eigen::VectorXd q(num_variables());
+  for (int v = 0; v < num_variables(); ++v) q[v] = joints_[variable_joint_[v]].mid();
+  return q;
+}
+
+void HandModel::VariableBounds(Eigen::VectorXd& lower, Eigen::VectorXd& upper) const {
+  lower = Eigen::VectorXd::Constant(num_variables(), -std::numeric_limits<double>::infinity());
+  upper = Eigen::VectorXd::Constant(num_variables(), std::numeric_limits<double>::infinity());
+  for (const Joint& j : joints_) {
+    double lo = (j.lower - j.offset) / j.multiplier;
+    double hi = (j.upper - j.offset) / j.multiplier;
+    if (lo > hi) std::swap(lo, hi);
+    lower[j.variable] = std::max(lower[j.variable], lo);
+    upper[j.variable] = std::min(upper[j.variable], hi);
+  }
+}
+
+}  // namespace grasp

@@ -1,0 +1,255 @@
+#include "grasp/planner.h"
+
+#include <Eigen/QR>
+#include <cmath>
+#include <sstream>
+#include <unordered_set>
+
+#include "check.h"
+#include "contact_jacobian.h"
+#include "grasp/dexterity.h"
+#include "grasp/inverse_kinematics.h"
+#include "ipopt_solver.h"
+#include "penalty_solver.h"
+
+namespace grasp {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// SplitMix64: a tiny generator whose sequence is the same on every platform and library.
+class Random {
+ public:
+  explicit Random(std::uint64_t seed) : state_(seed) {}
+  std::uint64_t Next() {
+    std::uint64_t z = (state_ += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  }
+  double Uniform() { return static_cast<double>(Next() >> 11) * 0x1.0p-53; }  // [0, 1)
+  double Normal() {  // Box–Muller
+    const double u = 1.0 - Uniform();
+    return std::sqrt(-2.0 * std::log(u)) * std::cos(2.0 * M_PI * Uniform());
+  }
+
+ private:
+  std::uint64_t state_;
+};
+
+void ValidateRequest(const HandModel& model, const PlanRequest& request) {
+  GRASP_CHECK_ARG(!request.contacts.empty(), "contacts: expected at least one contact, got none");
+  std::unordered_set<std::string> seen;
+  for (size_t i = 0; i < request.contacts.size(); ++i) {
+    const ContactPoint& c = request.contacts[i];
+    const std::string where = "contacts[" + std::to_string(i) + "]";
+    if (model.FindFinger(c.finger) < 0) {
+      std::ostringstream names;
+      for (const Finger& f : model.fingers()) names << (names.tellp() > 0 ? ", " : "") << f.name;
+      GRASP_CHECK_ARG(false, where << ".finger: unknown finger '" << c.finger << "' (hand '" << model.id()
+                                   << "' has " << names.str() << ")");
+    }
+    GRASP_CHECK_ARG(seen.insert(c.finger).second, where << ".finger: finger '" << c.finger << "' has two contacts");
+    GRASP_CHECK_ARG(c.p_WC.allFinite(), where << ".position: not finite");
+    GRASP_CHECK_ARG(!c.n_W || c.n_W->allFinite(), where << ".normal: not finite");
+  }
+  const Eigen::Matrix3d R = request.human.X_WH.linear();
+  GRASP_CHECK_ARG(request.human.X_WH.matrix().allFinite(), "human.palm_pose: not finite");
+  GRASP_CHECK_ARG((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-6 &&
+                      R.determinant() > 0.0,
+                  "human.palm_pose.orientation: not a rotation");
+  const PlanOptions& o = request.options;
+  GRASP_CHECK_ARG(o.num_starts >= 0 && o.num_starts <= 1000,
+                  "options.num_starts: expected 0 (default) to 1000, got " << o.num_starts);
+  GRASP_CHECK_ARG(o.max_iterations >= 1 && o.max_iterations <= 100000,
+                  "options.max_iterations: expected 1 to 100000, got " << o.max_iterations);
+  GRASP_CHECK_ARG(!o.time_budget || o.time_budget->count() > 0,
+                  "options.time_budget: expected a positive duration, got " << o.time_budget->count() << " ns");
+}
+
+// One evaluated answer.
+struct Candidate {
+  bool valid = false;
+  Eigen::Vector3d p_WL;
+  Eigen::VectorXd q;
+  double max_residual = 0.0;
+  double dexterity = 0.0;
+  bool converged = false;
+  Termination termination = Termination::kConverged;
+
+  [[nodiscard]] bool reached() const { return max_residual <= kContactTolerance; }
+  [[nodiscard]] bool BetterThan(const Candidate& o) const {
+    if (!o.valid) return valid;
+    if (reached() != o.reached()) return reached();
+    if (reached()) return dexterity > o.dexterity + 1e-12;
+    return max_residual < o.max_residual;
+  }
+};
+
+// Gauss–Newton with minimum-norm steps at a fixed palm position: removes the last bit of contact
+// residual a solver leaves without moving the joints more than it must.
+void PolishContacts(ContactJacobian& cj, Eigen::VectorXd& q) {
+  cj.Evaluate(q);
+  for (int it = 0; it < 8 && cj.MaxResidual() > 1e-13; ++it) {
+    const double before = cj.MaxResidual();
+    const Eigen::VectorXd trial = q - cj.J.completeOrthogonalDecomposition().solve(cj.r);
+    cj.Evaluate(trial);
+    if (!(cj.MaxResidual() < before)) {
+      cj.Evaluate(q);
+      return;
+    }
+    q = trial;
+  }
+}
+
+Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
+                   const std::vector<FingerTarget>& targets, const SolveOutcome& outcome) {
+  Candidate c;
+  c.p_WL = outcome.x.p_WL;
+  c.q = outcome.x.q;
+  c.converged = outcome.converged;
+  c.termination = outcome.termination;
+  if (!c.p_WL.allFinite() || !c.q.allFinite()) return c;  // a solver failure: not a candidate
+  Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+  X_WL.linear() = R_WL;
+  X_WL.translation() = c.p_WL;
+  ContactJacobian cj(model, targets, X_WL);
+  PolishContacts(cj, c.q);
+  c.max_residual = cj.MaxResidual();
+  c.dexterity = HandDexterity(model, model.JointPositions(c.q));
+  c.valid = std::isfinite(c.dexterity) && std::isfinite(c.max_residual);
+  return c;
+}
+
+}  // namespace
+
+PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
+  const Clock::time_point started = Clock::now();
+  ValidateRequest(model, request);
+  const PlanOptions& options = request.options;
+
+  SolveLimits limits;
+  limits.stop = options.stop;
+  limits.max_iterations = options.max_iterations;
+  if (options.deadline) limits.deadline = *options.deadline;
+  if (options.time_budget) limits.deadline = std::min(limits.deadline, started + *options.time_budget);
+
+  std::vector<FingerTarget> targets;
+  std::vector<Eigen::Vector3d> points;
+  for (const ContactPoint& c : request.contacts) {
+    targets.push_back({model.FindFinger(c.finger), c.p_WC});
+    points.push_back(c.p_WC);
+  }
+  const MappingResult mapping = MapHumanToRobot(model, points, request.human, options.scale);
+  const Eigen::Matrix3d R_WL = mapping.X_WL.linear();
+
+  PlanResult result;
+  result.X_WL_initial = mapping.X_WL;
+  result.stats.scale = mapping.scale;
+  const Eigen::VectorXd q_mid = model.MidRangeVariables();
+  const IkResult start_ik = SolveFingerIk(model, mapping.X_WL, targets, q_mid);
+  result.theta_initial = model.JointPositions(start_ik.q);
+  result.initial_dexterity = HandDexterity(model, result.theta_initial);
+  result.initial_joint_dexterity.resize(model.num_joints());
+  for (int i = 0; i < model.num_joints(); ++i) {
+    const Joint& j = model.joints()[i];
+    result.initial_joint_dexterity[i] = JointDexterity(result.theta_initial[i], j.lower, j.upper);
+  }
+
+  const bool penalty = options.solver == Solver::kPenalty;
+  result.stats.solver = penalty ? "penalty" : "ipopt";
+  // The paper's method starts once, from the mapping; the NLP gets several starts by default.
+  const int num_starts = options.num_starts > 0 ? options.num_starts : (penalty ? 1 : PlanOptions::kDefaultStarts);
+  Eigen::VectorXd lo, hi;
+  model.VariableBounds(lo, hi);
+  Random random(options.seed);
+  GraspProblem problem(model, R_WL, targets, q_mid);
+  ContactJacobian uses(model, targets, mapping.X_WL);
+  const double sigma = 0.25 * model.straight_finger_length();
+
+  Candidate best;
+  Termination stopped = Termination::kConverged;
+  for (int s = 0; s < num_starts; ++s) {
+    stopped = limits.Check();
+    if (stopped != Termination::kConverged) break;
+    PalmPoint start;
+    if (s == 0) {
+      start.p_WL = mapping.X_WL.translation();
+      start.q = start_ik.q;
+    } else {
+      // Seeded perturbations: odd starts move the palm, even starts try another IK branch.
+      Eigen::Isometry3d X_WL = mapping.X_WL;
+      if (s % 2 == 1)
+        X_WL.translation() += sigma * Eigen::Vector3d(random.Normal(), random.Normal(), random.Normal());
+      Eigen::VectorXd seed = q_mid;
+      for (int v = 0; v < model.num_variables(); ++v)
+        if (uses.uses_variable(v) && lo[v] <= hi[v]) seed[v] = lo[v] + (hi[v] - lo[v]) * random.Uniform();
+      start.p_WL = X_WL.translation();
+      start.q = SolveFingerIk(model, X_WL, targets, seed).q;
+    }
+    start.t = HandDexterity(model, model.JointPositions(start.q));
+    const SolveOutcome outcome = penalty ? SolveWithPenalty(model, R_WL, targets, start, limits)
+                                         : SolveWithIpopt(problem, start, limits);
+    result.stats.iterations += outcome.iterations;
+    ++result.stats.starts;
+    const Candidate c = Evaluate(model, R_WL, targets, outcome);
+    if (c.BetterThan(best)) best = c;
+  }
+  if (!best.valid) {  // nothing solved (time up before the first start, or solver failures)
+    SolveOutcome from_start;
+    from_start.x.p_WL = mapping.X_WL.translation();
+    from_start.x.q = start_ik.q;
+    best = Evaluate(model, R_WL, targets, from_start);
+    best.converged = false;
+  }
+
+  result.X_WL.linear() = R_WL;
+  result.X_WL.translation() = best.p_WL;
+  result.q = best.q;
+  result.theta = model.JointPositions(best.q);
+  result.dexterity = HandDexterity(model, result.theta, &result.limiting_joint);
+  result.joint_dexterity.resize(model.num_joints());
+  bool within_limits = true;
+  for (int i = 0; i < model.num_joints(); ++i) {
+    const Joint& j = model.joints()[i];
+    result.joint_dexterity[i] = JointDexterity(result.theta[i], j.lower, j.upper);
+    within_limits = within_limits && result.theta[i] >= j.lower && result.theta[i] <= j.upper;
+  }
+  bool all_reached = true;
+  for (size_t k = 0; k < targets.size(); ++k) {
+    FingerOutcome f;
+    f.name = request.contacts[k].finger;
+    f.p_WT = result.X_WL * FingertipPosition(model, targets[k].finger, result.theta);
+    f.residual = (f.p_WT - targets[k].p_WC).norm();
+    f.reached = f.residual <= kContactTolerance;
+    all_reached = all_reached && f.reached;
+    result.fingers.push_back(f);
+  }
+  result.termination = stopped != Termination::kConverged ? stopped
+                       : best.converged                   ? Termination::kConverged
+                                                          : best.termination;
+  if (!all_reached) {
+    result.status = PlanStatus::kUnreachable;
+  } else if (!within_limits) {
+    result.status = PlanStatus::kLimitsViolated;
+  } else {
+    result.status = best.converged ? PlanStatus::kOptimal : PlanStatus::kFeasible;
+  }
+  result.stats.solve_time = std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - started);
+
+  std::ostringstream msg;
+  msg << ToString(result.status) << ": DXT " << result.dexterity << " (limiting joint '"
+      << model.joints()[result.limiting_joint].name << "'), start DXT " << result.initial_dexterity;
+  if (!all_reached) {
+    msg << "; not reached:";
+    for (const FingerOutcome& f : result.fingers)
+      if (!f.reached) msg << " " << f.name << " by " << f.residual << " m";
+  }
+  if (result.status == PlanStatus::kLimitsViolated) msg << "; a joint is outside its limits";
+  msg << "; " << result.stats.starts << " start(s), " << result.stats.iterations << " iterations";
+  if (result.termination != Termination::kConverged) msg << ", stopped: " << ToString(result.termination);
+  result.message = msg.str();
+  return result;
+}
+
+}  // namespace grasp
