@@ -117,7 +117,7 @@ std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
   }
 
   // Straight finger length L_R: polyline through the joint origins to the tip at θ = 0.
-  double total = 0.0;
+  double total = 0.0, longest = 0.0;
   for (const Finger& f : spec.fingers) {
     Eigen::Isometry3d X_LE = Eigen::Isometry3d::Identity();
     Eigen::Vector3d previous = Eigen::Vector3d::Zero();
@@ -129,6 +129,9 @@ std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
     }
     length += (X_LE * f.p_ET - previous).norm();
     total += length;
+    for (int j : f.chain)
+      if (spec.joints[j].type == JointType::kPrismatic) length += spec.joints[j].upper - spec.joints[j].lower;
+    longest = std::max(longest, length);
   }
 
   model->id_ = std::move(spec.id);
@@ -137,8 +140,8 @@ std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
   model->fingers_ = std::move(spec.fingers);
   model->X_LF_ = spec.X_LF;
   model->straight_finger_length_ = total / static_cast<double>(model->fingers_.size());
-  GRASP_CHECK_ARG(model->straight_finger_length_ > 0.0,
-                  "hand '" << model->id_ << "': fingers have zero length");
+  model->characteristic_length_ = longest;
+  GRASP_CHECK_ARG(longest > 0.0, "hand '" << model->id_ << "': fingers have zero length and no travel");
   return model;
 }
 

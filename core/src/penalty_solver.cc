@@ -30,7 +30,7 @@ class PenaltyObjective {
       penalty += excess * excess;
     }
     for (double r : last_.residual) {
-      const double e = r / model_.straight_finger_length();
+      const double e = r / model_.characteristic_length();
       penalty += e * e;
     }
     return -HandDexterity(model_, theta_) + mu * penalty;
@@ -58,7 +58,7 @@ SolveOutcome SolveWithPenalty(const HandModel& model, const Eigen::Matrix3d& R_W
   out.x = start;
   PenaltyObjective F(model, R_WL, targets, start.q);
   Eigen::Vector3d best = start.p_WL;
-  const double step0 = 0.2 * model.straight_finger_length();
+  const double step0 = 0.2 * model.characteristic_length();
   bool converged = false;
   for (double mu : {10.0, 100.0, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8}) {
     // Nelder–Mead on the palm position from the best point so far.

@@ -165,11 +165,15 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   Random random(options.seed);
   GraspProblem problem(model, R_WL, targets, q_mid);
   ContactJacobian uses(model, targets, mapping.X_WL);
-  const double sigma = 0.25 * model.straight_finger_length();
+  const double sigma = 0.25 * model.characteristic_length();
 
   Candidate best;
   Termination stopped = Termination::kConverged;
-  for (int s = 0; s < num_starts; ++s) {
+  // An answer outside the limits (or off a contact) may be a local optimum: then keep trying, up
+  // to kExtraStartFactor times as many starts, until one is within limits.
+  const int max_starts = penalty ? num_starts : num_starts * PlanOptions::kExtraStartFactor;
+  for (int s = 0; s < max_starts; ++s) {
+    if (s >= num_starts && best.valid && best.reached() && best.dexterity >= 0.0) break;
     stopped = limits.Check();
     if (stopped != Termination::kConverged) break;
     PalmPoint start;

@@ -96,8 +96,12 @@ class HandModel {
   /// X_LF: the paper's palm frame F in the palm link frame L.
   [[nodiscard]] const Eigen::Isometry3d& X_LF() const { return X_LF_; }
   /// L_R: mean over fingers of the straight finger length, the polyline from the finger's first
-  /// joint through its joint origins to the fingertip (at θ = 0), metres. Used for k_L = L_R / L_H.
+  /// joint through its joint origins to the fingertip (at θ = 0), metres. Used for k_L = L_R / L_H;
+  /// 0 for a hand of prismatic joints only, whose scale k must then be given.
   [[nodiscard]] double straight_finger_length() const { return straight_finger_length_; }
+  /// A length scale for numerics (perturbations, normalised residuals): the longest reach of any
+  /// finger, its straight length plus the full travel of its prismatic joints; positive (m).
+  [[nodiscard]] double characteristic_length() const { return characteristic_length_; }
   /// The most movable joints of any finger (sizes per-call workspaces).
   [[nodiscard]] int max_chain_length() const { return max_chain_length_; }
 
@@ -124,6 +128,7 @@ class HandModel {
   std::vector<int> variable_joint_;
   Eigen::Isometry3d X_LF_ = Eigen::Isometry3d::Identity();
   double straight_finger_length_ = 0.0;
+  double characteristic_length_ = 0.0;
   int max_chain_length_ = 0;
 };
 

@@ -46,11 +46,13 @@ struct PlanOptions {
   /// Absolute deadline; whichever of it and `time_budget` comes first applies.
   std::optional<std::chrono::steady_clock::time_point> deadline;
   const StopToken* stop = nullptr;  ///< polled every iteration; may be null
-  int num_starts = 0;               ///< 0 = the default (kDefaultStarts)
+  int num_starts = 0;  ///< 0 = the default (kDefaultStarts; the penalty baseline: 1)
   int max_iterations = 200;         ///< per start
   std::uint64_t seed = 0x5eed;      ///< for the perturbed starts; same seed, same answer
 
   static constexpr int kDefaultStarts = 8;
+  /// When no start ends within limits, the NLP planner tries up to this many times more starts.
+  static constexpr int kExtraStartFactor = 4;
 };
 
 struct PlanRequest {

@@ -1,0 +1,356 @@
+#include "grasp/planner.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <random>
+#include <thread>
+
+#include "grasp/builtin_hands.h"
+#include "grasp/dexterity.h"
+#include "grasp/kinematics.h"
+#include "test_util.h"
+
+namespace grasp {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+// Every contract an OPTIMAL answer makes: fingertips on contacts, joints in limits, DXT honest.
+void ExpectSound(const HandModel& hand, const PlanRequest& request, const PlanResult& r) {
+  ASSERT_EQ(r.fingers.size(), request.contacts.size());
+  for (size_t k = 0; k < request.contacts.size(); ++k) {
+    const int f = hand.FindFinger(request.contacts[k].finger);
+    const Eigen::Vector3d tip = r.X_WL * FingertipPosition(hand, f, r.theta);
+    EXPECT_LE((tip - request.contacts[k].p_WC).norm(), kContactTolerance) << request.contacts[k].finger;
+    EXPECT_LE(r.fingers[k].residual, kContactTolerance);
+    EXPECT_TRUE(r.fingers[k].reached);
+  }
+  for (int i = 0; i < hand.num_joints(); ++i) {
+    EXPECT_GE(r.theta[i], hand.joints()[i].lower) << hand.joints()[i].name;
+    EXPECT_LE(r.theta[i], hand.joints()[i].upper) << hand.joints()[i].name;
+  }
+  EXPECT_DOUBLE_EQ(r.dexterity, HandDexterity(hand, r.theta));
+  EXPECT_TRUE(r.theta.isApprox(hand.JointPositions(r.q)));
+}
+
+// A "Cartesian" hand whose optimum can be derived by hand: two fingers, each three prismatic
+// joints along palm x, y, z with limits ±5 cm, rooted at (∓a, 0, 0). With contacts at (∓b, 0, h)
+// and the palm orientation the identity, finger f's joints are d_f = C_f − p − root_f, so
+//   d_1 = (a − b − p_x, −p_y, h − p_z),  d_2 = (b − a − p_x, −p_y, h − p_z)
+// and DXT = min over joints of 1 − |d|/0.05. The x joints alone fix p_x = 0 and DXT* = 1 − |a − b|/0.05;
+// the y and z joints then only need |p_y| ≤ |a − b| and |p_z − h| ≤ |a − b| not to lower it.
+HandModelPtr CartesianHand(double a) {
+  HandModelSpec s;
+  s.id = "cartesian";
+  s.palm_link = "palm";
+  for (int f = 0; f < 2; ++f) {
+    for (int axis = 0; axis < 3; ++axis) {
+      Joint j;
+      j.name = std::string(f == 0 ? "l" : "r") + "xyz"[axis];
+      j.type = JointType::kPrismatic;
+      j.parent = axis == 0 ? -1 : static_cast<int>(s.joints.size()) - 1;
+      if (axis == 0) j.X_AJ.translation() = Eigen::Vector3d(f == 0 ? -a : a, 0, 0);
+      j.axis_J = Eigen::Vector3d::Unit(axis);
+      j.lower = -0.05;
+      j.upper = 0.05;
+      s.joints.push_back(j);
+    }
+    Finger finger;
+    finger.name = f == 0 ? "left" : "right";
+    finger.chain = {static_cast<int>(s.joints.size()) - 1};
+    s.fingers.push_back(finger);
+  }
+  return HandModel::Create(s);
+}
+
+PlanRequest CartesianRequest(double b, double h) {
+  PlanRequest r;
+  r.contacts = {{"left", Eigen::Vector3d(-b, 0, h), {}}, {"right", Eigen::Vector3d(b, 0, h), {}}};
+  r.human.X_WH.translation() = Eigen::Vector3d(0.02, -0.03, h + 0.04);  // a start off the optimum
+  r.options.scale = 1.0;
+  return r;
+}
+
+TEST(Planner, PaperScenario) {
+  const HandModelPtr hand = MakeBh3Hand();
+  const PlanRequest request = testing::PaperScenario();
+  const PlanResult r = PlanGrasp(*hand, request);
+  EXPECT_EQ(r.status, PlanStatus::kOptimal) << r.message;
+  ExpectSound(*hand, request, r);
+  // The start is eq. (6)'s O_R⁰ = (47.5, −28, −16.04) mm; its joints are outside their limits.
+  EXPECT_TRUE(r.X_WL_initial.translation().isApprox(Eigen::Vector3d(0.0475, -0.028, -0.01604), 1e-12));
+  EXPECT_LT(r.initial_dexterity, 0.0);
+  EXPECT_GT(r.dexterity, r.initial_dexterity + 0.5);
+  EXPECT_GT(r.dexterity, 0.6);
+  // The contacts are symmetric about the world y–z plane and so is the hand: so is the optimum.
+  EXPECT_NEAR(r.X_WL.translation().x(), 0.0, 1e-6);
+  EXPECT_NEAR(r.theta[hand->FindJoint("thumb_lateral")], 0.0, 1e-6);
+  EXPECT_NEAR(r.theta[hand->FindJoint("index_lateral")], -r.theta[hand->FindJoint("middle_lateral")], 1e-6);
+  EXPECT_DOUBLE_EQ(r.stats.scale, 1.2);
+  EXPECT_EQ(r.stats.solver, "ipopt");
+  // Shown by `ctest -V`, quoted in the README.
+  std::cout << "paper scenario: DXT0 " << r.initial_dexterity << " -> DXT* " << r.dexterity << " ("
+            << hand->joints()[r.limiting_joint].name << ")\n  O_R0 [mm] " << 1e3 * r.X_WL_initial.translation().transpose()
+            << "\n  O_R* [mm] " << 1e3 * r.X_WL.translation().transpose() << "\n  theta0 [deg] "
+            << r.theta_initial.transpose() / kDeg << "\n  theta* [deg] " << r.theta.transpose() / kDeg << "\n";
+}
+
+TEST(Planner, PenaltyBaselineOnThePaperScenario) {
+  const HandModelPtr hand = MakeBh3Hand();
+  PlanRequest request = testing::PaperScenario();
+  const PlanResult nlp = PlanGrasp(*hand, request);
+  request.options.solver = Solver::kPenalty;
+  const PlanResult penalty = PlanGrasp(*hand, request);
+  EXPECT_EQ(penalty.stats.solver, "penalty");
+  EXPECT_EQ(penalty.stats.starts, 1);
+  EXPECT_EQ(penalty.status, PlanStatus::kOptimal) << penalty.message;
+  ExpectSound(*hand, request, penalty);
+  // The same optimum, found the paper's way (a local method on the palm position alone).
+  EXPECT_NEAR(penalty.dexterity, nlp.dexterity, 1e-3);
+  EXPECT_LE(penalty.dexterity, nlp.dexterity + 1e-9);
+  std::cout << "penalty: DXT* " << penalty.dexterity << " in " << penalty.stats.iterations << " iterations, "
+            << penalty.stats.solve_time.count() / 1e6 << " ms; ipopt: DXT* " << nlp.dexterity << " in "
+            << nlp.stats.iterations << " iterations, " << nlp.stats.solve_time.count() / 1e6 << " ms\n";
+}
+
+TEST(Planner, DerivedOptimumOfTheCartesianHand) {
+  const double a = 0.03, b = 0.04, h = 0.1;
+  const HandModelPtr hand = CartesianHand(a);
+  const PlanRequest request = CartesianRequest(b, h);
+  for (Solver solver : {Solver::kIpopt, Solver::kPenalty}) {
+    PlanRequest req = request;
+    req.options.solver = solver;
+    const PlanResult r = PlanGrasp(*hand, req);
+    EXPECT_EQ(r.status, PlanStatus::kOptimal) << r.message;
+    ExpectSound(*hand, req, r);
+    EXPECT_NEAR(r.dexterity, 1.0 - std::abs(a - b) / 0.05, 1e-6) << ToString(solver);  // 0.8
+    const Eigen::Vector3d p = r.X_WL.translation();
+    EXPECT_NEAR(p.x(), 0.0, 1e-6) << ToString(solver);
+    EXPECT_LE(std::abs(p.y()), std::abs(a - b) + 1e-6) << ToString(solver);
+    EXPECT_LE(std::abs(p.z() - h), std::abs(a - b) + 1e-6) << ToString(solver);
+  }
+}
+
+TEST(Planner, LimitsViolatedWhenOnlyOutsideTheLimitsReaches) {
+  // Contacts 20 cm apart need |d_x| = 0.07 > 0.05 on both fingers: reachable (prismatic joints
+  // have no reach limit) but not within limits; the best is the symmetric p_x = 0, DXT = −0.4.
+  const HandModelPtr hand = CartesianHand(0.03);
+  const PlanResult r = PlanGrasp(*hand, CartesianRequest(0.10, 0.1));
+  EXPECT_EQ(r.status, PlanStatus::kLimitsViolated) << r.message;
+  EXPECT_NEAR(r.dexterity, -0.4, 1e-6);
+  for (const FingerOutcome& f : r.fingers) EXPECT_TRUE(f.reached);
+}
+
+TEST(Planner, StraightFingersAreTheUniqueDxtOneOptimum) {
+  // Contacts at the tips of the mid-range posture (every joint at 0, straight fingers): DXT = 1 is
+  // the largest possible value and only that posture and palm position reach it.
+  const HandModelPtr hand = MakeBh3Hand();
+  Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+  X_WL.linear() = Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, -1, 2).normalized()).toRotationMatrix();
+  X_WL.translation() = Eigen::Vector3d(0.1, 0.2, -0.05);
+  PlanRequest request;
+  for (int f = 0; f < 3; ++f)
+    request.contacts.push_back({hand->fingers()[f].name,
+                                X_WL * FingertipPosition(*hand, f, Eigen::VectorXd::Zero(9)), {}});
+  request.human.X_WH = X_WL;
+  request.human.X_WH.translation() += Eigen::Vector3d(0.02, -0.01, 0.03);
+  request.options.scale = 1.0;
+  const PlanResult r = PlanGrasp(*hand, request);
+  EXPECT_EQ(r.status, PlanStatus::kOptimal) << r.message;
+  ExpectSound(*hand, request, r);
+  EXPECT_NEAR(r.dexterity, 1.0, 1e-6);
+  EXPECT_LT((r.X_WL.translation() - X_WL.translation()).norm(), 1e-5);
+}
+
+// ARCHITECTURE.md §8: contacts made from any admissible configuration q ⇒ optimum DXT ≥ DXT(q).
+TEST(Planner, InvariantOnRandomReachableCases) {
+  const HandModelPtr hand = MakeBh3Hand();
+  std::mt19937_64 rng(2024);
+  int optimal = 0;
+  for (int i = 0; i < 200; ++i) {
+    const testing::RandomCase c = testing::MakeRandomCase(*hand, rng);
+    const PlanResult r = PlanGrasp(*hand, c.request);
+    ASSERT_EQ(r.status, PlanStatus::kOptimal) << "case " << i << ": " << r.message;
+    ExpectSound(*hand, c.request, r);
+    EXPECT_GE(r.dexterity, c.dexterity - 1e-9) << "case " << i;
+    optimal += r.status == PlanStatus::kOptimal;
+  }
+  EXPECT_EQ(optimal, 200);
+}
+
+// The default planner against a thorough search (50 seeded starts) on 50 random cases.
+TEST(Planner, DefaultMatchesAThoroughSearch) {
+  const HandModelPtr hand = MakeBh3Hand();
+  std::mt19937_64 rng(77);
+  double worst_gap = 0.0;
+  for (int i = 0; i < 50; ++i) {
+    const testing::RandomCase c = testing::MakeRandomCase(*hand, rng);
+    const PlanResult r = PlanGrasp(*hand, c.request);
+    PlanRequest thorough = c.request;
+    thorough.options.num_starts = 50;
+    const PlanResult best = PlanGrasp(*hand, thorough);
+    ASSERT_EQ(best.status, PlanStatus::kOptimal) << best.message;
+    EXPECT_GE(r.dexterity, best.dexterity - 1e-3) << "case " << i;
+    worst_gap = std::max(worst_gap, best.dexterity - r.dexterity);
+  }
+  std::cout << "largest DXT gap, default vs 50 starts: " << worst_gap << "\n";
+}
+
+TEST(Planner, FingersWithoutContactStayAtMidRange) {
+  const HandModelPtr hand = MakeBh3Hand();
+  PlanRequest request = testing::PaperScenario();
+  request.contacts.erase(request.contacts.begin() + 1);  // thumb and index only
+  const PlanResult r = PlanGrasp(*hand, request);
+  EXPECT_EQ(r.status, PlanStatus::kOptimal) << r.message;
+  ExpectSound(*hand, request, r);
+  ASSERT_EQ(r.fingers.size(), 2u);
+  for (const char* j : {"middle_lateral", "middle_flex1", "middle_flex2"})
+    EXPECT_DOUBLE_EQ(r.theta[hand->FindJoint(j)], 0.0) << j;
+}
+
+TEST(Planner, SameInputSameAnswer) {
+  const HandModelPtr hand = MakeBh3Hand();
+  std::mt19937_64 rng(5);
+  const testing::RandomCase c = testing::MakeRandomCase(*hand, rng);
+  const PlanResult a = PlanGrasp(*hand, c.request);
+  const PlanResult b = PlanGrasp(*hand, c.request);
+  EXPECT_EQ(a.q, b.q);
+  EXPECT_EQ(a.X_WL.matrix(), b.X_WL.matrix());
+  EXPECT_EQ(a.dexterity, b.dexterity);
+  EXPECT_EQ(a.stats.iterations, b.stats.iterations);
+}
+
+// Ipopt 3.11.9 + MUMPS crashes on concurrent solves; the planner must make this safe.
+TEST(Planner, EightThreadsAgreeWithSequentialAnswers) {
+  const HandModelPtr hand = MakeBh3Hand();
+  std::mt19937_64 rng(8);
+  std::vector<PlanRequest> requests;
+  for (int i = 0; i < 16; ++i) requests.push_back(testing::MakeRandomCase(*hand, rng).request);
+  requests.push_back(testing::PaperScenario());
+  for (size_t i = 0; i < requests.size(); i += 3) requests[i].options.solver = Solver::kPenalty;
+  std::vector<PlanResult> sequential;
+  for (const PlanRequest& r : requests) sequential.push_back(PlanGrasp(*hand, r));
+
+  std::vector<std::vector<PlanResult>> parallel(8);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 8; ++t) {
+    threads.emplace_back([&, t] {
+      for (size_t i = 0; i < requests.size(); ++i) {
+        const size_t k = (i + static_cast<size_t>(t) * 5) % requests.size();  // different orders
+        parallel[t].push_back(PlanGrasp(*hand, requests[k]));
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  for (int t = 0; t < 8; ++t) {
+    for (size_t i = 0; i < requests.size(); ++i) {
+      const size_t k = (i + static_cast<size_t>(t) * 5) % requests.size();
+      EXPECT_EQ(parallel[t][i].q, sequential[k].q) << "thread " << t << " request " << k;
+      EXPECT_EQ(parallel[t][i].X_WL.matrix(), sequential[k].X_WL.matrix());
+      EXPECT_EQ(parallel[t][i].status, sequential[k].status);
+    }
+  }
+}
+
+TEST(Planner, StopTokenSetBeforeTheCallSolvesNothing) {
+  const HandModelPtr hand = MakeBh3Hand();
+  PlanRequest request = testing::PaperScenario();
+  StopToken stop;
+  stop.RequestStop();
+  request.options.stop = &stop;
+  const PlanResult r = PlanGrasp(*hand, request);
+  EXPECT_EQ(r.termination, Termination::kCancelled);
+  EXPECT_EQ(r.stats.starts, 0);
+  EXPECT_NE(r.status, PlanStatus::kOptimal);
+}
+
+TEST(Planner, StopTokenFromAnotherThreadStopsTheSolve) {
+  const HandModelPtr hand = MakeBh3Hand();
+  for (Solver solver : {Solver::kIpopt, Solver::kPenalty}) {
+    PlanRequest request = testing::PaperScenario();
+    request.options.solver = solver;
+    request.options.num_starts = 1000;  // far more work than the test waits for
+    StopToken stop;
+    request.options.stop = &stop;
+    std::atomic<bool> done{false};
+    std::thread stopper([&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(30));
+      stop.RequestStop();
+      done = true;
+    });
+    const PlanResult r = PlanGrasp(*hand, request);
+    stopper.join();
+    EXPECT_TRUE(done);
+    EXPECT_EQ(r.termination, Termination::kCancelled) << ToString(solver);
+    EXPECT_LT(r.stats.starts, 1000);
+  }
+}
+
+TEST(Planner, TimeBudgetEndsTheSolveWithTheBestAnswerSoFar) {
+  const HandModelPtr hand = MakeBh3Hand();
+  PlanRequest request = testing::PaperScenario();
+  request.options.num_starts = 1000;
+  request.options.time_budget = std::chrono::milliseconds(50);
+  const PlanResult r = PlanGrasp(*hand, request);
+  EXPECT_EQ(r.termination, Termination::kTimeBudget);
+  EXPECT_LT(r.stats.starts, 1000);
+  EXPECT_GE(r.stats.starts, 1);
+  ExpectSound(*hand, request, r);  // the first start finished: a sound answer
+  // Not a speed test: a bound that only a solve ignoring its budget would break.
+  EXPECT_LT(r.stats.solve_time, std::chrono::seconds(2));
+
+  request.options.deadline = std::chrono::steady_clock::now() - std::chrono::seconds(1);
+  const PlanResult late = PlanGrasp(*hand, request);
+  EXPECT_EQ(late.termination, Termination::kTimeBudget);
+  EXPECT_EQ(late.stats.starts, 0);
+}
+
+TEST(Planner, UnreachableContactsAreAnOutcomeNotAnError) {
+  const HandModelPtr hand = MakeBh3Hand();
+  PlanRequest request = testing::PaperScenario();
+  request.contacts[0].p_WC = Eigen::Vector3d(0.0, -1.0, 0.04);  // thumb contact 1 m away
+  const PlanResult r = PlanGrasp(*hand, request);
+  EXPECT_EQ(r.status, PlanStatus::kUnreachable) << r.message;
+  double worst = 0.0;
+  for (const FingerOutcome& f : r.fingers) worst = std::max(worst, f.residual);
+  EXPECT_GT(worst, 0.5);
+  EXPECT_NE(r.message.find("not reached"), std::string::npos) << r.message;
+}
+
+TEST(Planner, RejectsMalformedRequests) {
+  const HandModelPtr hand = MakeBh3Hand();
+  auto expect = [&](const PlanRequest& request, const std::string& fragment) {
+    try {
+      (void)PlanGrasp(*hand, request);
+      FAIL() << "expected std::invalid_argument containing '" << fragment << "'";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+    }
+  };
+  PlanRequest r = testing::PaperScenario();
+  r.contacts[1].finger = "ring";
+  expect(r, "contacts[1].finger: unknown finger 'ring' (hand 'bh3' has thumb, index, middle)");
+  r = testing::PaperScenario();
+  r.contacts[2].finger = "thumb";
+  expect(r, "contacts[2].finger: finger 'thumb' has two contacts");
+  r = testing::PaperScenario();
+  r.contacts[0].p_WC.z() = NAN;
+  expect(r, "contacts[0].position: not finite");
+  r = testing::PaperScenario();
+  r.contacts.clear();
+  expect(r, "contacts: expected at least one contact");
+  r = testing::PaperScenario();
+  r.options.scale = 0.0;
+  r.human.finger_length = 0.0;
+  expect(r, "human.finger_length");
+  r = testing::PaperScenario();
+  r.human.X_WH.linear() *= 2.0;
+  expect(r, "human.palm_pose.orientation");
+  r = testing::PaperScenario();
+  r.options.time_budget = std::chrono::nanoseconds(-5);
+  expect(r, "options.time_budget");
+}
+
+}  // namespace
+}  // namespace grasp

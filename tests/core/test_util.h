@@ -1,0 +1,42 @@
+#pragma once
+
+// Shared helpers for the core tests: scenarios, seeded random cases, file access.
+
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <random>
+#include <string>
+
+#include "grasp/hand_model.h"
+#include "grasp/planner.h"
+
+namespace grasp::testing {
+
+/// Path of a file under the shared folder (URDFs, data).
+std::string SharedPath(const std::string& relative);
+std::string ReadFile(const std::string& path);
+
+/// The paper's experiment: sphere r = 40 mm centred at (0, 0, 40 mm), three contacts evenly spaced
+/// on its great circle z = 40 mm (thumb at −90°, middle at 30°, index at 150° about +z), palm
+/// rotation R = [[1,0,0],[0,0,−1],[0,1,0]], k = 1.2, and the human palm placed so that eq. (6)
+/// gives the paper's start O_R⁰ = (47.5, −28, −16.04) mm.
+PlanRequest PaperScenario();
+
+/// A random reachable case (ARCHITECTURE.md §8): a random admissible configuration q, a random
+/// palm pose X_WL, contacts at the fingertips, k = 1 and the human palm placed so that the
+/// mapping's start is X_WL moved by `perturbation` (m, standard deviation per axis).
+struct RandomCase {
+  PlanRequest request;
+  Eigen::VectorXd q;            ///< the configuration that made the contacts
+  Eigen::Isometry3d X_WL;       ///< the palm pose that made them
+  double dexterity = 0.0;       ///< DXT(q)
+};
+RandomCase MakeRandomCase(const HandModel& model, std::mt19937_64& rng, double perturbation = 0.02);
+
+/// A uniformly random rotation.
+Eigen::Matrix3d RandomRotation(std::mt19937_64& rng);
+
+/// Uniform admissible variables q (every coupled joint within its limits).
+Eigen::VectorXd RandomVariables(const HandModel& model, std::mt19937_64& rng);
+
+}  // namespace grasp::testing
