@@ -1,0 +1,9 @@
+find_package(benchmark REQUIRED)
+add_executable(graspplan_bench core_bench.cc)
+target_link_libraries(graspplan_bench PRIVATE grasp::core grasp_test_support benchmark::benchmark)
+grasp_target_warnings(graspplan_bench)
+
+# The benchmarks must keep running: a short smoke run belongs to the test suite (figures come
+# from the full command in the README, never from this run).
+add_test(NAME bench_smoke COMMAND graspplan_bench --benchmark_min_time=0.01 --benchmark_filter=bh3/.*/paper|FingerKinematics)
+set_tests_properties(bench_smoke PROPERTIES TIMEOUT 300)

@@ -1,0 +1,89 @@
+// In-process benchmarks of the core (Google Benchmark). Figures go in the README, never in asserts.
+//
+//   build/tests/bench/graspplan_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+//
+// Names: FingerKinematics/<hand>/<finger>; PlanGrasp/<hand>/<solver>/<cold|warm>/<scenario>, with
+// scenario `paper` (the paper's experiment) or `random` (a fixed set of 1,000 seeded random
+// reachable cases, one plan per benchmark iteration, going on through them across repetitions).
+// The Debian libbenchmark prints "Library was built as DEBUG": that is the benchmark library's
+// own build; graspplan itself builds as Release by default.
+
+#include <benchmark/benchmark.h>
+
+#include <random>
+
+#include "grasp/builtin_hands.h"
+#include "grasp/kinematics.h"
+#include "grasp/planner.h"
+#include "test_util.h"
+
+namespace grasp {
+namespace {
+
+const HandModelPtr& Bh3() {
+  static const HandModelPtr hand = MakeBh3Hand();
+  return hand;
+}
+
+const std::vector<PlanRequest>& RandomRequests() {
+  static const std::vector<PlanRequest> requests = [] {
+    std::mt19937_64 rng(1000);
+    std::vector<PlanRequest> r;
+    for (int i = 0; i < 1000; ++i) r.push_back(testing::MakeRandomCase(*Bh3(), rng).request);
+    return r;
+  }();
+  return requests;
+}
+
+void BM_FingerKinematics(benchmark::State& state, int finger) {
+  const HandModel& hand = *Bh3();
+  FingerKinematics fk(hand);
+  std::mt19937_64 rng(1);
+  std::vector<Eigen::VectorXd> thetas;
+  for (int i = 0; i < 64; ++i) thetas.push_back(hand.JointPositions(testing::RandomVariables(hand, rng)));
+  size_t i = 0;
+  for (auto _ : state) {
+    ComputeFingerKinematics(hand, finger, thetas[i++ & 63], fk);
+    benchmark::DoNotOptimize(fk.J_LT.data());
+    benchmark::ClobberMemory();
+  }
+}
+
+void BM_PlanPaper(benchmark::State& state, Solver solver) {
+  PlanRequest request = testing::PaperScenario();
+  request.options.solver = solver;
+  for (auto _ : state) {
+    const PlanResult r = PlanGrasp(*Bh3(), request);
+    benchmark::DoNotOptimize(r.dexterity);
+  }
+}
+
+// Distinct random cases per repetition: 5 repetitions cover 200 of the 1,000 cases.
+constexpr int kRandomPerRepetition = 40;
+
+void BM_PlanRandom(benchmark::State& state, Solver solver) {
+  const std::vector<PlanRequest>& requests = RandomRequests();
+  static size_t i = 0;  // repetitions go on through the cases instead of re-running the first ones
+  int optimal = 0, plans = 0;
+  for (auto _ : state) {
+    PlanRequest request = requests[i++ % requests.size()];
+    request.options.solver = solver;
+    const PlanResult r = PlanGrasp(*Bh3(), request);
+    optimal += r.status == PlanStatus::kOptimal;
+    ++plans;
+  }
+  state.counters["optimal_fraction"] = plans > 0 ? static_cast<double>(optimal) / plans : 0.0;
+}
+
+BENCHMARK_CAPTURE(BM_FingerKinematics, thumb, 0)->Name("FingerKinematics/bh3/thumb");
+BENCHMARK_CAPTURE(BM_FingerKinematics, index, 1)->Name("FingerKinematics/bh3/index");
+BENCHMARK_CAPTURE(BM_FingerKinematics, middle, 2)->Name("FingerKinematics/bh3/middle");
+BENCHMARK_CAPTURE(BM_PlanPaper, ipopt, Solver::kIpopt)->Name("PlanGrasp/bh3/ipopt/cold/paper")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanPaper, penalty, Solver::kPenalty)->Name("PlanGrasp/bh3/penalty/cold/paper")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanRandom, ipopt, Solver::kIpopt)->Name("PlanGrasp/bh3/ipopt/cold/random")->Unit(benchmark::kMillisecond)->Iterations(kRandomPerRepetition);
+BENCHMARK_CAPTURE(BM_PlanRandom, penalty, Solver::kPenalty)->Name("PlanGrasp/bh3/penalty/cold/random")->Unit(benchmark::kMillisecond)->Iterations(kRandomPerRepetition);
+
+}  // namespace
+}  // namespace grasp
+
+BENCHMARK_MAIN();
