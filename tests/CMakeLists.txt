@@ -14,12 +14,15 @@ if(GRASP_BUILD_TESTS)
   # Core tests link the core and GoogleTest only: no gRPC, protobuf or Ipopt header reaches them.
   add_executable(core_tests
     core/dexterity_test.cc
+    core/grasp_problem_test.cc
     core/hand_model_test.cc
     core/kinematics_test.cc
     core/mapping_test.cc
     core/planner_test.cc
     core/urdf_loader_test.cc)
   target_link_libraries(core_tests PRIVATE grasp::core grasp_test_support GTest::gtest_main)
+  # White-box tests of the NLP read the core's private headers (no solver header among them).
+  target_include_directories(core_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/src)
   grasp_target_warnings(core_tests)
   gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endif()

@@ -9,13 +9,12 @@ HandModelPtr MakeBh3Hand(const Bh3Geometry& g) {
   HandModelSpec spec;
   spec.id = "bh3";
   spec.palm_link = "palm";
-  const std::pair<const char*, double> fingers[] = {{"thumb", g.thumb_azimuth_deg},
-                                                    {"index", g.index_azimuth_deg},
-                                                    {"middle", g.middle_azimuth_deg}};
+  const std::pair<const char*, double> fingers[] = {
+      {"thumb", g.thumb_azimuth_deg}, {"index", g.index_azimuth_deg}, {"middle", g.middle_azimuth_deg}};
   for (const auto& [name, azimuth_deg] : fingers) {
     const double a = azimuth_deg * kDeg;
     const Eigen::Vector3d u(std::cos(a), 0.0, std::sin(a));  // radial direction in L
-    const Eigen::Vector3d y = Eigen::Vector3d::UnitY();        // straight finger direction
+    const Eigen::Vector3d y = Eigen::Vector3d::UnitY();      // straight finger direction
     Eigen::Matrix3d R_LK;  // finger root frame K: x radial, y along the finger, z flexion axis
     R_LK << u, y, u.cross(y);
 

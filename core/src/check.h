@@ -8,20 +8,20 @@
 #include <sstream>
 #include <stdexcept>
 
-#define GRASP_CHECK_ARG(cond, msg)                       \
-  do {                                                   \
-    if (!(cond)) {                                       \
-      std::ostringstream grasp_check_os_;                \
-      grasp_check_os_ << msg;                            \
+#define GRASP_CHECK_ARG(cond, msg)                        \
+  do {                                                    \
+    if (!(cond)) {                                        \
+      std::ostringstream grasp_check_os_;                 \
+      grasp_check_os_ << msg;                             \
       throw std::invalid_argument(grasp_check_os_.str()); \
-    }                                                    \
+    }                                                     \
   } while (false)
 
-#define GRASP_CHECK_LOGIC(cond, msg)                     \
-  do {                                                   \
-    if (!(cond)) {                                       \
-      std::ostringstream grasp_check_os_;                \
-      grasp_check_os_ << msg;                            \
-      throw std::logic_error(grasp_check_os_.str());     \
-    }                                                    \
+#define GRASP_CHECK_LOGIC(cond, msg)                 \
+  do {                                               \
+    if (!(cond)) {                                   \
+      std::ostringstream grasp_check_os_;            \
+      grasp_check_os_ << msg;                        \
+      throw std::logic_error(grasp_check_os_.str()); \
+    }                                                \
   } while (false)

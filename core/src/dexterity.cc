@@ -54,7 +54,8 @@ DexterityReport EvaluateDexterity(const HandModel& model, const Eigen::VectorXd&
     for (int c = 0; c < fk.size; ++c) {
       const Joint& j = model.joints()[finger.chain[c]];
       for (size_t v = 0; v < finger.variables.size(); ++v)
-        if (finger.variables[v] == j.variable) J.col(static_cast<Eigen::Index>(v)) += j.multiplier * fk.J_LT.col(c);
+        if (finger.variables[v] == j.variable)
+          J.col(static_cast<Eigen::Index>(v)) += j.multiplier * fk.J_LT.col(c);
     }
     const Eigen::VectorXd s = Eigen::JacobiSVD<Eigen::MatrixXd>(J).singularValues();
     FingerMeasures m;

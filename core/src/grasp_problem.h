@@ -20,8 +20,8 @@ namespace grasp {
 
 class GraspProblem {
  public:
-  GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL,
-               const std::vector<FingerTarget>& targets, const Eigen::VectorXd& q_fixed);
+  GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL, const std::vector<FingerTarget>& targets,
+               const Eigen::VectorXd& q_fixed);
 
   [[nodiscard]] int num_x() const { return 4 + static_cast<int>(active_.size()); }
   [[nodiscard]] int num_g() const { return 3 * num_targets() + 2 * static_cast<int>(dex_joints_.size()); }
@@ -50,10 +50,10 @@ class GraspProblem {
   const HandModel& model_;
   Eigen::Matrix3d R_WL_;
   std::vector<FingerTarget> targets_;
-  std::vector<int> active_;     // hand variable of each x slot 3..
-  std::vector<int> x_of_var_;   // x index of each hand variable, or -1
-  std::vector<int> dex_joints_; // joints driven by active variables
-  Eigen::VectorXd q_;           // every variable
+  std::vector<int> active_;      // hand variable of each x slot 3..
+  std::vector<int> x_of_var_;    // x index of each hand variable, or -1
+  std::vector<int> dex_joints_;  // joints driven by active variables
+  Eigen::VectorXd q_;            // every variable
   Eigen::VectorXd theta_;
   std::vector<FingerKinematics> fk_;
   Eigen::MatrixXd H_chain_;

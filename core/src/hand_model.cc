@@ -21,9 +21,9 @@ bool IsRotation(const Eigen::Matrix3d& R) {
 void ValidateJoint(const Joint& j, int index, int num_joints) {
   const std::string where = "joint '" + j.name + "'";
   GRASP_CHECK_ARG(!j.name.empty(), "joint " << index << ": expected a name, got an empty one");
-  GRASP_CHECK_ARG(j.parent >= -1 && j.parent < index,
-                  where << ": expected a parent index in [-1, " << index - 1 << "] (parents first), got "
-                        << j.parent << " of " << num_joints);
+  GRASP_CHECK_ARG(j.parent >= -1 && j.parent < index, where << ": expected a parent index in [-1, "
+                                                            << index - 1 << "] (parents first), got "
+                                                            << j.parent << " of " << num_joints);
   GRASP_CHECK_ARG(AllFinite(j.X_AJ), where << ": origin has a non-finite number");
   GRASP_CHECK_ARG(IsRotation(j.X_AJ.linear()), where << ": origin rotation is not a rotation matrix");
   GRASP_CHECK_ARG(j.axis_J.allFinite() && j.axis_J.norm() > 1e-9,
@@ -79,7 +79,8 @@ std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
     double a = 1.0, b = 0.0;
     int k = i, steps = 0;
     while (source[k] >= 0) {
-      GRASP_CHECK_ARG(++steps <= n, "coupling of joint '" << spec.joints[i].name << "': the couplings form a cycle");
+      GRASP_CHECK_ARG(++steps <= n,
+                      "coupling of joint '" << spec.joints[i].name << "': the couplings form a cycle");
       b = a * off[k] + b;  // θ_k = m_k θ_s + o_k; θ_i = a θ_k + b
       a = a * mult[k];
       k = source[k];

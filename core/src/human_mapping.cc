@@ -24,11 +24,13 @@ MappingResult MapHumanToRobot(const HandModel& model, const std::vector<Eigen::V
     GRASP_CHECK_ARG(std::isfinite(human.finger_length) && human.finger_length > 0.0,
                     "human.finger_length: expected L_H > 0 to derive the scale (or give options.scale), got "
                         << human.finger_length);
-    GRASP_CHECK_ARG(std::isfinite(human.reach) && human.reach > 0.0,
-                    "human.reach: expected L_theta > 0 to derive the scale (or give options.scale), got "
-                        << human.reach);
+    GRASP_CHECK_ARG(
+        std::isfinite(human.reach) && human.reach > 0.0,
+        "human.reach: expected L_theta > 0 to derive the scale (or give options.scale), got " << human.reach);
     GRASP_CHECK_ARG(model.straight_finger_length() > 0.0,
-                    "options.scale: hand '" << model.id() << "' has no straight finger length to derive k_L from; give the scale");
+                    "options.scale: hand '"
+                        << model.id()
+                        << "' has no straight finger length to derive k_L from; give the scale");
     m.k_L = model.straight_finger_length() / human.finger_length;
     m.k_theta = human.reach / human.finger_length;
     m.scale = m.k_L * m.k_theta;

@@ -4,6 +4,8 @@
 #include <IpTNLP.hpp>
 #include <algorithm>
 #include <mutex>
+#include <sstream>
+#include <thread>
 
 #include "check.h"
 
@@ -68,8 +70,9 @@ class GraspTnlp final : public Ipopt::TNLP {
     return true;
   }
 
-  bool eval_h(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Number, Ipopt::Index, const Ipopt::Number* lambda,
-              bool, Ipopt::Index, Ipopt::Index* iRow, Ipopt::Index* jCol, Ipopt::Number* values) override {
+  bool eval_h(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Number, Ipopt::Index,
+              const Ipopt::Number* lambda, bool, Ipopt::Index, Ipopt::Index* iRow, Ipopt::Index* jCol,
+              Ipopt::Number* values) override {
     if (values == nullptr) {
       problem_.HessianStructure(iRow, jCol);
     } else {
@@ -78,24 +81,34 @@ class GraspTnlp final : public Ipopt::TNLP {
     return true;
   }
 
-  bool intermediate_callback(Ipopt::AlgorithmMode, Ipopt::Index iter, Ipopt::Number, Ipopt::Number, Ipopt::Number,
+  bool intermediate_callback(Ipopt::AlgorithmMode, Ipopt::Index iter, Ipopt::Number, Ipopt::Number,
                              Ipopt::Number, Ipopt::Number, Ipopt::Number, Ipopt::Number, Ipopt::Number,
-                             Ipopt::Index, const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
+                             Ipopt::Number, Ipopt::Index, const Ipopt::IpoptData*,
+                             Ipopt::IpoptCalculatedQuantities*) override {
     outcome_.iterations = iter;
     stopped_by_ = limits_.Check();
     return stopped_by_ == Termination::kConverged;
   }
 
-  void finalize_solution(Ipopt::SolverReturn status, Ipopt::Index, const Ipopt::Number* x, const Ipopt::Number*,
-                         const Ipopt::Number*, Ipopt::Index, const Ipopt::Number*, const Ipopt::Number*,
-                         Ipopt::Number, const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
+  void finalize_solution(Ipopt::SolverReturn status, Ipopt::Index, const Ipopt::Number* x,
+                         const Ipopt::Number*, const Ipopt::Number*, Ipopt::Index, const Ipopt::Number*,
+                         const Ipopt::Number*, Ipopt::Number, const Ipopt::IpoptData*,
+                         Ipopt::IpoptCalculatedQuantities*) override {
     problem_.Unpack(x, outcome_.x.p_WL, outcome_.x.q, outcome_.x.t);
     outcome_.converged = status == Ipopt::SUCCESS || status == Ipopt::STOP_AT_ACCEPTABLE_POINT;
     switch (status) {
-      case Ipopt::USER_REQUESTED_STOP: outcome_.termination = stopped_by_; break;
-      case Ipopt::CPUTIME_EXCEEDED: outcome_.termination = Termination::kTimeBudget; break;
-      case Ipopt::MAXITER_EXCEEDED: outcome_.termination = Termination::kIterationLimit; break;
-      default: outcome_.termination = Termination::kConverged; break;
+      case Ipopt::USER_REQUESTED_STOP:
+        outcome_.termination = stopped_by_;
+        break;
+      case Ipopt::CPUTIME_EXCEEDED:
+        outcome_.termination = Termination::kTimeBudget;
+        break;
+      case Ipopt::MAXITER_EXCEEDED:
+        outcome_.termination = Termination::kIterationLimit;
+        break;
+      default:
+        outcome_.termination = Termination::kConverged;
+        break;
     }
     finalized_ = true;
   }
@@ -128,7 +141,10 @@ Ipopt::SmartPtr<Ipopt::IpoptApplication>& Application() {
     a->Options()->SetNumericValue("constr_viol_tol", 1e-10);
     a->Options()->SetNumericValue("acceptable_tol", 1e-6);
     a->Options()->SetNumericValue("acceptable_constr_viol_tol", 1e-9);
-    const Ipopt::ApplicationReturnStatus status = a->Initialize();
+    // Options come from here only: Initialize() would also read an "ipopt.opt" file from the
+    // current directory, letting a stray file change the planner's behaviour.
+    std::istringstream no_options_file;
+    const Ipopt::ApplicationReturnStatus status = a->Initialize(no_options_file);
     GRASP_CHECK_LOGIC(status == Ipopt::Solve_Succeeded, "Ipopt failed to initialise: " << status);
     return a;
   }();
@@ -150,7 +166,10 @@ SolveOutcome SolveWithIpopt(GraspProblem& problem, const PalmPoint& start, const
     app->Options()->SetIntegerValue("max_iter", limits.max_iterations);
     const double remaining =
         std::chrono::duration<double>(limits.deadline - std::chrono::steady_clock::now()).count();
-    app->Options()->SetNumericValue("max_cpu_time", std::clamp(remaining, 1e-6, 1e6));
+    // The wall-clock deadline is polled every iteration (intermediate_callback). max_cpu_time is
+    // only a backstop: it counts the whole process's CPU time, so it is scaled by the cores.
+    const double cores = std::max(1u, std::thread::hardware_concurrency());
+    app->Options()->SetNumericValue("max_cpu_time", std::clamp(remaining * cores, 1e-6, 1e6));
     app->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(GetRawPtr(tnlp)));
   }
   if (!tnlp->finalized()) {  // Ipopt gave up before it had a point (e.g. evaluation error)

@@ -49,8 +49,8 @@ Eigen::Vector3d FingertipPosition(const HandModel& model, int finger, const Eige
 //   revolute d:  ∂/∂θ_c [w_d × (p − o_d)] = w_c × (w_d × (p − o_d))   (Jacobi identity)
 //   prismatic d: ∂/∂θ_c [w_d] = w_c × w_d
 // A prismatic joint c translates p and o_d alike and turns nothing, so its row is zero.
-Eigen::Vector3d FingertipSecondDerivative(const FingerKinematics& fk, const HandModel& model,
-                                          int finger, int c, int d) {
+Eigen::Vector3d FingertipSecondDerivative(const FingerKinematics& fk, const HandModel& model, int finger,
+                                          int c, int d) {
   if (c > d) std::swap(c, d);
   const auto& chain = model.fingers()[finger].chain;
   const auto& joints = model.joints();

@@ -96,7 +96,8 @@ SolveOutcome SolveWithPenalty(const HandModel& model, const Eigen::Matrix3d& R_W
         s[hi] = xr, f[hi] = fr;
       } else {
         const bool outside = fr < f[hi];
-        const Eigen::Vector3d xc = outside ? centroid + 0.5 * (xr - centroid) : centroid + 0.5 * (s[hi] - centroid);
+        const Eigen::Vector3d xc =
+            outside ? centroid + 0.5 * (xr - centroid) : centroid + 0.5 * (s[hi] - centroid);
         const double fc = F(xc, mu);
         if (fc < std::min(fr, f[hi])) {
           s[hi] = xc, f[hi] = fc;
@@ -119,7 +120,8 @@ SolveOutcome SolveWithPenalty(const HandModel& model, const Eigen::Matrix3d& R_W
   out.x.q = F.last().q;
   out.x.t = HandDexterity(model, model.JointPositions(out.x.q));
   out.converged = converged && out.termination == Termination::kConverged;
-  if (!converged && out.termination == Termination::kConverged) out.termination = Termination::kIterationLimit;
+  if (!converged && out.termination == Termination::kConverged)
+    out.termination = Termination::kIterationLimit;
   return out;
 }
 

@@ -12,7 +12,7 @@
 namespace grasp {
 
 [[nodiscard]] SolveOutcome SolveWithPenalty(const HandModel& model, const Eigen::Matrix3d& R_WL,
-                                            const std::vector<FingerTarget>& targets,
-                                            const PalmPoint& start, const SolveLimits& limits);
+                                            const std::vector<FingerTarget>& targets, const PalmPoint& start,
+                                            const SolveLimits& limits);
 
 }  // namespace grasp

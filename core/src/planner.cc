@@ -28,7 +28,7 @@ class Random {
     return z ^ (z >> 31);
   }
   double Uniform() { return static_cast<double>(Next() >> 11) * 0x1.0p-53; }  // [0, 1)
-  double Normal() {  // Box–Muller
+  double Normal() {                                                           // Box–Muller
     const double u = 1.0 - Uniform();
     return std::sqrt(-2.0 * std::log(u)) * std::cos(2.0 * M_PI * Uniform());
   }
@@ -49,22 +49,24 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
       GRASP_CHECK_ARG(false, where << ".finger: unknown finger '" << c.finger << "' (hand '" << model.id()
                                    << "' has " << names.str() << ")");
     }
-    GRASP_CHECK_ARG(seen.insert(c.finger).second, where << ".finger: finger '" << c.finger << "' has two contacts");
+    GRASP_CHECK_ARG(seen.insert(c.finger).second,
+                    where << ".finger: finger '" << c.finger << "' has two contacts");
     GRASP_CHECK_ARG(c.p_WC.allFinite(), where << ".position: not finite");
     GRASP_CHECK_ARG(!c.n_W || c.n_W->allFinite(), where << ".normal: not finite");
   }
   const Eigen::Matrix3d R = request.human.X_WH.linear();
   GRASP_CHECK_ARG(request.human.X_WH.matrix().allFinite(), "human.palm_pose: not finite");
-  GRASP_CHECK_ARG((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-6 &&
-                      R.determinant() > 0.0,
-                  "human.palm_pose.orientation: not a rotation");
+  GRASP_CHECK_ARG(
+      (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-6 && R.determinant() > 0.0,
+      "human.palm_pose.orientation: not a rotation");
   const PlanOptions& o = request.options;
   GRASP_CHECK_ARG(o.num_starts >= 0 && o.num_starts <= 1000,
                   "options.num_starts: expected 0 (default) to 1000, got " << o.num_starts);
   GRASP_CHECK_ARG(o.max_iterations >= 1 && o.max_iterations <= 100000,
                   "options.max_iterations: expected 1 to 100000, got " << o.max_iterations);
-  GRASP_CHECK_ARG(!o.time_budget || o.time_budget->count() > 0,
-                  "options.time_budget: expected a positive duration, got " << o.time_budget->count() << " ns");
+  GRASP_CHECK_ARG(
+      !o.time_budget || o.time_budget->count() > 0,
+      "options.time_budget: expected a positive duration, got " << o.time_budget->count() << " ns");
 }
 
 // One evaluated answer.
@@ -159,7 +161,8 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   const bool penalty = options.solver == Solver::kPenalty;
   result.stats.solver = penalty ? "penalty" : "ipopt";
   // The paper's method starts once, from the mapping; the NLP gets several starts by default.
-  const int num_starts = options.num_starts > 0 ? options.num_starts : (penalty ? 1 : PlanOptions::kDefaultStarts);
+  const int num_starts =
+      options.num_starts > 0 ? options.num_starts : (penalty ? 1 : PlanOptions::kDefaultStarts);
   Eigen::VectorXd lo, hi;
   model.VariableBounds(lo, hi);
   Random random(options.seed);

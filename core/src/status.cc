@@ -1,33 +1,45 @@
-#include "grasp/planner.h"
 #include "grasp/status.h"
+
+#include "grasp/planner.h"
 
 namespace grasp {
 
 std::string_view ToString(PlanStatus status) {
   switch (status) {
-    case PlanStatus::kOptimal: return "optimal";
-    case PlanStatus::kFeasible: return "feasible";
-    case PlanStatus::kUnreachable: return "unreachable";
-    case PlanStatus::kLimitsViolated: return "limits violated";
+    case PlanStatus::kOptimal:
+      return "optimal";
+    case PlanStatus::kFeasible:
+      return "feasible";
+    case PlanStatus::kUnreachable:
+      return "unreachable";
+    case PlanStatus::kLimitsViolated:
+      return "limits violated";
   }
   return "unknown";
 }
 
 std::string_view ToString(Termination termination) {
   switch (termination) {
-    case Termination::kConverged: return "converged";
-    case Termination::kIterationLimit: return "iteration limit";
-    case Termination::kTimeBudget: return "time budget";
-    case Termination::kCancelled: return "cancelled";
+    case Termination::kConverged:
+      return "converged";
+    case Termination::kIterationLimit:
+      return "iteration limit";
+    case Termination::kTimeBudget:
+      return "time budget";
+    case Termination::kCancelled:
+      return "cancelled";
   }
   return "unknown";
 }
 
 std::string_view ToString(Solver solver) {
   switch (solver) {
-    case Solver::kAuto: return "auto";
-    case Solver::kIpopt: return "ipopt";
-    case Solver::kPenalty: return "penalty";
+    case Solver::kAuto:
+      return "auto";
+    case Solver::kIpopt:
+      return "ipopt";
+    case Solver::kPenalty:
+      return "penalty";
   }
   return "unknown";
 }

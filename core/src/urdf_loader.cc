@@ -1,12 +1,12 @@
 #include "grasp/urdf_loader.h"
 
 #include <console_bridge/console.h>
+#include <urdf_parser/urdf_parser.h>
 
 #include <algorithm>
 #include <cmath>
 #include <mutex>
 #include <unordered_map>
-#include <urdf_parser/urdf_parser.h>
 
 #include "check.h"
 
@@ -41,10 +41,9 @@ urdf::ModelInterfaceSharedPtr ParseUrdf(const std::string& xml) {
   } catch (const std::exception& e) {
     GRASP_CHECK_ARG(false, "urdf: malformed: " << e.what());
   }
-  GRASP_CHECK_ARG(model != nullptr, "urdf: malformed: "
-                                        << (CapturingOutputHandler::Buffer().empty()
-                                                ? std::string("the parser rejected it")
-                                                : CapturingOutputHandler::Buffer()));
+  GRASP_CHECK_ARG(model != nullptr, "urdf: malformed: " << (CapturingOutputHandler::Buffer().empty()
+                                                                ? std::string("the parser rejected it")
+                                                                : CapturingOutputHandler::Buffer()));
   return model;
 }
 
@@ -58,13 +57,20 @@ Eigen::Isometry3d ToIsometry(const urdf::Pose& pose) {
 
 const char* JointTypeName(int type) {
   switch (type) {
-    case urdf::Joint::REVOLUTE: return "revolute";
-    case urdf::Joint::CONTINUOUS: return "continuous";
-    case urdf::Joint::PRISMATIC: return "prismatic";
-    case urdf::Joint::FLOATING: return "floating";
-    case urdf::Joint::PLANAR: return "planar";
-    case urdf::Joint::FIXED: return "fixed";
-    default: return "unknown";
+    case urdf::Joint::REVOLUTE:
+      return "revolute";
+    case urdf::Joint::CONTINUOUS:
+      return "continuous";
+    case urdf::Joint::PRISMATIC:
+      return "prismatic";
+    case urdf::Joint::FLOATING:
+      return "floating";
+    case urdf::Joint::PLANAR:
+      return "planar";
+    case urdf::Joint::FIXED:
+      return "fixed";
+    default:
+      return "unknown";
   }
 }
 
@@ -94,9 +100,9 @@ HandModelPtr LoadHand(const HandDescription& d) {
     std::vector<urdf::JointSharedPtr> path;
     for (urdf::LinkConstSharedPtr link = urdf->getLink(fd.tip_link); link->name != d.palm_link;
          link = link->getParent()) {
-      GRASP_CHECK_ARG(link->parent_joint != nullptr && link->getParent() != nullptr,
-                      where << ".tip_link: link '" << fd.tip_link << "' is not below palm link '"
-                            << d.palm_link << "'");
+      GRASP_CHECK_ARG(
+          link->parent_joint != nullptr && link->getParent() != nullptr,
+          where << ".tip_link: link '" << fd.tip_link << "' is not below palm link '" << d.palm_link << "'");
       path.push_back(link->parent_joint);
     }
     std::reverse(path.begin(), path.end());
@@ -110,11 +116,13 @@ HandModelPtr LoadHand(const HandDescription& d) {
         X_fixed = X_fixed * X;
         continue;
       }
-      GRASP_CHECK_ARG(uj->type == urdf::Joint::REVOLUTE || uj->type == urdf::Joint::PRISMATIC,
-                      "joint '" << uj->name << "' on " << where << ": expected a revolute or prismatic joint, got "
-                                << JointTypeName(uj->type)
-                                << (uj->type == urdf::Joint::CONTINUOUS ? " (no limits, so no dexterity)" : ""));
-      GRASP_CHECK_ARG(uj->limits != nullptr, "joint '" << uj->name << "': expected <limit lower upper>, got none");
+      GRASP_CHECK_ARG(
+          uj->type == urdf::Joint::REVOLUTE || uj->type == urdf::Joint::PRISMATIC,
+          "joint '" << uj->name << "' on " << where << ": expected a revolute or prismatic joint, got "
+                    << JointTypeName(uj->type)
+                    << (uj->type == urdf::Joint::CONTINUOUS ? " (no limits, so no dexterity)" : ""));
+      GRASP_CHECK_ARG(uj->limits != nullptr,
+                      "joint '" << uj->name << "': expected <limit lower upper>, got none");
       const auto found = joint_index.find(uj->name);
       if (found != joint_index.end()) {  // a joint shared with an earlier finger
         parent = found->second;
@@ -147,7 +155,8 @@ HandModelPtr LoadHand(const HandDescription& d) {
 
   for (size_t i = 0; i < d.couplings.size(); ++i) {
     GRASP_CHECK_ARG(joint_index.count(d.couplings[i].joint) > 0,
-                    "couplings[" << i << "].joint: '" << d.couplings[i].joint << "' is not a movable joint of any finger");
+                    "couplings[" << i << "].joint: '" << d.couplings[i].joint
+                                 << "' is not a movable joint of any finger");
     GRASP_CHECK_ARG(joint_index.count(d.couplings[i].source_joint) > 0,
                     "couplings[" << i << "].source_joint: '" << d.couplings[i].source_joint
                                  << "' is not a movable joint of any finger");

@@ -78,10 +78,20 @@ void BM_PlanRandom(benchmark::State& state, Solver solver) {
 BENCHMARK_CAPTURE(BM_FingerKinematics, thumb, 0)->Name("FingerKinematics/bh3/thumb");
 BENCHMARK_CAPTURE(BM_FingerKinematics, index, 1)->Name("FingerKinematics/bh3/index");
 BENCHMARK_CAPTURE(BM_FingerKinematics, middle, 2)->Name("FingerKinematics/bh3/middle");
-BENCHMARK_CAPTURE(BM_PlanPaper, ipopt, Solver::kIpopt)->Name("PlanGrasp/bh3/ipopt/cold/paper")->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PlanPaper, penalty, Solver::kPenalty)->Name("PlanGrasp/bh3/penalty/cold/paper")->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PlanRandom, ipopt, Solver::kIpopt)->Name("PlanGrasp/bh3/ipopt/cold/random")->Unit(benchmark::kMillisecond)->Iterations(kRandomPerRepetition);
-BENCHMARK_CAPTURE(BM_PlanRandom, penalty, Solver::kPenalty)->Name("PlanGrasp/bh3/penalty/cold/random")->Unit(benchmark::kMillisecond)->Iterations(kRandomPerRepetition);
+BENCHMARK_CAPTURE(BM_PlanPaper, ipopt, Solver::kIpopt)
+    ->Name("PlanGrasp/bh3/ipopt/cold/paper")
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanPaper, penalty, Solver::kPenalty)
+    ->Name("PlanGrasp/bh3/penalty/cold/paper")
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanRandom, ipopt, Solver::kIpopt)
+    ->Name("PlanGrasp/bh3/ipopt/cold/random")
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(kRandomPerRepetition);
+BENCHMARK_CAPTURE(BM_PlanRandom, penalty, Solver::kPenalty)
+    ->Name("PlanGrasp/bh3/penalty/cold/random")
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(kRandomPerRepetition);
 
 }  // namespace
 }  // namespace grasp

@@ -10,11 +10,11 @@ namespace {
 constexpr double kDeg = M_PI / 180.0;
 
 TEST(Dexterity, JointDexterityEdgeCases) {
-  EXPECT_DOUBLE_EQ(JointDexterity(0.5, 0.0, 1.0), 1.0);    // mid-range
-  EXPECT_DOUBLE_EQ(JointDexterity(0.0, 0.0, 1.0), 0.0);    // at a limit
-  EXPECT_DOUBLE_EQ(JointDexterity(1.0, 0.0, 1.0), 0.0);    // at the other
-  EXPECT_DOUBLE_EQ(JointDexterity(0.75, 0.0, 1.0), 0.5);   // half way
-  EXPECT_DOUBLE_EQ(JointDexterity(1.5, 0.0, 1.0), -1.0);   // outside: negative, formula as written
+  EXPECT_DOUBLE_EQ(JointDexterity(0.5, 0.0, 1.0), 1.0);   // mid-range
+  EXPECT_DOUBLE_EQ(JointDexterity(0.0, 0.0, 1.0), 0.0);   // at a limit
+  EXPECT_DOUBLE_EQ(JointDexterity(1.0, 0.0, 1.0), 0.0);   // at the other
+  EXPECT_DOUBLE_EQ(JointDexterity(0.75, 0.0, 1.0), 0.5);  // half way
+  EXPECT_DOUBLE_EQ(JointDexterity(1.5, 0.0, 1.0), -1.0);  // outside: negative, formula as written
   EXPECT_DOUBLE_EQ(JointDexterity(-0.25, 0.0, 1.0), -0.5);
   // The paper's flexion range ±80°: 40° is half way.
   EXPECT_NEAR(JointDexterity(40 * kDeg, -80 * kDeg, 80 * kDeg), 0.5, 1e-15);
@@ -32,7 +32,7 @@ TEST(Dexterity, HandDexterityIsTheMinimumAndNamesTheJoint) {
   EXPECT_NEAR(r.dexterity, 0.25, 1e-12);
   EXPECT_EQ(hand->joints()[r.limiting_joint].name, "index_flex2");
   EXPECT_TRUE(r.within_limits);
-  theta[hand->FindJoint("thumb_lateral")] = 30 * kDeg;   // outside ±20°: dxt −0.5
+  theta[hand->FindJoint("thumb_lateral")] = 30 * kDeg;  // outside ±20°: dxt −0.5
   const DexterityReport out = EvaluateDexterity(*hand, theta);
   EXPECT_NEAR(out.dexterity, -0.5, 1e-12);
   EXPECT_EQ(hand->joints()[out.limiting_joint].name, "thumb_lateral");

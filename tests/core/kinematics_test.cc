@@ -25,15 +25,18 @@ TEST(Kinematics, Bh3FingertipsAtHandComputedPoses) {
   const int thumb = hand->FindFinger("thumb");
   const int index = hand->FindFinger("index");
   // Straight fingers point along palm +y from their roots (radius 30 mm, azimuths 90° and 240°).
-  EXPECT_TRUE(FingertipPosition(*hand, thumb, Theta(*hand, {})).isApprox(Eigen::Vector3d(0, 0.101, 0.030), 1e-12));
+  EXPECT_TRUE(
+      FingertipPosition(*hand, thumb, Theta(*hand, {})).isApprox(Eigen::Vector3d(0, 0.101, 0.030), 1e-12));
   const Eigen::Vector3d index_root(0.030 * std::cos(240 * kDeg), 0.0, 0.030 * std::sin(240 * kDeg));
-  EXPECT_TRUE(FingertipPosition(*hand, index, Theta(*hand, {})).isApprox(index_root + Eigen::Vector3d(0, 0.101, 0), 1e-12));
+  EXPECT_TRUE(FingertipPosition(*hand, index, Theta(*hand, {}))
+                  .isApprox(index_root + Eigen::Vector3d(0, 0.101, 0), 1e-12));
   // Thumb flexed 90° at the root: the whole finger points inwards (−z).
   EXPECT_TRUE(FingertipPosition(*hand, thumb, Theta(*hand, {{"thumb_flex1", 90 * kDeg}}))
                   .isApprox(Eigen::Vector3d(0, 0, 0.030 - 0.101), 1e-12));
   // Both flexion joints at 90°: proximal link along −z, distal link along −y.
-  EXPECT_TRUE(FingertipPosition(*hand, thumb, Theta(*hand, {{"thumb_flex1", 90 * kDeg}, {"thumb_flex2", 90 * kDeg}}))
-                  .isApprox(Eigen::Vector3d(0, -0.045, 0.030 - 0.056), 1e-12));
+  EXPECT_TRUE(
+      FingertipPosition(*hand, thumb, Theta(*hand, {{"thumb_flex1", 90 * kDeg}, {"thumb_flex2", 90 * kDeg}}))
+          .isApprox(Eigen::Vector3d(0, -0.045, 0.030 - 0.056), 1e-12));
   // The lateral joint turns the straight thumb about its radial axis (+z).
   EXPECT_TRUE(FingertipPosition(*hand, thumb, Theta(*hand, {{"thumb_lateral", 0.3}}))
                   .isApprox(Eigen::Vector3d(-0.101 * std::sin(0.3), 0.101 * std::cos(0.3), 0.030), 1e-12));
@@ -54,7 +57,8 @@ HandModelPtr MixedHand() {
     j.X_AJ.translation() = xyz;
     j.X_AJ.linear() = (Eigen::AngleAxisd(rpy.z(), Eigen::Vector3d::UnitZ()) *
                        Eigen::AngleAxisd(rpy.y(), Eigen::Vector3d::UnitY()) *
-                       Eigen::AngleAxisd(rpy.x(), Eigen::Vector3d::UnitX())).toRotationMatrix();
+                       Eigen::AngleAxisd(rpy.x(), Eigen::Vector3d::UnitX()))
+                          .toRotationMatrix();
     j.axis_J = axis;
     j.lower = -1.0;
     j.upper = 1.2;
@@ -126,7 +130,8 @@ TEST(Kinematics, DerivativesMatchCentralDifferencesRealUrdfs) {
   dclaw.urdf = testing::ReadFile(testing::SharedPath("hands/dclaw_gripper/dclaw_gripper.urdf"));
   dclaw.palm_link = "base_link";
   for (int i = 1; i <= 3; ++i)
-    dclaw.fingers.push_back({"f" + std::to_string(i), "link_f" + std::to_string(i) + "_head", Eigen::Vector3d::Zero()});
+    dclaw.fingers.push_back(
+        {"f" + std::to_string(i), "link_f" + std::to_string(i) + "_head", Eigen::Vector3d::Zero()});
   CheckDerivatives(*LoadHand(dclaw), rng, 20);
 }
 
@@ -155,7 +160,8 @@ TEST(InverseKinematics, ReportsUnreachableWithResidual) {
   const HandModelPtr hand = MakeBh3Hand();
   // 0.5 m straight above the thumb root, far beyond its 101 mm reach.
   const Eigen::Vector3d target(0, 0.5, 0.03);
-  const IkResult ik = SolveFingerIk(*hand, Eigen::Isometry3d::Identity(), {{0, target}}, hand->MidRangeVariables());
+  const IkResult ik =
+      SolveFingerIk(*hand, Eigen::Isometry3d::Identity(), {{0, target}}, hand->MidRangeVariables());
   EXPECT_FALSE(ik.reached);
   EXPECT_NEAR(ik.residual[0], 0.5 - 0.101, 1e-6);  // the closest point is the straight finger's tip
   EXPECT_NEAR(ik.p_WT[0].y(), 0.101, 1e-6);
@@ -168,7 +174,8 @@ TEST(InverseKinematics, ReachesOutsideLimitsWhenItMust) {
   Eigen::VectorXd theta = Eigen::VectorXd::Zero(hand->num_joints());
   theta[hand->FindJoint("thumb_flex1")] = 120 * kDeg;
   const Eigen::Vector3d target = FingertipPosition(*hand, 0, theta);
-  const IkResult ik = SolveFingerIk(*hand, Eigen::Isometry3d::Identity(), {{0, target}}, hand->MidRangeVariables());
+  const IkResult ik =
+      SolveFingerIk(*hand, Eigen::Isometry3d::Identity(), {{0, target}}, hand->MidRangeVariables());
   EXPECT_TRUE(ik.reached);
   EXPECT_FALSE(ik.within_limits);
 }

@@ -1,8 +1,7 @@
-#include "grasp/human_mapping.h"
-
 #include <gtest/gtest.h>
 
 #include "grasp/builtin_hands.h"
+#include "grasp/human_mapping.h"
 
 namespace grasp {
 namespace {
@@ -19,7 +18,8 @@ TEST(Mapping, WorkedExample) {
   human.finger_length = 0.08;
   human.reach = 0.06;
   const MappingResult m = MapHumanToRobot(
-      *hand, {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0.02, 0, 0), Eigen::Vector3d(0.01, 0.03, 0)}, human, 0.0);
+      *hand, {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0.02, 0, 0), Eigen::Vector3d(0.01, 0.03, 0)}, human,
+      0.0);
   EXPECT_TRUE(m.p_WC.isApprox(Eigen::Vector3d(0.01, 0.01, 0), 1e-15));
   EXPECT_NEAR(m.k_L, 1.2625, 1e-15);
   EXPECT_NEAR(m.k_theta, 0.75, 1e-15);

@@ -1,8 +1,11 @@
 #include "grasp/planner.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <atomic>
+#include <filesystem>
+#include <fstream>
 #include <random>
 #include <thread>
 
@@ -91,9 +94,11 @@ TEST(Planner, PaperScenario) {
   EXPECT_EQ(r.stats.solver, "ipopt");
   // Shown by `ctest -V`, quoted in the README.
   std::cout << "paper scenario: DXT0 " << r.initial_dexterity << " -> DXT* " << r.dexterity << " ("
-            << hand->joints()[r.limiting_joint].name << ")\n  O_R0 [mm] " << 1e3 * r.X_WL_initial.translation().transpose()
-            << "\n  O_R* [mm] " << 1e3 * r.X_WL.translation().transpose() << "\n  theta0 [deg] "
-            << r.theta_initial.transpose() / kDeg << "\n  theta* [deg] " << r.theta.transpose() / kDeg << "\n";
+            << hand->joints()[r.limiting_joint].name << ")\n  O_R0 [mm] "
+            << 1e3 * r.X_WL_initial.translation().transpose() << "\n  O_R* [mm] "
+            << 1e3 * r.X_WL.translation().transpose() << "\n  theta0 [deg] "
+            << r.theta_initial.transpose() / kDeg << "\n  theta* [deg] " << r.theta.transpose() / kDeg
+            << "\n";
 }
 
 TEST(Planner, PenaltyBaselineOnThePaperScenario) {
@@ -151,8 +156,8 @@ TEST(Planner, StraightFingersAreTheUniqueDxtOneOptimum) {
   X_WL.translation() = Eigen::Vector3d(0.1, 0.2, -0.05);
   PlanRequest request;
   for (int f = 0; f < 3; ++f)
-    request.contacts.push_back({hand->fingers()[f].name,
-                                X_WL * FingertipPosition(*hand, f, Eigen::VectorXd::Zero(9)), {}});
+    request.contacts.push_back(
+        {hand->fingers()[f].name, X_WL * FingertipPosition(*hand, f, Eigen::VectorXd::Zero(9)), {}});
   request.human.X_WH = X_WL;
   request.human.X_WH.translation() += Eigen::Vector3d(0.02, -0.01, 0.03);
   request.options.scale = 1.0;
@@ -304,6 +309,26 @@ TEST(Planner, TimeBudgetEndsTheSolveWithTheBestAnswerSoFar) {
   const PlanResult late = PlanGrasp(*hand, request);
   EXPECT_EQ(late.termination, Termination::kTimeBudget);
   EXPECT_EQ(late.stats.starts, 0);
+}
+
+// Ipopt reads "ipopt.opt" from the current directory unless told otherwise; the planner must not,
+// or a stray file could change every answer. (ctest runs each test in its own process, so this
+// one is the first to touch Ipopt in its process.)
+TEST(Planner, IgnoresAnIpoptOptionsFileInTheWorkingDirectory) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("grasp-opt-" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "ipopt.opt") << "max_iter 1\n";
+  const std::filesystem::path previous = std::filesystem::current_path();
+  std::filesystem::current_path(dir);
+  const HandModelPtr hand = MakeBh3Hand();
+  PlanRequest request = testing::PaperScenario();
+  request.options.num_starts = 1;
+  const PlanResult r = PlanGrasp(*hand, request);
+  std::filesystem::current_path(previous);
+  std::filesystem::remove_all(dir);
+  EXPECT_EQ(r.status, PlanStatus::kOptimal) << r.message;
+  EXPECT_GT(r.stats.iterations, 1);
 }
 
 TEST(Planner, UnreachableContactsAreAnOutcomeNotAnError) {

@@ -27,9 +27,9 @@ PlanRequest PaperScenario();
 /// mapping's start is X_WL moved by `perturbation` (m, standard deviation per axis).
 struct RandomCase {
   PlanRequest request;
-  Eigen::VectorXd q;            ///< the configuration that made the contacts
-  Eigen::Isometry3d X_WL;       ///< the palm pose that made them
-  double dexterity = 0.0;       ///< DXT(q)
+  Eigen::VectorXd q;       ///< the configuration that made the contacts
+  Eigen::Isometry3d X_WL;  ///< the palm pose that made them
+  double dexterity = 0.0;  ///< DXT(q)
 };
 RandomCase MakeRandomCase(const HandModel& model, std::mt19937_64& rng, double perturbation = 0.02);
 

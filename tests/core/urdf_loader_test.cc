@@ -103,8 +103,10 @@ void CheckTips(const HandDescription& d, const std::vector<TipCase>& tips) {
   const Eigen::VectorXd zero = Eigen::VectorXd::Zero(hand->num_joints());
   const Eigen::VectorXd mid = hand->JointPositions(hand->MidRangeVariables());
   for (size_t i = 0; i < tips.size(); ++i) {
-    EXPECT_LT((FingertipPosition(*hand, static_cast<int>(i), zero) - tips[i].zero).norm(), 1.5e-4) << tips[i].link;
-    EXPECT_LT((FingertipPosition(*hand, static_cast<int>(i), mid) - tips[i].mid).norm(), 1.5e-4) << tips[i].link;
+    EXPECT_LT((FingertipPosition(*hand, static_cast<int>(i), zero) - tips[i].zero).norm(), 1.5e-4)
+        << tips[i].link;
+    EXPECT_LT((FingertipPosition(*hand, static_cast<int>(i), mid) - tips[i].mid).norm(), 1.5e-4)
+        << tips[i].link;
   }
 }
 
@@ -113,10 +115,9 @@ TEST(UrdfLoader, DClawMatchesPublishedFingertips) {
   d.id = "dclaw";
   d.urdf = testing::ReadFile(testing::SharedPath("hands/dclaw_gripper/dclaw_gripper.urdf"));
   d.palm_link = "base_link";
-  const std::vector<TipCase> tips = {
-      {"link_f1_head", {0.2348, 0.0306, 0.0536}, {0.2160, 0.1045, 0.0109}},
-      {"link_f2_head", {0.2348, 0.0292, -0.0531}, {0.2158, -0.0447, -0.0956}},
-      {"link_f3_head", {0.2348, -0.0597, 0.0017}, {0.2170, -0.0595, 0.0872}}};
+  const std::vector<TipCase> tips = {{"link_f1_head", {0.2348, 0.0306, 0.0536}, {0.2160, 0.1045, 0.0109}},
+                                     {"link_f2_head", {0.2348, 0.0292, -0.0531}, {0.2158, -0.0447, -0.0956}},
+                                     {"link_f3_head", {0.2348, -0.0597, 0.0017}, {0.2170, -0.0595, 0.0872}}};
   for (const TipCase& t : tips) d.fingers.push_back({t.link, t.link, Eigen::Vector3d::Zero()});
   CheckTips(d, tips);
   EXPECT_EQ(LoadHand(d)->num_joints(), 9);
@@ -127,11 +128,10 @@ TEST(UrdfLoader, AllegroMatchesPublishedFingertips) {
   d.id = "allegro";
   d.urdf = testing::ReadFile(testing::SharedPath("hands/allegro_hand/allegro_hand_right.urdf"));
   d.palm_link = "base_link";
-  const std::vector<TipCase> tips = {
-      {"link_3.0_tip", {0.0, 0.0564, 0.1454}, {0.1053, 0.0469, 0.0376}},
-      {"link_7.0_tip", {0.0, 0.0, 0.1482}, {0.1053, 0.0, 0.0400}},
-      {"link_11.0_tip", {0.0, -0.0564, 0.1454}, {0.1053, -0.0469, 0.0376}},
-      {"link_15.0_tip", {-0.0132, 0.1797, -0.0871}, {0.0887, 0.0541, 0.0004}}};
+  const std::vector<TipCase> tips = {{"link_3.0_tip", {0.0, 0.0564, 0.1454}, {0.1053, 0.0469, 0.0376}},
+                                     {"link_7.0_tip", {0.0, 0.0, 0.1482}, {0.1053, 0.0, 0.0400}},
+                                     {"link_11.0_tip", {0.0, -0.0564, 0.1454}, {0.1053, -0.0469, 0.0376}},
+                                     {"link_15.0_tip", {-0.0132, 0.1797, -0.0871}, {0.0887, 0.0541, 0.0004}}};
   for (const TipCase& t : tips) d.fingers.push_back({t.link, t.link, Eigen::Vector3d::Zero()});
   CheckTips(d, tips);
   const HandModelPtr hand = LoadHand(d);

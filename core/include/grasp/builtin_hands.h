@@ -27,9 +27,9 @@ namespace grasp {
 ///
 /// The palm link is `palm` and its frame is the paper's palm frame (X_LF = identity).
 struct Bh3Geometry {
-  double proximal_length = 0.056;   ///< m
-  double distal_length = 0.045;     ///< m
-  double root_radius = 0.030;       ///< m
+  double proximal_length = 0.056;  ///< m
+  double distal_length = 0.045;    ///< m
+  double root_radius = 0.030;      ///< m
   double thumb_azimuth_deg = 90.0;
   double index_azimuth_deg = 240.0;
   double middle_azimuth_deg = 300.0;

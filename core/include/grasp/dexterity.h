@@ -28,10 +28,10 @@ struct FingerMeasures {
 };
 
 struct DexterityReport {
-  Eigen::VectorXd joint_dexterity;  ///< dxt per joint (size num_joints)
-  double dexterity = 0.0;           ///< DXT = min of joint_dexterity
-  int limiting_joint = -1;          ///< lowest-index joint whose dxt equals DXT
-  bool within_limits = false;       ///< every joint in [lower, upper]
+  Eigen::VectorXd joint_dexterity;      ///< dxt per joint (size num_joints)
+  double dexterity = 0.0;               ///< DXT = min of joint_dexterity
+  int limiting_joint = -1;              ///< lowest-index joint whose dxt equals DXT
+  bool within_limits = false;           ///< every joint in [lower, upper]
   std::vector<FingerMeasures> fingers;  ///< per finger, in model order
 };
 

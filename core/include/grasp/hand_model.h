@@ -35,9 +35,9 @@ struct Joint {
   Eigen::Isometry3d X_AJ = Eigen::Isometry3d::Identity();
   /// Unit joint axis, expressed in J (revolute: rotation axis; prismatic: translation direction).
   Eigen::Vector3d axis_J = Eigen::Vector3d::UnitZ();
-  double lower = 0.0;  ///< lower limit (rad or m), finite, lower < upper
-  double upper = 0.0;  ///< upper limit (rad or m)
-  int variable = -1;   ///< index into q of the variable that drives this joint
+  double lower = 0.0;       ///< lower limit (rad or m), finite, lower < upper
+  double upper = 0.0;       ///< upper limit (rad or m)
+  int variable = -1;        ///< index into q of the variable that drives this joint
   double multiplier = 1.0;  ///< θ = multiplier · q[variable] + offset
   double offset = 0.0;
 

@@ -20,10 +20,10 @@ struct HumanHand {
 };
 
 struct MappingResult {
-  Eigen::Vector3d p_WC = Eigen::Vector3d::Zero();  ///< C: centroid of the contacts, world (m)
-  double scale = 0.0;    ///< k (eq. 4)
-  double k_L = 0.0;      ///< L_R / L_H, 0 when k was given
-  double k_theta = 0.0;  ///< L_θ / L_H, 0 when k was given
+  Eigen::Vector3d p_WC = Eigen::Vector3d::Zero();          ///< C: centroid of the contacts, world (m)
+  double scale = 0.0;                                      ///< k (eq. 4)
+  double k_L = 0.0;                                        ///< L_R / L_H, 0 when k was given
+  double k_theta = 0.0;                                    ///< L_θ / L_H, 0 when k was given
   Eigen::Isometry3d X_WF = Eigen::Isometry3d::Identity();  ///< robot palm frame F in world
   Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();  ///< robot palm link L in world
 };
@@ -33,8 +33,7 @@ struct MappingResult {
 /// r_R⁰ = k (r_H − C) + C (eq. 6) and its orientation is the human palm's: R_WF = R_WH.
 /// X_WL = X_WF · X_LF⁻¹. Throws std::invalid_argument for no contacts, non-finite input,
 /// scale < 0, or scale = 0 without positive L_H and L_θ.
-[[nodiscard]] MappingResult MapHumanToRobot(const HandModel& model,
-                                            const std::vector<Eigen::Vector3d>& p_WC,
+[[nodiscard]] MappingResult MapHumanToRobot(const HandModel& model, const std::vector<Eigen::Vector3d>& p_WC,
                                             const HumanHand& human, double scale);
 
 }  // namespace grasp

@@ -12,21 +12,21 @@ namespace grasp {
 
 /// A contact point for one finger, in world.
 struct FingerTarget {
-  int finger = -1;        ///< index into HandModel::fingers()
-  Eigen::Vector3d p_WC;   ///< contact position in world (m)
+  int finger = -1;       ///< index into HandModel::fingers()
+  Eigen::Vector3d p_WC;  ///< contact position in world (m)
 };
 
 struct IkOptions {
-  int max_iterations = 200;   ///< per phase
-  double tolerance = 1e-10;   ///< fingertip distance (m) that counts as reached
+  int max_iterations = 200;  ///< per phase
+  double tolerance = 1e-10;  ///< fingertip distance (m) that counts as reached
 };
 
 struct IkResult {
-  Eigen::VectorXd q;                 ///< hand variables (size num_variables)
-  std::vector<double> residual;      ///< per target: |p_WT − p_WC| (m)
-  std::vector<Eigen::Vector3d> p_WT; ///< per target: fingertip position reached, in world
-  bool reached = false;              ///< every residual ≤ tolerance
-  bool within_limits = false;        ///< every joint within its limits
+  Eigen::VectorXd q;                  ///< hand variables (size num_variables)
+  std::vector<double> residual;       ///< per target: |p_WT − p_WC| (m)
+  std::vector<Eigen::Vector3d> p_WT;  ///< per target: fingertip position reached, in world
+  bool reached = false;               ///< every residual ≤ tolerance
+  bool within_limits = false;         ///< every joint within its limits
 };
 
 /// Solves for the variables of the targeted fingers with the palm link at X_WL, starting from
@@ -36,7 +36,7 @@ struct IkResult {
 /// unreachable one with the residual distance of the closest fingertip point found.
 /// Deterministic. Throws std::invalid_argument for a bad finger index or seed size.
 [[nodiscard]] IkResult SolveFingerIk(const HandModel& model, const Eigen::Isometry3d& X_WL,
-                                     const std::vector<FingerTarget>& targets,
-                                     const Eigen::VectorXd& q_seed, const IkOptions& options = {});
+                                     const std::vector<FingerTarget>& targets, const Eigen::VectorXd& q_seed,
+                                     const IkOptions& options = {});
 
 }  // namespace grasp

@@ -20,11 +20,11 @@ struct FingerKinematics {
   explicit FingerKinematics(const HandModel& model);
   explicit FingerKinematics(int max_chain_length);
 
-  int size = 0;                ///< number of joints in the chain computed last
-  Eigen::Vector3d p_LT;        ///< fingertip position in L (m)
-  Eigen::Matrix3Xd J_LT;       ///< 3 × size: ∂p_LT/∂θ_chain[c] (m/rad or m/m)
-  Eigen::Matrix3Xd p_LO;       ///< 3 × size: joint origins in L at this configuration (m)
-  Eigen::Matrix3Xd w_L;        ///< 3 × size: unit joint axes in L at this configuration
+  int size = 0;           ///< number of joints in the chain computed last
+  Eigen::Vector3d p_LT;   ///< fingertip position in L (m)
+  Eigen::Matrix3Xd J_LT;  ///< 3 × size: ∂p_LT/∂θ_chain[c] (m/rad or m/m)
+  Eigen::Matrix3Xd p_LO;  ///< 3 × size: joint origins in L at this configuration (m)
+  Eigen::Matrix3Xd w_L;   ///< 3 × size: unit joint axes in L at this configuration
 };
 
 /// Computes p_LT, J_LT, joint origins and axes of `finger` at joint angles `theta`
@@ -37,9 +37,8 @@ void ComputeFingerKinematics(const HandModel& model, int finger, const Eigen::Ve
                                                 const Eigen::VectorXd& theta);
 
 /// ∂²p_LT/∂θ_c∂θ_d for chain positions c, d, from kinematics computed at the same configuration.
-[[nodiscard]] Eigen::Vector3d FingertipSecondDerivative(const FingerKinematics& fk,
-                                                        const HandModel& model, int finger, int c,
-                                                        int d);
+[[nodiscard]] Eigen::Vector3d FingertipSecondDerivative(const FingerKinematics& fk, const HandModel& model,
+                                                        int finger, int c, int d);
 
 /// H(c, d) = λ_L · ∂²p_LT/∂θ_c∂θ_d: the fingertip Hessian contracted with a multiplier λ_L (in L),
 /// which is what a Lagrangian needs. H must be at least size × size; only the top-left

@@ -39,14 +39,14 @@ struct ContactPoint {
 };
 
 struct PlanOptions {
-  double scale = 0.0;             ///< k of eq. (4); 0 = derive k = k_θ·k_L from the human hand
+  double scale = 0.0;  ///< k of eq. (4); 0 = derive k = k_θ·k_L from the human hand
   Solver solver = Solver::kAuto;
   /// Wall-clock budget for the whole call (steady clock); none = no limit but `deadline`.
   std::optional<std::chrono::nanoseconds> time_budget;
   /// Absolute deadline; whichever of it and `time_budget` comes first applies.
   std::optional<std::chrono::steady_clock::time_point> deadline;
   const StopToken* stop = nullptr;  ///< polled every iteration; may be null
-  int num_starts = 0;  ///< 0 = the default (kDefaultStarts; the penalty baseline: 1)
+  int num_starts = 0;               ///< 0 = the default (kDefaultStarts; the penalty baseline: 1)
   int max_iterations = 200;         ///< per start
   std::uint64_t seed = 0x5eed;      ///< for the perturbed starts; same seed, same answer
 
@@ -70,11 +70,11 @@ struct FingerOutcome {
 };
 
 struct SolveStats {
-  std::string solver;          ///< "ipopt" or "penalty"
-  int iterations = 0;          ///< summed over starts
-  int starts = 0;              ///< starts run
+  std::string solver;  ///< "ipopt" or "penalty"
+  int iterations = 0;  ///< summed over starts
+  int starts = 0;      ///< starts run
   std::chrono::nanoseconds solve_time{0};
-  double scale = 0.0;          ///< k used
+  double scale = 0.0;  ///< k used
 };
 
 struct PlanResult {
@@ -82,7 +82,7 @@ struct PlanResult {
   Termination termination = Termination::kConverged;
   Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();          ///< palm link in world
   Eigen::Isometry3d X_WL_initial = Eigen::Isometry3d::Identity();  ///< the mapping's start, eq. (6)
-  Eigen::VectorXd q;              ///< hand variables at the answer
+  Eigen::VectorXd q;                                               ///< hand variables at the answer
   Eigen::VectorXd theta;          ///< every joint at the answer (size num_joints)
   Eigen::VectorXd theta_initial;  ///< every joint at the start (finger IK at X_WL_initial)
   Eigen::VectorXd joint_dexterity, initial_joint_dexterity;

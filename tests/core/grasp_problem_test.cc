@@ -1,0 +1,159 @@
+// The NLP the solvers see (core/src/grasp_problem.h), tested directly: constraint Jacobian and
+// Lagrangian Hessian against central differences, structure consistent with values.
+
+#include "grasp_problem.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+#include <set>
+
+#include "grasp/builtin_hands.h"
+#include "grasp/kinematics.h"
+#include "grasp/urdf_loader.h"
+#include "test_util.h"
+
+namespace grasp {
+namespace {
+
+// A finger whose joints are coupled (θ_c2 = −0.6 θ_c1 + 0.1) next to an independent one, so that
+// two chain entries share one variable.
+HandModelPtr CoupledHand() {
+  HandModelSpec s;
+  s.id = "coupled";
+  s.palm_link = "palm";
+  const Eigen::Vector3d axes[] = {{0, 0, 1}, {1, 0, 0}, {1, 0.2, 0}, {0, 1, 0.3}};
+  for (int i = 0; i < 4; ++i) {
+    Joint j;
+    j.name = "c" + std::to_string(i);
+    j.parent = i - 1;
+    j.X_AJ.translation() = Eigen::Vector3d(0.01 * i, 0.03, -0.005 * i);
+    j.X_AJ.linear() = Eigen::AngleAxisd(0.2 * i, Eigen::Vector3d::UnitX()).toRotationMatrix();
+    j.axis_J = axes[i];
+    j.type = i == 3 ? JointType::kPrismatic : JointType::kRevolute;
+    j.lower = -1.0;
+    j.upper = 1.0;
+    s.joints.push_back(j);
+  }
+  Finger f;
+  f.name = "f";
+  f.chain = {3};
+  f.p_ET = Eigen::Vector3d(0, 0.02, 0.01);
+  s.fingers.push_back(f);
+  s.couplings.push_back({"c2", "c1", -0.6, 0.1});
+  return HandModel::Create(s);
+}
+
+void CheckProblem(const HandModel& hand, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<FingerTarget> targets;
+  for (int f = 0; f < static_cast<int>(hand.fingers().size()); ++f)
+    targets.push_back({f, Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.1});
+  const Eigen::Matrix3d R = testing::RandomRotation(rng);
+  GraspProblem problem(hand, R, targets, hand.MidRangeVariables());
+  const int n = problem.num_x(), m = problem.num_g();
+
+  std::vector<int> jr(problem.nnz_jacobian()), jc(problem.nnz_jacobian());
+  problem.JacobianStructure(jr.data(), jc.data());
+  std::vector<int> hr(problem.nnz_hessian()), hc(problem.nnz_hessian());
+  problem.HessianStructure(hr.data(), hc.data());
+  std::set<std::pair<int, int>> jac_entries, hess_entries;
+  for (size_t e = 0; e < jr.size(); ++e)
+    EXPECT_TRUE(jac_entries.insert({jr[e], jc[e]}).second) << "repeated entry";
+  for (size_t e = 0; e < hr.size(); ++e) {
+    EXPECT_GE(hr[e], hc[e]) << "Hessian entries must be in the lower triangle";
+    EXPECT_TRUE(hess_entries.insert({hr[e], hc[e]}).second) << "repeated entry";
+  }
+
+  for (int sample = 0; sample < 10; ++sample) {
+    std::vector<double> x(n), lambda(m);
+    for (double& v : x) v = u(rng);
+    for (double& v : lambda) v = u(rng);
+    std::vector<double> jv(jr.size()), hv(hr.size());
+    problem.JacobianValues(x.data(), jv.data());
+    problem.HessianValues(x.data(), lambda.data(), hv.data());
+    Eigen::MatrixXd J = Eigen::MatrixXd::Zero(m, n), H = Eigen::MatrixXd::Zero(n, n);
+    for (size_t e = 0; e < jr.size(); ++e) J(jr[e], jc[e]) += jv[e];
+    for (size_t e = 0; e < hr.size(); ++e) H(hr[e], hc[e]) += hv[e];
+    H.triangularView<Eigen::StrictlyUpper>() = H.transpose().triangularView<Eigen::StrictlyUpper>();
+
+    const double h = 1e-6;
+    Eigen::MatrixXd J_fd(m, n);
+    Eigen::MatrixXd H_fd(n, n);
+    for (int k = 0; k < n; ++k) {
+      std::vector<double> xp = x, xm = x;
+      xp[k] += h;
+      xm[k] -= h;
+      Eigen::VectorXd gp(m), gm(m);
+      problem.Constraints(xp.data(), gp.data());
+      problem.Constraints(xm.data(), gm.data());
+      J_fd.col(k) = (gp - gm) / (2 * h);
+      // ∇ₓ(λᵀg) by the analytic Jacobian at x ± h e_k, differenced: a column of the Hessian.
+      std::vector<double> jp(jr.size()), jm(jr.size());
+      problem.JacobianValues(xp.data(), jp.data());
+      problem.JacobianValues(xm.data(), jm.data());
+      Eigen::VectorXd grad_p = Eigen::VectorXd::Zero(n), grad_m = Eigen::VectorXd::Zero(n);
+      for (size_t e = 0; e < jr.size(); ++e) {
+        grad_p[jc[e]] += lambda[jr[e]] * jp[e];
+        grad_m[jc[e]] += lambda[jr[e]] * jm[e];
+      }
+      H_fd.col(k) = (grad_p - grad_m) / (2 * h);
+    }
+    EXPECT_LT((J - J_fd).cwiseAbs().maxCoeff(), 1e-7) << hand.id();
+    EXPECT_LT((H - H_fd).cwiseAbs().maxCoeff(), 1e-6) << hand.id() << "\n" << H << "\n\n" << H_fd;
+    // Entries outside the declared structure must be zero in the differenced Hessian.
+    for (int r = 0; r < n; ++r) {
+      for (int c = 0; c <= r; ++c) {
+        if (!hess_entries.count({r, c})) {
+          EXPECT_LT(std::abs(H_fd(r, c)), 1e-6) << r << "," << c;
+        }
+      }
+    }
+  }
+}
+
+TEST(GraspProblem, DerivativesMatchCentralDifferences) {
+  std::mt19937_64 rng(11);
+  CheckProblem(*MakeBh3Hand(), rng);
+  CheckProblem(*CoupledHand(), rng);
+}
+
+TEST(GraspProblem, SharedJointAcrossFingers) {
+  // Two fingers hanging from one shared spread joint (a tree below the palm).
+  HandModelSpec s;
+  s.id = "shared";
+  s.palm_link = "palm";
+  Joint spread;
+  spread.name = "spread";
+  spread.lower = -0.5;
+  spread.upper = 0.5;
+  s.joints.push_back(spread);
+  for (int f = 0; f < 2; ++f) {
+    Joint a;
+    a.name = "a" + std::to_string(f);
+    a.parent = 0;
+    a.X_AJ.translation() = Eigen::Vector3d(f == 0 ? -0.02 : 0.02, 0.01, 0);
+    a.axis_J = Eigen::Vector3d::UnitX();
+    a.lower = -1;
+    a.upper = 1;
+    Joint b = a;
+    b.name = "b" + std::to_string(f);
+    b.parent = static_cast<int>(s.joints.size());
+    b.X_AJ.translation() = Eigen::Vector3d(0, 0.04, 0);
+    s.joints.push_back(a);
+    s.joints.push_back(b);
+    Finger finger;
+    finger.name = "f" + std::to_string(f);
+    finger.chain = {static_cast<int>(s.joints.size()) - 1};
+    finger.p_ET = Eigen::Vector3d(0, 0.03, 0);
+    s.fingers.push_back(finger);
+  }
+  const HandModelPtr hand = HandModel::Create(s);
+  EXPECT_EQ(hand->fingers()[0].chain, (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(hand->fingers()[1].chain, (std::vector<int>{0, 3, 4}));
+  std::mt19937_64 rng(12);
+  CheckProblem(*hand, rng);
+}
+
+}  // namespace
+}  // namespace grasp
