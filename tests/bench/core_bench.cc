@@ -52,10 +52,13 @@ void BM_FingerKinematics(benchmark::State& state, int finger) {
 void BM_PlanPaper(benchmark::State& state, Solver solver) {
   PlanRequest request = testing::PaperScenario();
   request.options.solver = solver;
+  double dexterity = 0.0;
   for (auto _ : state) {
-    const PlanResult r = PlanGrasp(*Bh3(), request);
-    benchmark::DoNotOptimize(r.dexterity);
+    // No DoNotOptimize on a double here: libbenchmark 1.7's "+m,r" asm constraint miscompiles
+    // it with GCC 12. PlanGrasp has side effects, so it cannot be optimised away anyway.
+    dexterity = PlanGrasp(*Bh3(), request).dexterity;
   }
+  state.counters["dxt"] = dexterity;
 }
 
 // Distinct random cases per repetition: 5 repetitions cover 200 of the 1,000 cases.
@@ -65,14 +68,17 @@ void BM_PlanRandom(benchmark::State& state, Solver solver) {
   const std::vector<PlanRequest>& requests = RandomRequests();
   static size_t i = 0;  // repetitions go on through the cases instead of re-running the first ones
   int optimal = 0, plans = 0;
+  double dexterity = 0.0;
   for (auto _ : state) {
     PlanRequest request = requests[i++ % requests.size()];
     request.options.solver = solver;
     const PlanResult r = PlanGrasp(*Bh3(), request);
     optimal += r.status == PlanStatus::kOptimal;
+    dexterity += r.dexterity;
     ++plans;
   }
   state.counters["optimal_fraction"] = plans > 0 ? static_cast<double>(optimal) / plans : 0.0;
+  state.counters["mean_dxt"] = plans > 0 ? dexterity / plans : 0.0;
 }
 
 BENCHMARK_CAPTURE(BM_FingerKinematics, thumb, 0)->Name("FingerKinematics/bh3/thumb");
