@@ -10,6 +10,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include <map>
 #include <random>
 
 #include "grasp/builtin_hands.h"
@@ -66,7 +67,10 @@ constexpr int kRandomPerRepetition = 40;
 
 void BM_PlanRandom(benchmark::State& state, Solver solver) {
   const std::vector<PlanRequest>& requests = RandomRequests();
-  static size_t i = 0;  // repetitions go on through the cases instead of re-running the first ones
+  // One cursor per solver, so that every solver sees the same cases, and repetitions go on
+  // through them instead of re-running the first ones.
+  static std::map<Solver, size_t> cursor;
+  size_t& i = cursor[solver];
   int optimal = 0, plans = 0;
   double dexterity = 0.0;
   for (auto _ : state) {
