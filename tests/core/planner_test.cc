@@ -12,6 +12,7 @@
 #include "grasp/builtin_hands.h"
 #include "grasp/dexterity.h"
 #include "grasp/kinematics.h"
+#include "grasp/urdf_loader.h"
 #include "test_util.h"
 
 namespace grasp {
@@ -182,6 +183,26 @@ TEST(Planner, InvariantOnRandomReachableCases) {
     optimal += r.status == PlanStatus::kOptimal;
   }
   EXPECT_EQ(optimal, 200);
+}
+
+// Redundant fingers (four joints for a three-dimensional contact) on a real hand: the invariant
+// holds on the Allegro hand read from its URDF too.
+TEST(Planner, InvariantOnTheAllegroHand) {
+  HandDescription d;
+  d.id = "allegro";
+  d.urdf = testing::ReadFile(testing::SharedPath("hands/allegro_hand/allegro_hand_right.urdf"));
+  d.palm_link = "base_link";
+  for (const char* tip : {"link_3.0_tip", "link_7.0_tip", "link_11.0_tip", "link_15.0_tip"})
+    d.fingers.push_back({tip, tip, Eigen::Vector3d::Zero()});
+  const HandModelPtr hand = LoadHand(d);
+  std::mt19937_64 rng(16);
+  for (int i = 0; i < 20; ++i) {
+    const testing::RandomCase c = testing::MakeRandomCase(*hand, rng);
+    const PlanResult r = PlanGrasp(*hand, c.request);
+    ASSERT_EQ(r.status, PlanStatus::kOptimal) << "case " << i << ": " << r.message;
+    ExpectSound(*hand, c.request, r);
+    EXPECT_GE(r.dexterity, c.dexterity - 1e-9) << "case " << i;
+  }
 }
 
 // The default planner against a thorough search (50 seeded starts) on 50 random cases.
