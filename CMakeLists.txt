@@ -8,6 +8,7 @@ endif()
 
 option(GRASP_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(GRASP_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
+option(GRASP_BUILD_SERVICE "Build the gRPC service (proto, graspd, graspctl)" ON)
 
 # Per-target warnings: applied with grasp_target_warnings(<target>), never globally.
 function(grasp_target_warnings target)
@@ -22,6 +23,16 @@ pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
 pkg_check_modules(URDFDOM REQUIRED IMPORTED_TARGET urdfdom)
 
 add_subdirectory(core)
+
+if(GRASP_BUILD_SERVICE)
+  find_package(Protobuf REQUIRED)
+  find_package(gRPC CONFIG REQUIRED)
+  find_package(spdlog REQUIRED)
+  find_package(CLI11 CONFIG REQUIRED)
+  add_subdirectory(proto)
+  add_subdirectory(client)
+  add_subdirectory(server)
+endif()
 
 if(GRASP_BUILD_TESTS OR GRASP_BUILD_BENCHMARKS)
   enable_testing()

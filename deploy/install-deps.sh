@@ -10,6 +10,10 @@ packages=(
   liburdfdom-dev         # URDF parsing
   libgtest-dev           # unit tests
   libbenchmark-dev       # in-process benchmarks
+  libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler  # the service
+  libspdlog-dev          # graspd's log lines
+  libcli11-dev           # command lines of graspd and graspctl
+  python3-grpcio python3-protobuf  # the independent Python client of the integration tests
 )
 
 missing=()

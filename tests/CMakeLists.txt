@@ -27,6 +27,24 @@ if(GRASP_BUILD_TESTS)
   gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endif()
 
+# Integration tests: a real graspd on loopback, the C++ client, graspctl and a Python client.
+if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
+  add_executable(server_tests server/process.cc server/server_test.cc)
+  target_link_libraries(server_tests PRIVATE grasp::client grasp::core GTest::gtest_main)
+  target_compile_definitions(server_tests PRIVATE
+    GRASPD_PATH="$<TARGET_FILE:graspd>" GRASPCTL_PATH="$<TARGET_FILE:graspctl>"
+    GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data" GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")
+  add_dependencies(server_tests graspd graspctl)
+  grasp_target_warnings(server_tests)
+  gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+  add_test(NAME python_client
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/python_client_test.py
+            $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl> ${GRASP_PYTHON_STUBS_DIR}
+            ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json)
+  set_tests_properties(python_client PROPERTIES TIMEOUT 300)
+endif()
+
 if(GRASP_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()

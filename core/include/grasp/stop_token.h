@@ -9,8 +9,15 @@ namespace grasp {
 
 class StopToken {
  public:
+  StopToken() = default;
+  StopToken(const StopToken&) = delete;
+  StopToken& operator=(const StopToken&) = delete;
+  virtual ~StopToken() = default;
+
   void RequestStop() { stop_.store(true, std::memory_order_relaxed); }
-  [[nodiscard]] bool StopRequested() const { return stop_.load(std::memory_order_relaxed); }
+  /// Polled once per solver iteration, from the solving thread. A subclass may add its own
+  /// condition (an RPC's cancellation, say); it must be cheap and thread-safe.
+  [[nodiscard]] virtual bool StopRequested() const { return stop_.load(std::memory_order_relaxed); }
 
  private:
   std::atomic<bool> stop_{false};

@@ -1,0 +1,10 @@
+# grasp::client, the typed C++ client library, and the graspctl command line.
+add_library(grasp_client STATIC grasp_client.cc)
+add_library(grasp::client ALIAS grasp_client)
+target_include_directories(grasp_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(grasp_client PUBLIC grasp::proto gRPC::grpc++)
+grasp_target_warnings(grasp_client)
+
+add_executable(graspctl graspctl.cc)
+target_link_libraries(graspctl PRIVATE grasp::client CLI11::CLI11)
+grasp_target_warnings(graspctl)

@@ -1,0 +1,51 @@
+#pragma once
+
+// A typed C++ client for graspplan.v1 with a deadline on every call.
+
+#include <grpcpp/grpcpp.h>
+
+#include <chrono>
+#include <memory>
+#include <string>
+
+#include "graspplan/v1/grasp_planner.grpc.pb.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+
+namespace grasp::client {
+
+namespace v1 = ::graspplan::v1;
+
+struct CallOptions {
+  std::chrono::milliseconds timeout{10000};    ///< the call's deadline, from now
+  std::string request_id;                      ///< sent as x-request-id when not empty
+  std::string* response_request_id = nullptr;  ///< receives the x-request-id the server echoed
+};
+
+/// The canonical name of a status code ("INVALID_ARGUMENT").
+[[nodiscard]] const char* StatusCodeName(grpc::StatusCode code);
+
+class GraspClient {
+ public:
+  /// An insecure channel to `target` (any gRPC target: "host:port", "ipv4:...", "dns:///...").
+  explicit GraspClient(const std::string& target);
+  explicit GraspClient(std::shared_ptr<grpc::Channel> channel);
+
+  grpc::Status PlanGrasp(const v1::PlanGraspRequest& request, v1::PlanGraspResponse* response,
+                         const CallOptions& options = {});
+  grpc::Status EvaluateDexterity(const v1::EvaluateDexterityRequest& request,
+                                 v1::EvaluateDexterityResponse* response, const CallOptions& options = {});
+  grpc::Status ListHands(v1::ListHandsResponse* response, const CallOptions& options = {});
+  /// grpc.health.v1 Check of `service` ("" = the whole server).
+  grpc::Status Health(::grpc::health::v1::HealthCheckResponse::ServingStatus* status,
+                      const std::string& service = "", const CallOptions& options = {});
+
+ private:
+  template <typename Call>
+  grpc::Status Invoke(const CallOptions& options, Call&& call);
+
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::GraspPlanner::Stub> stub_;
+  std::unique_ptr<::grpc::health::v1::Health::Stub> health_;
+};
+
+}  // namespace grasp::client

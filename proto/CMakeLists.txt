@@ -1,0 +1,38 @@
+# grasp::proto: the graspplan.v1 contract and the standard health protocol, C++ messages and gRPC stubs.
+add_library(grasp_proto STATIC
+  graspplan/v1/grasp_planner.proto
+  grpc/health/v1/health.proto)
+add_library(grasp::proto ALIAS grasp_proto)
+target_link_libraries(grasp_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+target_include_directories(grasp_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+set_target_properties(grasp_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
+protobuf_generate(TARGET grasp_proto LANGUAGE cpp
+  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+protobuf_generate(TARGET grasp_proto LANGUAGE grpc
+  GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
+  PLUGIN "protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>"
+  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+
+# Python stubs for the independent Python client of the integration tests (grpcio), generated
+# from the same files, plus the reflection protocol to list services.
+set(GRASP_PYTHON_STUBS_DIR ${CMAKE_CURRENT_BINARY_DIR}/python CACHE INTERNAL "")
+set(python_protos graspplan/v1/grasp_planner.proto grpc/health/v1/health.proto
+                  grpc/reflection/v1alpha/reflection.proto)
+set(python_outputs)
+foreach(p IN LISTS python_protos)
+  string(REGEX REPLACE "\\.proto$" "" stem ${p})
+  list(APPEND python_outputs ${GRASP_PYTHON_STUBS_DIR}/${stem}_pb2.py ${GRASP_PYTHON_STUBS_DIR}/${stem}_pb2_grpc.py)
+endforeach()
+find_program(GRPC_PYTHON_PLUGIN grpc_python_plugin)
+if(GRPC_PYTHON_PLUGIN)
+  add_custom_command(
+    OUTPUT ${python_outputs}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${GRASP_PYTHON_STUBS_DIR}
+    COMMAND protobuf::protoc -I ${CMAKE_CURRENT_SOURCE_DIR} --python_out=${GRASP_PYTHON_STUBS_DIR}
+            --grpc_python_out=${GRASP_PYTHON_STUBS_DIR} --plugin=protoc-gen-grpc_python=${GRPC_PYTHON_PLUGIN}
+            ${python_protos}
+    WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
+    DEPENDS ${python_protos}
+    COMMENT "Generating Python stubs")
+  add_custom_target(grasp_python_stubs ALL DEPENDS ${python_outputs})
+endif()

@@ -1,0 +1,15 @@
+# The service library (handlers, validation, conversions, hands) and the graspd executable.
+add_library(grasp_server STATIC
+  conversions.cc
+  hand_registry.cc
+  request_log.cc
+  service.cc
+  validation.cc)
+add_library(grasp::server ALIAS grasp_server)
+target_include_directories(grasp_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(grasp_server PUBLIC grasp::core grasp::proto gRPC::grpc++ spdlog::spdlog)
+grasp_target_warnings(grasp_server)
+
+add_executable(graspd main.cc)
+target_link_libraries(graspd PRIVATE grasp::server gRPC::grpc++_reflection CLI11::CLI11)
+grasp_target_warnings(graspd)

@@ -1,0 +1,159 @@
+#include "conversions.h"
+
+#include <google/protobuf/util/time_util.h>
+
+namespace grasp::server {
+
+Eigen::Vector3d FromProto(const v1::Vector3& v) { return {v.x(), v.y(), v.z()}; }
+
+v1::Vector3 ToProto(const Eigen::Vector3d& v) {
+  v1::Vector3 out;
+  out.set_x(v.x());
+  out.set_y(v.y());
+  out.set_z(v.z());
+  return out;
+}
+
+Eigen::Isometry3d FromProto(const v1::Pose& pose) {
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+  X.translation() = FromProto(pose.position());
+  if (pose.has_orientation()) {
+    const v1::Quaternion& q = pose.orientation();
+    X.linear() = Eigen::Quaterniond(q.w(), q.x(), q.y(), q.z()).normalized().toRotationMatrix();
+  }
+  return X;
+}
+
+v1::Pose ToProto(const Eigen::Isometry3d& X) {
+  v1::Pose pose;
+  *pose.mutable_position() = ToProto(Eigen::Vector3d(X.translation()));
+  const Eigen::Quaterniond q(X.linear());
+  v1::Quaternion* o = pose.mutable_orientation();
+  o->set_x(q.x());
+  o->set_y(q.y());
+  o->set_z(q.z());
+  o->set_w(q.w());
+  return pose;
+}
+
+HandDescription FromProto(const v1::HandDescription& d, std::string urdf_text) {
+  HandDescription out;
+  out.id = d.id();
+  out.urdf = std::move(urdf_text);
+  out.palm_link = d.palm_link();
+  for (const v1::FingerDescription& f : d.fingers())
+    out.fingers.push_back({f.name(), f.tip_link(), FromProto(f.tip_offset())});
+  for (const v1::JointCoupling& c : d.couplings())
+    out.couplings.push_back({c.joint(), c.source_joint(), c.multiplier(), c.offset()});
+  out.palm_frame = FromProto(d.palm_frame());
+  return out;
+}
+
+PlanRequest FromProto(const v1::PlanGraspRequest& request) {
+  PlanRequest out;
+  for (const v1::Contact& c : request.contacts()) {
+    ContactPoint p;
+    p.finger = c.finger();
+    p.p_WC = FromProto(c.position());
+    if (c.has_normal()) p.n_W = FromProto(c.normal());
+    out.contacts.push_back(p);
+  }
+  out.human.X_WH = FromProto(request.human().palm_pose());
+  out.human.finger_length = request.human().finger_length();
+  out.human.reach = request.human().reach();
+  const v1::PlanOptions& o = request.options();
+  out.options.scale = o.scale();
+  out.options.solver = o.solver() == v1::SOLVER_PENALTY ? Solver::kPenalty
+                       : o.solver() == v1::SOLVER_IPOPT ? Solver::kIpopt
+                                                        : Solver::kAuto;
+  if (o.has_time_budget()) {
+    out.options.time_budget =
+        std::chrono::nanoseconds(google::protobuf::util::TimeUtil::DurationToNanoseconds(o.time_budget()));
+  }
+  out.options.num_starts = o.num_starts();
+  return out;
+}
+
+v1::PlanStatus ToProto(PlanStatus status) {
+  switch (status) {
+    case PlanStatus::kOptimal:
+      return v1::PLAN_STATUS_OPTIMAL;
+    case PlanStatus::kFeasible:
+      return v1::PLAN_STATUS_FEASIBLE;
+    case PlanStatus::kUnreachable:
+      return v1::PLAN_STATUS_UNREACHABLE;
+    case PlanStatus::kLimitsViolated:
+      return v1::PLAN_STATUS_LIMITS_VIOLATED;
+  }
+  return v1::PLAN_STATUS_UNSPECIFIED;
+}
+
+void JointStatesToProto(const HandModel& model, const Eigen::VectorXd& theta,
+                        google::protobuf::RepeatedPtrField<v1::JointState>* out) {
+  for (int i = 0; i < model.num_joints(); ++i) {
+    const Joint& j = model.joints()[i];
+    v1::JointState* s = out->Add();
+    s->set_name(j.name);
+    s->set_position(theta[i]);
+    s->set_dexterity(JointDexterity(theta[i], j.lower, j.upper));
+    s->set_lower(j.lower);
+    s->set_upper(j.upper);
+  }
+}
+
+void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse* response) {
+  response->set_status(ToProto(r.status));
+  *response->mutable_palm_pose() = ToProto(r.X_WL);
+  *response->mutable_initial_palm_pose() = ToProto(r.X_WL_initial);
+  response->set_dexterity(r.dexterity);
+  response->set_initial_dexterity(r.initial_dexterity);
+  JointStatesToProto(model, r.theta, response->mutable_joints());
+  JointStatesToProto(model, r.theta_initial, response->mutable_initial_joints());
+  if (r.limiting_joint >= 0) response->set_limiting_joint(model.joints()[r.limiting_joint].name);
+  const DexterityReport report = EvaluateDexterity(model, r.theta);
+  for (const FingerOutcome& f : r.fingers) {
+    v1::FingerResult* out = response->add_fingers();
+    out->set_name(f.name);
+    *out->mutable_tip_position() = ToProto(f.p_WT);
+    out->set_residual(f.residual);
+    out->set_reached(f.reached);
+    const FingerMeasures& m = report.fingers[model.FindFinger(f.name)];
+    out->set_manipulability(m.manipulability);
+    out->set_inverse_condition_number(m.inverse_condition_number);
+  }
+  v1::SolveStats* stats = response->mutable_stats();
+  stats->set_solver(r.stats.solver);
+  stats->set_iterations(r.stats.iterations);
+  stats->set_starts(r.stats.starts);
+  *stats->mutable_solve_time() =
+      google::protobuf::util::TimeUtil::NanosecondsToDuration(r.stats.solve_time.count());
+  stats->set_scale(r.stats.scale);
+  response->set_message(r.message);
+}
+
+void HandInfoToProto(const HandModel& model, const std::string& source, v1::HandInfo* info) {
+  info->set_id(model.id());
+  info->set_palm_link(model.palm_link());
+  info->set_straight_finger_length(model.straight_finger_length());
+  info->set_source(source);
+  for (const Finger& f : model.fingers()) {
+    v1::FingerInfo* fi = info->add_fingers();
+    fi->set_name(f.name);
+    for (int j : f.chain) fi->add_joints(model.joints()[j].name);
+  }
+  for (const Joint& j : model.joints()) {
+    v1::JointInfo* ji = info->add_joints();
+    ji->set_name(j.name);
+    ji->set_type(j.type == JointType::kRevolute ? "revolute" : "prismatic");
+    ji->set_lower(j.lower);
+    ji->set_upper(j.upper);
+    const Joint& owner = model.joints()[model.variable_joint(j.variable)];
+    if (&owner != &j) {
+      ji->set_source_joint(owner.name);
+      ji->set_multiplier(j.multiplier);
+      ji->set_offset(j.offset);
+    }
+  }
+}
+
+}  // namespace grasp::server

@@ -1,0 +1,37 @@
+#pragma once
+
+// The one place that converts between graspplan.v1 messages and core types. Inputs are validated
+// before they get here (validation.h); these functions only translate.
+
+#include <Eigen/Geometry>
+
+#include "grasp/dexterity.h"
+#include "grasp/hand_model.h"
+#include "grasp/planner.h"
+#include "grasp/status.h"
+#include "grasp/urdf_loader.h"
+#include "graspplan/v1/grasp_planner.pb.h"
+
+namespace grasp::server {
+
+namespace v1 = ::graspplan::v1;
+
+[[nodiscard]] Eigen::Vector3d FromProto(const v1::Vector3& v);
+[[nodiscard]] v1::Vector3 ToProto(const Eigen::Vector3d& v);
+/// An unset orientation is the identity; a set one is normalised (validated to |‖q‖ − 1| ≤ 1e-3).
+[[nodiscard]] Eigen::Isometry3d FromProto(const v1::Pose& pose);
+[[nodiscard]] v1::Pose ToProto(const Eigen::Isometry3d& X);
+
+/// A HandDescription with its URDF text (inline, or read from urdf_file by the caller).
+[[nodiscard]] HandDescription FromProto(const v1::HandDescription& d, std::string urdf_text);
+/// Contacts, human hand and options; deadline and stop token are the caller's.
+[[nodiscard]] PlanRequest FromProto(const v1::PlanGraspRequest& request);
+
+[[nodiscard]] v1::PlanStatus ToProto(PlanStatus status);
+void ToProto(const HandModel& model, const PlanResult& result, v1::PlanGraspResponse* response);
+/// Joint states of every joint at θ.
+void JointStatesToProto(const HandModel& model, const Eigen::VectorXd& theta,
+                        google::protobuf::RepeatedPtrField<v1::JointState>* out);
+void HandInfoToProto(const HandModel& model, const std::string& source, v1::HandInfo* info);
+
+}  // namespace grasp::server

@@ -1,0 +1,132 @@
+#include "hand_registry.h"
+
+#include <google/protobuf/util/json_util.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+#include "conversions.h"
+#include "grasp/builtin_hands.h"
+#include "grasp/urdf_loader.h"
+
+namespace grasp::server {
+namespace fs = std::filesystem;
+
+HandRegistry::HandRegistry() { Add(MakeBh3Hand(), "built-in", hands_); }
+
+void HandRegistry::Add(HandModelPtr model, const std::string& source,
+                       std::unordered_map<std::string, Entry>& into) const {
+  const std::string id = model->id();
+  const auto existing = into.find(id);
+  if (existing != into.end())
+    throw std::runtime_error(source + ": id: hand '" + id + "' is already defined by " +
+                             existing->second.source);
+  into.emplace(id, Entry{std::move(model), source});
+}
+
+void HandRegistry::LoadDirectory(const std::string& dir, std::size_t max_urdf_bytes) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) throw std::runtime_error(dir + ": not a directory");
+  std::vector<fs::path> manifests;
+  for (const fs::directory_entry& e : fs::directory_iterator(dir)) {
+    const std::string name = e.path().filename().string();
+    if (e.is_regular_file() && name.size() > 10 && name.compare(name.size() - 10, 10, ".hand.json") == 0)
+      manifests.push_back(e.path());
+  }
+  std::sort(manifests.begin(), manifests.end());
+  auto read = [&](const fs::path& path, const std::string& what) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw std::runtime_error(what + ": cannot read " + path.string());
+    const auto size = fs::file_size(path, ec);
+    if (!ec && size > max_urdf_bytes)
+      throw std::runtime_error(what + ": " + path.string() + " is " + std::to_string(size) +
+                               " bytes, over the limit of " + std::to_string(max_urdf_bytes));
+    std::ostringstream s;
+    s << in.rdbuf();
+    return s.str();
+  };
+
+  std::unordered_map<std::string, Entry> loaded = hands_;  // all or nothing
+  for (const fs::path& path : manifests) {
+    const std::string file = path.string();
+    v1::HandDescription d;
+    google::protobuf::util::JsonParseOptions options;
+    options.ignore_unknown_fields = false;
+    const auto status = google::protobuf::util::JsonStringToMessage(read(path, file), &d, options);
+    if (!status.ok())
+      throw std::runtime_error(file +
+                               ": not a HandDescription in proto3 JSON: " + std::string(status.message()));
+    std::string urdf;
+    if (d.urdf_source_case() == v1::HandDescription::kUrdfFile) {
+      if (d.urdf_file().empty()) throw std::runtime_error(file + ": urdf_file: empty");
+      const fs::path urdf_path = fs::path(d.urdf_file()).is_absolute() ? fs::path(d.urdf_file())
+                                                                       : path.parent_path() / d.urdf_file();
+      urdf = read(urdf_path, file + ": urdf_file");
+    } else {
+      urdf = d.urdf();
+    }
+    try {
+      Add(LoadHand(FromProto(d, std::move(urdf))), file, loaded);
+    } catch (const std::invalid_argument& e) {
+      throw std::runtime_error(file + ": " + e.what());
+    }
+  }
+  hands_ = std::move(loaded);
+}
+
+HandModelPtr HandRegistry::Find(const std::string& id) const {
+  const auto it = hands_.find(id);
+  return it == hands_.end() ? nullptr : it->second.model;
+}
+
+std::vector<HandRegistry::Entry> HandRegistry::List() const {
+  std::vector<Entry> out;
+  for (const auto& [id, entry] : hands_) out.push_back(entry);
+  std::sort(out.begin(), out.end(),
+            [](const Entry& a, const Entry& b) { return a.model->id() < b.model->id(); });
+  return out;
+}
+
+grpc::Status HandRegistry::Resolve(const v1::HandSource& source, HandModelPtr* model) {
+  if (source.source_case() == v1::HandSource::kHandId) {
+    *model = Find(source.hand_id());
+    if (*model == nullptr) {
+      std::string ids;
+      for (const Entry& e : List()) ids += (ids.empty() ? "" : ", ") + e.model->id();
+      return grpc::Status(grpc::StatusCode::NOT_FOUND,
+                          "hand.hand_id: no hand '" + source.hand_id() + "' (known: " + ids + ")");
+    }
+    return grpc::Status::OK;
+  }
+  std::string key;
+  source.description().SerializeToString(&key);  // deterministic for the same message in one binary
+  {
+    std::lock_guard<std::mutex> lock(inline_mutex_);
+    const auto it = inline_index_.find(key);
+    if (it != inline_index_.end()) {
+      inline_lru_.splice(inline_lru_.begin(), inline_lru_, it->second);
+      *model = it->second->second;
+      return grpc::Status::OK;
+    }
+  }
+  try {
+    *model = LoadHand(FromProto(source.description(), source.description().urdf()));
+  } catch (const std::invalid_argument& e) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, std::string("hand.description.") + e.what());
+  }
+  std::lock_guard<std::mutex> lock(inline_mutex_);
+  if (inline_index_.count(key) == 0) {
+    inline_lru_.emplace_front(key, *model);
+    inline_index_[key] = inline_lru_.begin();
+    if (inline_lru_.size() > kInlineCacheSize) {
+      inline_index_.erase(inline_lru_.back().first);
+      inline_lru_.pop_back();
+    }
+  }
+  return grpc::Status::OK;
+}
+
+}  // namespace grasp::server

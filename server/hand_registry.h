@@ -1,0 +1,58 @@
+#pragma once
+
+// The hands a server knows: the built-in bh3, every manifest of its hands directory (loaded once at
+// start-up, all or nothing), and inline descriptions from requests (parsed once per distinct
+// description and kept in a small bounded cache).
+
+#include <grpcpp/support/status.h>
+
+#include <cstddef>
+#include <list>
+#include <mutex>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "grasp/hand_model.h"
+#include "graspplan/v1/grasp_planner.pb.h"
+
+namespace grasp::server {
+
+namespace v1 = ::graspplan::v1;
+
+class HandRegistry {
+ public:
+  struct Entry {
+    HandModelPtr model;
+    std::string source;  ///< "built-in" or the manifest path
+  };
+
+  /// The built-in hands only.
+  HandRegistry();
+
+  /// Loads every `*.hand.json` in `dir` (a HandDescription in proto3 JSON; `urdf_file` relative to
+  /// the manifest). Throws std::runtime_error "<file>: <field>: <reason>" on the first broken
+  /// manifest, leaving the registry as it was: a server must not serve half a directory.
+  void LoadDirectory(const std::string& dir, std::size_t max_urdf_bytes);
+
+  /// The hand with that id, or null.
+  [[nodiscard]] HandModelPtr Find(const std::string& id) const;
+  /// Every known hand, sorted by id.
+  [[nodiscard]] std::vector<Entry> List() const;
+
+  /// Resolves a request's hand: NOT_FOUND for an unknown id, INVALID_ARGUMENT ("hand.description.<field>:
+  /// ...") for a description the loader rejects. `source` must have passed ValidateHandSource.
+  [[nodiscard]] grpc::Status Resolve(const v1::HandSource& source, HandModelPtr* model);
+
+ private:
+  void Add(HandModelPtr model, const std::string& source, std::unordered_map<std::string, Entry>& into) const;
+
+  std::unordered_map<std::string, Entry> hands_;  // written only before serving
+  // Inline hands by serialized description, least recently used last.
+  static constexpr std::size_t kInlineCacheSize = 32;
+  std::mutex inline_mutex_;
+  std::list<std::pair<std::string, HandModelPtr>> inline_lru_;
+  std::unordered_map<std::string, std::list<std::pair<std::string, HandModelPtr>>::iterator> inline_index_;
+};
+
+}  // namespace grasp::server

@@ -1,0 +1,133 @@
+// graspd: the grasp-planning gRPC server.
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <signal.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <fstream>
+#include <iostream>
+#include <thread>
+
+#include "hand_registry.h"
+#include "request_log.h"
+#include "service.h"
+
+namespace {
+
+struct Options {
+  std::string listen = "0.0.0.0:50051";
+  std::string hands_dir;
+  int max_concurrent_solves = 4;
+  std::string log_level = "info";
+  std::string log_format = "text";
+  double shutdown_grace_s = 10.0;
+  std::string port_file;
+  int max_message_bytes = 4 << 20;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using grasp::server::LogLine;
+  Options o;
+  CLI::App app{
+      "graspd: plans fingertip grasps for multi-fingered robot hands (graspplan.v1 over gRPC).\n"
+      "Serves graspplan.v1.GraspPlanner, grpc.health.v1.Health and server reflection."};
+  app.add_option("--listen", o.listen, "address to listen on, HOST:PORT (port 0 picks a free one)")
+      ->capture_default_str();
+  app.add_option(
+      "--hands-dir", o.hands_dir,
+      "load every *.hand.json manifest in this directory (a HandDescription in proto3 JSON, urdf_file "
+      "relative to it); any broken manifest stops start-up");
+  app.add_option("--max-concurrent-solves", o.max_concurrent_solves,
+                 "solves in progress or waiting at once; more get RESOURCE_EXHAUSTED")
+      ->check(CLI::Range(1, 4096))
+      ->capture_default_str();
+  app.add_option("--log-level", o.log_level, "trace, debug, info, warn, error, critical or off")
+      ->capture_default_str();
+  app.add_option("--log-format", o.log_format, "text or json")
+      ->check(CLI::IsMember({"text", "json"}))
+      ->capture_default_str();
+  app.add_option("--shutdown-grace", o.shutdown_grace_s,
+                 "on SIGTERM/SIGINT: seconds in-flight RPCs get to finish before they are cancelled")
+      ->check(CLI::Range(0.0, 3600.0))
+      ->capture_default_str();
+  app.add_option("--max-message-bytes", o.max_message_bytes, "largest request accepted (bytes)")
+      ->check(CLI::Range(1024, 1 << 30))
+      ->capture_default_str();
+  app.add_option("--port-file", o.port_file, "write the port actually bound to this file once serving");
+  CLI11_PARSE(app, argc, argv);
+
+  try {
+    grasp::server::ConfigureLogging(o.log_level, o.log_format == "json" ? grasp::server::LogFormat::kJson
+                                                                        : grasp::server::LogFormat::kText);
+  } catch (const std::exception& e) {
+    std::cerr << "graspd: " << e.what() << "\n";
+    return 2;
+  }
+
+  // SIGTERM and SIGINT are taken by one thread with sigwait; block them everywhere else first.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  grasp::server::HandRegistry hands;
+  grasp::server::ServiceConfig config;
+  config.max_concurrent_solves = o.max_concurrent_solves;
+  if (!o.hands_dir.empty()) {
+    try {
+      hands.LoadDirectory(o.hands_dir, config.limits.max_urdf_bytes);
+    } catch (const std::exception& e) {
+      LogLine("startup_failed").Add("reason", e.what()).Error();
+      std::cerr << "graspd: hands directory rejected: " << e.what() << "\n";
+      return 1;
+    }
+  }
+  grasp::server::GraspPlannerService service(hands, config);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(o.listen, grpc::InsecureServerCredentials(), &port);
+  builder.SetMaxReceiveMessageSize(o.max_message_bytes);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (server == nullptr || port == 0) {
+    LogLine("startup_failed").Add("reason", "cannot listen on " + o.listen).Error();
+    std::cerr << "graspd: cannot listen on " << o.listen << "\n";
+    return 1;
+  }
+  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+  health->SetServingStatus(true);
+  health->SetServingStatus("graspplan.v1.GraspPlanner", true);
+  if (!o.port_file.empty()) {
+    std::ofstream(o.port_file + ".tmp") << port << "\n";
+    std::rename((o.port_file + ".tmp").c_str(), o.port_file.c_str());
+  }
+  std::string ids;
+  for (const auto& e : hands.List()) ids += (ids.empty() ? "" : ",") + e.model->id();
+  LogLine("serving").Add("listen", o.listen).Add("port", port).Add("hands", ids).Info();
+
+  std::thread signal_thread([&] {
+    int sig = 0;
+    sigwait(&signals, &sig);
+    LogLine("draining")
+        .Add("signal", sig == SIGTERM ? "SIGTERM" : "SIGINT")
+        .Add("grace_s", o.shutdown_grace_s)
+        .Info();
+    service.StartDraining();
+    health->SetServingStatus(false);
+    server->Shutdown(std::chrono::system_clock::now() +
+                     std::chrono::milliseconds(static_cast<long long>(o.shutdown_grace_s * 1000)));
+  });
+  server->Wait();
+  signal_thread.join();
+  LogLine("stopped").Info();
+  return 0;
+}

@@ -1,0 +1,108 @@
+#include "request_log.h"
+
+#include <spdlog/sinks/stdout_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <cstdio>
+#include <stdexcept>
+#include <vector>
+
+namespace grasp::server {
+namespace {
+
+LogFormat g_format = LogFormat::kText;
+
+std::string JsonEscape(const std::string& s) {
+  std::string out;
+  for (const char c : s) {
+    switch (c) {
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\r':
+        out += "\\r";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
+      default:
+        if (static_cast<unsigned char>(c) < 0x20) {
+          char buf[8];
+          std::snprintf(buf, sizeof buf, "\\u%04x", c);
+          out += buf;
+        } else {
+          out += c;
+        }
+    }
+  }
+  return out;
+}
+
+std::string TextValue(const std::string& v) {
+  const bool plain = !v.empty() && v.find_first_of(" \"=\n\t") == std::string::npos;
+  return plain ? v : "\"" + JsonEscape(v) + "\"";
+}
+
+}  // namespace
+
+void ConfigureLogging(const std::string& level, LogFormat format) {
+  const spdlog::level::level_enum l = spdlog::level::from_str(level);
+  if (l == spdlog::level::off && level != "off")
+    throw std::invalid_argument(
+        "--log-level: expected trace, debug, info, warn, error, critical or off, got '" + level + "'");
+  auto logger = spdlog::stderr_logger_mt("graspd");
+  logger->set_level(l);
+  logger->flush_on(spdlog::level::trace);
+  if (format == LogFormat::kJson) {
+    logger->set_pattern(R"({"time":"%Y-%m-%dT%H:%M:%S.%fZ","level":"%l",%v})",
+                        spdlog::pattern_time_type::utc);
+  } else {
+    logger->set_pattern("%Y-%m-%dT%H:%M:%S.%fZ %l %v", spdlog::pattern_time_type::utc);
+  }
+  spdlog::set_default_logger(logger);
+  g_format = format;
+}
+
+LogLine::LogLine(std::string event) : event_(std::move(event)) {}
+
+LogLine& LogLine::Add(const std::string& key, const std::string& value) {
+  fields_.push_back({key, value, true});
+  return *this;
+}
+
+LogLine& LogLine::Add(const std::string& key, double value) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", value);
+  fields_.push_back({key, buf, false});
+  return *this;
+}
+
+LogLine& LogLine::Add(const std::string& key, long long value) {
+  fields_.push_back({key, std::to_string(value), false});
+  return *this;
+}
+
+std::string LogLine::Render(LogFormat format) const {
+  std::string out;
+  if (format == LogFormat::kJson) {
+    out = "\"event\":\"" + JsonEscape(event_) + "\"";
+    for (const Field& f : fields_)
+      out += ",\"" + JsonEscape(f.key) + "\":" + (f.quoted ? "\"" + JsonEscape(f.value) + "\"" : f.value);
+  } else {
+    out = event_;
+    for (const Field& f : fields_) out += " " + f.key + "=" + (f.quoted ? TextValue(f.value) : f.value);
+  }
+  return out;
+}
+
+void LogLine::Info() const { spdlog::info("{}", Render(g_format)); }
+void LogLine::Warn() const { spdlog::warn("{}", Render(g_format)); }
+void LogLine::Error() const { spdlog::error("{}", Render(g_format)); }
+
+}  // namespace grasp::server

@@ -1,0 +1,248 @@
+#include "service.h"
+
+#include <grpcpp/server_context.h>
+
+#include <chrono>
+#include <random>
+#include <stdexcept>
+
+#include "conversions.h"
+#include "grasp/dexterity.h"
+#include "grasp/inverse_kinematics.h"
+#include "grasp/kinematics.h"
+#include "request_log.h"
+
+namespace grasp::server {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// The client's x-request-id, or a fresh one; echoed in the response's initial metadata.
+std::string RequestId(grpc::ServerContext* context) {
+  const auto& md = context->client_metadata();
+  const auto it = md.find("x-request-id");
+  std::string id;
+  if (it != md.end()) id.assign(it->second.data(), std::min<size_t>(it->second.size(), 128));
+  if (id.empty()) {
+    thread_local std::mt19937_64 rng(std::random_device{}());
+    char buf[17];
+    std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(rng()));
+    id = buf;
+  }
+  context->AddInitialMetadata("x-request-id", id);
+  return id;
+}
+
+// Polled by the solver: set by the core's own flag or by the client cancelling the RPC.
+class CallStopToken final : public StopToken {
+ public:
+  explicit CallStopToken(grpc::ServerContext* context) : context_(context) {}
+  [[nodiscard]] bool StopRequested() const override {
+    return StopToken::StopRequested() || context_->IsCancelled();
+  }
+
+ private:
+  grpc::ServerContext* context_;
+};
+
+// A slot among --max-concurrent-solves, released on scope exit.
+class SolveSlot {
+ public:
+  SolveSlot(std::atomic<int>& counter, int limit) : counter_(counter) {
+    acquired_ = counter_.fetch_add(1) < limit;
+    if (!acquired_) counter_.fetch_sub(1);
+  }
+  ~SolveSlot() {
+    if (acquired_) counter_.fetch_sub(1);
+  }
+  SolveSlot(const SolveSlot&) = delete;
+  SolveSlot& operator=(const SolveSlot&) = delete;
+  [[nodiscard]] bool acquired() const { return acquired_; }
+
+ private:
+  std::atomic<int>& counter_;
+  bool acquired_ = false;
+};
+
+// Runs a handler body with the shared wrapper: request id, draining check, exceptions → status,
+// one log line.
+template <typename Body>
+grpc::Status Handle(const char* method, grpc::ServerContext* context, const std::atomic<bool>& draining,
+                    Body&& body) {
+  const Clock::time_point start = Clock::now();
+  const std::string request_id = RequestId(context);
+  LogLine line("rpc");
+  line.Add("method", method).Add("request_id", request_id).Add("peer", context->peer());
+  grpc::Status status;
+  if (draining.load()) {
+    status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server draining");
+  } else {
+    try {
+      status = body(line);
+    } catch (const std::invalid_argument& e) {
+      status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, e.what());
+    } catch (const std::exception& e) {
+      line.Add("internal_error", e.what());
+      status = grpc::Status(grpc::StatusCode::INTERNAL, "internal error (request id " + request_id + ")");
+    }
+  }
+  line.Add("code", std::to_string(status.error_code()));
+  if (!status.ok()) line.Add("error", status.error_message());
+  line.Add("ms", std::chrono::duration<double, std::milli>(Clock::now() - start).count());
+  if (status.error_code() == grpc::StatusCode::INTERNAL) {
+    line.Error();
+  } else {
+    line.Info();
+  }
+  return status;
+}
+
+bool AllFinite(const PlanResult& r) {
+  return r.X_WL.matrix().allFinite() && r.theta.allFinite() && std::isfinite(r.dexterity);
+}
+
+}  // namespace
+
+GraspPlannerService::GraspPlannerService(HandRegistry& hands, ServiceConfig config)
+    : hands_(hands), config_(config) {}
+
+grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const v1::PlanGraspRequest* request,
+                                            v1::PlanGraspResponse* response) {
+  return Handle("PlanGrasp", context, draining_, [&](LogLine& line) {
+    const grpc::Status status = Plan(context, *request, response);
+    if (status.ok()) {
+      line.Add("hand", request->hand().has_description() ? request->hand().description().id()
+                                                         : request->hand().hand_id())
+          .Add("status", v1::PlanStatus_Name(response->status()))
+          .Add("dxt", response->dexterity())
+          .Add("solver", response->stats().solver())
+          .Add("solve_ms",
+               1e-6 * static_cast<double>(response->stats().solve_time().seconds() * 1000000000LL +
+                                          response->stats().solve_time().nanos()));
+    }
+    return status;
+  });
+}
+
+grpc::Status GraspPlannerService::Plan(grpc::ServerContext* context, const v1::PlanGraspRequest& request,
+                                       v1::PlanGraspResponse* response) {
+  grpc::Status status = ValidatePlanRequest(request, config_.limits);
+  if (!status.ok()) return status;
+  HandModelPtr model;
+  status = hands_.Resolve(request.hand(), &model);
+  if (!status.ok()) return status;
+  status = ValidateContactFingers(request.contacts(), *model);
+  if (!status.ok()) return status;
+
+  // The RPC deadline becomes the solver's (steady clock); a call already late is not solved.
+  PlanRequest plan = FromProto(request);
+  const auto rpc_deadline = context->deadline();
+  std::optional<Clock::time_point> deadline;
+  if (rpc_deadline != std::chrono::system_clock::time_point::max()) {
+    const auto remaining = rpc_deadline - std::chrono::system_clock::now();
+    if (remaining <= std::chrono::system_clock::duration::zero())
+      return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "deadline passed before the solve started");
+    deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(remaining);
+    plan.options.deadline = deadline;
+  }
+  CallStopToken stop(context);
+  plan.options.stop = &stop;
+
+  const SolveSlot slot(solves_, config_.max_concurrent_solves);
+  if (!slot.acquired())
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        "server saturated: " + std::to_string(config_.max_concurrent_solves) +
+                            " solves in progress (--max-concurrent-solves)");
+  const PlanResult result = grasp::PlanGrasp(*model, plan);
+  if (result.termination == Termination::kCancelled) {
+    if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
+  }
+  if (result.termination == Termination::kTimeBudget && deadline && Clock::now() >= *deadline)
+    return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "deadline exceeded during the solve");
+  if (!AllFinite(result)) throw std::logic_error("solver returned a non-finite answer: " + result.message);
+  ToProto(*model, result, response);
+  return grpc::Status::OK;
+}
+
+grpc::Status GraspPlannerService::EvaluateDexterity(grpc::ServerContext* context,
+                                                    const v1::EvaluateDexterityRequest* request,
+                                                    v1::EvaluateDexterityResponse* response) {
+  return Handle("EvaluateDexterity", context, draining_, [&](LogLine& line) {
+    const grpc::Status status = Evaluate(*request, response);
+    if (status.ok()) line.Add("dxt", response->dexterity());
+    return status;
+  });
+}
+
+grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& request,
+                                           v1::EvaluateDexterityResponse* response) {
+  grpc::Status status = ValidateEvaluateRequest(request, config_.limits);
+  if (!status.ok()) return status;
+  HandModelPtr model;
+  status = hands_.Resolve(request.hand(), &model);
+  if (!status.ok()) return status;
+  const HandModel& hand = *model;
+
+  Eigen::VectorXd theta(hand.num_joints());
+  std::vector<int> contact_of_finger(hand.fingers().size(), -1);
+  std::vector<double> residual;
+  const bool by_pose = request.has_palm_pose();
+  Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+  if (!by_pose) {
+    status = ValidateJointStates(request.joints(), hand);
+    if (!status.ok()) return status;
+    for (const v1::JointState& j : request.joints()) theta[hand.FindJoint(j.name())] = j.position();
+  } else {
+    status = ValidateContactFingers(request.contacts(), hand);
+    if (!status.ok()) return status;
+    X_WL = FromProto(request.palm_pose());
+    std::vector<FingerTarget> targets;
+    for (int i = 0; i < request.contacts_size(); ++i) {
+      const int f = hand.FindFinger(request.contacts(i).finger());
+      contact_of_finger[f] = i;
+      targets.push_back({f, FromProto(request.contacts(i).position())});
+    }
+    const IkResult ik = SolveFingerIk(hand, X_WL, targets, hand.MidRangeVariables());
+    residual = ik.residual;
+    theta = hand.JointPositions(ik.q);
+  }
+
+  const DexterityReport report = grasp::EvaluateDexterity(hand, theta);
+  response->set_dexterity(report.dexterity);
+  response->set_within_limits(report.within_limits);
+  if (report.limiting_joint >= 0) response->set_limiting_joint(hand.joints()[report.limiting_joint].name);
+  JointStatesToProto(hand, theta, response->mutable_joints());
+  for (int f = 0; f < static_cast<int>(hand.fingers().size()); ++f) {
+    v1::FingerResult* out = response->add_fingers();
+    out->set_name(hand.fingers()[f].name);
+    const Eigen::Vector3d p_LT = FingertipPosition(hand, f, theta);
+    *out->mutable_tip_position() = ToProto(by_pose ? Eigen::Vector3d(X_WL * p_LT) : p_LT);
+    if (contact_of_finger[f] >= 0) {
+      const double r = residual[contact_of_finger[f]];
+      out->set_residual(r);
+      out->set_reached(r <= kContactTolerance);
+    }
+    out->set_manipulability(report.fingers[f].manipulability);
+    out->set_inverse_condition_number(report.fingers[f].inverse_condition_number);
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const v1::ListHandsRequest*,
+                                            v1::ListHandsResponse* response) {
+  return Handle("ListHands", context, draining_, [&](LogLine& line) {
+    for (const HandRegistry::Entry& e : hands_.List())
+      HandInfoToProto(*e.model, e.source, response->add_hands());
+    line.Add("hands", response->hands_size());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status GraspPlannerService::StreamPlanGrasp(
+    grpc::ServerContext* context, grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>*) {
+  return Handle("StreamPlanGrasp", context, draining_, [](LogLine&) {
+    return grpc::Status(grpc::StatusCode::UNIMPLEMENTED, "StreamPlanGrasp is not implemented yet");
+  });
+}
+
+}  // namespace grasp::server

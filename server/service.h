@@ -1,0 +1,48 @@
+#pragma once
+
+// graspplan.v1.GraspPlanner: thin handlers. Each one validates (INVALID_ARGUMENT naming the field
+// path), resolves the hand, converts, calls the core, converts back, maps the outcome to a gRPC
+// status, and writes one log line with method, request id, outcome and solve time.
+
+#include <atomic>
+
+#include "graspplan/v1/grasp_planner.grpc.pb.h"
+#include "hand_registry.h"
+#include "validation.h"
+
+namespace grasp::server {
+
+struct ServiceConfig {
+  int max_concurrent_solves = 4;  ///< more solves in progress or waiting → RESOURCE_EXHAUSTED
+  RequestLimits limits;
+};
+
+class GraspPlannerService final : public v1::GraspPlanner::Service {
+ public:
+  GraspPlannerService(HandRegistry& hands, ServiceConfig config);
+
+  grpc::Status PlanGrasp(grpc::ServerContext* context, const v1::PlanGraspRequest* request,
+                         v1::PlanGraspResponse* response) override;
+  grpc::Status EvaluateDexterity(grpc::ServerContext* context, const v1::EvaluateDexterityRequest* request,
+                                 v1::EvaluateDexterityResponse* response) override;
+  grpc::Status ListHands(grpc::ServerContext* context, const v1::ListHandsRequest* request,
+                         v1::ListHandsResponse* response) override;
+  grpc::Status StreamPlanGrasp(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>* stream) override;
+
+  /// From now on every new call gets UNAVAILABLE; calls in progress finish.
+  void StartDraining() { draining_.store(true); }
+
+ private:
+  grpc::Status Plan(grpc::ServerContext* context, const v1::PlanGraspRequest& request,
+                    v1::PlanGraspResponse* response);
+  grpc::Status Evaluate(const v1::EvaluateDexterityRequest& request, v1::EvaluateDexterityResponse* response);
+
+  HandRegistry& hands_;
+  const ServiceConfig config_;
+  std::atomic<int> solves_{0};
+  std::atomic<bool> draining_{false};
+};
+
+}  // namespace grasp::server

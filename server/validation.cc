@@ -1,0 +1,226 @@
+#include "validation.h"
+
+#include <cmath>
+#include <sstream>
+#include <unordered_set>
+
+namespace grasp::server {
+namespace {
+
+grpc::Status Invalid(const std::string& path, const std::string& reason) {
+  return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, path + ": " + reason);
+}
+
+std::string Index(const std::string& path, int i) { return path + "[" + std::to_string(i) + "]"; }
+
+// Expands to an early return of the first failed check.
+#define GRASP_RETURN_IF_ERROR(expr)      \
+  do {                                   \
+    const grpc::Status status_ = (expr); \
+    if (!status_.ok()) return status_;   \
+  } while (false)
+
+grpc::Status CheckFinite(double value, const std::string& path) {
+  if (!std::isfinite(value)) return Invalid(path, "not finite");
+  return grpc::Status::OK;
+}
+
+grpc::Status CheckNonNegative(double value, const std::string& path) {
+  GRASP_RETURN_IF_ERROR(CheckFinite(value, path));
+  if (value < 0.0) return Invalid(path, "expected >= 0, got " + std::to_string(value));
+  return grpc::Status::OK;
+}
+
+grpc::Status CheckVector(const v1::Vector3& v, const std::string& path) {
+  GRASP_RETURN_IF_ERROR(CheckFinite(v.x(), path + ".x"));
+  GRASP_RETURN_IF_ERROR(CheckFinite(v.y(), path + ".y"));
+  return CheckFinite(v.z(), path + ".z");
+}
+
+grpc::Status CheckQuaternion(const v1::Quaternion& q, const std::string& path) {
+  GRASP_RETURN_IF_ERROR(CheckFinite(q.x(), path + ".x"));
+  GRASP_RETURN_IF_ERROR(CheckFinite(q.y(), path + ".y"));
+  GRASP_RETURN_IF_ERROR(CheckFinite(q.z(), path + ".z"));
+  GRASP_RETURN_IF_ERROR(CheckFinite(q.w(), path + ".w"));
+  const double norm = std::sqrt(q.x() * q.x() + q.y() * q.y() + q.z() * q.z() + q.w() * q.w());
+  if (std::abs(norm - 1.0) > 1e-3) {
+    std::ostringstream s;
+    s << "not a unit quaternion (norm " << norm << ", expected 1 within 1e-3)";
+    return Invalid(path, s.str());
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status CheckPose(const v1::Pose& pose, const std::string& path) {
+  GRASP_RETURN_IF_ERROR(CheckVector(pose.position(), path + ".position"));
+  if (pose.has_orientation())
+    GRASP_RETURN_IF_ERROR(CheckQuaternion(pose.orientation(), path + ".orientation"));
+  return grpc::Status::OK;
+}
+
+grpc::Status CheckContacts(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
+                           const RequestLimits& limits, bool required) {
+  if (required && contacts.empty()) return Invalid("contacts", "expected at least one contact, got none");
+  if (contacts.size() > limits.max_contacts) {
+    return Invalid("contacts", "at most " + std::to_string(limits.max_contacts) + " contacts, got " +
+                                   std::to_string(contacts.size()));
+  }
+  for (int i = 0; i < contacts.size(); ++i) {
+    const v1::Contact& c = contacts[i];
+    const std::string path = Index("contacts", i);
+    if (c.finger().empty()) return Invalid(path + ".finger", "missing");
+    if (!c.has_position()) return Invalid(path + ".position", "missing");
+    GRASP_RETURN_IF_ERROR(CheckVector(c.position(), path + ".position"));
+    if (c.has_normal()) GRASP_RETURN_IF_ERROR(CheckVector(c.normal(), path + ".normal"));
+  }
+  return grpc::Status::OK;
+}
+
+}  // namespace
+
+grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits& limits) {
+  switch (hand.source_case()) {
+    case v1::HandSource::kHandId:
+      if (hand.hand_id().empty()) return Invalid("hand.hand_id", "empty");
+      return grpc::Status::OK;
+    case v1::HandSource::kDescription:
+      break;
+    case v1::HandSource::SOURCE_NOT_SET:
+      return Invalid("hand", "missing: expected hand_id or description");
+  }
+  const v1::HandDescription& d = hand.description();
+  const std::string path = "hand.description";
+  if (d.id().empty()) return Invalid(path + ".id", "missing");
+  if (d.urdf_source_case() == v1::HandDescription::kUrdfFile)
+    return Invalid(path + ".urdf_file", "not accepted over the wire: send the URDF text in urdf");
+  if (d.urdf().empty()) return Invalid(path + ".urdf", "missing");
+  if (d.urdf().size() > limits.max_urdf_bytes) {
+    return Invalid(path + ".urdf", std::to_string(d.urdf().size()) + " bytes, over the limit of " +
+                                       std::to_string(limits.max_urdf_bytes));
+  }
+  if (d.palm_link().empty()) return Invalid(path + ".palm_link", "missing");
+  if (d.fingers().empty()) return Invalid(path + ".fingers", "expected at least one finger, got none");
+  if (d.fingers_size() > limits.max_fingers) {
+    return Invalid(path + ".fingers", "at most " + std::to_string(limits.max_fingers) + " fingers, got " +
+                                          std::to_string(d.fingers_size()));
+  }
+  for (int i = 0; i < d.fingers_size(); ++i) {
+    const std::string fp = Index(path + ".fingers", i);
+    if (d.fingers(i).name().empty()) return Invalid(fp + ".name", "missing");
+    if (d.fingers(i).tip_link().empty()) return Invalid(fp + ".tip_link", "missing");
+    GRASP_RETURN_IF_ERROR(CheckVector(d.fingers(i).tip_offset(), fp + ".tip_offset"));
+  }
+  if (d.couplings_size() > limits.max_couplings) {
+    return Invalid(path + ".couplings", "at most " + std::to_string(limits.max_couplings) +
+                                            " couplings, got " + std::to_string(d.couplings_size()));
+  }
+  for (int i = 0; i < d.couplings_size(); ++i) {
+    const std::string cp = Index(path + ".couplings", i);
+    GRASP_RETURN_IF_ERROR(CheckFinite(d.couplings(i).multiplier(), cp + ".multiplier"));
+    GRASP_RETURN_IF_ERROR(CheckFinite(d.couplings(i).offset(), cp + ".offset"));
+  }
+  if (d.has_palm_frame()) GRASP_RETURN_IF_ERROR(CheckPose(d.palm_frame(), path + ".palm_frame"));
+  return grpc::Status::OK;
+}
+
+grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const RequestLimits& limits) {
+  GRASP_RETURN_IF_ERROR(ValidateHandSource(request.hand(), limits));
+  GRASP_RETURN_IF_ERROR(CheckContacts(request.contacts(), limits, true));
+  const v1::HumanHand& human = request.human();
+  if (!human.landmarks().empty())
+    return grpc::Status(grpc::StatusCode::UNIMPLEMENTED,
+                        "human.landmarks: deriving inputs from landmarks is not supported yet");
+  if (!human.has_palm_pose()) return Invalid("human.palm_pose", "missing");
+  GRASP_RETURN_IF_ERROR(CheckPose(human.palm_pose(), "human.palm_pose"));
+  GRASP_RETURN_IF_ERROR(CheckNonNegative(human.finger_length(), "human.finger_length"));
+  GRASP_RETURN_IF_ERROR(CheckNonNegative(human.reach(), "human.reach"));
+  const v1::PlanOptions& o = request.options();
+  GRASP_RETURN_IF_ERROR(CheckNonNegative(o.scale(), "options.scale"));
+  if (o.scale() == 0.0 && !(human.finger_length() > 0.0 && human.reach() > 0.0))
+    return Invalid(
+        "options.scale",
+        "0 means derive k from the human hand: give human.finger_length and human.reach (> 0), or a scale");
+  if (!v1::OrientationMode_IsValid(o.orientation_mode()))
+    return Invalid("options.orientation_mode", "unknown value " + std::to_string(o.orientation_mode()));
+  if (o.orientation_mode() == v1::ORIENTATION_MODE_FREE)
+    return grpc::Status(grpc::StatusCode::UNIMPLEMENTED,
+                        "options.orientation_mode: ORIENTATION_MODE_FREE is not supported yet");
+  GRASP_RETURN_IF_ERROR(CheckNonNegative(o.max_orientation_change(), "options.max_orientation_change"));
+  if (!v1::Solver_IsValid(o.solver()))
+    return Invalid("options.solver", "unknown value " + std::to_string(o.solver()));
+  if (o.has_time_budget()) {
+    const auto& d = o.time_budget();
+    const bool valid = d.seconds() >= 0 && d.nanos() >= 0 && d.nanos() < 1000000000;
+    if (!valid) return Invalid("options.time_budget", "expected a non-negative duration");
+    if (d.seconds() == 0 && d.nanos() == 0)
+      return Invalid("options.time_budget", "zero: leave it unset for no budget");
+    if (static_cast<double>(d.seconds()) + 1e-9 * d.nanos() > limits.max_time_budget_s)
+      return Invalid("options.time_budget",
+                     "over the limit of " + std::to_string(limits.max_time_budget_s) + " s");
+  }
+  if (o.num_starts() < 0 || o.num_starts() > limits.max_starts)
+    return Invalid("options.num_starts", "expected 0 (default) to " + std::to_string(limits.max_starts) +
+                                             ", got " + std::to_string(o.num_starts()));
+  return grpc::Status::OK;
+}
+
+grpc::Status ValidateContactFingers(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
+                                    const HandModel& model) {
+  std::unordered_set<std::string> seen;
+  for (int i = 0; i < contacts.size(); ++i) {
+    const std::string& finger = contacts[i].finger();
+    if (model.FindFinger(finger) < 0) {
+      std::string names;
+      for (const Finger& f : model.fingers()) names += (names.empty() ? "" : ", ") + f.name;
+      return Invalid(Index("contacts", i) + ".finger",
+                     "unknown finger '" + finger + "' (hand '" + model.id() + "' has " + names + ")");
+    }
+    if (!seen.insert(finger).second)
+      return Invalid(Index("contacts", i) + ".finger", "finger '" + finger + "' has two contacts");
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status ValidateEvaluateRequest(const v1::EvaluateDexterityRequest& request,
+                                     const RequestLimits& limits) {
+  GRASP_RETURN_IF_ERROR(ValidateHandSource(request.hand(), limits));
+  const bool by_joints = !request.joints().empty();
+  const bool by_pose = request.has_palm_pose() || !request.contacts().empty();
+  if (by_joints && by_pose)
+    return Invalid("joints", "give either joints, or palm_pose with contacts, not both");
+  if (!by_joints && !by_pose) return Invalid("joints", "expected every joint, or palm_pose with contacts");
+  if (by_joints) {
+    if (request.joints_size() > limits.max_joints)
+      return Invalid("joints", "at most " + std::to_string(limits.max_joints) + " joints, got " +
+                                   std::to_string(request.joints_size()));
+    for (int i = 0; i < request.joints_size(); ++i) {
+      if (request.joints(i).name().empty()) return Invalid(Index("joints", i) + ".name", "missing");
+      GRASP_RETURN_IF_ERROR(CheckFinite(request.joints(i).position(), Index("joints", i) + ".position"));
+    }
+    return grpc::Status::OK;
+  }
+  if (!request.has_palm_pose())
+    return Invalid("palm_pose", "missing (contacts need the palm pose to solve at)");
+  GRASP_RETURN_IF_ERROR(CheckPose(request.palm_pose(), "palm_pose"));
+  return CheckContacts(request.contacts(), limits, true);
+}
+
+grpc::Status ValidateJointStates(const google::protobuf::RepeatedPtrField<v1::JointState>& joints,
+                                 const HandModel& model) {
+  std::vector<bool> given(model.num_joints(), false);
+  for (int i = 0; i < joints.size(); ++i) {
+    const int j = model.FindJoint(joints[i].name());
+    if (j < 0)
+      return Invalid(Index("joints", i) + ".name",
+                     "unknown joint '" + joints[i].name() + "' of hand '" + model.id() + "'");
+    if (given[j])
+      return Invalid(Index("joints", i) + ".name", "joint '" + joints[i].name() + "' given twice");
+    given[j] = true;
+  }
+  for (int j = 0; j < model.num_joints(); ++j)
+    if (!given[j])
+      return Invalid("joints", "missing joint '" + model.joints()[j].name + "' (every joint must be given)");
+  return grpc::Status::OK;
+}
+
+}  // namespace grasp::server

@@ -1,0 +1,44 @@
+#pragma once
+
+// Request validation: every malformed request is answered INVALID_ARGUMENT with a message that
+// starts with the field path, e.g. "contacts[2].position.x: not finite". Checks run before any
+// conversion or solve; a request that passes cannot make the core throw for its shape.
+
+#include <grpcpp/support/status.h>
+
+#include <cstddef>
+
+#include "grasp/hand_model.h"
+#include "graspplan/v1/grasp_planner.pb.h"
+
+namespace grasp::server {
+
+namespace v1 = ::graspplan::v1;
+
+/// Size limits on what a request may carry.
+struct RequestLimits {
+  int max_contacts = 32;
+  int max_fingers = 16;  ///< in an inline hand description
+  int max_couplings = 64;
+  int max_joints = 128;  ///< EvaluateDexterity joint list
+  std::size_t max_urdf_bytes = 1 << 20;
+  int max_starts = 1000;
+  double max_time_budget_s = 60.0;
+};
+
+/// The hand source alone (hand_id or an inline description; never urdf_file over the wire).
+[[nodiscard]] grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits& limits);
+/// Everything in a PlanGraspRequest that does not need the hand model.
+[[nodiscard]] grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request,
+                                               const RequestLimits& limits);
+/// Contacts against the hand model: known, distinct fingers.
+[[nodiscard]] grpc::Status ValidateContactFingers(
+    const google::protobuf::RepeatedPtrField<v1::Contact>& contacts, const HandModel& model);
+/// Everything in an EvaluateDexterityRequest that does not need the hand model.
+[[nodiscard]] grpc::Status ValidateEvaluateRequest(const v1::EvaluateDexterityRequest& request,
+                                                   const RequestLimits& limits);
+/// Joint list against the hand model: every joint exactly once, known names.
+[[nodiscard]] grpc::Status ValidateJointStates(
+    const google::protobuf::RepeatedPtrField<v1::JointState>& joints, const HandModel& model);
+
+}  // namespace grasp::server

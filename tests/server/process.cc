@@ -1,0 +1,138 @@
+#include "process.h"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+#include <thread>
+
+namespace grasp::testing {
+namespace {
+
+// fork + exec with stdin/stdout/stderr redirected to files (empty path: /dev/null).
+int Spawn(const std::vector<std::string>& argv, const std::string& in, const std::string& out,
+          const std::string& err) {
+  const pid_t pid = fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    auto redirect = [](const std::string& path, int fd, int flags) {
+      const int f = open(path.empty() ? "/dev/null" : path.c_str(), flags, 0644);
+      if (f >= 0) dup2(f, fd);
+    };
+    redirect(in, 0, O_RDONLY);
+    redirect(out, 1, O_WRONLY | O_CREAT | O_TRUNC);
+    redirect(err, 2, O_WRONLY | O_CREAT | O_TRUNC);
+    std::vector<char*> args;
+    for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    execv(args[0], args.data());
+    _exit(127);
+  }
+  return pid;
+}
+
+// Waits for pid up to `timeout`; returns its exit code (128+signal if killed), or -1.
+int WaitFor(int pid, std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (true) {
+    int status = 0;
+    const pid_t r = waitpid(pid, &status, WNOHANG);
+    if (r == pid) return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    if (std::chrono::steady_clock::now() >= end) return -1;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+}
+
+}  // namespace
+
+std::string MakeTempDir() {
+  std::string pattern = (std::getenv("TMPDIR") ? std::string(std::getenv("TMPDIR")) : std::string("/tmp")) +
+                        "/graspd-test-XXXXXX";
+  if (mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
+  return pattern;
+}
+
+std::string ReadText(const std::string& path) {
+  std::ifstream in(path);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+void WriteText(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
+
+GraspdProcess::GraspdProcess(const std::vector<std::string>& extra_args) : dir_(MakeTempDir()) {
+  std::vector<std::string> argv = {GRASPD_PATH, "--listen", "127.0.0.1:0", "--port-file", dir_ + "/port"};
+  argv.insert(argv.end(), extra_args.begin(), extra_args.end());
+  pid_ = Spawn(argv, "", "", dir_ + "/stderr");
+  const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (std::chrono::steady_clock::now() < end) {
+    const std::string port = ReadText(dir_ + "/port");
+    if (!port.empty()) {
+      port_ = std::stoi(port);
+      return;
+    }
+    exit_code_ = WaitFor(pid_, std::chrono::milliseconds(0));
+    if (exit_code_ >= 0) {
+      pid_ = -1;
+      return;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+}
+
+GraspdProcess::~GraspdProcess() {
+  if (pid_ > 0) {
+    kill(pid_, SIGKILL);
+    WaitFor(pid_, std::chrono::seconds(10));
+  }
+  std::error_code ec;
+  std::filesystem::remove_all(dir_, ec);
+}
+
+bool GraspdProcess::Alive() {
+  if (pid_ <= 0) return false;
+  const int code = WaitFor(pid_, std::chrono::milliseconds(0));
+  if (code >= 0) {
+    exit_code_ = code;
+    pid_ = -1;
+    return false;
+  }
+  return true;
+}
+
+int GraspdProcess::Stop(int signal, std::chrono::milliseconds timeout) {
+  if (pid_ <= 0) return exit_code_;
+  kill(pid_, signal);
+  exit_code_ = WaitFor(pid_, timeout);
+  if (exit_code_ >= 0) pid_ = -1;
+  return exit_code_;
+}
+
+std::string GraspdProcess::log() const { return ReadText(dir_ + "/stderr"); }
+
+CommandResult RunCommand(const std::vector<std::string>& argv, const std::string& input,
+                         std::chrono::seconds timeout) {
+  const std::string dir = MakeTempDir();
+  WriteText(dir + "/in", input);
+  const int pid = Spawn(argv, dir + "/in", dir + "/out", dir + "/err");
+  CommandResult r;
+  r.exit_code = WaitFor(pid, timeout);
+  if (r.exit_code < 0) {
+    kill(pid, SIGKILL);
+    WaitFor(pid, std::chrono::seconds(10));
+  }
+  r.out = ReadText(dir + "/out");
+  r.err = ReadText(dir + "/err");
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);
+  return r;
+}
+
+}  // namespace grasp::testing

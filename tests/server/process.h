@@ -1,0 +1,53 @@
+#pragma once
+
+// Real processes for the integration tests: a graspd on a free loopback port, and one-shot
+// commands (graspctl) with their output.
+
+#include <chrono>
+#include <string>
+#include <vector>
+
+namespace grasp::testing {
+
+/// A graspd child process listening on 127.0.0.1 with a port it picked itself (--listen
+/// 127.0.0.1:0 --port-file). The destructor kills it if it still runs.
+class GraspdProcess {
+ public:
+  explicit GraspdProcess(const std::vector<std::string>& extra_args = {});
+  ~GraspdProcess();
+  GraspdProcess(const GraspdProcess&) = delete;
+  GraspdProcess& operator=(const GraspdProcess&) = delete;
+
+  /// False if it exited before it served (see exit_code() and log()).
+  [[nodiscard]] bool serving() const { return port_ > 0; }
+  [[nodiscard]] int port() const { return port_; }
+  [[nodiscard]] std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
+  [[nodiscard]] bool Alive();
+  /// Sends `signal` and waits up to `timeout`; returns the exit code, or -1 if it did not exit.
+  int Stop(int signal, std::chrono::milliseconds timeout);
+  [[nodiscard]] int exit_code() const { return exit_code_; }
+  /// Everything it wrote to stderr so far.
+  [[nodiscard]] std::string log() const;
+
+ private:
+  std::string dir_;
+  int pid_ = -1;
+  int port_ = 0;
+  int exit_code_ = -1;
+};
+
+struct CommandResult {
+  int exit_code = -1;
+  std::string out, err;
+};
+
+/// Runs argv[0] with arguments, optional standard input text; waits (bounded) for it to end.
+CommandResult RunCommand(const std::vector<std::string>& argv, const std::string& input = "",
+                         std::chrono::seconds timeout = std::chrono::seconds(120));
+
+/// A fresh temporary directory.
+std::string MakeTempDir();
+std::string ReadText(const std::string& path);
+void WriteText(const std::string& path, const std::string& text);
+
+}  // namespace grasp::testing

@@ -1,0 +1,601 @@
+// Integration tests: a real graspd process on a loopback port, the C++ client and graspctl.
+
+#include <google/protobuf/util/json_util.h>
+#include <google/protobuf/util/message_differencer.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <atomic>
+#include <cmath>
+#include <thread>
+
+#include "grasp/builtin_hands.h"
+#include "grasp/kinematics.h"
+#include "grasp_client.h"
+#include "process.h"
+
+namespace grasp::testing {
+namespace {
+
+namespace v1 = ::graspplan::v1;
+using ::grpc::StatusCode;
+using ServingStatus = ::grpc::health::v1::HealthCheckResponse::ServingStatus;
+
+const std::string kPaperFile = std::string(GRASP_TEST_DATA_DIR) + "/paper_sphere.request.json";
+
+v1::PlanGraspRequest PaperRequest() {
+  v1::PlanGraspRequest r;
+  const auto status = google::protobuf::util::JsonStringToMessage(ReadText(kPaperFile), &r);
+  EXPECT_TRUE(status.ok()) << status.message();
+  return r;
+}
+
+template <typename Message>
+Message ParseJson(const std::string& text) {
+  Message m;
+  const auto status = google::protobuf::util::JsonStringToMessage(text, &m);
+  EXPECT_TRUE(status.ok()) << status.message() << "\n" << text;
+  return m;
+}
+
+std::string ToJson(const google::protobuf::Message& m) {
+  std::string out;
+  (void)google::protobuf::util::MessageToJsonString(m, &out);
+  return out;
+}
+
+// Everything of an answer but its timing.
+v1::PlanGraspResponse WithoutTiming(v1::PlanGraspResponse r) {
+  r.mutable_stats()->clear_solve_time();
+  return r;
+}
+
+void ExpectHealthy(client::GraspClient& client) {
+  ServingStatus serving{};
+  const grpc::Status s = client.Health(&serving);
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(serving, ::grpc::health::v1::HealthCheckResponse::SERVING);
+}
+
+// Fingertips of the answer, recomputed with the core's own kinematics from the returned joints.
+void ExpectOnContacts(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse& response) {
+  const HandModelPtr hand = MakeBh3Hand();
+  ASSERT_EQ(response.joints_size(), hand->num_joints());
+  Eigen::VectorXd theta(hand->num_joints());
+  for (const v1::JointState& j : response.joints()) {
+    const int i = hand->FindJoint(j.name());
+    ASSERT_GE(i, 0) << j.name();
+    theta[i] = j.position();
+    EXPECT_GE(j.position(), hand->joints()[i].lower) << j.name();
+    EXPECT_LE(j.position(), hand->joints()[i].upper) << j.name();
+  }
+  const auto& p = response.palm_pose().position();
+  const auto& q = response.palm_pose().orientation();
+  Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+  X_WL.linear() = Eigen::Quaterniond(q.w(), q.x(), q.y(), q.z()).normalized().toRotationMatrix();
+  X_WL.translation() << p.x(), p.y(), p.z();
+  for (const v1::Contact& c : request.contacts()) {
+    const Eigen::Vector3d tip = X_WL * FingertipPosition(*hand, hand->FindFinger(c.finger()), theta);
+    EXPECT_LE((tip - Eigen::Vector3d(c.position().x(), c.position().y(), c.position().z())).norm(), 1e-6)
+        << c.finger();
+  }
+}
+
+v1::EvaluateDexterityRequest EvaluateAnswer(const v1::PlanGraspResponse& answer) {
+  v1::EvaluateDexterityRequest e;
+  e.mutable_hand()->set_hand_id("bh3");
+  for (const v1::JointState& j : answer.joints()) {
+    v1::JointState* s = e.add_joints();
+    s->set_name(j.name());
+    s->set_position(j.position());
+  }
+  return e;
+}
+
+// One server for the tests that do not stop it; a hands directory with the D'Claw URDF.
+class Service : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    hands_dir_ = new std::string(MakeTempDir());
+    WriteText(*hands_dir_ + "/dclaw.hand.json", R"({
+      "id": "dclaw",
+      "urdf_file": ")" + std::string(GRASP_SHARED_DIR) +
+                                                    R"(/hands/dclaw_gripper/dclaw_gripper.urdf",
+      "palm_link": "base_link",
+      "fingers": [{"name": "f1", "tip_link": "link_f1_head"}, {"name": "f2", "tip_link": "link_f2_head"},
+                  {"name": "f3", "tip_link": "link_f3_head"}]
+    })");
+    server_ = new GraspdProcess({"--hands-dir", *hands_dir_, "--max-concurrent-solves", "16"});
+  }
+  static void TearDownTestSuite() {
+    delete server_;
+    delete hands_dir_;
+  }
+  void SetUp() override {
+    ASSERT_TRUE(server_->serving()) << server_->log();
+    client_ = std::make_unique<client::GraspClient>(server_->address());
+  }
+
+  static GraspdProcess* server_;
+  static std::string* hands_dir_;
+  std::unique_ptr<client::GraspClient> client_;
+};
+GraspdProcess* Service::server_ = nullptr;
+std::string* Service::hands_dir_ = nullptr;
+
+TEST_F(Service, PaperScenarioThroughTheCppClient) {
+  const v1::PlanGraspRequest request = PaperRequest();
+  v1::PlanGraspResponse response;
+  const grpc::Status s = client_->PlanGrasp(request, &response);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL) << response.message();
+  ExpectOnContacts(request, response);
+  EXPECT_GT(response.dexterity(), response.initial_dexterity() + 0.5);
+  EXPECT_NEAR(response.initial_palm_pose().position().x(), 0.0475, 1e-12);
+  EXPECT_EQ(response.fingers_size(), 3);
+  for (const v1::FingerResult& f : response.fingers()) EXPECT_TRUE(f.reached()) << f.name();
+  EXPECT_FALSE(response.limiting_joint().empty());
+
+  // EvaluateDexterity of the answer gives back the same DXT.
+  v1::EvaluateDexterityResponse evaluated;
+  const grpc::Status e = client_->EvaluateDexterity(EvaluateAnswer(response), &evaluated);
+  ASSERT_TRUE(e.ok()) << e.error_message();
+  EXPECT_EQ(evaluated.dexterity(), response.dexterity());
+  EXPECT_TRUE(evaluated.within_limits());
+  EXPECT_EQ(evaluated.limiting_joint(), response.limiting_joint());
+  ASSERT_EQ(evaluated.fingers_size(), 3);
+  EXPECT_GE(evaluated.fingers(0).manipulability(), 0.0);
+
+  // And at the answer's palm pose, finger IK finds every contact.
+  v1::EvaluateDexterityRequest by_pose;
+  by_pose.mutable_hand()->set_hand_id("bh3");
+  *by_pose.mutable_palm_pose() = response.palm_pose();
+  *by_pose.mutable_contacts() = request.contacts();
+  v1::EvaluateDexterityResponse at_pose;
+  ASSERT_TRUE(client_->EvaluateDexterity(by_pose, &at_pose).ok());
+  for (const v1::FingerResult& f : at_pose.fingers()) {
+    EXPECT_TRUE(f.reached()) << f.name();
+    EXPECT_LE(f.residual(), 1e-6);
+  }
+}
+
+TEST_F(Service, ListHandsAndHealth) {
+  ExpectHealthy(*client_);
+  ServingStatus serving{};
+  ASSERT_TRUE(client_->Health(&serving, "graspplan.v1.GraspPlanner").ok());
+  EXPECT_EQ(serving, ::grpc::health::v1::HealthCheckResponse::SERVING);
+  v1::ListHandsResponse hands;
+  ASSERT_TRUE(client_->ListHands(&hands).ok());
+  ASSERT_EQ(hands.hands_size(), 2);
+  EXPECT_EQ(hands.hands(0).id(), "bh3");
+  EXPECT_EQ(hands.hands(0).source(), "built-in");
+  EXPECT_EQ(hands.hands(0).fingers_size(), 3);
+  EXPECT_EQ(hands.hands(0).joints_size(), 9);
+  EXPECT_EQ(hands.hands(0).fingers(1).name(), "index");
+  EXPECT_EQ(hands.hands(0).fingers(1).joints(2), "index_flex2");
+  EXPECT_EQ(hands.hands(1).id(), "dclaw");
+  EXPECT_EQ(hands.hands(1).joints_size(), 9);
+  EXPECT_NE(hands.hands(1).source().find("dclaw.hand.json"), std::string::npos);
+}
+
+TEST_F(Service, RequestIdIsEchoed) {
+  client::CallOptions options;
+  std::string echoed;
+  options.request_id = "test-1234";
+  options.response_request_id = &echoed;
+  v1::ListHandsResponse hands;
+  ASSERT_TRUE(client_->ListHands(&hands, options).ok());
+  EXPECT_EQ(echoed, "test-1234");
+  options.request_id.clear();
+  ASSERT_TRUE(client_->ListHands(&hands, options).ok());
+  EXPECT_EQ(echoed.size(), 16u);  // generated
+  EXPECT_NE(server_->log().find("request_id=test-1234"), std::string::npos);
+}
+
+TEST_F(Service, InlineHandDescription) {
+  v1::PlanGraspRequest request;
+  v1::HandDescription* d = request.mutable_hand()->mutable_description();
+  d->set_id("dclaw-inline");
+  d->set_urdf(ReadText(std::string(GRASP_SHARED_DIR) + "/hands/dclaw_gripper/dclaw_gripper.urdf"));
+  d->set_palm_link("base_link");
+  for (int i = 1; i <= 3; ++i) {
+    v1::FingerDescription* f = d->add_fingers();
+    f->set_name("f" + std::to_string(i));
+    f->set_tip_link("link_f" + std::to_string(i) + "_head");
+  }
+  // Contacts at the mid-range fingertips (FK_TIPS.md) with the palm at the origin: DXT 1 is possible.
+  const double tips[3][3] = {{0.2160, 0.1045, 0.0109}, {0.2158, -0.0447, -0.0956}, {0.2170, -0.0595, 0.0872}};
+  for (int i = 0; i < 3; ++i) {
+    v1::Contact* c = request.add_contacts();
+    c->set_finger("f" + std::to_string(i + 1));
+    c->mutable_position()->set_x(tips[i][0]);
+    c->mutable_position()->set_y(tips[i][1]);
+    c->mutable_position()->set_z(tips[i][2]);
+  }
+  request.mutable_human()->mutable_palm_pose()->mutable_position()->set_x(0.01);
+  request.mutable_options()->set_scale(1.0);
+  v1::PlanGraspResponse response;
+  const grpc::Status s = client_->PlanGrasp(request, &response);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL) << response.message();
+  EXPECT_GT(response.dexterity(), 0.99);
+}
+
+// One request per validation rule: the status code and the field path at the start of the message.
+struct Rule {
+  const char* name;
+  std::function<void(v1::PlanGraspRequest&)> mutate;
+  StatusCode code;
+  const char* message_prefix;
+};
+
+TEST_F(Service, EveryValidationRule) {
+  const std::vector<Rule> rules = {
+      {"non-finite contact", [](auto& r) { r.mutable_contacts(1)->mutable_position()->set_x(NAN); },
+       StatusCode::INVALID_ARGUMENT, "contacts[1].position.x: not finite"},
+      {"infinite normal", [](auto& r) { r.mutable_contacts(0)->mutable_normal()->set_z(INFINITY); },
+       StatusCode::INVALID_ARGUMENT, "contacts[0].normal.z: not finite"},
+      {"missing position", [](auto& r) { r.mutable_contacts(2)->clear_position(); },
+       StatusCode::INVALID_ARGUMENT, "contacts[2].position: missing"},
+      {"unknown finger", [](auto& r) { r.mutable_contacts(0)->set_finger("ring"); },
+       StatusCode::INVALID_ARGUMENT, "contacts[0].finger: unknown finger 'ring'"},
+      {"duplicate finger", [](auto& r) { r.mutable_contacts(2)->set_finger("thumb"); },
+       StatusCode::INVALID_ARGUMENT, "contacts[2].finger: finger 'thumb' has two contacts"},
+      {"no contacts", [](auto& r) { r.clear_contacts(); }, StatusCode::INVALID_ARGUMENT,
+       "contacts: expected at least one"},
+      {"missing hand", [](auto& r) { r.clear_hand(); }, StatusCode::INVALID_ARGUMENT, "hand: missing"},
+      {"unknown hand id", [](auto& r) { r.mutable_hand()->set_hand_id("shadow"); }, StatusCode::NOT_FOUND,
+       "hand.hand_id: no hand 'shadow'"},
+      {"zero quaternion",
+       [](auto& r) {
+         auto* o = r.mutable_human()->mutable_palm_pose()->mutable_orientation();
+         o->set_x(0), o->set_y(0), o->set_z(0), o->set_w(0);
+       },
+       StatusCode::INVALID_ARGUMENT, "human.palm_pose.orientation: not a unit quaternion"},
+      {"non-unit quaternion",
+       [](auto& r) { r.mutable_human()->mutable_palm_pose()->mutable_orientation()->set_w(1.5); },
+       StatusCode::INVALID_ARGUMENT, "human.palm_pose.orientation: not a unit quaternion"},
+      {"NaN quaternion",
+       [](auto& r) { r.mutable_human()->mutable_palm_pose()->mutable_orientation()->set_y(NAN); },
+       StatusCode::INVALID_ARGUMENT, "human.palm_pose.orientation.y: not finite"},
+      {"missing palm pose", [](auto& r) { r.mutable_human()->clear_palm_pose(); },
+       StatusCode::INVALID_ARGUMENT, "human.palm_pose: missing"},
+      {"negative finger length", [](auto& r) { r.mutable_human()->set_finger_length(-1); },
+       StatusCode::INVALID_ARGUMENT, "human.finger_length: expected >= 0"},
+      {"no way to the scale",
+       [](auto& r) {
+         r.mutable_options()->set_scale(0);
+         r.mutable_human()->set_reach(0);
+       },
+       StatusCode::INVALID_ARGUMENT, "options.scale: 0 means derive"},
+      {"negative scale", [](auto& r) { r.mutable_options()->set_scale(-2); }, StatusCode::INVALID_ARGUMENT,
+       "options.scale: expected >= 0"},
+      {"unknown solver", [](auto& r) { r.mutable_options()->set_solver(static_cast<v1::Solver>(99)); },
+       StatusCode::INVALID_ARGUMENT, "options.solver: unknown value 99"},
+      {"negative budget", [](auto& r) { r.mutable_options()->mutable_time_budget()->set_seconds(-1); },
+       StatusCode::INVALID_ARGUMENT, "options.time_budget: expected a non-negative duration"},
+      {"too many starts", [](auto& r) { r.mutable_options()->set_num_starts(5000); },
+       StatusCode::INVALID_ARGUMENT, "options.num_starts: expected 0 (default) to 1000"},
+      {"malformed inline URDF",
+       [](auto& r) {
+         auto* d = r.mutable_hand()->mutable_description();
+         d->set_id("broken");
+         d->set_urdf("<robot name='x'><link name='palm'>");
+         d->set_palm_link("palm");
+         d->add_fingers()->set_name("f");
+         d->mutable_fingers(0)->set_tip_link("tip");
+       },
+       StatusCode::INVALID_ARGUMENT, "hand.description.urdf: malformed"},
+      {"URDF file over the wire",
+       [](auto& r) {
+         auto* d = r.mutable_hand()->mutable_description();
+         d->set_id("sneaky");
+         d->set_urdf_file("/etc/passwd");
+       },
+       StatusCode::INVALID_ARGUMENT, "hand.description.urdf_file: not accepted over the wire"},
+      {"oversize URDF",
+       [](auto& r) {
+         auto* d = r.mutable_hand()->mutable_description();
+         d->set_id("big");
+         d->set_urdf(std::string(1100000, ' '));
+       },
+       StatusCode::INVALID_ARGUMENT, "hand.description.urdf: 1100000 bytes, over the limit of 1048576"},
+      {"too many contacts",
+       [](auto& r) {
+         for (int i = 0; i < 40; ++i) *r.add_contacts() = r.contacts(0);
+       },
+       StatusCode::INVALID_ARGUMENT, "contacts: at most 32 contacts, got 43"},
+      {"oversize message",
+       [](auto& r) {
+         auto* d = r.mutable_hand()->mutable_description();
+         d->set_id("huge");
+         d->set_urdf(std::string(5 << 20, ' '));
+       },
+       StatusCode::RESOURCE_EXHAUSTED, ""},
+      {"landmarks not supported yet", [](auto& r) { r.mutable_human()->add_landmarks(); },
+       StatusCode::UNIMPLEMENTED, "human.landmarks:"},
+      {"free orientation not supported yet",
+       [](auto& r) { r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE); },
+       StatusCode::UNIMPLEMENTED, "options.orientation_mode:"},
+  };
+  for (const Rule& rule : rules) {
+    v1::PlanGraspRequest request = PaperRequest();
+    rule.mutate(request);
+    v1::PlanGraspResponse response;
+    const grpc::Status s = client_->PlanGrasp(request, &response);
+    EXPECT_EQ(s.error_code(), rule.code) << rule.name << ": " << s.error_message();
+    EXPECT_EQ(s.error_message().rfind(rule.message_prefix, 0), 0u) << rule.name << ": " << s.error_message();
+  }
+
+  // EvaluateDexterity has rules of its own.
+  v1::PlanGraspResponse answer;
+  ASSERT_TRUE(client_->PlanGrasp(PaperRequest(), &answer).ok());
+  const std::vector<std::pair<std::function<void(v1::EvaluateDexterityRequest&)>, std::string>>
+      evaluate_rules = {
+          {[](auto& e) { e.mutable_joints()->RemoveLast(); }, "joints: missing joint 'middle_flex2'"},
+          {[](auto& e) { e.mutable_joints(0)->set_name("nope"); }, "joints[0].name: unknown joint 'nope'"},
+          {[](auto& e) { e.mutable_joints(1)->set_name(e.joints(0).name()); },
+           "joints[1].name: joint 'thumb_lateral' given twice"},
+          {[](auto& e) { e.mutable_joints(3)->set_position(NAN); }, "joints[3].position: not finite"},
+          {[](auto& e) { e.mutable_palm_pose(); },
+           "joints: give either joints, or palm_pose with contacts, not both"},
+          {[](auto& e) { e.clear_joints(); }, "joints: expected every joint, or palm_pose with contacts"},
+      };
+  for (const auto& [mutate, prefix] : evaluate_rules) {
+    v1::EvaluateDexterityRequest request = EvaluateAnswer(answer);
+    mutate(request);
+    v1::EvaluateDexterityResponse response;
+    const grpc::Status s = client_->EvaluateDexterity(request, &response);
+    EXPECT_EQ(s.error_code(), StatusCode::INVALID_ARGUMENT) << prefix << ": " << s.error_message();
+    EXPECT_EQ(s.error_message().rfind(prefix, 0), 0u) << s.error_message();
+  }
+  ExpectHealthy(*client_);  // nothing of that hurt the server
+  EXPECT_TRUE(server_->Alive());
+}
+
+TEST_F(Service, OneMillisecondDeadline) {
+  client::CallOptions options;
+  options.timeout = std::chrono::milliseconds(1);
+  v1::PlanGraspResponse response;
+  const auto start = std::chrono::steady_clock::now();
+  const grpc::Status s = client_->PlanGrasp(PaperRequest(), &response, options);
+  EXPECT_EQ(s.error_code(), StatusCode::DEADLINE_EXCEEDED) << s.error_message();
+  // Bounded, not a speed figure: a call that waited for the full solve would take far longer.
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(1));
+  ExpectHealthy(*client_);
+  ASSERT_TRUE(client_->PlanGrasp(PaperRequest(), &response).ok());
+  EXPECT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL);
+}
+
+// Requests that differ: the paper's contacts turned about the sphere's axis, one start each.
+std::vector<v1::PlanGraspRequest> VariedRequests(int n) {
+  std::vector<v1::PlanGraspRequest> out;
+  for (int i = 0; i < n; ++i) {
+    v1::PlanGraspRequest r = PaperRequest();
+    const double a = 0.05 * (i - n / 2);
+    for (v1::Contact& c : *r.mutable_contacts()) {
+      const double x = c.position().x(), y = c.position().y();
+      c.mutable_position()->set_x(std::cos(a) * x - std::sin(a) * y);
+      c.mutable_position()->set_y(std::sin(a) * x + std::cos(a) * y);
+    }
+    r.mutable_options()->set_num_starts(1);
+    out.push_back(r);
+  }
+  return out;
+}
+
+TEST_F(Service, SixteenConcurrentClientsAgreeWithSequentialAnswers) {
+  const std::vector<v1::PlanGraspRequest> requests = VariedRequests(10);
+  std::vector<v1::PlanGraspResponse> sequential(requests.size());
+  for (size_t i = 0; i < requests.size(); ++i) {
+    ASSERT_TRUE(client_->PlanGrasp(requests[i], &sequential[i]).ok());
+    EXPECT_EQ(sequential[i].status(), v1::PLAN_STATUS_OPTIMAL) << sequential[i].message();
+  }
+  std::atomic<int> ok{0}, same{0};
+  std::vector<std::thread> clients;
+  for (int c = 0; c < 16; ++c) {
+    clients.emplace_back([&, c] {
+      client::GraspClient own(server_->address());  // each client its own channel
+      for (int k = 0; k < 50; ++k) {
+        const size_t i = static_cast<size_t>(c + k) % requests.size();
+        v1::PlanGraspResponse response;
+        client::CallOptions options;
+        options.timeout = std::chrono::seconds(120);
+        if (!own.PlanGrasp(requests[i], &response, options).ok()) continue;
+        ++ok;
+        if (google::protobuf::util::MessageDifferencer::Equals(WithoutTiming(response),
+                                                               WithoutTiming(sequential[i])))
+          ++same;
+      }
+    });
+  }
+  for (std::thread& t : clients) t.join();
+  EXPECT_EQ(ok.load(), 800);
+  EXPECT_EQ(same.load(), 800);
+  ExpectHealthy(*client_);
+}
+
+TEST_F(Service, StreamPlanGraspIsNotImplementedYet) {
+  auto stub =
+      v1::GraspPlanner::NewStub(grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  auto stream = stub->StreamPlanGrasp(&context);
+  stream->Write(PaperRequest());
+  stream->WritesDone();
+  v1::PlanGraspResponse response;
+  EXPECT_FALSE(stream->Read(&response));
+  EXPECT_EQ(stream->Finish().error_code(), StatusCode::UNIMPLEMENTED);
+}
+
+// ---- graspctl ----
+
+CommandResult Graspctl(const GraspdProcess& server, std::vector<std::string> args,
+                       const std::string& input = "") {
+  args.insert(args.begin(), {GRASPCTL_PATH, "--server", server.address()});
+  return RunCommand(args, input);
+}
+
+TEST_F(Service, GraspctlPlanEvaluateHandsHealth) {
+  const CommandResult plan = Graspctl(*server_, {"plan", kPaperFile});
+  ASSERT_EQ(plan.exit_code, 0) << plan.err;
+  const auto answer = ParseJson<v1::PlanGraspResponse>(plan.out);
+  EXPECT_EQ(answer.status(), v1::PLAN_STATUS_OPTIMAL);
+  ExpectOnContacts(PaperRequest(), answer);
+  v1::PlanGraspResponse direct;
+  ASSERT_TRUE(client_->PlanGrasp(PaperRequest(), &direct).ok());
+  EXPECT_TRUE(
+      google::protobuf::util::MessageDifferencer::Equals(WithoutTiming(answer), WithoutTiming(direct)));
+
+  // Standard input works too, and evaluate gives back the plan's DXT.
+  const CommandResult evaluate = Graspctl(*server_, {"evaluate", "-"}, ToJson(EvaluateAnswer(answer)));
+  ASSERT_EQ(evaluate.exit_code, 0) << evaluate.err;
+  EXPECT_EQ(ParseJson<v1::EvaluateDexterityResponse>(evaluate.out).dexterity(), answer.dexterity());
+
+  const CommandResult hands = Graspctl(*server_, {"hands"});
+  ASSERT_EQ(hands.exit_code, 0) << hands.err;
+  EXPECT_EQ(ParseJson<v1::ListHandsResponse>(hands.out).hands(0).id(), "bh3");
+
+  const CommandResult health = Graspctl(*server_, {"health"});
+  EXPECT_EQ(health.exit_code, 0) << health.err;
+  EXPECT_NE(health.out.find("SERVING"), std::string::npos);
+}
+
+TEST_F(Service, GraspctlExitCodes) {
+  EXPECT_EQ(Graspctl(*server_, {}).exit_code, 2);        // no subcommand
+  EXPECT_EQ(Graspctl(*server_, {"plan"}).exit_code, 2);  // no file
+  EXPECT_EQ(Graspctl(*server_, {"plan", "/nonexistent.json"}).exit_code, 2);
+  EXPECT_EQ(Graspctl(*server_, {"plan", "-"}, "{not json").exit_code, 2);
+  EXPECT_EQ(RunCommand({GRASPCTL_PATH, "--help"}).exit_code, 0);
+
+  // An RPC error: code and message on stderr.
+  v1::PlanGraspRequest bad = PaperRequest();
+  bad.mutable_contacts(0)->set_finger("ring");
+  const CommandResult rpc = Graspctl(*server_, {"plan", "-"}, ToJson(bad));
+  EXPECT_EQ(rpc.exit_code, 3);
+  EXPECT_NE(rpc.err.find("INVALID_ARGUMENT"), std::string::npos) << rpc.err;
+  EXPECT_NE(rpc.err.find("contacts[0].finger"), std::string::npos) << rpc.err;
+
+  // No server there: an RPC error too.
+  const CommandResult down =
+      RunCommand({GRASPCTL_PATH, "--server", "127.0.0.1:1", "--timeout", "2", "health"});
+  EXPECT_EQ(down.exit_code, 3) << down.err;
+
+  // A plan that is answered but not OPTIMAL: the response is printed, the exit code says so.
+  v1::PlanGraspRequest far = PaperRequest();
+  far.mutable_contacts(0)->mutable_position()->set_y(-1.0);
+  const CommandResult unreachable = Graspctl(*server_, {"plan", "-"}, ToJson(far));
+  EXPECT_EQ(unreachable.exit_code, 4) << unreachable.err;
+  EXPECT_EQ(ParseJson<v1::PlanGraspResponse>(unreachable.out).status(), v1::PLAN_STATUS_UNREACHABLE);
+}
+
+// ---- servers of their own ----
+
+TEST(Graspd, HelpDocumentsEveryFlag) {
+  const CommandResult help = RunCommand({GRASPD_PATH, "--help"});
+  EXPECT_EQ(help.exit_code, 0);
+  for (const char* flag : {"--listen", "--hands-dir", "--max-concurrent-solves", "--log-level",
+                           "--log-format", "--shutdown-grace", "--max-message-bytes", "--port-file"})
+    EXPECT_NE(help.out.find(flag), std::string::npos) << flag;
+}
+
+TEST(Graspd, AdmissionIsBounded) {
+  GraspdProcess server({"--max-concurrent-solves", "1"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  std::atomic<int> ok{0}, exhausted{0}, other{0};
+  std::vector<std::thread> threads;
+  for (int i = 0; i < 6; ++i) {
+    threads.emplace_back([&] {
+      client::GraspClient c(server.address());
+      v1::PlanGraspResponse response;
+      const grpc::Status s = c.PlanGrasp(PaperRequest(), &response);
+      if (s.ok()) {
+        ++ok;
+      } else if (s.error_code() == StatusCode::RESOURCE_EXHAUSTED &&
+                 s.error_message().find("--max-concurrent-solves") != std::string::npos) {
+        ++exhausted;
+      } else {
+        ++other;
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  EXPECT_GE(ok.load(), 1);
+  EXPECT_GE(exhausted.load(), 1);
+  EXPECT_EQ(other.load(), 0);
+  EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
+}
+
+TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
+  GraspdProcess server({"--max-concurrent-solves", "64", "--shutdown-grace", "30"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  std::atomic<int> completed{0}, unavailable{0}, other{0}, started{0};
+  std::vector<std::thread> threads;
+  for (int i = 0; i < 20; ++i) {
+    threads.emplace_back([&] {
+      client::GraspClient c(server.address());
+      client::CallOptions options;
+      options.timeout = std::chrono::seconds(60);
+      v1::PlanGraspResponse response;
+      ++started;
+      const grpc::Status s = c.PlanGrasp(PaperRequest(), &response, options);
+      if (s.ok() && response.status() == v1::PLAN_STATUS_OPTIMAL) {
+        ++completed;
+      } else if (s.error_code() == StatusCode::UNAVAILABLE) {
+        ++unavailable;
+      } else {
+        ++other;
+      }
+    });
+  }
+  while (started.load() < 20) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  std::this_thread::sleep_for(std::chrono::milliseconds(150));  // the calls reach the server
+  const int code = server.Stop(SIGTERM, std::chrono::seconds(60));
+  for (std::thread& t : threads) t.join();  // none hangs: each has returned
+  EXPECT_EQ(code, 0) << server.log();
+  EXPECT_EQ(completed.load() + unavailable.load(), 20);
+  EXPECT_EQ(other.load(), 0);
+  EXPECT_GE(completed.load(), 1);  // those in flight were finished, not dropped
+  EXPECT_NE(server.log().find("draining"), std::string::npos);
+}
+
+TEST(Graspd, BrokenHandsDirectoryStopsStartUp) {
+  const std::string dir = MakeTempDir();
+  WriteText(dir + "/a_good.hand.json",
+            R"({"id": "dclaw", "urdf_file": ")" + std::string(GRASP_SHARED_DIR) +
+                R"(/hands/dclaw_gripper/dclaw_gripper.urdf", "palm_link": "base_link",
+      "fingers": [{"name": "f1", "tip_link": "link_f1_head"}]})");
+  WriteText(dir + "/b_bad.hand.json",
+            R"({"id": "claw2", "urdf_file": ")" + std::string(GRASP_SHARED_DIR) +
+                R"(/hands/dclaw_gripper/dclaw_gripper.urdf", "palm_link": "base_link",
+      "fingers": [{"name": "f1", "tip_link": "link_f9_head"}]})");
+  GraspdProcess server({"--hands-dir", dir});
+  EXPECT_FALSE(server.serving());
+  EXPECT_EQ(server.exit_code(), 1);
+  EXPECT_NE(server.log().find("b_bad.hand.json: fingers[0] ('f1').tip_link: no link 'link_f9_head'"),
+            std::string::npos)
+      << server.log();
+
+  WriteText(dir + "/b_bad.hand.json", R"({"id": "claw2", "palm_lnk": "x"})");
+  GraspdProcess typo({"--hands-dir", dir});
+  EXPECT_FALSE(typo.serving());
+  EXPECT_NE(typo.log().find("b_bad.hand.json: not a HandDescription in proto3 JSON"), std::string::npos)
+      << typo.log();
+}
+
+TEST(Graspd, JsonLogLines) {
+  GraspdProcess server({"--log-format", "json"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  client::GraspClient c(server.address());
+  v1::ListHandsResponse hands;
+  client::CallOptions options;
+  options.request_id = "json-7";
+  ASSERT_TRUE(c.ListHands(&hands, options).ok());
+  EXPECT_EQ(server.Stop(SIGINT, std::chrono::seconds(30)), 0);
+  const std::string log = server.log();
+  EXPECT_NE(log.find(R"("event":"rpc","method":"ListHands","request_id":"json-7")"), std::string::npos)
+      << log;
+}
+
+}  // namespace
+}  // namespace grasp::testing
