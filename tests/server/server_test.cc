@@ -526,6 +526,56 @@ TEST(Graspd, AdmissionIsBounded) {
   EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
 }
 
+// Cancellation and deadlines reach the solver: the only solve slot is free again at once.
+TEST(Graspd, CancelAndDeadlineStopTheSolve) {
+  GraspdProcess server({"--max-concurrent-solves", "1"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  auto stub = v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  v1::PlanGraspRequest long_request = PaperRequest();
+  long_request.mutable_options()->set_num_starts(1000);  // ~10 s of work if nothing stops it
+  client::GraspClient probe(server.address());
+  // True once a one-start plan is admitted, polling for at most `within`.
+  auto slot_free_within = [&](std::chrono::milliseconds within) {
+    v1::PlanGraspRequest quick = PaperRequest();
+    quick.mutable_options()->set_num_starts(1);
+    const auto end = std::chrono::steady_clock::now() + within;
+    while (std::chrono::steady_clock::now() < end) {
+      v1::PlanGraspResponse r;
+      if (probe.PlanGrasp(quick, &r).ok()) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return false;
+  };
+
+  {
+    grpc::ClientContext context;
+    context.AddMetadata("x-request-id", "to-cancel");
+    std::thread canceller([&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(300));
+      context.TryCancel();
+    });
+    v1::PlanGraspResponse response;
+    const grpc::Status s = stub->PlanGrasp(&context, long_request, &response);
+    canceller.join();
+    EXPECT_EQ(s.error_code(), StatusCode::CANCELLED);
+    EXPECT_TRUE(slot_free_within(std::chrono::milliseconds(2000)));
+  }
+  {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
+    context.AddMetadata("x-request-id", "to-expire");
+    v1::PlanGraspResponse response;
+    const grpc::Status s = stub->PlanGrasp(&context, long_request, &response);
+    EXPECT_EQ(s.error_code(), StatusCode::DEADLINE_EXCEEDED);
+    EXPECT_TRUE(slot_free_within(std::chrono::milliseconds(2000)));
+  }
+  EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
+  const std::string log = server.log();
+  EXPECT_NE(log.find("request_id=to-cancel peer"), std::string::npos) << log;
+  EXPECT_NE(log.find("error=\"client cancelled\""), std::string::npos) << log;
+  EXPECT_NE(log.find("error=\"deadline exceeded during the solve\""), std::string::npos) << log;
+}
+
 TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
   GraspdProcess server({"--max-concurrent-solves", "64", "--shutdown-grace", "30"});
   ASSERT_TRUE(server.serving()) << server.log();
