@@ -2,6 +2,8 @@
 
 #include <google/protobuf/util/time_util.h>
 
+#include <algorithm>
+
 namespace grasp::server {
 
 Eigen::Vector3d FromProto(const v1::Vector3& v) { return {v.x(), v.y(), v.z()}; }
@@ -45,6 +47,8 @@ HandDescription FromProto(const v1::HandDescription& d, std::string urdf_text) {
     out.fingers.push_back({f.name(), f.tip_link(), FromProto(f.tip_offset())});
   for (const v1::JointCoupling& c : d.couplings())
     out.couplings.push_back({c.joint(), c.source_joint(), c.multiplier(), c.offset()});
+  for (const v1::JointLimit& l : d.joint_limits())
+    out.joint_limits.push_back({l.joint(), l.lower(), l.upper()});
   out.palm_frame = FromProto(d.palm_frame());
   return out;
 }
@@ -98,6 +102,7 @@ void JointStatesToProto(const HandModel& model, const Eigen::VectorXd& theta,
     s->set_dexterity(JointDexterity(theta[i], j.lower, j.upper));
     s->set_lower(j.lower);
     s->set_upper(j.upper);
+    s->set_limit_violation(std::max({0.0, theta[i] - j.upper, j.lower - theta[i]}));
   }
 }
 

@@ -119,6 +119,15 @@ grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits&
     GRASP_RETURN_IF_ERROR(CheckFinite(d.couplings(i).multiplier(), cp + ".multiplier"));
     GRASP_RETURN_IF_ERROR(CheckFinite(d.couplings(i).offset(), cp + ".offset"));
   }
+  if (d.joint_limits_size() > limits.max_joints) {
+    return Invalid(path + ".joint_limits", "at most " + std::to_string(limits.max_joints) + " entries, got " +
+                                               std::to_string(d.joint_limits_size()));
+  }
+  for (int i = 0; i < d.joint_limits_size(); ++i) {
+    const std::string lp = Index(path + ".joint_limits", i);
+    GRASP_RETURN_IF_ERROR(CheckFinite(d.joint_limits(i).lower(), lp + ".lower"));
+    GRASP_RETURN_IF_ERROR(CheckFinite(d.joint_limits(i).upper(), lp + ".upper"));
+  }
   if (d.has_palm_frame()) GRASP_RETURN_IF_ERROR(CheckPose(d.palm_frame(), path + ".palm_frame"));
   return grpc::Status::OK;
 }

@@ -17,6 +17,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// Starts per subset when finding which contacts cannot be reached.
+constexpr int kDiagnosisStarts = 2;
+
 // SplitMix64: a tiny generator whose sequence is the same on every platform and library.
 class Random {
  public:
@@ -72,7 +75,7 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
 // One evaluated answer.
 struct Candidate {
   bool valid = false;
-  Eigen::Vector3d p_WL;
+  Eigen::Vector3d p_WL = Eigen::Vector3d::Zero();
   Eigen::VectorXd q;
   double max_residual = 0.0;
   double dexterity = 0.0;
@@ -123,6 +126,61 @@ Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
   return c;
 }
 
+// The multi-start search of one set of contacts (see planner.h): returns the best answer found and
+// why the search stopped; adds its iterations and starts to `stats`.
+struct SearchOutcome {
+  Candidate best;
+  Termination stopped = Termination::kConverged;
+};
+
+SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_start,
+                         const std::vector<FingerTarget>& targets, const PlanOptions& options,
+                         const SolveLimits& limits, int num_starts, SolveStats& stats) {
+  const bool penalty = options.solver == Solver::kPenalty;
+  const Eigen::Matrix3d R_WL = X_WL_start.linear();
+  const Eigen::VectorXd q_mid = model.MidRangeVariables();
+  Eigen::VectorXd lo, hi;
+  model.VariableBounds(lo, hi);
+  Random random(options.seed);
+  GraspProblem problem(model, R_WL, targets, q_mid);
+  const ContactJacobian uses(model, targets, X_WL_start);
+  const double sigma = 0.25 * model.characteristic_length();
+
+  SearchOutcome out;
+  // An answer outside the limits (or off a contact) may be a local optimum: then keep trying, up
+  // to kExtraStartFactor times as many starts, until one is within limits.
+  const int max_starts = penalty ? num_starts : num_starts * PlanOptions::kExtraStartFactor;
+  for (int s = 0; s < max_starts; ++s) {
+    const Candidate& best = out.best;
+    // (Extra starts only for answers that reach every contact outside the limits: an unreachable
+    // contact is diagnosed below instead.)
+    if (s >= num_starts && !(best.valid && best.reached() && best.dexterity < 0.0)) break;
+    out.stopped = limits.Check();
+    if (out.stopped != Termination::kConverged) break;
+    // Start 0: the mapping's palm with IK from mid-range. Then seeded perturbations: odd starts
+    // move the palm, even starts try another IK branch from a random posture.
+    Eigen::Isometry3d X_WL = X_WL_start;
+    Eigen::VectorXd seed = q_mid;
+    if (s > 0) {
+      if (s % 2 == 1)
+        X_WL.translation() += sigma * Eigen::Vector3d(random.Normal(), random.Normal(), random.Normal());
+      for (int v = 0; v < model.num_variables(); ++v)
+        if (uses.uses_variable(v) && lo[v] <= hi[v]) seed[v] = lo[v] + (hi[v] - lo[v]) * random.Uniform();
+    }
+    PalmPoint start;
+    start.p_WL = X_WL.translation();
+    start.q = SolveFingerIk(model, X_WL, targets, seed).q;
+    start.t = HandDexterity(model, model.JointPositions(start.q));
+    const SolveOutcome outcome = penalty ? SolveWithPenalty(model, R_WL, targets, start, limits)
+                                         : SolveWithIpopt(problem, start, limits);
+    stats.iterations += outcome.iterations;
+    ++stats.starts;
+    const Candidate c = Evaluate(model, R_WL, targets, outcome);
+    if (c.BetterThan(out.best)) out.best = c;
+  }
+  return out;
+}
+
 }  // namespace
 
 PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
@@ -163,44 +221,48 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   // The paper's method starts once, from the mapping; the NLP gets several starts by default.
   const int num_starts =
       options.num_starts > 0 ? options.num_starts : (penalty ? 1 : PlanOptions::kDefaultStarts);
-  Eigen::VectorXd lo, hi;
-  model.VariableBounds(lo, hi);
-  Random random(options.seed);
-  GraspProblem problem(model, R_WL, targets, q_mid);
-  ContactJacobian uses(model, targets, mapping.X_WL);
-  const double sigma = 0.25 * model.characteristic_length();
+  SearchOutcome search = MultiStart(model, mapping.X_WL, targets, options, limits, num_starts, result.stats);
+  Candidate best = search.best;
+  Termination stopped = search.stopped;
 
-  Candidate best;
-  Termination stopped = Termination::kConverged;
-  // An answer outside the limits (or off a contact) may be a local optimum: then keep trying, up
-  // to kExtraStartFactor times as many starts, until one is within limits.
-  const int max_starts = penalty ? num_starts : num_starts * PlanOptions::kExtraStartFactor;
-  for (int s = 0; s < max_starts; ++s) {
-    if (s >= num_starts && best.valid && best.reached() && best.dexterity >= 0.0) break;
-    stopped = limits.Check();
-    if (stopped != Termination::kConverged) break;
-    PalmPoint start;
-    if (s == 0) {
-      start.p_WL = mapping.X_WL.translation();
-      start.q = start_ik.q;
-    } else {
-      // Seeded perturbations: odd starts move the palm, even starts try another IK branch.
-      Eigen::Isometry3d X_WL = mapping.X_WL;
-      if (s % 2 == 1)
-        X_WL.translation() += sigma * Eigen::Vector3d(random.Normal(), random.Normal(), random.Normal());
-      Eigen::VectorXd seed = q_mid;
-      for (int v = 0; v < model.num_variables(); ++v)
-        if (uses.uses_variable(v) && lo[v] <= hi[v]) seed[v] = lo[v] + (hi[v] - lo[v]) * random.Uniform();
-      start.p_WL = X_WL.translation();
-      start.q = SolveFingerIk(model, X_WL, targets, seed).q;
+  // Unreachable: find which contacts are at fault. Drop, one at a time, the contact whose removal
+  // helps most (all the rest reached first, then the best DXT), until the rest are reached; the
+  // answer is then the grasp of the reachable contacts, and each dropped finger reports how far
+  // its closest fingertip point is from its contact at that palm pose.
+  std::vector<bool> dropped(targets.size(), false);
+  if (best.valid && !best.reached() && targets.size() > 1 && stopped == Termination::kConverged) {
+    std::vector<size_t> kept(targets.size());
+    for (size_t k = 0; k < kept.size(); ++k) kept[k] = k;
+    while (kept.size() > 1) {
+      Candidate best_subset;
+      size_t best_drop = 0;
+      for (size_t d = 0; d < kept.size(); ++d) {
+        std::vector<FingerTarget> subset;
+        for (size_t k : kept)
+          if (k != kept[d]) subset.push_back(targets[k]);
+        const SearchOutcome o = MultiStart(model, mapping.X_WL, subset, options, limits,
+                                           std::min(num_starts, kDiagnosisStarts), result.stats);
+        if (o.stopped != Termination::kConverged) stopped = o.stopped;
+        if (o.best.BetterThan(best_subset)) {
+          best_subset = o.best;
+          best_drop = d;
+        }
+      }
+      if (!best_subset.valid) break;
+      dropped[kept[best_drop]] = true;
+      kept.erase(kept.begin() + static_cast<std::ptrdiff_t>(best_drop));
+      best = best_subset;
+      if (best.reached() || stopped != Termination::kConverged) break;
     }
-    start.t = HandDexterity(model, model.JointPositions(start.q));
-    const SolveOutcome outcome = penalty ? SolveWithPenalty(model, R_WL, targets, start, limits)
-                                         : SolveWithIpopt(problem, start, limits);
-    result.stats.iterations += outcome.iterations;
-    ++result.stats.starts;
-    const Candidate c = Evaluate(model, R_WL, targets, outcome);
-    if (c.BetterThan(best)) best = c;
+    // The dropped fingers reach as close as they can at the palm pose found.
+    std::vector<FingerTarget> far;
+    for (size_t k = 0; k < targets.size(); ++k)
+      if (dropped[k]) far.push_back(targets[k]);
+    Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+    X_WL.linear() = R_WL;
+    X_WL.translation() = best.p_WL;
+    best.q = SolveFingerIk(model, X_WL, far, best.q).q;
+    best.converged = false;
   }
   if (!best.valid) {  // nothing solved (time up before the first start, or solver failures)
     SolveOutcome from_start;
@@ -249,10 +311,21 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
       << model.joints()[result.limiting_joint].name << "'), start DXT " << result.initial_dexterity;
   if (!all_reached) {
     msg << "; not reached:";
-    for (const FingerOutcome& f : result.fingers)
-      if (!f.reached) msg << " " << f.name << " by " << f.residual << " m";
+    for (const FingerOutcome& f : result.fingers) {
+      if (f.reached) continue;
+      msg << " " << f.name << " by " << f.residual << " m (closest fingertip point " << f.p_WT.transpose()
+          << ");";
+    }
   }
-  if (result.status == PlanStatus::kLimitsViolated) msg << "; a joint is outside its limits";
+  if (!within_limits) {
+    msg << "; outside limits:";
+    for (int i = 0; i < model.num_joints(); ++i) {
+      const Joint& j = model.joints()[i];
+      const double excess = std::max(result.theta[i] - j.upper, j.lower - result.theta[i]);
+      if (excess > 0.0)
+        msg << " " << j.name << " by " << excess << (j.type == JointType::kRevolute ? " rad;" : " m;");
+    }
+  }
   msg << "; " << result.stats.starts << " start(s), " << result.stats.iterations << " iterations";
   if (result.termination != Termination::kConverged) msg << ", stopped: " << ToString(result.termination);
   result.message = msg.str();

@@ -153,6 +153,18 @@ HandModelPtr LoadHand(const HandDescription& d) {
     spec.fingers.push_back(f);
   }
 
+  for (size_t i = 0; i < d.joint_limits.size(); ++i) {
+    const JointLimitOverride& o = d.joint_limits[i];
+    const auto it = joint_index.find(o.joint);
+    GRASP_CHECK_ARG(it != joint_index.end(), "joint_limits[" << i << "].joint: '" << o.joint
+                                                             << "' is not a movable joint of any finger");
+    GRASP_CHECK_ARG(std::isfinite(o.lower) && std::isfinite(o.upper) && o.lower < o.upper,
+                    "joint_limits[" << i << "]: expected finite lower < upper, got [" << o.lower << ", "
+                                    << o.upper << "]");
+    spec.joints[it->second].lower = o.lower;
+    spec.joints[it->second].upper = o.upper;
+  }
+
   for (size_t i = 0; i < d.couplings.size(); ++i) {
     GRASP_CHECK_ARG(joint_index.count(d.couplings[i].joint) > 0,
                     "couplings[" << i << "].joint: '" << d.couplings[i].joint

@@ -51,7 +51,8 @@ struct PlanOptions {
   std::uint64_t seed = 0x5eed;      ///< for the perturbed starts; same seed, same answer
 
   static constexpr int kDefaultStarts = 8;
-  /// When no start ends within limits, the NLP planner tries up to this many times more starts.
+  /// When the best start reaches every contact but not within limits, the NLP planner tries up to
+  /// this many times more starts.
   static constexpr int kExtraStartFactor = 4;
 };
 

@@ -20,6 +20,13 @@ struct FingerDescription {
   Eigen::Vector3d tip_offset = Eigen::Vector3d::Zero();
 };
 
+/// Limits that replace a joint's URDF <limit> (for files whose limits are known to be wrong).
+struct JointLimitOverride {
+  std::string joint;
+  double lower = 0.0;
+  double upper = 0.0;
+};
+
 /// Everything needed to build a HandModel from a URDF.
 struct HandDescription {
   std::string id;         ///< hand name
@@ -28,6 +35,8 @@ struct HandDescription {
   std::vector<FingerDescription> fingers;
   /// Couplings the URDF does not state; an entry for a joint replaces that joint's <mimic>.
   std::vector<JointCoupling> couplings;
+  /// Limits that replace the URDF's, per joint.
+  std::vector<JointLimitOverride> joint_limits;
   /// X_LF: the paper's palm frame in the palm link frame.
   Eigen::Isometry3d palm_frame = Eigen::Isometry3d::Identity();
 };
