@@ -38,6 +38,13 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   grasp_target_warnings(server_tests)
   gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
+  # The six real hands from their manifests (parsed like graspd does, hence the server library).
+  add_executable(hands_tests hands/real_hands_test.cc)
+  target_link_libraries(hands_tests PRIVATE grasp::server grasp_test_support GTest::gtest_main)
+  target_compile_definitions(hands_tests PRIVATE GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  grasp_target_warnings(hands_tests)
+  gtest_discover_tests(hands_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+
   add_test(NAME python_client
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/python_client_test.py
             $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl> ${GRASP_PYTHON_STUBS_DIR}
@@ -45,6 +52,6 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   set_tests_properties(python_client PROPERTIES TIMEOUT 300)
 endif()
 
-if(GRASP_BUILD_BENCHMARKS)
+if(GRASP_BUILD_BENCHMARKS AND GRASP_BUILD_SERVICE)
   add_subdirectory(bench)
 endif()

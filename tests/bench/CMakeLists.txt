@@ -1,6 +1,7 @@
 find_package(benchmark REQUIRED)
 add_executable(graspplan_bench core_bench.cc)
-target_link_libraries(graspplan_bench PRIVATE grasp::core grasp_test_support benchmark::benchmark)
+target_link_libraries(graspplan_bench PRIVATE grasp::core grasp::server grasp_test_support benchmark::benchmark)
+target_compile_definitions(graspplan_bench PRIVATE GRASP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
 grasp_target_warnings(graspplan_bench)
 
 # The benchmarks must keep running: a short smoke run belongs to the test suite (figures come

@@ -16,6 +16,7 @@
 #include "grasp/builtin_hands.h"
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
+#include "hand_registry.h"
 #include "test_util.h"
 
 namespace grasp {
@@ -85,6 +86,37 @@ void BM_PlanRandom(benchmark::State& state, Solver solver) {
   state.counters["mean_dxt"] = plans > 0 ? dexterity / plans : 0.0;
 }
 
+// The six real hands from the project's manifests: one plan per iteration over the hand's own 200
+// seeded random reachable cases (40 per repetition), the shape of TRAC-IK's table: success rate and
+// median time per hand.
+const server::HandRegistry& RealHands() {
+  static const server::HandRegistry* registry = [] {
+    auto* r = new server::HandRegistry();
+    r->LoadDirectory(std::string(GRASP_TEST_DATA_DIR) + "/hands", 1 << 22);
+    return r;
+  }();
+  return *registry;
+}
+
+void BM_PlanRealHand(benchmark::State& state, const char* id) {
+  const HandModelPtr hand = RealHands().Find(id);
+  static std::map<std::string, std::vector<PlanRequest>> cases;
+  static std::map<std::string, size_t> cursor;
+  std::vector<PlanRequest>& requests = cases[id];
+  if (requests.empty()) {
+    std::mt19937_64 rng(7000);
+    for (int i = 0; i < 200; ++i) requests.push_back(testing::MakeRandomCase(*hand, rng).request);
+  }
+  size_t& i = cursor[id];
+  int optimal = 0, plans = 0;
+  for (auto _ : state) {
+    optimal += PlanGrasp(*hand, requests[i++ % requests.size()]).status == PlanStatus::kOptimal;
+    ++plans;
+  }
+  state.counters["joints"] = hand->num_joints();
+  state.counters["optimal_fraction"] = plans > 0 ? static_cast<double>(optimal) / plans : 0.0;
+}
+
 BENCHMARK_CAPTURE(BM_FingerKinematics, thumb, 0)->Name("FingerKinematics/bh3/thumb");
 BENCHMARK_CAPTURE(BM_FingerKinematics, index, 1)->Name("FingerKinematics/bh3/index");
 BENCHMARK_CAPTURE(BM_FingerKinematics, middle, 2)->Name("FingerKinematics/bh3/middle");
@@ -102,6 +134,18 @@ BENCHMARK_CAPTURE(BM_PlanRandom, penalty, Solver::kPenalty)
     ->Name("PlanGrasp/bh3/penalty/cold/random")
     ->Unit(benchmark::kMillisecond)
     ->Iterations(kRandomPerRepetition);
+
+#define GRASP_REAL_HAND_BENCHMARK(id)         \
+  BENCHMARK_CAPTURE(BM_PlanRealHand, id, #id) \
+      ->Name("PlanGrasp/" #id "/ipopt/cold")  \
+      ->Unit(benchmark::kMillisecond)         \
+      ->Iterations(kRandomPerRepetition)
+GRASP_REAL_HAND_BENCHMARK(allegro);
+GRASP_REAL_HAND_BENCHMARK(leap);
+GRASP_REAL_HAND_BENCHMARK(shadow);
+GRASP_REAL_HAND_BENCHMARK(barrett);
+GRASP_REAL_HAND_BENCHMARK(dclaw);
+GRASP_REAL_HAND_BENCHMARK(robotiq3f);
 
 }  // namespace
 }  // namespace grasp

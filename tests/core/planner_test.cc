@@ -361,7 +361,13 @@ TEST(Planner, UnreachableContactsAreAnOutcomeNotAnError) {
   double worst = 0.0;
   for (const FingerOutcome& f : r.fingers) worst = std::max(worst, f.residual);
   EXPECT_GT(worst, 0.5);
-  EXPECT_NE(r.message.find("not reached"), std::string::npos) << r.message;
+  EXPECT_NE(r.message.find("not reached: thumb by"), std::string::npos) << r.message;
+  // The fault is the thumb's alone: the other two fingers are on their contacts.
+  EXPECT_FALSE(r.fingers[0].reached);
+  EXPECT_TRUE(r.fingers[1].reached) << r.message;
+  EXPECT_TRUE(r.fingers[2].reached) << r.message;
+  // The thumb's residual is the distance to its closest fingertip point, reported as p_WT.
+  EXPECT_NEAR((r.fingers[0].p_WT - request.contacts[0].p_WC).norm(), r.fingers[0].residual, 1e-12);
 }
 
 TEST(Planner, RejectsMalformedRequests) {

@@ -530,7 +530,8 @@ TEST(Graspd, AdmissionIsBounded) {
 TEST(Graspd, CancelAndDeadlineStopTheSolve) {
   GraspdProcess server({"--max-concurrent-solves", "1"});
   ASSERT_TRUE(server.serving()) << server.log();
-  auto stub = v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  auto stub =
+      v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
   v1::PlanGraspRequest long_request = PaperRequest();
   long_request.mutable_options()->set_num_starts(1000);  // ~10 s of work if nothing stops it
   client::GraspClient probe(server.address());
@@ -631,6 +632,54 @@ TEST(Graspd, BrokenHandsDirectoryStopsStartUp) {
   EXPECT_FALSE(typo.serving());
   EXPECT_NE(typo.log().find("b_bad.hand.json: not a HandDescription in proto3 JSON"), std::string::npos)
       << typo.log();
+}
+
+// The project's six hand manifests: graspd loads them all, and an inline description of a hand
+// plans exactly as the same hand loaded from the hands directory.
+TEST(Graspd, InlineHandEqualsHandsDirectoryHand) {
+  const std::string hands_dir = std::string(GRASP_TEST_DATA_DIR) + "/hands";
+  GraspdProcess server({"--hands-dir", hands_dir});
+  ASSERT_TRUE(server.serving()) << server.log();
+  const CommandResult hands = RunCommand({GRASPCTL_PATH, "--server", server.address(), "hands"});
+  ASSERT_EQ(hands.exit_code, 0) << hands.err;
+  std::vector<std::string> ids;
+  const auto listed = ParseJson<v1::ListHandsResponse>(hands.out);
+  for (const v1::HandInfo& h : listed.hands()) ids.push_back(h.id());
+  EXPECT_EQ(ids,
+            (std::vector<std::string>{"allegro", "barrett", "bh3", "dclaw", "leap", "robotiq3f", "shadow"}));
+
+  v1::PlanGraspRequest by_id;
+  by_id.mutable_hand()->set_hand_id("allegro");
+  // Contacts at the mid-range fingertips (FK_TIPS.md), the palm start 1 cm off.
+  const std::pair<const char*, Eigen::Vector3d> tips[] = {{"index", {0.1053, 0.0469, 0.0376}},
+                                                          {"middle", {0.1053, 0.0, 0.0400}},
+                                                          {"ring", {0.1053, -0.0469, 0.0376}},
+                                                          {"thumb", {0.0887, 0.0541, 0.0004}}};
+  for (const auto& [finger, p] : tips) {
+    v1::Contact* c = by_id.add_contacts();
+    c->set_finger(finger);
+    c->mutable_position()->set_x(p.x());
+    c->mutable_position()->set_y(p.y());
+    c->mutable_position()->set_z(p.z());
+  }
+  by_id.mutable_human()->mutable_palm_pose()->mutable_position()->set_z(0.01);
+  by_id.mutable_options()->set_scale(1.0);
+
+  v1::PlanGraspRequest inline_hand = by_id;
+  v1::HandDescription* d = inline_hand.mutable_hand()->mutable_description();
+  ASSERT_TRUE(
+      google::protobuf::util::JsonStringToMessage(ReadText(hands_dir + "/allegro_right.hand.json"), d).ok());
+  d->set_urdf(ReadText(hands_dir + "/" + d->urdf_file()));  // replaces urdf_file (a oneof)
+
+  client::GraspClient c(server.address());
+  v1::PlanGraspResponse a, b;
+  ASSERT_TRUE(c.PlanGrasp(by_id, &a).ok());
+  const grpc::Status s = c.PlanGrasp(inline_hand, &b);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(a.status(), v1::PLAN_STATUS_OPTIMAL) << a.message();
+  EXPECT_GT(a.dexterity(), 0.99);
+  EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(WithoutTiming(a), WithoutTiming(b)));
+  EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
 }
 
 TEST(Graspd, JsonLogLines) {

@@ -1,0 +1,130 @@
+// The six real robot hands of the shared folder, loaded from the project's manifests
+// (tests/data/hands/*.hand.json) exactly as graspd --hands-dir loads them.
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "grasp/dexterity.h"
+#include "grasp/kinematics.h"
+#include "grasp/planner.h"
+#include "hand_registry.h"
+#include "test_util.h"
+
+namespace grasp {
+namespace {
+
+const server::HandRegistry& Hands() {
+  static const server::HandRegistry* registry = [] {
+    auto* r = new server::HandRegistry();
+    r->LoadDirectory(std::string(GRASP_TEST_DATA_DIR) + "/hands", 1 << 22);
+    return r;
+  }();
+  return *registry;
+}
+
+class RealHand : public ::testing::TestWithParam<const char*> {
+ protected:
+  HandModelPtr hand() const {
+    HandModelPtr h = Hands().Find(GetParam());
+    EXPECT_NE(h, nullptr) << GetParam();
+    return h;
+  }
+};
+
+// ARCHITECTURE.md §8 on 200 seeded random cases per hand: OPTIMAL in ≥ 99 %, and every OPTIMAL
+// answer on its contacts, within limits, and at least as dexterous as the generating posture.
+TEST_P(RealHand, InvariantOnTwoHundredRandomCases) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  std::mt19937_64 rng(4000 + std::hash<std::string>{}(GetParam()) % 1000);
+  int optimal = 0;
+  for (int i = 0; i < 200; ++i) {
+    const testing::RandomCase c = testing::MakeRandomCase(*model, rng);
+    const PlanResult r = PlanGrasp(*model, c.request);
+    if (r.status != PlanStatus::kOptimal) {
+      ADD_FAILURE() << GetParam() << " case " << i << " (recorded, ≤ 2 allowed): " << r.message;
+      continue;
+    }
+    ++optimal;
+    for (size_t k = 0; k < c.request.contacts.size(); ++k) {
+      const int f = model->FindFinger(c.request.contacts[k].finger);
+      const Eigen::Vector3d tip = r.X_WL * FingertipPosition(*model, f, r.theta);
+      EXPECT_LE((tip - c.request.contacts[k].p_WC).norm(), 1e-6) << GetParam() << " case " << i;
+    }
+    for (int j = 0; j < model->num_joints(); ++j) {
+      EXPECT_GE(r.theta[j], model->joints()[j].lower) << model->joints()[j].name;
+      EXPECT_LE(r.theta[j], model->joints()[j].upper) << model->joints()[j].name;
+    }
+    EXPECT_GE(r.dexterity, c.dexterity - 1e-6) << GetParam() << " case " << i;
+    EXPECT_GE(r.limiting_joint, 0);
+  }
+  std::cout << GetParam() << ": " << optimal << "/200 OPTIMAL\n";
+  EXPECT_GE(optimal, 198) << GetParam();
+}
+
+// A contact moved 0.5 m away: UNREACHABLE, that finger named with its distance and closest point,
+// the others still on their contacts.
+TEST_P(RealHand, FarContactIsUnreachableAndNamed) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  std::mt19937_64 rng(99);
+  testing::RandomCase c = testing::MakeRandomCase(*model, rng);
+  const size_t far = c.request.contacts.size() - 1;
+  c.request.contacts[far].p_WC += Eigen::Vector3d(0.5, 0.0, 0.0);
+  const PlanResult r = PlanGrasp(*model, c.request);
+  EXPECT_EQ(r.status, PlanStatus::kUnreachable) << r.message;
+  const std::string& name = c.request.contacts[far].finger;
+  EXPECT_NE(r.message.find("not reached: " + name + " by"), std::string::npos) << r.message;
+  for (size_t k = 0; k < r.fingers.size(); ++k) {
+    EXPECT_EQ(r.fingers[k].reached, k != far) << r.fingers[k].name << ": " << r.message;
+  }
+  EXPECT_GT(r.fingers[far].residual, 0.01);
+  EXPECT_NEAR((r.fingers[far].p_WT - c.request.contacts[far].p_WC).norm(), r.fingers[far].residual, 1e-9);
+  EXPECT_GE(r.limiting_joint, 0);
+}
+
+INSTANTIATE_TEST_SUITE_P(SixHands, RealHand,
+                         ::testing::Values("allegro", "leap", "shadow", "barrett", "dclaw", "robotiq3f"),
+                         [](const ::testing::TestParamInfo<const char*>& param_info) {
+                           return std::string(param_info.param);
+                         });
+
+TEST(RealHands, ManifestsModelWhatTheyClaim) {
+  // Barrett: fingers 1 and 2 share one spread motor, every distal joint follows its middle joint.
+  const HandModelPtr barrett = Hands().Find("barrett");
+  ASSERT_NE(barrett, nullptr);
+  EXPECT_EQ(barrett->num_joints(), 8);
+  EXPECT_EQ(barrett->num_variables(), 4);
+  const Joint& spread2 = barrett->joints()[barrett->FindJoint("finger_2_prox_joint")];
+  EXPECT_EQ(spread2.variable, barrett->joints()[barrett->FindJoint("finger_1_prox_joint")].variable);
+  EXPECT_DOUBLE_EQ(spread2.multiplier, -1.0);
+  EXPECT_NEAR(barrett->joints()[barrett->FindJoint("finger_3_dist_joint")].multiplier, 0.3443, 1e-4);
+  // Shadow: J1 follows J2 on the four fingers; the thumb and LFJ5 stay independent.
+  const HandModelPtr shadow = Hands().Find("shadow");
+  ASSERT_NE(shadow, nullptr);
+  EXPECT_EQ(shadow->num_joints(), 22);
+  EXPECT_EQ(shadow->num_variables(), 18);
+  // Robotiq: the xacro limits, not the checked-in placeholders.
+  const HandModelPtr robotiq = Hands().Find("robotiq3f");
+  ASSERT_NE(robotiq, nullptr);
+  const Joint& j3 = robotiq->joints()[robotiq->FindJoint("finger_middle_joint_3")];
+  EXPECT_DOUBLE_EQ(j3.lower, -1.2217);
+  EXPECT_DOUBLE_EQ(j3.upper, -0.0523);
+  // LEAP: joints named by motor id, chains in kinematic order ("1" before "0").
+  const HandModelPtr leap = Hands().Find("leap");
+  ASSERT_NE(leap, nullptr);
+  const Finger& index = leap->fingers()[leap->FindFinger("index")];
+  EXPECT_EQ(leap->joints()[index.chain[0]].name, "1");
+  EXPECT_EQ(leap->joints()[index.chain[1]].name, "0");
+  // Allegro: the dex-urdf tip frames, 38.7 mm beyond the last joint (FK_TIPS.md at q = 0).
+  const HandModelPtr allegro = Hands().Find("allegro");
+  ASSERT_NE(allegro, nullptr);
+  EXPECT_LT((FingertipPosition(*allegro, allegro->FindFinger("middle"), Eigen::VectorXd::Zero(16)) -
+             Eigen::Vector3d(0, 0, 0.1482))
+                .norm(),
+            1e-4);
+}
+
+}  // namespace
+}  // namespace grasp
