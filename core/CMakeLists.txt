@@ -2,6 +2,7 @@ add_library(grasp_core
   src/builtin_hands.cc
   src/contact_jacobian.cc
   src/dexterity.cc
+  src/fit_solver.cc
   src/grasp_problem.cc
   src/hand_model.cc
   src/human_mapping.cc

@@ -154,11 +154,15 @@ grpc::Status GraspPlannerService::Plan(grpc::ServerContext* context, const v1::P
                         "server saturated: " + std::to_string(config_.max_concurrent_solves) +
                             " solves in progress (--max-concurrent-solves)");
   const PlanResult result = grasp::PlanGrasp(*model, plan);
-  if (result.termination == Termination::kCancelled) {
-    if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
-  }
-  if (result.termination == Termination::kTimeBudget && deadline && Clock::now() >= *deadline)
+  // gRPC also marks a call cancelled when its deadline passes, and its timer may fire a moment
+  // before our clock reads the deadline: a stop that near the deadline is the deadline's.
+  const bool late = deadline && Clock::now() + std::chrono::milliseconds(20) >= *deadline;
+  const bool stopped =
+      result.termination == Termination::kTimeBudget || result.termination == Termination::kCancelled;
+  if (stopped && late)
     return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "deadline exceeded during the solve");
+  if (result.termination == Termination::kCancelled && context->IsCancelled())
+    return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   if (!AllFinite(result)) throw std::logic_error("solver returned a non-finite answer: " + result.message);
   ToProto(*model, result, response);
   return grpc::Status::OK;

@@ -7,6 +7,7 @@
 
 #include "check.h"
 #include "contact_jacobian.h"
+#include "fit_solver.h"
 #include "grasp/dexterity.h"
 #include "grasp/inverse_kinematics.h"
 #include "ipopt_solver.h"
@@ -126,6 +127,9 @@ Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
   return c;
 }
 
+// More contact equations than unknowns (t aside): the contacts fix the posture (fit_solver.h).
+bool FixesPosture(const GraspProblem& problem) { return 3 * problem.num_targets() > problem.num_x() - 1; }
+
 // The multi-start search of one set of contacts (see planner.h): returns the best answer found and
 // why the search stopped; adds its iterations and starts to `stats`.
 struct SearchOutcome {
@@ -145,6 +149,7 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   GraspProblem problem(model, R_WL, targets, q_mid);
   const ContactJacobian uses(model, targets, X_WL_start);
   const double sigma = 0.25 * model.characteristic_length();
+  const bool fixes_posture = FixesPosture(problem);
 
   SearchOutcome out;
   // An answer outside the limits (or off a contact) may be a local optimum: then keep trying, up
@@ -171,8 +176,9 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
     start.p_WL = X_WL.translation();
     start.q = SolveFingerIk(model, X_WL, targets, seed).q;
     start.t = HandDexterity(model, model.JointPositions(start.q));
-    const SolveOutcome outcome = penalty ? SolveWithPenalty(model, R_WL, targets, start, limits)
-                                         : SolveWithIpopt(problem, start, limits);
+    const SolveOutcome outcome = penalty         ? SolveWithPenalty(model, R_WL, targets, start, limits)
+                                 : fixes_posture ? SolveByContactFit(problem, start, limits)
+                                                 : SolveWithIpopt(problem, start, limits);
     stats.iterations += outcome.iterations;
     ++stats.starts;
     const Candidate c = Evaluate(model, R_WL, targets, outcome);
@@ -217,7 +223,10 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   }
 
   const bool penalty = options.solver == Solver::kPenalty;
-  result.stats.solver = penalty ? "penalty" : "ipopt";
+  result.stats.solver = penalty ? "penalty"
+                        : FixesPosture(GraspProblem(model, R_WL, targets, model.MidRangeVariables()))
+                            ? "contact-fit"
+                            : "ipopt";
   // The paper's method starts once, from the mapping; the NLP gets several starts by default.
   const int num_starts =
       options.num_starts > 0 ? options.num_starts : (penalty ? 1 : PlanOptions::kDefaultStarts);

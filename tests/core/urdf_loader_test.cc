@@ -92,6 +92,20 @@ TEST(UrdfLoader, ManifestCouplingReplacesMimic) {
   EXPECT_DOUBLE_EQ(turn.multiplier, 0.5);
 }
 
+TEST(UrdfLoader, JointLimitOverridesReplaceTheUrdfLimits) {
+  HandDescription d = SmallHand();
+  d.joint_limits.push_back({"a_j2", -0.25, 0.75});
+  const HandModelPtr hand = LoadHand(d);
+  const Joint& j = hand->joints()[hand->FindJoint("a_j2")];
+  EXPECT_DOUBLE_EQ(j.lower, -0.25);
+  EXPECT_DOUBLE_EQ(j.upper, 0.75);
+  EXPECT_DOUBLE_EQ(hand->joints()[hand->FindJoint("a_j1")].lower, -0.5);  // the others keep theirs
+  d.joint_limits = {{"a_tip_joint", 0, 1}};
+  ExpectRejected(d, "joint_limits[0].joint: 'a_tip_joint' is not a movable joint");
+  d.joint_limits = {{"a_j1", 1, 0}};
+  ExpectRejected(d, "joint_limits[0]: expected finite lower < upper");
+}
+
 // FK_TIPS.md in the shared hands folder lists fingertip positions at q = 0 and at mid-range.
 struct TipCase {
   const char* link;

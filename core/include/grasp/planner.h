@@ -25,7 +25,8 @@ namespace grasp {
 
 enum class Solver {
   kAuto,     ///< the default: currently Ipopt
-  kIpopt,    ///< epigraph NLP with exact first and second derivatives, several starts
+  kIpopt,    ///< epigraph NLP with exact first and second derivatives, several starts (a least-squares
+             ///< contact fit instead when the contacts leave the hand no freedom)
   kPenalty,  ///< the paper's baseline: palm position by a penalty method, joints by finger IK
 };
 

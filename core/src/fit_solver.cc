@@ -1,0 +1,65 @@
+#include "fit_solver.h"
+
+#include <Eigen/Cholesky>
+#include <vector>
+
+#include "grasp/dexterity.h"
+
+namespace grasp {
+
+SolveOutcome SolveByContactFit(GraspProblem& problem, const PalmPoint& start, const SolveLimits& limits) {
+  const int n = problem.num_x() - 1;  // every unknown but t
+  const int m = 3 * problem.num_targets();
+  std::vector<int> rows(problem.nnz_jacobian()), cols(problem.nnz_jacobian());
+  problem.JacobianStructure(rows.data(), cols.data());
+  std::vector<double> x(problem.num_x()), trial(problem.num_x()), g(problem.num_g()), values(rows.size());
+  problem.Pack(start.p_WL, start.q, start.t, x.data());
+
+  Eigen::VectorXd r(m);
+  Eigen::MatrixXd J(m, n);
+  auto residual = [&](const std::vector<double>& at) {
+    problem.Constraints(at.data(), g.data());
+    r = Eigen::Map<const Eigen::VectorXd>(g.data(), m);
+    return r.squaredNorm();
+  };
+  double cost = residual(x);
+  double lambda = 1e-3;
+  SolveOutcome out;
+  for (int it = 0; it < limits.max_iterations && cost > 1e-24; ++it) {
+    out.termination = limits.Check();
+    if (out.termination != Termination::kConverged) break;
+    ++out.iterations;
+    problem.JacobianValues(x.data(), values.data());
+    J.setZero();
+    for (size_t e = 0; e < rows.size(); ++e)
+      if (rows[e] < m && cols[e] < n) J(rows[e], cols[e]) += values[e];
+    const Eigen::VectorXd gradient = J.transpose() * r;
+    const Eigen::MatrixXd A = J.transpose() * J;
+    bool improved = false;
+    while (lambda < 1e12) {
+      Eigen::MatrixXd M = A;
+      M.diagonal().array() += lambda * (A.diagonal().array() + 1e-9);
+      const Eigen::VectorXd step = M.ldlt().solve(-gradient);
+      trial = x;
+      for (int k = 0; k < n; ++k) trial[k] += step[k];
+      const double trial_cost = residual(trial);
+      if (trial_cost < cost) {
+        x = trial;
+        cost = trial_cost;
+        lambda = std::max(lambda / 3.0, 1e-12);
+        improved = true;
+        break;
+      }
+      lambda *= 4.0;
+    }
+    residual(x);
+    if (!improved) break;
+  }
+  problem.Unpack(x.data(), out.x.p_WL, out.x.q, out.x.t);
+  out.x.t = HandDexterity(problem.model(), problem.model().JointPositions(out.x.q));
+  // The fit has no optimality of its own: it converged when the contacts are met.
+  out.converged = out.termination == Termination::kConverged && std::sqrt(cost) <= 1e-9;
+  return out;
+}
+
+}  // namespace grasp
