@@ -86,7 +86,7 @@ grpc::Status Handle(const char* method, grpc::ServerContext* context, const std:
       status = grpc::Status(grpc::StatusCode::INTERNAL, "internal error (request id " + request_id + ")");
     }
   }
-  line.Add("code", std::to_string(status.error_code()));
+  line.Add("code", static_cast<int>(status.error_code()));
   if (!status.ok()) line.Add("error", status.error_message());
   line.Add("ms", std::chrono::duration<double, std::milli>(Clock::now() - start).count());
   if (status.error_code() == grpc::StatusCode::INTERNAL) {

@@ -1,6 +1,7 @@
 #include "grasp/planner.h"
 
 #include <Eigen/QR>
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <unordered_set>
@@ -127,8 +128,14 @@ Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
   return c;
 }
 
-// More contact equations than unknowns (t aside): the contacts fix the posture (fit_solver.h).
-bool FixesPosture(const GraspProblem& problem) { return 3 * problem.num_targets() > problem.num_x() - 1; }
+// More contact equations than unknowns (the palm position and the variables that move the
+// contacting fingers): the contacts fix the posture (fit_solver.h).
+bool FixesPosture(const HandModel& model, const std::vector<FingerTarget>& targets) {
+  std::vector<bool> used(model.num_variables(), false);
+  for (const FingerTarget& t : targets)
+    for (int v : model.fingers()[t.finger].variables) used[v] = true;
+  return 3 * targets.size() > 3 + static_cast<size_t>(std::count(used.begin(), used.end(), true));
+}
 
 // The multi-start search of one set of contacts (see planner.h): returns the best answer found and
 // why the search stopped; adds its iterations and starts to `stats`.
@@ -149,7 +156,7 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   GraspProblem problem(model, R_WL, targets, q_mid);
   const ContactJacobian uses(model, targets, X_WL_start);
   const double sigma = 0.25 * model.characteristic_length();
-  const bool fixes_posture = FixesPosture(problem);
+  const bool fixes_posture = FixesPosture(model, targets);
 
   SearchOutcome out;
   // An answer outside the limits (or off a contact) may be a local optimum: then keep trying, up
@@ -223,10 +230,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   }
 
   const bool penalty = options.solver == Solver::kPenalty;
-  result.stats.solver = penalty ? "penalty"
-                        : FixesPosture(GraspProblem(model, R_WL, targets, model.MidRangeVariables()))
-                            ? "contact-fit"
-                            : "ipopt";
+  result.stats.solver = penalty ? "penalty" : FixesPosture(model, targets) ? "contact-fit" : "ipopt";
   // The paper's method starts once, from the mapping; the NLP gets several starts by default.
   const int num_starts =
       options.num_starts > 0 ? options.num_starts : (penalty ? 1 : PlanOptions::kDefaultStarts);
