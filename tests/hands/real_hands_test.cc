@@ -84,6 +84,34 @@ TEST_P(RealHand, FarContactIsUnreachableAndNamed) {
   EXPECT_GE(r.limiting_joint, 0);
 }
 
+// A subset of the fingers in contact: the others stay at mid-range and still count in DXT.
+TEST_P(RealHand, SubsetOfFingersInContact) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  std::mt19937_64 rng(123);
+  int optimal = 0;
+  for (int i = 0; i < 10; ++i) {
+    testing::RandomCase c = testing::MakeRandomCase(*model, rng);
+    c.request.contacts.resize(2);  // the first two fingers only
+    const PlanResult r = PlanGrasp(*model, c.request);
+    if (r.status != PlanStatus::kOptimal) continue;
+    ++optimal;
+    ASSERT_EQ(r.fingers.size(), 2u);
+    for (const FingerOutcome& f : r.fingers) EXPECT_LE(f.residual, 1e-6) << f.name;
+    EXPECT_GE(r.dexterity, c.dexterity - 1e-6);  // q itself is admissible for the subset too
+    // Joints that move no contacting finger sit at mid-range.
+    std::vector<bool> moved(model->num_variables(), false);
+    for (const ContactPoint& p : c.request.contacts)
+      for (int v : model->fingers()[model->FindFinger(p.finger)].variables) moved[v] = true;
+    for (int v = 0; v < model->num_variables(); ++v) {
+      if (moved[v]) continue;
+      const Joint& owner = model->joints()[model->variable_joint(v)];
+      EXPECT_DOUBLE_EQ(r.q[v], owner.mid()) << owner.name;
+    }
+  }
+  EXPECT_GE(optimal, 10) << GetParam();
+}
+
 INSTANTIATE_TEST_SUITE_P(SixHands, RealHand,
                          ::testing::Values("allegro", "leap", "shadow", "barrett", "dclaw", "robotiq3f"),
                          [](const ::testing::TestParamInfo<const char*>& param_info) {
