@@ -13,11 +13,6 @@ namespace {
 
 bool AllFinite(const Eigen::Isometry3d& X) { return X.matrix().allFinite(); }
 
-bool IsRotation(const Eigen::Matrix3d& R) {
-  return (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-6 &&
-         R.determinant() > 0.0;
-}
-
 void ValidateJoint(const Joint& j, int index, int num_joints) {
   const std::string where = "joint '" + j.name + "'";
   GRASP_CHECK_ARG(!j.name.empty(), "joint " << index << ": expected a name, got an empty one");

@@ -59,11 +59,8 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
     GRASP_CHECK_ARG(c.p_WC.allFinite(), where << ".position: not finite");
     GRASP_CHECK_ARG(!c.n_W || c.n_W->allFinite(), where << ".normal: not finite");
   }
-  const Eigen::Matrix3d R = request.human.X_WH.linear();
   GRASP_CHECK_ARG(request.human.X_WH.matrix().allFinite(), "human.palm_pose: not finite");
-  GRASP_CHECK_ARG(
-      (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-6 && R.determinant() > 0.0,
-      "human.palm_pose.orientation: not a rotation");
+  GRASP_CHECK_ARG(IsRotation(request.human.X_WH.linear()), "human.palm_pose.orientation: not a rotation");
   const PlanOptions& o = request.options;
   GRASP_CHECK_ARG(o.num_starts >= 0 && o.num_starts <= 1000,
                   "options.num_starts: expected 0 (default) to 1000, got " << o.num_starts);
