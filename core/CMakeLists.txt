@@ -11,6 +11,7 @@ add_library(grasp_core
   src/kinematics.cc
   src/penalty_solver.cc
   src/planner.cc
+  src/slsqp_solver.cc
   src/status.cc
   src/urdf_loader.cc)
 add_library(grasp::core ALIAS grasp_core)
@@ -19,6 +20,6 @@ target_include_directories(grasp_core
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_features(grasp_core PUBLIC cxx_std_17)
 # Eigen is part of the public headers; Ipopt and urdfdom stay behind the seam.
-target_link_libraries(grasp_core PUBLIC Eigen3::Eigen PRIVATE PkgConfig::IPOPT PkgConfig::URDFDOM)
+target_link_libraries(grasp_core PUBLIC Eigen3::Eigen PRIVATE PkgConfig::IPOPT PkgConfig::NLOPT PkgConfig::URDFDOM)
 set_target_properties(grasp_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 grasp_target_warnings(grasp_core)

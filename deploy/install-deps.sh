@@ -6,7 +6,8 @@ set -euo pipefail
 packages=(
   build-essential cmake pkg-config
   libeigen3-dev          # linear algebra (public headers of the core)
-  coinor-libipopt-dev    # the NLP solver (with MUMPS)
+  coinor-libipopt-dev    # the general NLP solver (with MUMPS)
+  libnlopt-cxx-dev       # SLSQP, the fast dense NLP solver
   liburdfdom-dev         # URDF parsing
   libgtest-dev           # unit tests
   libbenchmark-dev       # in-process benchmarks

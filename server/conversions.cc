@@ -67,9 +67,20 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request) {
   out.human.reach = request.human().reach();
   const v1::PlanOptions& o = request.options();
   out.options.scale = o.scale();
-  out.options.solver = o.solver() == v1::SOLVER_PENALTY ? Solver::kPenalty
-                       : o.solver() == v1::SOLVER_IPOPT ? Solver::kIpopt
-                                                        : Solver::kAuto;
+  switch (o.solver()) {
+    case v1::SOLVER_IPOPT:
+      out.options.solver = Solver::kIpopt;
+      break;
+    case v1::SOLVER_PENALTY:
+      out.options.solver = Solver::kPenalty;
+      break;
+    case v1::SOLVER_SLSQP:
+      out.options.solver = Solver::kSlsqp;
+      break;
+    default:
+      out.options.solver = Solver::kAuto;
+      break;
+  }
   if (o.has_time_budget()) {
     out.options.time_budget =
         std::chrono::nanoseconds(google::protobuf::util::TimeUtil::DurationToNanoseconds(o.time_budget()));

@@ -13,6 +13,7 @@
 #include "grasp/inverse_kinematics.h"
 #include "ipopt_solver.h"
 #include "penalty_solver.h"
+#include "slsqp_solver.h"
 
 namespace grasp {
 namespace {
@@ -80,6 +81,7 @@ struct Candidate {
   double dexterity = 0.0;
   bool converged = false;
   Termination termination = Termination::kConverged;
+  const char* solver = "";  ///< the back end that found it
 
   [[nodiscard]] bool reached() const { return max_residual <= kContactTolerance; }
   [[nodiscard]] bool BetterThan(const Candidate& o) const {
@@ -141,10 +143,26 @@ struct SearchOutcome {
   Termination stopped = Termination::kConverged;
 };
 
+enum class Backend { kSlsqp, kIpopt, kPenalty, kContactFit };
+
+const char* BackendName(Backend b) {
+  switch (b) {
+    case Backend::kSlsqp:
+      return "slsqp";
+    case Backend::kIpopt:
+      return "ipopt";
+    case Backend::kPenalty:
+      return "penalty";
+    case Backend::kContactFit:
+      return "contact-fit";
+  }
+  return "";
+}
+
 SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_start,
                          const std::vector<FingerTarget>& targets, const PlanOptions& options,
-                         const SolveLimits& limits, int num_starts, SolveStats& stats) {
-  const bool penalty = options.solver == Solver::kPenalty;
+                         const SolveLimits& limits, int num_starts, Backend requested, SolveStats& stats) {
+  const bool penalty = requested == Backend::kPenalty;
   const Eigen::Matrix3d R_WL = X_WL_start.linear();
   const Eigen::VectorXd q_mid = model.MidRangeVariables();
   Eigen::VectorXd lo, hi;
@@ -153,7 +171,7 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   GraspProblem problem(model, R_WL, targets, q_mid);
   const ContactJacobian uses(model, targets, X_WL_start);
   const double sigma = 0.25 * model.characteristic_length();
-  const bool fixes_posture = FixesPosture(model, targets);
+  const Backend backend = !penalty && FixesPosture(model, targets) ? Backend::kContactFit : requested;
 
   SearchOutcome out;
   // An answer outside the limits (or off a contact) may be a local optimum: then keep trying, up
@@ -180,12 +198,25 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
     start.p_WL = X_WL.translation();
     start.q = SolveFingerIk(model, X_WL, targets, seed).q;
     start.t = HandDexterity(model, model.JointPositions(start.q));
-    const SolveOutcome outcome = penalty         ? SolveWithPenalty(model, R_WL, targets, start, limits)
-                                 : fixes_posture ? SolveByContactFit(problem, start, limits)
-                                                 : SolveWithIpopt(problem, start, limits);
+    SolveOutcome outcome;
+    switch (backend) {
+      case Backend::kSlsqp:
+        outcome = SolveWithSlsqp(problem, start, limits);
+        break;
+      case Backend::kIpopt:
+        outcome = SolveWithIpopt(problem, start, limits);
+        break;
+      case Backend::kPenalty:
+        outcome = SolveWithPenalty(model, R_WL, targets, start, limits);
+        break;
+      case Backend::kContactFit:
+        outcome = SolveByContactFit(problem, start, limits);
+        break;
+    }
     stats.iterations += outcome.iterations;
     ++stats.starts;
-    const Candidate c = Evaluate(model, R_WL, targets, outcome);
+    Candidate c = Evaluate(model, R_WL, targets, outcome);
+    c.solver = BackendName(backend);
     if (c.BetterThan(out.best)) out.best = c;
   }
   return out;
@@ -227,11 +258,30 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   }
 
   const bool penalty = options.solver == Solver::kPenalty;
-  result.stats.solver = penalty ? "penalty" : FixesPosture(model, targets) ? "contact-fit" : "ipopt";
+  const Backend primary = penalty                            ? Backend::kPenalty
+                          : options.solver == Solver::kIpopt ? Backend::kIpopt
+                                                             : Backend::kSlsqp;
   // The paper's method starts once, from the mapping; the NLP gets several starts by default.
-  const int num_starts =
-      options.num_starts > 0 ? options.num_starts : (penalty ? 1 : PlanOptions::kDefaultStarts);
-  SearchOutcome search = MultiStart(model, mapping.X_WL, targets, options, limits, num_starts, result.stats);
+  const int num_starts = options.num_starts > 0       ? options.num_starts
+                         : penalty                    ? 1
+                         : primary == Backend::kSlsqp ? PlanOptions::kDefaultFastStarts
+                                                      : PlanOptions::kDefaultStarts;
+  SearchOutcome search =
+      MultiStart(model, mapping.X_WL, targets, options, limits, num_starts, primary, result.stats);
+  // SOLVER_AUTO: where the fast path does not end converged, on every contact and within limits,
+  // Ipopt searches too and the better answer wins.
+  const auto good = [](const Candidate& c) {
+    return c.valid && c.reached() && c.dexterity >= 0.0 && c.converged;
+  };
+  if (options.solver == Solver::kAuto && !good(search.best) && search.stopped == Termination::kConverged &&
+      search.best.solver != std::string_view("contact-fit")) {
+    const int ipopt_starts = options.num_starts > 0 ? options.num_starts : PlanOptions::kDefaultStarts;
+    SearchOutcome fallback = MultiStart(model, mapping.X_WL, targets, options, limits, ipopt_starts,
+                                        Backend::kIpopt, result.stats);
+    if (fallback.best.BetterThan(search.best) || (good(fallback.best) && !good(search.best)))
+      search.best = fallback.best;
+    search.stopped = fallback.stopped;
+  }
   Candidate best = search.best;
   Termination stopped = search.stopped;
 
@@ -251,7 +301,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
         for (size_t k : kept)
           if (k != kept[d]) subset.push_back(targets[k]);
         const SearchOutcome o = MultiStart(model, mapping.X_WL, subset, options, limits,
-                                           std::min(num_starts, kDiagnosisStarts), result.stats);
+                                           std::min(num_starts, kDiagnosisStarts), primary, result.stats);
         if (o.stopped != Termination::kConverged) stopped = o.stopped;
         if (o.best.BetterThan(best_subset)) {
           best_subset = o.best;
@@ -282,6 +332,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     best.converged = false;
   }
 
+  result.stats.solver = best.solver[0] != '\0' ? best.solver : BackendName(primary);
   result.X_WL.linear() = R_WL;
   result.X_WL.translation() = best.p_WL;
   result.q = best.q;

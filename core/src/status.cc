@@ -40,6 +40,8 @@ std::string_view ToString(Solver solver) {
       return "ipopt";
     case Solver::kPenalty:
       return "penalty";
+    case Solver::kSlsqp:
+      return "slsqp";
   }
   return "unknown";
 }

@@ -98,7 +98,7 @@ const server::HandRegistry& RealHands() {
   return *registry;
 }
 
-void BM_PlanRealHand(benchmark::State& state, const char* id) {
+void BM_PlanRealHand(benchmark::State& state, const char* id, Solver solver) {
   const HandModelPtr hand = RealHands().Find(id);
   static std::map<std::string, std::vector<PlanRequest>> cases;
   static std::map<std::string, size_t> cursor;
@@ -107,10 +107,12 @@ void BM_PlanRealHand(benchmark::State& state, const char* id) {
     std::mt19937_64 rng(7000);
     for (int i = 0; i < 200; ++i) requests.push_back(testing::MakeRandomCase(*hand, rng).request);
   }
-  size_t& i = cursor[id];
+  size_t& i = cursor[std::string(id) + std::string(ToString(solver))];
   int optimal = 0, plans = 0;
   for (auto _ : state) {
-    optimal += PlanGrasp(*hand, requests[i++ % requests.size()]).status == PlanStatus::kOptimal;
+    PlanRequest request = requests[i++ % requests.size()];
+    request.options.solver = solver;
+    optimal += PlanGrasp(*hand, request).status == PlanStatus::kOptimal;
     ++plans;
   }
   state.counters["joints"] = hand->num_joints();
@@ -120,12 +122,16 @@ void BM_PlanRealHand(benchmark::State& state, const char* id) {
 BENCHMARK_CAPTURE(BM_FingerKinematics, thumb, 0)->Name("FingerKinematics/bh3/thumb");
 BENCHMARK_CAPTURE(BM_FingerKinematics, index, 1)->Name("FingerKinematics/bh3/index");
 BENCHMARK_CAPTURE(BM_FingerKinematics, middle, 2)->Name("FingerKinematics/bh3/middle");
+BENCHMARK_CAPTURE(BM_PlanPaper, auto, Solver::kAuto) -> Name("PlanGrasp/bh3/auto/cold/paper")
+    -> Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PlanPaper, ipopt, Solver::kIpopt)
     ->Name("PlanGrasp/bh3/ipopt/cold/paper")
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PlanPaper, penalty, Solver::kPenalty)
     ->Name("PlanGrasp/bh3/penalty/cold/paper")
     ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanRandom, auto, Solver::kAuto) -> Name("PlanGrasp/bh3/auto/cold/random")
+    -> Unit(benchmark::kMillisecond) -> Iterations(kRandomPerRepetition);
 BENCHMARK_CAPTURE(BM_PlanRandom, ipopt, Solver::kIpopt)
     ->Name("PlanGrasp/bh3/ipopt/cold/random")
     ->Unit(benchmark::kMillisecond)
@@ -135,10 +141,14 @@ BENCHMARK_CAPTURE(BM_PlanRandom, penalty, Solver::kPenalty)
     ->Unit(benchmark::kMillisecond)
     ->Iterations(kRandomPerRepetition);
 
-#define GRASP_REAL_HAND_BENCHMARK(id)         \
-  BENCHMARK_CAPTURE(BM_PlanRealHand, id, #id) \
-      ->Name("PlanGrasp/" #id "/ipopt/cold")  \
-      ->Unit(benchmark::kMillisecond)         \
+#define GRASP_REAL_HAND_BENCHMARK(id)                                 \
+  BENCHMARK_CAPTURE(BM_PlanRealHand, id##_auto, #id, Solver::kAuto)   \
+      ->Name("PlanGrasp/" #id "/auto/cold")                           \
+      ->Unit(benchmark::kMillisecond)                                 \
+      ->Iterations(kRandomPerRepetition);                             \
+  BENCHMARK_CAPTURE(BM_PlanRealHand, id##_ipopt, #id, Solver::kIpopt) \
+      ->Name("PlanGrasp/" #id "/ipopt/cold")                          \
+      ->Unit(benchmark::kMillisecond)                                 \
       ->Iterations(kRandomPerRepetition)
 GRASP_REAL_HAND_BENCHMARK(allegro);
 GRASP_REAL_HAND_BENCHMARK(leap);

@@ -92,7 +92,7 @@ TEST(Planner, PaperScenario) {
   EXPECT_NEAR(r.theta[hand->FindJoint("thumb_lateral")], 0.0, 1e-6);
   EXPECT_NEAR(r.theta[hand->FindJoint("index_lateral")], -r.theta[hand->FindJoint("middle_lateral")], 1e-6);
   EXPECT_DOUBLE_EQ(r.stats.scale, 1.2);
-  EXPECT_EQ(r.stats.solver, "ipopt");
+  EXPECT_EQ(r.stats.solver, "slsqp");  // SOLVER_AUTO's fast path, no fallback needed
   // Shown by `ctest -V`, quoted in the README.
   std::cout << "paper scenario: DXT0 " << r.initial_dexterity << " -> DXT* " << r.dexterity << " ("
             << hand->joints()[r.limiting_joint].name << ")\n  O_R0 [mm] "
@@ -120,11 +120,31 @@ TEST(Planner, PenaltyBaselineOnThePaperScenario) {
             << nlp.stats.iterations << " iterations, " << nlp.stats.solve_time.count() / 1e6 << " ms\n";
 }
 
+// The fast path (SLSQP alone, no fallback) against Ipopt on 200 random cases: DXT within 1e-4 of
+// Ipopt's or better in ≥ 99.5 %, and never OPTIMAL off a contact or outside the limits.
+TEST(Planner, FastPathAgreesWithIpopt) {
+  const HandModelPtr hand = MakeBh3Hand();
+  std::mt19937_64 rng(5150);
+  int agree = 0;
+  for (int i = 0; i < 200; ++i) {
+    testing::RandomCase c = testing::MakeRandomCase(*hand, rng);
+    c.request.options.solver = Solver::kSlsqp;
+    const PlanResult fast = PlanGrasp(*hand, c.request);
+    c.request.options.solver = Solver::kIpopt;
+    const PlanResult ipopt = PlanGrasp(*hand, c.request);
+    EXPECT_EQ(fast.stats.solver, "slsqp");
+    if (fast.status == PlanStatus::kOptimal) ExpectSound(*hand, c.request, fast);
+    agree += fast.status == PlanStatus::kOptimal && fast.dexterity >= ipopt.dexterity - 1e-4;
+  }
+  std::cout << "fast path within 1e-4 of Ipopt or better: " << agree << "/200\n";
+  EXPECT_GE(agree, 199);
+}
+
 TEST(Planner, DerivedOptimumOfTheCartesianHand) {
   const double a = 0.03, b = 0.04, h = 0.1;
   const HandModelPtr hand = CartesianHand(a);
   const PlanRequest request = CartesianRequest(b, h);
-  for (Solver solver : {Solver::kIpopt, Solver::kPenalty}) {
+  for (Solver solver : {Solver::kAuto, Solver::kIpopt, Solver::kSlsqp, Solver::kPenalty}) {
     PlanRequest req = request;
     req.options.solver = solver;
     const PlanResult r = PlanGrasp(*hand, req);
@@ -295,7 +315,7 @@ TEST(Planner, StopTokenSetBeforeTheCallSolvesNothing) {
 
 TEST(Planner, StopTokenFromAnotherThreadStopsTheSolve) {
   const HandModelPtr hand = MakeBh3Hand();
-  for (Solver solver : {Solver::kIpopt, Solver::kPenalty}) {
+  for (Solver solver : {Solver::kIpopt, Solver::kSlsqp, Solver::kPenalty}) {
     PlanRequest request = testing::PaperScenario();
     request.options.solver = solver;
     request.options.num_starts = 1000;  // far more work than the test waits for

@@ -6,7 +6,7 @@
 //
 // Thread safety: PlanGrasp may be called from any number of threads at once with shared models.
 // Ipopt 3.11.9 + MUMPS is not reentrant, so Ipopt solves are serialised process-wide inside the
-// library; the penalty solver runs without a lock.
+// library; SLSQP, the contact fit and the penalty solver run without a lock.
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -24,10 +24,11 @@
 namespace grasp {
 
 enum class Solver {
-  kAuto,     ///< the default: currently Ipopt
+  kAuto,     ///< the default: SLSQP, with Ipopt where SLSQP does not end converged and within limits
   kIpopt,    ///< epigraph NLP with exact first and second derivatives, several starts (a least-squares
              ///< contact fit instead when the contacts leave the hand no freedom)
   kPenalty,  ///< the paper's baseline: palm position by a penalty method, joints by finger IK
+  kSlsqp,    ///< the same NLP by NLopt's dense SLSQP (no lock: solves run in parallel), several starts
 };
 
 [[nodiscard]] std::string_view ToString(Solver solver);
@@ -51,7 +52,8 @@ struct PlanOptions {
   int max_iterations = 200;         ///< per start
   std::uint64_t seed = 0x5eed;      ///< for the perturbed starts; same seed, same answer
 
-  static constexpr int kDefaultStarts = 8;
+  static constexpr int kDefaultStarts = 8;       ///< Ipopt
+  static constexpr int kDefaultFastStarts = 24;  ///< SLSQP: each start costs ~1/50 of an Ipopt one
   /// When the best start reaches every contact but not within limits, the NLP planner tries up to
   /// this many times more starts.
   static constexpr int kExtraStartFactor = 4;

@@ -1,0 +1,128 @@
+#include "slsqp_solver.h"
+
+#include <algorithm>
+#include <nlopt.hpp>
+#include <vector>
+
+namespace grasp {
+namespace {
+
+// Constraint values and their dense Jacobian at the last x asked for: SLSQP asks for the equality
+// and the inequality parts at the same point, one after the other.
+class Evaluator {
+ public:
+  Evaluator(GraspProblem& problem, const SolveLimits& limits)
+      : problem_(problem),
+        limits_(limits),
+        n_(problem.num_x()),
+        m_eq_(3 * problem.num_targets()),
+        rows_(problem.nnz_jacobian()),
+        cols_(problem.nnz_jacobian()),
+        values_(problem.nnz_jacobian()),
+        g_(problem.num_g()),
+        J_(static_cast<size_t>(problem.num_g()) * problem.num_x()) {
+    problem_.JacobianStructure(rows_.data(), cols_.data());
+  }
+
+  void At(const double* x, bool with_jacobian) {
+    const bool same = !x_.empty() && std::equal(x_.begin(), x_.end(), x);
+    if (!same) {
+      x_.assign(x, x + n_);
+      problem_.Constraints(x, g_.data());
+      have_jacobian_ = false;
+    }
+    if (with_jacobian && !have_jacobian_) {
+      problem_.JacobianValues(x, values_.data());
+      std::fill(J_.begin(), J_.end(), 0.0);
+      for (size_t e = 0; e < rows_.size(); ++e)
+        J_[static_cast<size_t>(rows_[e]) * n_ + cols_[e]] += values_[e];
+      have_jacobian_ = true;
+    }
+  }
+
+  // Rows [first, first + m) of g − offset, and of J into grad (m × n, row-major).
+  void Copy(int first, unsigned m, double offset, double* result, double* grad) const {
+    for (unsigned i = 0; i < m; ++i) result[i] = g_[first + i] - offset;
+    if (grad != nullptr) std::copy_n(J_.begin() + static_cast<std::ptrdiff_t>(first) * n_, m * n_, grad);
+  }
+
+  static void Equalities(unsigned m, double* result, unsigned, const double* x, double* grad, void* data) {
+    auto* e = static_cast<Evaluator*>(data);
+    e->At(x, grad != nullptr);
+    e->Copy(0, m, 0.0, result, grad);
+  }
+  static void Inequalities(unsigned m, double* result, unsigned, const double* x, double* grad, void* data) {
+    auto* e = static_cast<Evaluator*>(data);
+    e->At(x, grad != nullptr);
+    e->Copy(e->m_eq_, m, 1.0, result, grad);  // t ± s ≤ 1
+  }
+  // minimise −t; also the place to poll the stop conditions.
+  static double Objective(unsigned n, const double* x, double* grad, void* data) {
+    auto* e = static_cast<Evaluator*>(data);
+    e->stopped_by = e->limits_.Check();
+    if (e->stopped_by != Termination::kConverged) e->opt->force_stop();
+    if (grad != nullptr) {
+      std::fill(grad, grad + n, 0.0);
+      grad[n - 1] = -1.0;
+    }
+    return -x[n - 1];
+  }
+
+  nlopt::opt* opt = nullptr;
+  Termination stopped_by = Termination::kConverged;
+  [[nodiscard]] int m_eq() const { return m_eq_; }
+
+ private:
+  GraspProblem& problem_;
+  const SolveLimits& limits_;
+  const int n_, m_eq_;
+  std::vector<int> rows_, cols_;
+  std::vector<double> values_, g_, J_, x_;
+  bool have_jacobian_ = false;
+};
+
+}  // namespace
+
+SolveOutcome SolveWithSlsqp(GraspProblem& problem, const PalmPoint& start, const SolveLimits& limits) {
+  SolveOutcome out;
+  out.x = start;
+  out.termination = limits.Check();
+  if (out.termination != Termination::kConverged) return out;
+
+  const unsigned n = static_cast<unsigned>(problem.num_x());
+  Evaluator evaluator(problem, limits);
+  nlopt::opt opt(nlopt::LD_SLSQP, n);
+  evaluator.opt = &opt;
+  opt.set_min_objective(&Evaluator::Objective, &evaluator);
+  opt.add_equality_mconstraint(&Evaluator::Equalities, &evaluator,
+                               std::vector<double>(evaluator.m_eq(), 1e-10));
+  opt.add_inequality_mconstraint(&Evaluator::Inequalities, &evaluator,
+                                 std::vector<double>(problem.num_g() - evaluator.m_eq(), 1e-10));
+  opt.set_xtol_rel(1e-12);
+  opt.set_ftol_abs(1e-13);
+  opt.set_maxeval(std::max(10, limits.max_iterations));
+
+  std::vector<double> x(n);
+  problem.Pack(start.p_WL, start.q, start.t, x.data());
+  nlopt::result result = nlopt::FAILURE;
+  double f = 0.0;
+  try {
+    result = opt.optimize(x, f);
+  } catch (const nlopt::forced_stop&) {
+    result = nlopt::FORCED_STOP;
+  } catch (const nlopt::roundoff_limited&) {
+    result = nlopt::ROUNDOFF_LIMITED;
+  } catch (const std::runtime_error&) {  // nlopt's generic failure
+    result = nlopt::FAILURE;
+  }
+  problem.Unpack(x.data(), out.x.p_WL, out.x.q, out.x.t);
+  out.iterations = opt.get_numevals();
+  out.converged = result == nlopt::SUCCESS || result == nlopt::FTOL_REACHED ||
+                  result == nlopt::XTOL_REACHED || result == nlopt::STOPVAL_REACHED;
+  out.termination = result == nlopt::FORCED_STOP       ? evaluator.stopped_by
+                    : result == nlopt::MAXEVAL_REACHED ? Termination::kIterationLimit
+                                                       : Termination::kConverged;
+  return out;
+}
+
+}  // namespace grasp
