@@ -53,7 +53,7 @@ HandDescription FromProto(const v1::HandDescription& d, std::string urdf_text) {
   return out;
 }
 
-PlanRequest FromProto(const v1::PlanGraspRequest& request) {
+PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& model) {
   PlanRequest out;
   for (const v1::Contact& c : request.contacts()) {
     ContactPoint p;
@@ -86,6 +86,17 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request) {
         std::chrono::nanoseconds(google::protobuf::util::TimeUtil::DurationToNanoseconds(o.time_budget()));
   }
   out.options.num_starts = o.num_starts();
+  if (o.has_warm_start()) {
+    WarmStart warm;
+    warm.p_WL = FromProto(o.warm_start().palm_pose().position());
+    warm.q = model.MidRangeVariables();
+    for (const v1::JointState& j : o.warm_start().joints()) {
+      const int index = model.FindJoint(j.name());
+      if (index >= 0 && model.variable_joint(model.joints()[index].variable) == index)
+        warm.q[model.joints()[index].variable] = j.position();
+    }
+    out.options.warm_start = warm;
+  }
   return out;
 }
 

@@ -24,8 +24,9 @@ namespace v1 = ::graspplan::v1;
 
 /// A HandDescription with its URDF text (inline, or read from urdf_file by the caller).
 [[nodiscard]] HandDescription FromProto(const v1::HandDescription& d, std::string urdf_text);
-/// Contacts, human hand and options; deadline and stop token are the caller's.
-[[nodiscard]] PlanRequest FromProto(const v1::PlanGraspRequest& request);
+/// Contacts, human hand and options (the warm start's joints are mapped to `model`'s variables);
+/// deadline and stop token are the caller's.
+[[nodiscard]] PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& model);
 
 [[nodiscard]] v1::PlanStatus ToProto(PlanStatus status);
 void ToProto(const HandModel& model, const PlanResult& result, v1::PlanGraspResponse* response);

@@ -133,9 +133,14 @@ grpc::Status GraspPlannerService::Plan(grpc::ServerContext* context, const v1::P
   if (!status.ok()) return status;
   status = ValidateContactFingers(request.contacts(), *model);
   if (!status.ok()) return status;
+  if (request.options().has_warm_start()) {
+    status =
+        ValidateJointStates(request.options().warm_start().joints(), *model, "options.warm_start.joints");
+    if (!status.ok()) return status;
+  }
 
   // The RPC deadline becomes the solver's (steady clock); a call already late is not solved.
-  PlanRequest plan = FromProto(request);
+  PlanRequest plan = FromProto(request, *model);
   const auto rpc_deadline = context->deadline();
   std::optional<Clock::time_point> deadline;
   if (rpc_deadline != std::chrono::system_clock::time_point::max()) {

@@ -167,6 +167,14 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
       return Invalid("options.time_budget",
                      "over the limit of " + std::to_string(limits.max_time_budget_s) + " s");
   }
+  if (o.has_warm_start()) {
+    if (!o.warm_start().has_palm_pose()) return Invalid("options.warm_start.palm_pose", "missing");
+    GRASP_RETURN_IF_ERROR(CheckPose(o.warm_start().palm_pose(), "options.warm_start.palm_pose"));
+    if (o.warm_start().joints_size() > limits.max_joints)
+      return Invalid("options.warm_start.joints", "at most " + std::to_string(limits.max_joints) +
+                                                      " joints, got " +
+                                                      std::to_string(o.warm_start().joints_size()));
+  }
   if (o.num_starts() < 0 || o.num_starts() > limits.max_starts)
     return Invalid("options.num_starts", "expected 0 (default) to " + std::to_string(limits.max_starts) +
                                              ", got " + std::to_string(o.num_starts()));
@@ -215,20 +223,20 @@ grpc::Status ValidateEvaluateRequest(const v1::EvaluateDexterityRequest& request
 }
 
 grpc::Status ValidateJointStates(const google::protobuf::RepeatedPtrField<v1::JointState>& joints,
-                                 const HandModel& model) {
+                                 const HandModel& model, const std::string& path) {
   std::vector<bool> given(model.num_joints(), false);
   for (int i = 0; i < joints.size(); ++i) {
     const int j = model.FindJoint(joints[i].name());
     if (j < 0)
-      return Invalid(Index("joints", i) + ".name",
+      return Invalid(Index(path, i) + ".name",
                      "unknown joint '" + joints[i].name() + "' of hand '" + model.id() + "'");
-    if (given[j])
-      return Invalid(Index("joints", i) + ".name", "joint '" + joints[i].name() + "' given twice");
+    if (given[j]) return Invalid(Index(path, i) + ".name", "joint '" + joints[i].name() + "' given twice");
+    GRASP_RETURN_IF_ERROR(CheckFinite(joints[i].position(), Index(path, i) + ".position"));
     given[j] = true;
   }
   for (int j = 0; j < model.num_joints(); ++j)
     if (!given[j])
-      return Invalid("joints", "missing joint '" + model.joints()[j].name + "' (every joint must be given)");
+      return Invalid(path, "missing joint '" + model.joints()[j].name + "' (every joint must be given)");
   return grpc::Status::OK;
 }
 

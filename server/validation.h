@@ -7,6 +7,7 @@
 #include <grpcpp/support/status.h>
 
 #include <cstddef>
+#include <string>
 
 #include "grasp/hand_model.h"
 #include "graspplan/v1/grasp_planner.pb.h"
@@ -38,7 +39,9 @@ struct RequestLimits {
 [[nodiscard]] grpc::Status ValidateEvaluateRequest(const v1::EvaluateDexterityRequest& request,
                                                    const RequestLimits& limits);
 /// Joint list against the hand model: every joint exactly once, known names.
+/// `path` names the list in messages ("joints", "options.warm_start.joints").
 [[nodiscard]] grpc::Status ValidateJointStates(
-    const google::protobuf::RepeatedPtrField<v1::JointState>& joints, const HandModel& model);
+    const google::protobuf::RepeatedPtrField<v1::JointState>& joints, const HandModel& model,
+    const std::string& path = "joints");
 
 }  // namespace grasp::server

@@ -67,6 +67,13 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
                   "options.num_starts: expected 0 (default) to 1000, got " << o.num_starts);
   GRASP_CHECK_ARG(o.max_iterations >= 1 && o.max_iterations <= 100000,
                   "options.max_iterations: expected 1 to 100000, got " << o.max_iterations);
+  if (o.warm_start) {
+    GRASP_CHECK_ARG(o.warm_start->q.size() == model.num_variables(),
+                    "options.warm_start: expected " << model.num_variables() << " hand variables, got "
+                                                    << o.warm_start->q.size());
+    GRASP_CHECK_ARG(o.warm_start->p_WL.allFinite() && o.warm_start->q.allFinite(),
+                    "options.warm_start: not finite");
+  }
   GRASP_CHECK_ARG(
       !o.time_budget || o.time_budget->count() > 0,
       "options.time_budget: expected a positive duration, got " << o.time_budget->count() << " ns");
@@ -159,9 +166,11 @@ const char* BackendName(Backend b) {
   return "";
 }
 
+// `first`, when given, replaces start 0 (a warm start from a previous answer).
 SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_start,
                          const std::vector<FingerTarget>& targets, const PlanOptions& options,
-                         const SolveLimits& limits, int num_starts, Backend requested, SolveStats& stats) {
+                         const SolveLimits& limits, int num_starts, Backend requested, SolveStats& stats,
+                         const PalmPoint* first = nullptr) {
   const bool penalty = requested == Backend::kPenalty;
   const Eigen::Matrix3d R_WL = X_WL_start.linear();
   const Eigen::VectorXd q_mid = model.MidRangeVariables();
@@ -195,8 +204,12 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
         if (uses.uses_variable(v) && lo[v] <= hi[v]) seed[v] = lo[v] + (hi[v] - lo[v]) * random.Uniform();
     }
     PalmPoint start;
-    start.p_WL = X_WL.translation();
-    start.q = SolveFingerIk(model, X_WL, targets, seed).q;
+    if (s == 0 && first != nullptr) {
+      start = *first;
+    } else {
+      start.p_WL = X_WL.translation();
+      start.q = SolveFingerIk(model, X_WL, targets, seed).q;
+    }
     start.t = HandDexterity(model, model.JointPositions(start.q));
     SolveOutcome outcome;
     switch (backend) {
@@ -266,13 +279,26 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
                          : penalty                    ? 1
                          : primary == Backend::kSlsqp ? PlanOptions::kDefaultFastStarts
                                                       : PlanOptions::kDefaultStarts;
-  SearchOutcome search =
-      MultiStart(model, mapping.X_WL, targets, options, limits, num_starts, primary, result.stats);
-  // SOLVER_AUTO: where the fast path does not end converged, on every contact and within limits,
-  // Ipopt searches too and the better answer wins.
+  // A warm start (a previous answer, e.g. the last frame of a stream) is tried alone first; when
+  // it ends converged, on every contact and within limits, that is the answer.
   const auto good = [](const Candidate& c) {
     return c.valid && c.reached() && c.dexterity >= 0.0 && c.converged;
   };
+  SearchOutcome search;
+  if (options.warm_start) {
+    PalmPoint first;
+    first.p_WL = options.warm_start->p_WL;
+    first.q = options.warm_start->q;
+    search = MultiStart(model, mapping.X_WL, targets, options, limits, 1, primary, result.stats, &first);
+  }
+  if (!options.warm_start || (!good(search.best) && search.stopped == Termination::kConverged)) {
+    SearchOutcome cold =
+        MultiStart(model, mapping.X_WL, targets, options, limits, num_starts, primary, result.stats);
+    if (cold.best.BetterThan(search.best) || !search.best.valid) search.best = cold.best;
+    search.stopped = cold.stopped;
+  }
+  // SOLVER_AUTO: where the fast path does not end converged, on every contact and within limits,
+  // Ipopt searches too and the better answer wins.
   if (options.solver == Solver::kAuto && !good(search.best) && search.stopped == Termination::kConverged &&
       search.best.solver != std::string_view("contact-fit")) {
     const int ipopt_starts = options.num_starts > 0 ? options.num_starts : PlanOptions::kDefaultStarts;

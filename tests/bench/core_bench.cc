@@ -63,6 +63,31 @@ void BM_PlanPaper(benchmark::State& state, Solver solver) {
   state.counters["dxt"] = dexterity;
 }
 
+// Teleoperation-like sequence: the paper's contacts (and the human palm) move 1 mm per frame, back
+// and forth over 20 mm, each plan warm-started from the previous answer.
+void BM_PlanWarm(benchmark::State& state, Solver solver) {
+  const PlanRequest base = testing::PaperScenario();
+  PlanRequest request = base;
+  request.options.solver = solver;
+  PlanResult previous = PlanGrasp(*Bh3(), request);
+  int frame = 0, optimal = 0, plans = 0, starts = 0;
+  for (auto _ : state) {
+    ++frame;
+    const int k = frame % 40;
+    const Eigen::Vector3d offset(0.001 * (k < 20 ? k : 40 - k), 0.0, 0.0);
+    for (size_t c = 0; c < request.contacts.size(); ++c)
+      request.contacts[c].p_WC = base.contacts[c].p_WC + offset;
+    request.human.X_WH.translation() = base.human.X_WH.translation() + offset;
+    request.options.warm_start = WarmStart{previous.X_WL.translation(), previous.q};
+    previous = PlanGrasp(*Bh3(), request);
+    optimal += previous.status == PlanStatus::kOptimal;
+    starts += previous.stats.starts;
+    ++plans;
+  }
+  state.counters["optimal_fraction"] = plans > 0 ? static_cast<double>(optimal) / plans : 0.0;
+  state.counters["starts_per_plan"] = plans > 0 ? static_cast<double>(starts) / plans : 0.0;
+}
+
 // Distinct random cases per repetition: 5 repetitions cover 200 of the 1,000 cases.
 constexpr int kRandomPerRepetition = 40;
 
@@ -130,6 +155,11 @@ BENCHMARK_CAPTURE(BM_PlanPaper, ipopt, Solver::kIpopt)
 BENCHMARK_CAPTURE(BM_PlanPaper, penalty, Solver::kPenalty)
     ->Name("PlanGrasp/bh3/penalty/cold/paper")
     ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanWarm, auto, Solver::kAuto) -> Name("PlanGrasp/bh3/auto/warm")
+    -> Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_PlanWarm, ipopt, Solver::kIpopt)
+    ->Name("PlanGrasp/bh3/ipopt/warm")
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_PlanRandom, auto, Solver::kAuto) -> Name("PlanGrasp/bh3/auto/cold/random")
     -> Unit(benchmark::kMillisecond) -> Iterations(kRandomPerRepetition);
 BENCHMARK_CAPTURE(BM_PlanRandom, ipopt, Solver::kIpopt)

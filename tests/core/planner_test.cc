@@ -140,6 +140,30 @@ TEST(Planner, FastPathAgreesWithIpopt) {
   EXPECT_GE(agree, 199);
 }
 
+// Warm starts: contacts moving 1 mm per frame, each plan started from the previous answer.
+TEST(Planner, WarmStartFollowsMovingContacts) {
+  const HandModelPtr hand = MakeBh3Hand();
+  PlanRequest request = testing::PaperScenario();
+  PlanResult previous = PlanGrasp(*hand, request);
+  ASSERT_EQ(previous.status, PlanStatus::kOptimal);
+  int warm_only = 0;
+  for (int frame = 0; frame < 30; ++frame) {
+    for (ContactPoint& c : request.contacts) c.p_WC += Eigen::Vector3d(0.001, 0.0005, 0.0);
+    request.human.X_WH.translation() += Eigen::Vector3d(0.001, 0.0005, 0.0);
+    request.options.warm_start = WarmStart{previous.X_WL.translation(), previous.q};
+    const PlanResult r = PlanGrasp(*hand, request);
+    ASSERT_EQ(r.status, PlanStatus::kOptimal) << "frame " << frame << ": " << r.message;
+    ExpectSound(*hand, request, r);
+    warm_only += r.stats.starts == 1;
+    // Continuity, the point of a warm start in teleoperation: small joint steps between frames.
+    EXPECT_LT((r.theta - previous.theta).cwiseAbs().maxCoeff(), 0.05) << "frame " << frame;
+    previous = r;
+  }
+  EXPECT_GE(warm_only, 27);  // the warm start alone sufficed in ≥ 90 % of the frames
+  request.options.warm_start = WarmStart{Eigen::Vector3d::Zero(), Eigen::VectorXd::Zero(2)};
+  EXPECT_THROW((void)PlanGrasp(*hand, request), std::invalid_argument);
+}
+
 TEST(Planner, DerivedOptimumOfTheCartesianHand) {
   const double a = 0.03, b = 0.04, h = 0.1;
   const HandModelPtr hand = CartesianHand(a);

@@ -312,6 +312,15 @@ TEST_F(Service, EveryValidationRule) {
          d->set_urdf(std::string(5 << 20, ' '));
        },
        StatusCode::RESOURCE_EXHAUSTED, ""},
+      {"warm start without palm pose", [](auto& r) { r.mutable_options()->mutable_warm_start(); },
+       StatusCode::INVALID_ARGUMENT, "options.warm_start.palm_pose: missing"},
+      {"warm start missing joints",
+       [](auto& r) {
+         auto* w = r.mutable_options()->mutable_warm_start();
+         *w->mutable_palm_pose() = r.human().palm_pose();
+         w->add_joints()->set_name("thumb_lateral");
+       },
+       StatusCode::INVALID_ARGUMENT, "options.warm_start.joints: missing joint 'thumb_flex1'"},
       {"landmarks not supported yet", [](auto& r) { r.mutable_human()->add_landmarks(); },
        StatusCode::UNIMPLEMENTED, "human.landmarks:"},
       {"free orientation not supported yet",
@@ -413,6 +422,26 @@ TEST_F(Service, SixteenConcurrentClientsAgreeWithSequentialAnswers) {
   EXPECT_EQ(ok.load(), 800);
   EXPECT_EQ(same.load(), 800);
   ExpectHealthy(*client_);
+}
+
+// A previous answer as the warm start: contacts moved 1 mm, one start suffices.
+TEST_F(Service, WarmStartFromThePreviousAnswer) {
+  v1::PlanGraspRequest request = PaperRequest();
+  v1::PlanGraspResponse previous;
+  ASSERT_TRUE(client_->PlanGrasp(request, &previous).ok());
+  for (int frame = 0; frame < 5; ++frame) {
+    for (v1::Contact& c : *request.mutable_contacts()) c.mutable_position()->set_x(c.position().x() + 0.001);
+    v1::WarmStart* warm = request.mutable_options()->mutable_warm_start();
+    *warm->mutable_palm_pose() = previous.palm_pose();
+    *warm->mutable_joints() = previous.joints();
+    v1::PlanGraspResponse response;
+    const grpc::Status s = client_->PlanGrasp(request, &response);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL) << response.message();
+    EXPECT_EQ(response.stats().starts(), 1) << response.message();
+    ExpectOnContacts(request, response);
+    previous = response;
+  }
 }
 
 TEST_F(Service, StreamPlanGraspIsNotImplementedYet) {

@@ -40,6 +40,13 @@ struct ContactPoint {
   std::optional<Eigen::Vector3d> n_W;              ///< outward surface normal, world (optional)
 };
 
+/// A previous answer to start from (the last frame of a stream, say): the palm link position in
+/// world and every hand variable (PlanResult::X_WL.translation() and PlanResult::q).
+struct WarmStart {
+  Eigen::Vector3d p_WL = Eigen::Vector3d::Zero();
+  Eigen::VectorXd q;
+};
+
 struct PlanOptions {
   double scale = 0.0;  ///< k of eq. (4); 0 = derive k = k_θ·k_L from the human hand
   Solver solver = Solver::kAuto;
@@ -51,6 +58,9 @@ struct PlanOptions {
   int num_starts = 0;               ///< 0 = the default (kDefaultStarts; the penalty baseline: 1)
   int max_iterations = 200;         ///< per start
   std::uint64_t seed = 0x5eed;      ///< for the perturbed starts; same seed, same answer
+  /// Tried alone first; the cold multi-start runs only if it does not end converged, on every
+  /// contact and within limits.
+  std::optional<WarmStart> warm_start;
 
   static constexpr int kDefaultStarts = 8;       ///< Ipopt
   static constexpr int kDefaultFastStarts = 24;  ///< SLSQP: each start costs ~1/50 of an Ipopt one
