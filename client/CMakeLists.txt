@@ -8,3 +8,7 @@ grasp_target_warnings(grasp_client)
 add_executable(graspctl graspctl.cc)
 target_link_libraries(graspctl PRIVATE grasp::client CLI11::CLI11)
 grasp_target_warnings(graspctl)
+
+add_executable(graspbench graspbench.cc)
+target_link_libraries(graspbench PRIVATE grasp::client CLI11::CLI11)
+grasp_target_warnings(graspbench)

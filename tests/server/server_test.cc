@@ -518,6 +518,19 @@ TEST_F(Service, GraspctlExitCodes) {
   EXPECT_EQ(ParseJson<v1::PlanGraspResponse>(unreachable.out).status(), v1::PLAN_STATUS_UNREACHABLE);
 }
 
+// The load generator runs against a real server and reports what it saw (figures come from the
+// README's command, not from this short run).
+TEST_F(Service, GraspbenchSmoke) {
+  const CommandResult r =
+      RunCommand({GRASPBENCH_PATH, "--server", server_->address(), "--request", kPaperFile, "--concurrency",
+                  "2", "--duration", "1", "--max-requests", "50", "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
+  EXPECT_NE(r.out.find("\"errors\":0,"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"not_optimal\":0,"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("\"ok\":0,"), std::string::npos) << r.out;  // some requests were answered
+  EXPECT_NE(r.out.find("\"p99_ms\":"), std::string::npos) << r.out;
+}
+
 // ---- servers of their own ----
 
 TEST(Graspd, HelpDocumentsEveryFlag) {
