@@ -136,10 +136,16 @@ Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
 
 // More contact equations than unknowns (the palm position and the variables that move the
 // contacting fingers): the contacts fix the posture (fit_solver.h).
-bool FixesPosture(const HandModel& model, const std::vector<FingerTarget>& targets) {
+// The variables that move the targeted fingers.
+std::vector<bool> UsedVariables(const HandModel& model, const std::vector<FingerTarget>& targets) {
   std::vector<bool> used(model.num_variables(), false);
   for (const FingerTarget& t : targets)
     for (int v : model.fingers()[t.finger].variables) used[v] = true;
+  return used;
+}
+
+bool FixesPosture(const HandModel& model, const std::vector<FingerTarget>& targets) {
+  const std::vector<bool> used = UsedVariables(model, targets);
   return 3 * targets.size() > 3 + static_cast<size_t>(std::count(used.begin(), used.end(), true));
 }
 
@@ -166,7 +172,7 @@ const char* BackendName(Backend b) {
   return "";
 }
 
-// `first`, when given, replaces start 0 (a warm start from a previous answer).
+// `first`, when given, replaces start 0 (a warm start, or the mapping's start already solved).
 SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_start,
                          const std::vector<FingerTarget>& targets, const PlanOptions& options,
                          const SolveLimits& limits, int num_starts, Backend requested, SolveStats& stats,
@@ -178,7 +184,7 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   model.VariableBounds(lo, hi);
   Random random(options.seed);
   GraspProblem problem(model, R_WL, targets, q_mid);
-  const ContactJacobian uses(model, targets, X_WL_start);
+  const std::vector<bool> used = UsedVariables(model, targets);
   const double sigma = 0.25 * model.characteristic_length();
   const Backend backend = !penalty && FixesPosture(model, targets) ? Backend::kContactFit : requested;
 
@@ -201,7 +207,7 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
       if (s % 2 == 1)
         X_WL.translation() += sigma * Eigen::Vector3d(random.Normal(), random.Normal(), random.Normal());
       for (int v = 0; v < model.num_variables(); ++v)
-        if (uses.uses_variable(v) && lo[v] <= hi[v]) seed[v] = lo[v] + (hi[v] - lo[v]) * random.Uniform();
+        if (used[v] && lo[v] <= hi[v]) seed[v] = lo[v] + (hi[v] - lo[v]) * random.Uniform();
     }
     PalmPoint start;
     if (s == 0 && first != nullptr) {
@@ -291,9 +297,13 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     first.q = options.warm_start->q;
     search = MultiStart(model, mapping.X_WL, targets, options, limits, 1, primary, result.stats, &first);
   }
+  // Start 0 of a cold search is the mapping's palm with IK from mid-range: start_ik, computed above.
+  PalmPoint mapped;
+  mapped.p_WL = mapping.X_WL.translation();
+  mapped.q = start_ik.q;
   if (!options.warm_start || (!good(search.best) && search.stopped == Termination::kConverged)) {
     SearchOutcome cold =
-        MultiStart(model, mapping.X_WL, targets, options, limits, num_starts, primary, result.stats);
+        MultiStart(model, mapping.X_WL, targets, options, limits, num_starts, primary, result.stats, &mapped);
     if (cold.best.BetterThan(search.best) || !search.best.valid) search.best = cold.best;
     search.stopped = cold.stopped;
   }
@@ -303,7 +313,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
       search.best.solver != std::string_view("contact-fit")) {
     const int ipopt_starts = options.num_starts > 0 ? options.num_starts : PlanOptions::kDefaultStarts;
     SearchOutcome fallback = MultiStart(model, mapping.X_WL, targets, options, limits, ipopt_starts,
-                                        Backend::kIpopt, result.stats);
+                                        Backend::kIpopt, result.stats, &mapped);
     if (fallback.best.BetterThan(search.best) || (good(fallback.best) && !good(search.best)))
       search.best = fallback.best;
     search.stopped = fallback.stopped;
