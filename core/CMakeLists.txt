@@ -12,6 +12,7 @@ add_library(grasp_core
   src/penalty_solver.cc
   src/planner.cc
   src/slsqp_solver.cc
+  src/interior_point_solver.cc
   src/status.cc
   src/urdf_loader.cc)
 add_library(grasp::core ALIAS grasp_core)

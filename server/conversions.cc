@@ -77,6 +77,9 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
     case v1::SOLVER_SLSQP:
       out.options.solver = Solver::kSlsqp;
       break;
+    case v1::SOLVER_INTERIOR_POINT:
+      out.options.solver = Solver::kInteriorPoint;
+      break;
     default:
       out.options.solver = Solver::kAuto;
       break;

@@ -55,6 +55,7 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL,
 
   // Hessian structure: pairs of active variables that move the same targeted finger.
   hess_index_ = Eigen::MatrixXi::Constant(num_x(), num_x(), -1);
+  x_last_.resize(static_cast<Eigen::Index>(active_.size()));
   for (const FingerTarget& t : targets_) {
     const auto& vars = model_.fingers()[t.finger].variables;
     for (int a : vars) {
@@ -93,6 +94,13 @@ void GraspProblem::ConstraintBounds(double* g_l, double* g_u, double infinity) c
 }
 
 void GraspProblem::Update(const double* x) {
+  // Solvers ask for values, Jacobian and Hessian at the same point one after the other.
+  // Only the joint variables matter (slots 3 .. num_x() − 2).
+  const double* first = x + 3;
+  const double* last = x + num_x() - 1;
+  if (have_x_ && std::equal(first, last, x_last_.data())) return;
+  std::copy(first, last, x_last_.data());
+  have_x_ = true;
   for (size_t i = 0; i < active_.size(); ++i) q_[active_[i]] = x[3 + i];
   model_.JointPositions(q_, theta_);
   for (int k = 0; k < num_targets(); ++k) ComputeFingerKinematics(model_, targets_[k].finger, theta_, fk_[k]);

@@ -60,6 +60,8 @@ class GraspProblem {
   std::vector<int> jac_rows_, jac_cols_;
   std::vector<int> hess_rows_, hess_cols_;
   Eigen::MatrixXi hess_index_;  // (row ≥ col) → position in values, or -1
+  Eigen::VectorXd x_last_;       // the point θ and fk_ were computed at
+  bool have_x_ = false;
 };
 
 }  // namespace grasp

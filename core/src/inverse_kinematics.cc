@@ -2,6 +2,7 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
+#include <cmath>
 
 #include "check.h"
 #include "contact_jacobian.h"
@@ -9,36 +10,50 @@
 namespace grasp {
 namespace {
 
-// Levenberg–Marquardt on ½‖r(q)‖², optionally projecting every iterate onto [lo, hi].
-void LevenbergMarquardt(ContactJacobian& cj, const Eigen::VectorXd& lo, const Eigen::VectorXd& hi,
-                        bool project, const IkOptions& options, Eigen::VectorXd& q) {
-  if (project) q = q.cwiseMax(lo).cwiseMin(hi);
+// Levenberg–Marquardt on ½‖r(q)‖² over the variables `vars` only, optionally projecting every
+// iterate onto [lo, hi]. Stops when reached, when the cost stalls (an unreachable target within
+// the limits makes the projected iteration creep), or after max_iterations.
+void LevenbergMarquardt(ContactJacobian& cj, const std::vector<int>& vars, const Eigen::VectorXd& lo,
+                        const Eigen::VectorXd& hi, bool project, const IkOptions& options, Eigen::VectorXd& q) {
+  const auto n = static_cast<Eigen::Index>(vars.size());
+  const auto clamp = [&](Eigen::VectorXd& v) {
+    if (!project) return;
+    for (int k : vars) v[k] = std::clamp(v[k], lo[k], hi[k]);
+  };
+  clamp(q);
   cj.Evaluate(q);
   double cost = cj.r.squaredNorm();
   double lambda = 1e-3;
-  const Eigen::Index n = q.size();
-  Eigen::VectorXd trial(n);
-  Eigen::MatrixXd A(n, n);
-  Eigen::VectorXd g(n);
+  Eigen::MatrixXd Jc(cj.r.size(), n), A(n, n), M(n, n);
+  Eigen::VectorXd g(n), diag(n), step(n), trial = q;
+  Eigen::LDLT<Eigen::MatrixXd> ldlt(n);
+  int stalled = 0;
   for (int it = 0; it < options.max_iterations; ++it) {
     if (cj.MaxResidual() <= options.tolerance) return;
-    A.noalias() = cj.J.transpose() * cj.J;
-    g.noalias() = cj.J.transpose() * cj.r;
-    const Eigen::VectorXd diag = A.diagonal();
+    for (Eigen::Index k = 0; k < n; ++k) Jc.col(k) = cj.J.col(vars[k]);
+    A.noalias() = Jc.transpose() * Jc;
+    g.noalias() = Jc.transpose() * cj.r;
+    diag = A.diagonal();
     bool improved = false;
     while (lambda < 1e12) {
-      Eigen::MatrixXd M = A;
+      M = A;
       M.diagonal() += lambda * (diag.array() + 1e-9).matrix();
-      trial = q - M.ldlt().solve(g);
-      if (project) trial = trial.cwiseMax(lo).cwiseMin(hi);
+      ldlt.compute(M);
+      step = ldlt.solve(g);
+      trial = q;
+      for (Eigen::Index k = 0; k < n; ++k) trial[vars[k]] -= step[k];
+      clamp(trial);
       cj.Evaluate(trial);
       const double trial_cost = cj.r.squaredNorm();
       if (trial_cost < cost) {
-        const double step = (trial - q).norm();
+        double moved = 0.0;
+        for (int k : vars) moved = std::max(moved, std::abs(trial[k] - q[k]));
+        // Creeping along the limits: the free phase takes over from here.
+        stalled = project && cost - trial_cost < 1e-2 * cost ? stalled + 1 : 0;
         q = trial;
         cost = trial_cost;
         lambda = std::max(lambda / 3.0, 1e-12);
-        improved = step > 1e-15;
+        improved = moved > 1e-15 && stalled < 3;
         break;
       }
       lambda *= 4.0;
@@ -46,6 +61,52 @@ void LevenbergMarquardt(ContactJacobian& cj, const Eigen::VectorXd& lo, const Ei
     if (!improved) break;
   }
   cj.Evaluate(q);
+}
+
+// Targets that share no variable are independent problems: group them (union–find by variable).
+std::vector<std::vector<FingerTarget>> IndependentGroups(const HandModel& model,
+                                                         const std::vector<FingerTarget>& targets) {
+  std::vector<size_t> parent(targets.size());
+  for (size_t k = 0; k < parent.size(); ++k) parent[k] = k;
+  const auto root = [&](size_t k) {
+    while (parent[k] != k) k = parent[k] = parent[parent[k]];
+    return k;
+  };
+  std::vector<int> owner(model.num_variables(), -1);
+  for (size_t k = 0; k < targets.size(); ++k) {
+    for (int v : model.fingers()[targets[k].finger].variables) {
+      if (owner[v] < 0)
+        owner[v] = static_cast<int>(k);
+      else
+        parent[root(k)] = root(static_cast<size_t>(owner[v]));
+    }
+  }
+  std::vector<std::vector<FingerTarget>> groups;
+  std::vector<int> group_of(targets.size(), -1);
+  for (size_t k = 0; k < targets.size(); ++k) {
+    const size_t r = root(k);
+    if (group_of[r] < 0) {
+      group_of[r] = static_cast<int>(groups.size());
+      groups.emplace_back();
+    }
+    groups[group_of[r]].push_back(targets[k]);
+  }
+  return groups;
+}
+
+// The free iteration can wind a revolute joint by whole turns: a variable that drives only revolute
+// joints with multiplier ±1 is brought to within half a turn of the middle of its range (the same
+// fingertip, a better start).
+void UnwindRevolutes(const HandModel& model, const Eigen::VectorXd& lo, const Eigen::VectorXd& hi,
+                     Eigen::VectorXd& q) {
+  std::vector<bool> periodic(model.num_variables(), true);
+  for (const Joint& j : model.joints())
+    if (j.type != JointType::kRevolute || std::abs(j.multiplier) != 1.0) periodic[j.variable] = false;
+  for (int v = 0; v < model.num_variables(); ++v) {
+    if (!periodic[v] || !(lo[v] <= hi[v])) continue;
+    const double mid = 0.5 * (lo[v] + hi[v]);
+    q[v] -= 2.0 * M_PI * std::round((q[v] - mid) / (2.0 * M_PI));
+  }
 }
 
 }  // namespace
@@ -56,33 +117,29 @@ IkResult SolveFingerIk(const HandModel& model, const Eigen::Isometry3d& X_WL,
   GRASP_CHECK_ARG(q_seed.size() == model.num_variables(),
                   "ik seed: expected " << model.num_variables() << " variables, got " << q_seed.size());
   GRASP_CHECK_ARG(q_seed.allFinite(), "ik seed: not finite");
-  ContactJacobian cj(model, targets, X_WL);
+  ContactJacobian all(model, targets, X_WL);  // checks the finger indices
   Eigen::VectorXd lo, hi;
   model.VariableBounds(lo, hi);
-  // Only the targeted fingers' variables move.
   Eigen::VectorXd q = q_seed;
-  for (int v = 0; v < model.num_variables(); ++v) {
-    if (!cj.uses_variable(v)) lo[v] = hi[v] = q[v];
+  // Each group of fingers first within the limits (projected); if some contact cannot be reached
+  // that way, again without limits.
+  for (const std::vector<FingerTarget>& group : IndependentGroups(model, targets)) {
+    ContactJacobian cj(model, group, X_WL);
+    std::vector<int> vars;
+    for (int v = 0; v < model.num_variables(); ++v)
+      if (cj.uses_variable(v)) vars.push_back(v);
+    LevenbergMarquardt(cj, vars, lo, hi, true, options, q);
+    if (cj.MaxResidual() > options.tolerance) LevenbergMarquardt(cj, vars, lo, hi, false, options, q);
   }
-  Eigen::VectorXd q_free_lo = lo, q_free_hi = hi;
-  for (int v = 0; v < model.num_variables(); ++v) {
-    if (cj.uses_variable(v)) {
-      q_free_lo[v] = -std::numeric_limits<double>::infinity();
-      q_free_hi[v] = std::numeric_limits<double>::infinity();
-    }
-  }
-  LevenbergMarquardt(cj, lo, hi, true, options, q);
-  if (cj.MaxResidual() > options.tolerance) {
-    LevenbergMarquardt(cj, q_free_lo, q_free_hi, false, options, q);
-  }
+  UnwindRevolutes(model, lo, hi, q);
 
   IkResult result;
   result.q = q;
-  cj.Evaluate(q);
-  result.reached = cj.MaxResidual() <= options.tolerance;
+  all.Evaluate(q);
+  result.reached = all.MaxResidual() <= options.tolerance;
   for (size_t t = 0; t < targets.size(); ++t) {
-    result.residual.push_back(cj.r.segment<3>(static_cast<Eigen::Index>(3 * t)).norm());
-    result.p_WT.push_back(X_WL * cj.p_LT[t]);
+    result.residual.push_back(all.r.segment<3>(static_cast<Eigen::Index>(3 * t)).norm());
+    result.p_WT.push_back(X_WL * all.p_LT[t]);
   }
   const Eigen::VectorXd theta = model.JointPositions(q);
   result.within_limits = true;

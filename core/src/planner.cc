@@ -11,6 +11,7 @@
 #include "fit_solver.h"
 #include "grasp/dexterity.h"
 #include "grasp/inverse_kinematics.h"
+#include "interior_point_solver.h"
 #include "ipopt_solver.h"
 #include "penalty_solver.h"
 #include "slsqp_solver.h"
@@ -22,6 +23,11 @@ using Clock = std::chrono::steady_clock;
 
 // Starts per subset when finding which contacts cannot be reached.
 constexpr int kDiagnosisStarts = 2;
+// The interior-point fast path's coarse-to-fine search (MultiStart).
+constexpr double kCoarseMu = 1e-2;
+constexpr int kRefined = 2;
+// Levenberg–Marquardt iterations (per phase) of the IK that makes each start.
+constexpr int kStartIkIterations = 30;
 
 // SplitMix64: a tiny generator whose sequence is the same on every platform and library.
 class Random {
@@ -156,10 +162,12 @@ struct SearchOutcome {
   Termination stopped = Termination::kConverged;
 };
 
-enum class Backend { kSlsqp, kIpopt, kPenalty, kContactFit };
+enum class Backend { kInteriorPoint, kSlsqp, kIpopt, kPenalty, kContactFit };
 
 const char* BackendName(Backend b) {
   switch (b) {
+    case Backend::kInteriorPoint:
+      return "interior-point";
     case Backend::kSlsqp:
       return "slsqp";
     case Backend::kIpopt:
@@ -176,7 +184,7 @@ const char* BackendName(Backend b) {
 SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_start,
                          const std::vector<FingerTarget>& targets, const PlanOptions& options,
                          const SolveLimits& limits, int num_starts, Backend requested, SolveStats& stats,
-                         const PalmPoint* first = nullptr) {
+                         const PalmPoint* first = nullptr, bool warm = false) {
   const bool penalty = requested == Backend::kPenalty;
   const Eigen::Matrix3d R_WL = X_WL_start.linear();
   const Eigen::VectorXd q_mid = model.MidRangeVariables();
@@ -188,55 +196,125 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   const double sigma = 0.25 * model.characteristic_length();
   const Backend backend = !penalty && FixesPosture(model, targets) ? Backend::kContactFit : requested;
 
-  SearchOutcome out;
-  // An answer outside the limits (or off a contact) may be a local optimum: then keep trying, up
-  // to kExtraStartFactor times as many starts, until one is within limits.
-  const int max_starts = penalty ? num_starts : num_starts * PlanOptions::kExtraStartFactor;
-  for (int s = 0; s < max_starts; ++s) {
-    const Candidate& best = out.best;
-    // (Extra starts only for answers that reach every contact outside the limits: an unreachable
-    // contact is diagnosed below instead.)
-    if (s >= num_starts && !(best.valid && best.reached() && best.dexterity < 0.0)) break;
-    out.stopped = limits.Check();
-    if (out.stopped != Termination::kConverged) break;
-    // Start 0: the mapping's palm with IK from mid-range. Then seeded perturbations: odd starts
-    // move the palm, even starts try another IK branch from a random posture.
-    Eigen::Isometry3d X_WL = X_WL_start;
-    Eigen::VectorXd seed = q_mid;
-    if (s > 0) {
-      if (s % 2 == 1)
-        X_WL.translation() += sigma * Eigen::Vector3d(random.Normal(), random.Normal(), random.Normal());
-      for (int v = 0; v < model.num_variables(); ++v)
-        if (used[v] && lo[v] <= hi[v]) seed[v] = lo[v] + (hi[v] - lo[v]) * random.Uniform();
-    }
+  // Start s (called in order, s = 0, 1, ...). Start 0: the mapping's palm with IK from mid-range
+  // (or `first`). Then seeded perturbations: odd starts move the palm, even starts try another IK
+  // branch from a random posture.
+  IkOptions start_ik;  // a start need not be polished: a few iterations put it near enough
+  start_ik.max_iterations = kStartIkIterations;
+  const auto make_start = [&](int s) {
     PalmPoint start;
     if (s == 0 && first != nullptr) {
       start = *first;
     } else {
+      Eigen::Isometry3d X_WL = X_WL_start;
+      Eigen::VectorXd seed = q_mid;
+      if (s > 0) {
+        if (s % 2 == 1)
+          X_WL.translation() += sigma * Eigen::Vector3d(random.Normal(), random.Normal(), random.Normal());
+        for (int v = 0; v < model.num_variables(); ++v)
+          if (used[v] && lo[v] <= hi[v]) seed[v] = lo[v] + (hi[v] - lo[v]) * random.Uniform();
+      }
       start.p_WL = X_WL.translation();
-      start.q = SolveFingerIk(model, X_WL, targets, seed).q;
+      start.q = SolveFingerIk(model, X_WL, targets, seed, start_ik).q;
     }
     start.t = HandDexterity(model, model.JointPositions(start.q));
-    SolveOutcome outcome;
-    switch (backend) {
-      case Backend::kSlsqp:
-        outcome = SolveWithSlsqp(problem, start, limits);
-        break;
-      case Backend::kIpopt:
-        outcome = SolveWithIpopt(problem, start, limits);
-        break;
-      case Backend::kPenalty:
-        outcome = SolveWithPenalty(model, R_WL, targets, start, limits);
-        break;
-      case Backend::kContactFit:
-        outcome = SolveByContactFit(problem, start, limits);
-        break;
-    }
+    return start;
+  };
+  SearchOutcome out;
+  const auto consider = [&](const SolveOutcome& outcome) {
     stats.iterations += outcome.iterations;
-    ++stats.starts;
     Candidate c = Evaluate(model, R_WL, targets, outcome);
     c.solver = BackendName(backend);
     if (c.BetterThan(out.best)) out.best = c;
+  };
+  // An answer outside the limits (or off a contact) may be a local optimum: then keep trying, up
+  // to kExtraStartFactor times as many starts, until one is within limits. (Extra starts only for
+  // answers that reach every contact outside the limits: an unreachable contact is diagnosed by
+  // the caller instead.)
+  const int max_starts = penalty ? num_starts : num_starts * PlanOptions::kExtraStartFactor;
+  const auto want_more = [&] {
+    const Candidate& best = out.best;
+    return best.valid && best.reached() && best.dexterity < 0.0;
+  };
+
+  if (backend != Backend::kInteriorPoint) {
+    for (int s = 0; s < max_starts; ++s) {
+      if (s >= num_starts && !want_more()) break;
+      out.stopped = limits.Check();
+      if (out.stopped != Termination::kConverged) break;
+      const PalmPoint start = make_start(s);
+      ++stats.starts;
+      switch (backend) {
+        case Backend::kSlsqp:
+          consider(SolveWithSlsqp(problem, start, limits));
+          break;
+        case Backend::kIpopt:
+          consider(SolveWithIpopt(problem, start, limits));
+          break;
+        case Backend::kPenalty:
+          consider(SolveWithPenalty(model, R_WL, targets, start, limits));
+          break;
+        case Backend::kContactFit:
+          consider(SolveByContactFit(problem, start, limits));
+          break;
+        case Backend::kInteriorPoint:
+          break;
+      }
+    }
+    return out;
+  }
+
+  // The interior-point fast path, coarse to fine: every start is solved only until the barrier
+  // parameter is down to kCoarseMu (about half the iterations of a full solve), which already
+  // tells its basin's dexterity to within ~kCoarseMu; only the best kRefined go on to the end.
+  if (warm) {  // a previous answer: near the end of the central path, one full solve
+    InteriorPointOptions o;
+    o.initial_mu = 1e-3;
+    o.initial_slack = 1e-2;
+    ++stats.starts;
+    out.stopped = limits.Check();
+    if (out.stopped == Termination::kConverged) consider(SolveWithInteriorPoint(problem, make_start(0), limits, o));
+    return out;
+  }
+  InteriorPointOptions coarse;
+  coarse.stop_mu = kCoarseMu;
+  struct Coarse {
+    double score;
+    SolveOutcome outcome;
+    InteriorPointState state;
+  };
+  std::vector<Coarse> ranked;
+  for (int s = 0; s < max_starts; s += num_starts) {
+    if (s > 0 && !want_more()) break;
+    ranked.clear();
+    for (int k = s; k < s + num_starts; ++k) {
+      out.stopped = limits.Check();
+      if (out.stopped != Termination::kConverged) {
+        // Out of time (or cancelled) among the coarse solves: their points are the answers there are.
+        for (const Coarse& c : ranked) consider(c.outcome);
+        return out;
+      }
+      Coarse c;
+      c.outcome = SolveWithInteriorPoint(problem, make_start(k), limits, coarse, nullptr, &c.state);
+      ++stats.starts;
+      stats.iterations += c.outcome.iterations;
+      c.outcome.iterations = 0;
+      // A start that failed before kCoarseMu ranks below every one that got there.
+      c.score = c.outcome.x.t - (c.state.valid || c.outcome.converged ? 0.0 : 1e6);
+      ranked.push_back(std::move(c));
+    }
+    std::stable_sort(ranked.begin(), ranked.end(),
+                     [](const Coarse& a, const Coarse& b) { return a.score > b.score; });
+    for (size_t k = 0; k < ranked.size() && k < static_cast<size_t>(kRefined); ++k) {
+      out.stopped = limits.Check();
+      if (out.stopped != Termination::kConverged) return out;
+      if (ranked[k].outcome.converged) {
+        consider(ranked[k].outcome);
+        continue;
+      }
+      consider(SolveWithInteriorPoint(problem, ranked[k].outcome.x, limits, InteriorPointOptions{},
+                                      &ranked[k].state));
+    }
   }
   return out;
 }
@@ -279,12 +357,14 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   const bool penalty = options.solver == Solver::kPenalty;
   const Backend primary = penalty                            ? Backend::kPenalty
                           : options.solver == Solver::kIpopt ? Backend::kIpopt
-                                                             : Backend::kSlsqp;
+                          : options.solver == Solver::kSlsqp ? Backend::kSlsqp
+                                                             : Backend::kInteriorPoint;
   // The paper's method starts once, from the mapping; the NLP gets several starts by default.
   const int num_starts = options.num_starts > 0       ? options.num_starts
                          : penalty                    ? 1
-                         : primary == Backend::kSlsqp ? PlanOptions::kDefaultFastStarts
-                                                      : PlanOptions::kDefaultStarts;
+                         : primary == Backend::kIpopt ? PlanOptions::kDefaultStarts
+                         : primary == Backend::kSlsqp ? PlanOptions::kDefaultSlsqpStarts
+                                                      : PlanOptions::kDefaultFastStarts;
   // A warm start (a previous answer, e.g. the last frame of a stream) is tried alone first; when
   // it ends converged, on every contact and within limits, that is the answer.
   const auto good = [](const Candidate& c) {
@@ -295,7 +375,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     PalmPoint first;
     first.p_WL = options.warm_start->p_WL;
     first.q = options.warm_start->q;
-    search = MultiStart(model, mapping.X_WL, targets, options, limits, 1, primary, result.stats, &first);
+    search = MultiStart(model, mapping.X_WL, targets, options, limits, 1, primary, result.stats, &first, true);
   }
   // Start 0 of a cold search is the mapping's palm with IK from mid-range: start_ik, computed above.
   PalmPoint mapped;

@@ -42,6 +42,8 @@ std::string_view ToString(Solver solver) {
       return "penalty";
     case Solver::kSlsqp:
       return "slsqp";
+    case Solver::kInteriorPoint:
+      return "interior-point";
   }
   return "unknown";
 }

@@ -549,8 +549,10 @@ TEST(Graspd, AdmissionIsBounded) {
   for (int i = 0; i < 6; ++i) {
     threads.emplace_back([&] {
       client::GraspClient c(server.address());
+      v1::PlanGraspRequest request = PaperRequest();
+      request.mutable_options()->set_solver(v1::SOLVER_IPOPT);  // ~0.1 s each: the six overlap
       v1::PlanGraspResponse response;
-      const grpc::Status s = c.PlanGrasp(PaperRequest(), &response);
+      const grpc::Status s = c.PlanGrasp(request, &response);
       if (s.ok()) {
         ++ok;
       } else if (s.error_code() == StatusCode::RESOURCE_EXHAUSTED &&
@@ -575,7 +577,8 @@ TEST(Graspd, CancelAndDeadlineStopTheSolve) {
   auto stub =
       v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
   v1::PlanGraspRequest long_request = PaperRequest();
-  long_request.mutable_options()->set_num_starts(1000);  // ~10 s of work if nothing stops it
+  long_request.mutable_options()->set_solver(v1::SOLVER_IPOPT);
+  long_request.mutable_options()->set_num_starts(1000);  // ~100 s of work if nothing stops it
   client::GraspClient probe(server.address());
   // True once a one-start plan is admitted, polling for at most `within`.
   auto slot_free_within = [&](std::chrono::milliseconds within) {
@@ -630,8 +633,10 @@ TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
       client::CallOptions options;
       options.timeout = std::chrono::seconds(60);
       v1::PlanGraspResponse response;
+      v1::PlanGraspRequest request = PaperRequest();
+      request.mutable_options()->set_solver(v1::SOLVER_IPOPT);  // ~0.1 s each, one at a time: in flight
       ++started;
-      const grpc::Status s = c.PlanGrasp(PaperRequest(), &response, options);
+      const grpc::Status s = c.PlanGrasp(request, &response, options);
       if (s.ok() && response.status() == v1::PLAN_STATUS_OPTIMAL) {
         ++completed;
       } else if (s.error_code() == StatusCode::UNAVAILABLE) {

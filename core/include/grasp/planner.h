@@ -29,6 +29,7 @@ enum class Solver {
              ///< contact fit instead when the contacts leave the hand no freedom)
   kPenalty,  ///< the paper's baseline: palm position by a penalty method, joints by finger IK
   kSlsqp,    ///< the same NLP by NLopt's dense SLSQP (no lock: solves run in parallel), several starts
+  kInteriorPoint,  ///< the fast path alone: our dense interior-point method (no lock), no Ipopt fallback
 };
 
 [[nodiscard]] std::string_view ToString(Solver solver);
@@ -63,7 +64,8 @@ struct PlanOptions {
   std::optional<WarmStart> warm_start;
 
   static constexpr int kDefaultStarts = 8;       ///< Ipopt
-  static constexpr int kDefaultFastStarts = 24;  ///< SLSQP: each start costs ~1/50 of an Ipopt one
+  static constexpr int kDefaultFastStarts = 16;   ///< the interior-point fast path (coarse to fine)
+  static constexpr int kDefaultSlsqpStarts = 24;  ///< SLSQP: each start costs ~1/50 of an Ipopt one
   /// When the best start reaches every contact but not within limits, the NLP planner tries up to
   /// this many times more starts.
   static constexpr int kExtraStartFactor = 4;
