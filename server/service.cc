@@ -33,16 +33,28 @@ std::string RequestId(grpc::ServerContext* context) {
   return id;
 }
 
-// Polled by the solver: set by the core's own flag or by the client cancelling the RPC.
+// Polled by the solver (every iteration, from the one thread that solves the call): set by the
+// core's own flag or by the client cancelling the RPC. ServerContext::IsCancelled takes locks
+// inside gRPC that concurrent calls contend for (it cost 3x the throughput when asked every
+// iteration), so it is asked at most once per kCancelPollInterval.
 class CallStopToken final : public StopToken {
  public:
+  static constexpr std::chrono::microseconds kCancelPollInterval{500};
+
   explicit CallStopToken(grpc::ServerContext* context) : context_(context) {}
   [[nodiscard]] bool StopRequested() const override {
-    return StopToken::StopRequested() || context_->IsCancelled();
+    if (StopToken::StopRequested() || cancelled_) return true;
+    const Clock::time_point now = Clock::now();
+    if (now < next_poll_) return false;
+    next_poll_ = now + kCancelPollInterval;
+    cancelled_ = context_->IsCancelled();
+    return cancelled_;
   }
 
  private:
   grpc::ServerContext* context_;
+  mutable Clock::time_point next_poll_{};
+  mutable bool cancelled_ = false;
 };
 
 // A slot among --max-concurrent-solves, released on scope exit.
