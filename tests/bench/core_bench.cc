@@ -63,13 +63,12 @@ void BM_PlanPaper(benchmark::State& state, Solver solver) {
   state.counters["dxt"] = dexterity;
 }
 
-// Teleoperation-like sequence: the paper's contacts (and the human palm) move 1 mm per frame, back
-// and forth over 20 mm, each plan warm-started from the previous answer.
-void BM_PlanWarm(benchmark::State& state, Solver solver) {
-  const PlanRequest base = testing::PaperScenario();
+// Teleoperation-like sequence: the contacts (and the human palm) move 1 mm per frame, back and
+// forth over 20 mm, each plan warm-started from the previous answer.
+void RunWarm(benchmark::State& state, const HandModel& hand, const PlanRequest& base, Solver solver) {
   PlanRequest request = base;
   request.options.solver = solver;
-  PlanResult previous = PlanGrasp(*Bh3(), request);
+  PlanResult previous = PlanGrasp(hand, request);
   int frame = 0, optimal = 0, plans = 0, starts = 0;
   for (auto _ : state) {
     ++frame;
@@ -79,7 +78,7 @@ void BM_PlanWarm(benchmark::State& state, Solver solver) {
       request.contacts[c].p_WC = base.contacts[c].p_WC + offset;
     request.human.X_WH.translation() = base.human.X_WH.translation() + offset;
     request.options.warm_start = WarmStart{previous.X_WL.translation(), previous.q};
-    previous = PlanGrasp(*Bh3(), request);
+    previous = PlanGrasp(hand, request);
     optimal += previous.status == PlanStatus::kOptimal;
     starts += previous.stats.starts;
     ++plans;
@@ -88,8 +87,15 @@ void BM_PlanWarm(benchmark::State& state, Solver solver) {
   state.counters["starts_per_plan"] = plans > 0 ? static_cast<double>(starts) / plans : 0.0;
 }
 
-// Distinct random cases per repetition: 5 repetitions cover 200 of the 1,000 cases.
+// The paper's scenario on the BH-3.
+void BM_PlanWarm(benchmark::State& state, Solver solver) {
+  RunWarm(state, *Bh3(), testing::PaperScenario(), solver);
+}
+
+// Distinct random cases per repetition: 5 repetitions of the fast path cover all 1,000 cases; Ipopt
+// and the penalty method, ~100× slower, the first 200 of them.
 constexpr int kRandomPerRepetition = 40;
+constexpr int kFastRandomPerRepetition = 200;
 
 void BM_PlanRandom(benchmark::State& state, Solver solver) {
   const std::vector<PlanRequest>& requests = RandomRequests();
@@ -144,6 +150,13 @@ void BM_PlanRealHand(benchmark::State& state, const char* id, Solver solver) {
   state.counters["optimal_fraction"] = plans > 0 ? static_cast<double>(optimal) / plans : 0.0;
 }
 
+// Warm sequences on a real hand, from its first random case.
+void BM_PlanRealHandWarm(benchmark::State& state, const char* id, Solver solver) {
+  const HandModelPtr hand = RealHands().Find(id);
+  std::mt19937_64 rng(7000);
+  RunWarm(state, *hand, testing::MakeRandomCase(*hand, rng).request, solver);
+}
+
 BENCHMARK_CAPTURE(BM_FingerKinematics, thumb, 0)->Name("FingerKinematics/bh3/thumb");
 BENCHMARK_CAPTURE(BM_FingerKinematics, index, 1)->Name("FingerKinematics/bh3/index");
 BENCHMARK_CAPTURE(BM_FingerKinematics, middle, 2)->Name("FingerKinematics/bh3/middle");
@@ -161,7 +174,7 @@ BENCHMARK_CAPTURE(BM_PlanWarm, ipopt, Solver::kIpopt)
     ->Name("PlanGrasp/bh3/ipopt/warm")
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_PlanRandom, auto, Solver::kAuto) -> Name("PlanGrasp/bh3/auto/cold/random")
-    -> Unit(benchmark::kMillisecond) -> Iterations(kRandomPerRepetition);
+    -> Unit(benchmark::kMillisecond) -> Iterations(kFastRandomPerRepetition);
 BENCHMARK_CAPTURE(BM_PlanRandom, ipopt, Solver::kIpopt)
     ->Name("PlanGrasp/bh3/ipopt/cold/random")
     ->Unit(benchmark::kMillisecond)
@@ -180,7 +193,16 @@ BENCHMARK_CAPTURE(BM_PlanRandom, penalty, Solver::kPenalty)
       ->Name("PlanGrasp/" #id "/ipopt/cold")                          \
       ->Unit(benchmark::kMillisecond)                                 \
       ->Iterations(kRandomPerRepetition)
+#define GRASP_REAL_HAND_WARM_BENCHMARK(id)                                    \
+  BENCHMARK_CAPTURE(BM_PlanRealHandWarm, id##_auto, #id, Solver::kAuto)       \
+      ->Name("PlanGrasp/" #id "/auto/warm")                                   \
+      ->Unit(benchmark::kMicrosecond);                                        \
+  BENCHMARK_CAPTURE(BM_PlanRealHandWarm, id##_ipopt, #id, Solver::kIpopt)     \
+      ->Name("PlanGrasp/" #id "/ipopt/warm")                                  \
+      ->Unit(benchmark::kMicrosecond)
 GRASP_REAL_HAND_BENCHMARK(allegro);
+GRASP_REAL_HAND_WARM_BENCHMARK(allegro);
+GRASP_REAL_HAND_WARM_BENCHMARK(shadow);
 GRASP_REAL_HAND_BENCHMARK(leap);
 GRASP_REAL_HAND_BENCHMARK(shadow);
 GRASP_REAL_HAND_BENCHMARK(barrett);
