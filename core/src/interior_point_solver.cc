@@ -122,11 +122,13 @@ struct DexterityRows {
   }
 };
 
-// Largest α ≤ 1 with v + α·dv ≥ (1 − τ)·v, for v > 0.
-double FractionToBoundary(const Eigen::VectorXd& v, const Eigen::VectorXd& dv, double tau) {
+// Largest α ≤ 1 with v + α·sign·dv ≥ (1 − τ)·v, for v > 0.
+double FractionToBoundary(const Eigen::VectorXd& v, const Eigen::VectorXd& dv, double tau, double sign = 1.0) {
   double alpha = 1.0;
-  for (Eigen::Index i = 0; i < v.size(); ++i)
-    if (dv[i] < 0.0) alpha = std::min(alpha, -tau * v[i] / dv[i]);
+  for (Eigen::Index i = 0; i < v.size(); ++i) {
+    const double d = sign * dv[i];
+    if (d < 0.0) alpha = std::min(alpha, -tau * v[i] / d);
+  }
   return alpha;
 }
 
@@ -147,10 +149,10 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
   if (nz < 1) return out;  // no freedom: the contact fit's case (planner.cc)
 
   Eigen::VectorXd x(n), c(me), s(mi), z(mi), lambda = Eigen::VectorXd::Zero(me);
-  Eigen::MatrixXd J(me, n), A(mi, n), W(n, n), H(n, n), Q(n, n), M(nz, nz), HZ(n, nz);
+  Eigen::MatrixXd J(me, n), A(mi, n), W(n, n), H(n, n), Q(n, n), M(nz, nz), M_shifted(nz, nz), HZ(n, nz);
   Eigen::HouseholderQR<Eigen::MatrixXd> qr(n, me);
   Eigen::LLT<Eigen::MatrixXd> llt(nz);
-  Eigen::VectorXd grad_f = Eigen::VectorXd::Zero(n), g_b(n), dx(n), dy(me), lambda_plus(me), dz(mi), Ad(mi), Ad_soc(mi),
+  Eigen::VectorXd grad_f = Eigen::VectorXd::Zero(n), g_b(n), dx(n), dy(me), lambda_plus(me), dz(mi), Ad(mi), Ad_soc(mi), sigma(mi), mu_over_s(mi), dy_soc(me),
       grad_L(n), x_trial(n), c_trial(me), s_trial(mi), rhs(nz), tmp(n), dx_soc(n);
   grad_f[t_index] = -1.0;
 
@@ -238,11 +240,12 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
 
     // Newton step in the null space of J: dx = Y·dy + Z·dz_n.
     dp.Hessian(x, lambda, W);
-    const Eigen::VectorXd sigma = z.cwiseQuotient(s);
+    sigma = z.cwiseQuotient(s);
+    mu_over_s = mu * s.cwiseInverse();
     H = W;
     rows.AddGram(sigma, H);
     g_b = grad_f;
-    rows.AddTransposed(mu * s.cwiseInverse(), g_b);
+    rows.AddTransposed(mu_over_s, g_b);
     dy = -c;
     Rt.solveInPlace(dy);
     dx.noalias() = Y * dy;
@@ -253,7 +256,9 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
     // Shift until the reduced Hessian is positive definite (the problem is not convex).
     double delta = delta_last > 0.0 ? std::max(1e-20, delta_last / 3.0) : 0.0;
     for (;;) {
-      llt.compute(delta > 0.0 ? Eigen::MatrixXd(M + delta * Eigen::MatrixXd::Identity(nz, nz)) : M);
+      M_shifted = M;
+      M_shifted.diagonal().array() += delta;
+      llt.compute(M_shifted);
       if (llt.info() == Eigen::Success) break;
       delta = delta == 0.0 ? 1e-4 : 8.0 * delta;
       if (delta > 1e30) break;
@@ -265,10 +270,10 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
     lambda_plus.noalias() = -(Y.transpose() * tmp);
     Ru.solveInPlace(lambda_plus);
     rows.Apply(dx, Ad);
-    dz = mu * s.cwiseInverse() - z + sigma.cwiseProduct(Ad);
+    dz = mu_over_s - z + sigma.cwiseProduct(Ad);
 
     const double tau = std::max(kTauMin, 1.0 - mu);
-    const double alpha_max = FractionToBoundary(s, -Ad, tau);
+    const double alpha_max = FractionToBoundary(s, Ad, tau, -1.0);
     const double alpha_z = FractionToBoundary(z, dz, tau);
 
     // ℓ1 merit: ν large enough that dx descends (Nocedal & Wright (18.36)).
@@ -293,11 +298,11 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
       }
       if (k == 0 && alpha == 1.0) {
         // Second-order correction: pull the contact residual of the full step back (Maratos).
-        Eigen::VectorXd dy_soc = -c_trial;
+        dy_soc = -c_trial;
         Rt.solveInPlace(dy_soc);
         dx_soc.noalias() = dx + Y * dy_soc;
         rows.Apply(dx_soc, Ad_soc);
-        const double alpha_soc = FractionToBoundary(s, -Ad_soc, tau);
+        const double alpha_soc = FractionToBoundary(s, Ad_soc, tau, -1.0);
         if (alpha_soc == 1.0) {
           x_trial = x + dx_soc;
           dp.Values(x_trial, c_trial, s_trial);

@@ -11,7 +11,7 @@
 // n × 3m with n ≤ ~30): the reduced Hessian of the Lagrangian plus barrier is factorised by
 // Cholesky and shifted by δ·I until it is positive definite (nonconvexity), and an ℓ1 merit
 // function with a second-order correction globalises the step. Exact second derivatives
-// (kinematics.h). No allocation per iteration, no global state: solves run in parallel.
+// (kinematics.h). Buffers are sized once per solve; no global state: solves run in parallel.
 
 #include "grasp_problem.h"
 #include "solver_common.h"
