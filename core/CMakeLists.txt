@@ -13,6 +13,7 @@ add_library(grasp_core
   src/planner.cc
   src/slsqp_solver.cc
   src/interior_point_solver.cc
+  src/landmarks.cc
   src/status.cc
   src/urdf_loader.cc)
 add_library(grasp::core ALIAS grasp_core)

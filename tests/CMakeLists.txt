@@ -17,10 +17,12 @@ if(GRASP_BUILD_TESTS)
     core/grasp_problem_test.cc
     core/hand_model_test.cc
     core/kinematics_test.cc
+    core/landmarks_test.cc
     core/mapping_test.cc
     core/planner_test.cc
     core/urdf_loader_test.cc)
   target_link_libraries(core_tests PRIVATE grasp::core grasp_test_support GTest::gtest_main)
+  target_compile_definitions(core_tests PRIVATE GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")
   # White-box tests of the NLP read the core's private headers (no solver header among them).
   target_include_directories(core_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/src)
   grasp_target_warnings(core_tests)
