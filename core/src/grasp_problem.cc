@@ -7,7 +7,8 @@
 namespace grasp {
 
 GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL,
-                           const std::vector<FingerTarget>& targets, const Eigen::VectorXd& q_fixed)
+                           const std::vector<FingerTarget>& targets, const Eigen::VectorXd& q_fixed,
+                           const Eigen::VectorXd* q_ref, double step)
     : model_(model),
       R_WL_(R_WL),
       targets_(targets),
@@ -17,6 +18,11 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL,
       fk_(targets.size(), FingerKinematics(model)),
       H_chain_(model.max_chain_length(), model.max_chain_length()) {
   GRASP_CHECK_LOGIC(q_fixed.size() == model.num_variables(), "q_fixed has the wrong size");
+  if (q_ref != nullptr && step > 0.0) {
+    GRASP_CHECK_LOGIC(q_ref->size() == model.num_variables(), "q_ref has the wrong size");
+    q_ref_ = *q_ref;
+    step_ = step;
+  }
   for (const FingerTarget& t : targets_)
     for (int v : model_.fingers()[t.finger].variables) x_of_var_[v] = 0;
   for (int v = 0; v < model_.num_variables(); ++v) {
@@ -51,6 +57,12 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL,
       jac_rows_.push_back(row);
       jac_cols_.push_back(t_index);
     }
+  }
+
+  const int first_step_row = 3 * num_targets() + 2 * static_cast<int>(dex_joints_.size());
+  for (int r = 0; r < num_step_rows(); ++r) {
+    jac_rows_.push_back(first_step_row + r);
+    jac_cols_.push_back(3 + r / 2);
   }
 
   // Hessian structure: pairs of active variables that move the same targeted finger.
@@ -118,6 +130,12 @@ void GraspProblem::Constraints(const double* x, double* g) {
     g[3 * num_targets() + 2 * d] = t + s;
     g[3 * num_targets() + 2 * d + 1] = t - s;
   }
+  const int first_step_row = 3 * num_targets() + 2 * static_cast<int>(dex_joints_.size());
+  for (int r = 0; r < num_step_rows(); r += 2) {
+    const double u = (x[3 + r / 2] - q_ref_[active_[r / 2]]) / step_;
+    g[first_step_row + r] = u;
+    g[first_step_row + r + 1] = -u;
+  }
 }
 
 void GraspProblem::JacobianStructure(int* rows, int* cols) const {
@@ -149,6 +167,7 @@ void GraspProblem::JacobianValues(const double* x, double* values) {
     values[e++] = -ds;
     values[e++] = 1.0;
   }
+  for (int r = 0; r < num_step_rows(); ++r) values[e++] = (r % 2 == 0 ? 1.0 : -1.0) / step_;
 }
 
 void GraspProblem::HessianStructure(int* rows, int* cols) const {

@@ -5,6 +5,8 @@
 //   x = [p_WL (3) | q_a (active variables) | t],   minimise −t
 //   contact rows (3 per target):   p_WL + R_WL · p_LT(q) − p_WC = 0
 //   dexterity rows (2 per joint):  t + (θ_i − θ_m,i)/Δθ_i ≤ 1,  t − (θ_i − θ_m,i)/Δθ_i ≤ 1
+//   step rows (2 per active variable, only with a step bound b about q_ref, for streams):
+//                                  ±(q_v − q_ref,v)/b ≤ 1
 //
 // Active variables are those that move a targeted finger; the others stay fixed (their joints
 // are evaluated in DXT afterwards). Joint limits are not bounds: DXT < 0 outside them, so
@@ -20,11 +22,15 @@ namespace grasp {
 
 class GraspProblem {
  public:
+  /// With step > 0, every active variable stays within `step` of q_ref (size num_variables).
   GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL, const std::vector<FingerTarget>& targets,
-               const Eigen::VectorXd& q_fixed);
+               const Eigen::VectorXd& q_fixed, const Eigen::VectorXd* q_ref = nullptr, double step = 0.0);
 
   [[nodiscard]] int num_x() const { return 4 + static_cast<int>(active_.size()); }
-  [[nodiscard]] int num_g() const { return 3 * num_targets() + 2 * static_cast<int>(dex_joints_.size()); }
+  [[nodiscard]] int num_g() const {
+    return 3 * num_targets() + 2 * static_cast<int>(dex_joints_.size()) + num_step_rows();
+  }
+  [[nodiscard]] int num_step_rows() const { return step_ > 0.0 ? 2 * static_cast<int>(active_.size()) : 0; }
   [[nodiscard]] int num_targets() const { return static_cast<int>(targets_.size()); }
   [[nodiscard]] int nnz_jacobian() const { return static_cast<int>(jac_rows_.size()); }
   [[nodiscard]] int nnz_hessian() const { return static_cast<int>(hess_rows_.size()); }
@@ -61,6 +67,8 @@ class GraspProblem {
   std::vector<int> hess_rows_, hess_cols_;
   Eigen::MatrixXi hess_index_;  // (row ≥ col) → position in values, or -1
   Eigen::VectorXd x_last_;       // the point θ and fk_ were computed at
+  Eigen::VectorXd q_ref_;        // step rows: the reference posture
+  double step_ = 0.0;
   bool have_x_ = false;
 };
 

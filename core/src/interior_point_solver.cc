@@ -4,6 +4,7 @@
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 namespace grasp {
@@ -84,14 +85,16 @@ class DenseProblem {
   std::vector<double> lambda_, g_;
 };
 
-// The dexterity rows t ± s_j(q) ≤ 1: row i has coefficient a[i] on x[col[i]] and 1 on t.
-struct DexterityRows {
+// The linear rows: the dexterity rows t ± s_j(q) ≤ 1 (coefficient a[i] on x[col[i]] and 1 on t)
+// and the step rows ±(q_v − q_ref,v)/b ≤ 1 (no t).
+struct LinearRows {
   std::vector<int> col;
-  Eigen::VectorXd a;
+  Eigen::VectorXd a, tc;  // coefficient on x[col[i]], on t
   int t = 0;
 
-  DexterityRows(const Eigen::MatrixXd& A, int t_index) : col(A.rows(), -1), a(A.rows()), t(t_index) {
+  LinearRows(const Eigen::MatrixXd& A, int t_index) : col(A.rows(), 0), a(A.rows()), tc(A.rows()), t(t_index) {
     for (Eigen::Index i = 0; i < A.rows(); ++i) {
+      tc[i] = A(i, t_index);
       for (Eigen::Index k = 0; k < A.cols(); ++k) {
         if (k != t_index && A(i, k) != 0.0) {
           col[i] = static_cast<int>(k);
@@ -102,22 +105,22 @@ struct DexterityRows {
   }
   // out = A·v
   void Apply(const Eigen::VectorXd& v, Eigen::VectorXd& out) const {
-    for (Eigen::Index i = 0; i < a.size(); ++i) out[i] = a[i] * v[col[i]] + v[t];
+    for (Eigen::Index i = 0; i < a.size(); ++i) out[i] = a[i] * v[col[i]] + tc[i] * v[t];
   }
   // out += Aᵀ·w
   void AddTransposed(const Eigen::VectorXd& w, Eigen::VectorXd& out) const {
     for (Eigen::Index i = 0; i < a.size(); ++i) {
       out[col[i]] += a[i] * w[i];
-      out[t] += w[i];
+      out[t] += tc[i] * w[i];
     }
   }
   // H += Aᵀ·diag(d)·A
   void AddGram(const Eigen::VectorXd& d, Eigen::MatrixXd& H) const {
     for (Eigen::Index i = 0; i < a.size(); ++i) {
       H(col[i], col[i]) += d[i] * a[i] * a[i];
-      H(col[i], t) += d[i] * a[i];
-      H(t, col[i]) += d[i] * a[i];
-      H(t, t) += d[i];
+      H(col[i], t) += d[i] * a[i] * tc[i];
+      H(t, col[i]) += d[i] * a[i] * tc[i];
+      H(t, t) += d[i] * tc[i];
     }
   }
 };
@@ -158,7 +161,7 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
 
   problem.Pack(start.p_WL, start.q, start.t, x.data());
   dp.Jacobians(x, J, A);
-  const DexterityRows rows(A, t_index);
+  const LinearRows rows(A, t_index);
   dp.Values(x, c, s);
   double mu = options.initial_mu;
   bool have_lambda = false;
@@ -168,10 +171,19 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
     lambda = resume->lambda;
     have_lambda = true;
   } else {
-    // Strictly inside the dexterity rows: every row has +1 on t, so lowering t raises every slack.
-    const double shift = s.minCoeff() - options.initial_slack;
+    // Strictly inside the dexterity rows: each has +1 on t, so lowering t raises its slack. (The
+    // step rows do not involve t: the caller starts inside them.)
+    double min_dexterity_slack = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < mi; ++i) {
+      if (rows.tc[i] != 0.0) {
+        min_dexterity_slack = std::min(min_dexterity_slack, s[i]);
+      } else if (!(s[i] > 0.0)) {
+        return out;  // outside a step row: not a start this method can take
+      }
+    }
+    const double shift = min_dexterity_slack - options.initial_slack;
     x[t_index] += shift;
-    s.array() -= shift;
+    for (int i = 0; i < mi; ++i) s[i] -= rows.tc[i] * shift;
     z = mu * s.cwiseInverse();
   }
 

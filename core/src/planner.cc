@@ -80,6 +80,8 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
     GRASP_CHECK_ARG(o.warm_start->p_WL.allFinite() && o.warm_start->q.allFinite(),
                     "options.warm_start: not finite");
   }
+  GRASP_CHECK_ARG(std::isfinite(o.max_joint_step) && o.max_joint_step >= 0.0,
+                  "options.max_joint_step: expected a finite bound >= 0 (0 = none), got " << o.max_joint_step);
   GRASP_CHECK_ARG(
       !o.time_budget || o.time_budget->count() > 0,
       "options.time_budget: expected a positive duration, got " << o.time_budget->count() << " ns");
@@ -121,8 +123,10 @@ void PolishContacts(ContactJacobian& cj, Eigen::VectorXd& q) {
   }
 }
 
+// With a step bound (q_ref, step), the polish may not take the posture outside it.
 Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
-                   const std::vector<FingerTarget>& targets, const SolveOutcome& outcome) {
+                   const std::vector<FingerTarget>& targets, const SolveOutcome& outcome,
+                   const Eigen::VectorXd* q_ref = nullptr, double step = 0.0) {
   Candidate c;
   c.p_WL = outcome.x.p_WL;
   c.q = outcome.x.q;
@@ -133,7 +137,12 @@ Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
   X_WL.linear() = R_WL;
   X_WL.translation() = c.p_WL;
   ContactJacobian cj(model, targets, X_WL);
+  const Eigen::VectorXd solved = c.q;
   PolishContacts(cj, c.q);
+  if (q_ref != nullptr && (c.q - *q_ref).cwiseAbs().maxCoeff() > step * (1.0 + 1e-12)) {
+    c.q = solved;
+    cj.Evaluate(c.q);
+  }
   c.max_residual = cj.MaxResidual();
   c.dexterity = HandDexterity(model, model.JointPositions(c.q));
   c.valid = std::isfinite(c.dexterity) && std::isfinite(c.max_residual);
@@ -191,7 +200,10 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   Eigen::VectorXd lo, hi;
   model.VariableBounds(lo, hi);
   Random random(options.seed);
-  GraspProblem problem(model, R_WL, targets, q_mid);
+  // A step bound about the warm start (streams): the problem's step rows, and starts inside them.
+  const bool bounded = options.max_joint_step > 0.0 && options.warm_start.has_value();
+  const Eigen::VectorXd* q_ref = bounded ? &options.warm_start->q : nullptr;
+  GraspProblem problem(model, R_WL, targets, q_mid, q_ref, bounded ? options.max_joint_step : 0.0);
   const std::vector<bool> used = UsedVariables(model, targets);
   const double sigma = 0.25 * model.characteristic_length();
   const Backend backend = !penalty && FixesPosture(model, targets) ? Backend::kContactFit : requested;
@@ -217,13 +229,18 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
       start.p_WL = X_WL.translation();
       start.q = SolveFingerIk(model, X_WL, targets, seed, start_ik).q;
     }
+    if (bounded) {
+      const double b = 0.9 * options.max_joint_step;
+      for (int v = 0; v < model.num_variables(); ++v)
+        if (used[v]) start.q[v] = std::clamp(start.q[v], (*q_ref)[v] - b, (*q_ref)[v] + b);
+    }
     start.t = HandDexterity(model, model.JointPositions(start.q));
     return start;
   };
   SearchOutcome out;
   const auto consider = [&](const SolveOutcome& outcome) {
     stats.iterations += outcome.iterations;
-    Candidate c = Evaluate(model, R_WL, targets, outcome);
+    Candidate c = Evaluate(model, R_WL, targets, outcome, q_ref, options.max_joint_step);
     c.solver = BackendName(backend);
     if (c.BetterThan(out.best)) out.best = c;
   };
@@ -438,6 +455,11 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     X_WL.linear() = R_WL;
     X_WL.translation() = best.p_WL;
     best.q = SolveFingerIk(model, X_WL, far, best.q).q;
+    if (options.max_joint_step > 0.0 && options.warm_start) {  // as close as the step bound allows
+      const Eigen::VectorXd& q_ref = options.warm_start->q;
+      const double b = options.max_joint_step;
+      for (Eigen::Index v = 0; v < best.q.size(); ++v) best.q[v] = std::clamp(best.q[v], q_ref[v] - b, q_ref[v] + b);
+    }
     best.converged = false;
   }
   if (!best.valid) {  // nothing solved (time up before the first start, or solver failures)

@@ -460,3 +460,39 @@ TEST(Planner, RejectsMalformedRequests) {
 
 }  // namespace
 }  // namespace grasp
+
+namespace grasp {
+namespace {
+
+// A step bound about the warm start: answers stay within it, and a jump the bound cannot follow
+// is reported as unreachable (with the closest posture within the bound), on every NLP back end.
+TEST(Planner, MaxJointStepBoundsTheMotionFromTheWarmStart) {
+  const HandModelPtr hand = MakeBh3Hand();
+  for (Solver solver : {Solver::kAuto, Solver::kIpopt, Solver::kSlsqp}) {
+    PlanRequest request = testing::PaperScenario();
+    request.options.solver = solver;
+    const PlanResult first = PlanGrasp(*hand, request);
+    ASSERT_EQ(first.status, PlanStatus::kOptimal);
+    request.options.warm_start = WarmStart{first.X_WL.translation(), first.q};
+    request.options.max_joint_step = 0.05;
+    for (ContactPoint& c : request.contacts) c.p_WC += Eigen::Vector3d(0.002, 0.0, 0.0);
+    request.human.X_WH.translation() += Eigen::Vector3d(0.002, 0.0, 0.0);
+    const PlanResult near = PlanGrasp(*hand, request);
+    EXPECT_EQ(near.status, PlanStatus::kOptimal) << ToString(solver) << ": " << near.message;
+    EXPECT_LE((near.q - first.q).cwiseAbs().maxCoeff(), 0.05 + 1e-9) << ToString(solver);
+    ExpectSound(*hand, request, near);
+
+    request.options.max_joint_step = 0.01;
+    request.contacts[0].p_WC += Eigen::Vector3d(0.0, 0.03, -0.02);  // the thumb's contact jumps
+    const PlanResult far = PlanGrasp(*hand, request);
+    EXPECT_EQ(far.status, PlanStatus::kUnreachable) << ToString(solver) << ": " << far.message;
+    EXPECT_LE((far.q - first.q).cwiseAbs().maxCoeff(), 0.01 + 1e-9) << ToString(solver);
+    EXPECT_NE(far.message.find("thumb"), std::string::npos) << far.message;
+  }
+  PlanRequest bad = testing::PaperScenario();
+  bad.options.max_joint_step = -1.0;
+  EXPECT_THROW((void)PlanGrasp(*hand, bad), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace grasp

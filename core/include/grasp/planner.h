@@ -62,6 +62,10 @@ struct PlanOptions {
   /// Tried alone first; the cold multi-start runs only if it does not end converged, on every
   /// contact and within limits.
   std::optional<WarmStart> warm_start;
+  /// With a warm start: no hand variable may move more than this from the warm start's (rad or m;
+  /// 0 = no bound), for smooth streams. Honoured by the NLP back ends (not the penalty baseline);
+  /// contacts that cannot be followed within it come back UNREACHABLE.
+  double max_joint_step = 0.0;
 
   static constexpr int kDefaultStarts = 8;       ///< Ipopt
   static constexpr int kDefaultFastStarts = 16;   ///< the interior-point fast path (coarse to fine)
