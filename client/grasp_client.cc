@@ -63,4 +63,9 @@ grpc::Status GraspClient::Health(::grpc::health::v1::HealthCheckResponse::Servin
   return s;
 }
 
+std::unique_ptr<grpc::ClientReaderWriter<v1::PlanGraspRequest, v1::PlanGraspResponse>>
+GraspClient::StreamPlanGrasp(grpc::ClientContext* context) {
+  return stub_->StreamPlanGrasp(context);
+}
+
 }  // namespace grasp::client

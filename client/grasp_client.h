@@ -35,6 +35,9 @@ class GraspClient {
   grpc::Status EvaluateDexterity(const v1::EvaluateDexterityRequest& request,
                                  v1::EvaluateDexterityResponse* response, const CallOptions& options = {});
   grpc::Status ListHands(v1::ListHandsResponse* response, const CallOptions& options = {});
+  /// StreamPlanGrasp on `context` (its deadline and metadata are the caller's to set).
+  std::unique_ptr<grpc::ClientReaderWriter<v1::PlanGraspRequest, v1::PlanGraspResponse>> StreamPlanGrasp(
+      grpc::ClientContext* context);
   /// grpc.health.v1 Check of `service` ("" = the whole server).
   grpc::Status Health(::grpc::health::v1::HealthCheckResponse::ServingStatus* status,
                       const std::string& service = "", const CallOptions& options = {});

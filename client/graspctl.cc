@@ -2,10 +2,17 @@
 
 #include <google/protobuf/util/json_util.h>
 
+#include <google/protobuf/struct.pb.h>
+
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <fstream>
 #include <iostream>
+#include <map>
+#include <mutex>
 #include <sstream>
+#include <thread>
+#include <vector>
 
 #include "grasp_client.h"
 
@@ -65,6 +72,160 @@ int RpcError(const grpc::Status& status) {
   return kRpcError;
 }
 
+std::string OneLine(const google::protobuf::Message& message) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  std::string out;
+  (void)google::protobuf::util::MessageToJsonString(message, &out, options);
+  return out;
+}
+
+// Landmark frames: a JSON array [frame][21][x, y, z] (MediaPipe world landmarks, metres).
+bool ReadFrames(const std::string& file, std::vector<std::vector<v1::Vector3>>* frames) {
+  std::string text;
+  if (!ReadInput(file, &text)) return false;
+  google::protobuf::Value root;
+  const auto status = google::protobuf::util::JsonStringToMessage(text, &root);
+  if (!status.ok() || !root.has_list_value()) {
+    std::cerr << "graspctl: " << file << ": not a JSON array of frames: " << status.message() << "\n";
+    return false;
+  }
+  const google::protobuf::ListValue& list = root.list_value();
+  for (int f = 0; f < list.values_size(); ++f) {
+    const auto& frame = list.values(f);
+    if (!frame.has_list_value()) {
+      std::cerr << "graspctl: " << file << ": frame " << f << " is not an array of landmarks\n";
+      return false;
+    }
+    std::vector<v1::Vector3> points;
+    for (const auto& p : frame.list_value().values()) {
+      if (!p.has_list_value() || p.list_value().values_size() != 3) {
+        std::cerr << "graspctl: " << file << ": frame " << f << ": a landmark is not [x, y, z]\n";
+        return false;
+      }
+      v1::Vector3 v;
+      v.set_x(p.list_value().values(0).number_value());
+      v.set_y(p.list_value().values(1).number_value());
+      v.set_z(p.list_value().values(2).number_value());
+      points.push_back(v);
+    }
+    frames->push_back(std::move(points));
+  }
+  return true;
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
+  return v[i];
+}
+
+struct StreamArgs {
+  std::string file, template_file, hand = "bh3", handedness;
+  double rate = 100.0, max_joint_step = 0.0, frame_budget_s = 0.0;
+  int repeat = 1;
+  std::vector<std::string> finger_map;
+};
+
+// Replays landmark frames through StreamPlanGrasp at a fixed rate: one JSON line per answer on
+// stdout ({"latency_ms": ..., "answer": PlanGraspResponse}), a summary on stderr.
+int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeout_s,
+           const std::string& request_id) {
+  std::vector<std::vector<v1::Vector3>> frames;
+  if (!ReadFrames(a.file, &frames)) return kUsage;
+  v1::PlanGraspRequest base;
+  if (!a.template_file.empty()) {
+    if (!ParseInput(a.template_file, &base)) return kUsage;
+  } else {
+    base.mutable_hand()->set_hand_id(a.hand);
+  }
+  if (a.handedness == "right") base.mutable_human()->set_handedness(v1::HANDEDNESS_RIGHT);
+  if (a.handedness == "left") base.mutable_human()->set_handedness(v1::HANDEDNESS_LEFT);
+  for (const std::string& pair : a.finger_map) {
+    const size_t eq = pair.find('=');
+    if (eq == std::string::npos) {
+      std::cerr << "graspctl: --finger-map expects ROBOT=HUMAN, got " << pair << "\n";
+      return kUsage;
+    }
+    (*base.mutable_human()->mutable_finger_map())[pair.substr(0, eq)] = pair.substr(eq + 1);
+  }
+  if (a.max_joint_step > 0.0) base.mutable_options()->set_max_joint_step(a.max_joint_step);
+  if (a.frame_budget_s > 0.0) {
+    const auto ns = static_cast<long long>(a.frame_budget_s * 1e9);
+    base.mutable_options()->mutable_time_budget()->set_seconds(ns / 1000000000LL);
+    base.mutable_options()->mutable_time_budget()->set_nanos(static_cast<int>(ns % 1000000000LL));
+  }
+  const size_t total = frames.size() * static_cast<size_t>(std::max(1, a.repeat));
+
+  using Clock = std::chrono::steady_clock;
+  grpc::ClientContext context;
+  const double duration_s = a.rate > 0.0 ? static_cast<double>(total) / a.rate : 0.0;
+  context.set_deadline(std::chrono::system_clock::now() +
+                       std::chrono::milliseconds(static_cast<long long>((duration_s + timeout_s) * 1000)));
+  if (!request_id.empty()) context.AddMetadata("x-request-id", request_id);
+  auto stream = client.StreamPlanGrasp(&context);
+  std::mutex mutex;
+  std::vector<Clock::time_point> sent(total);
+  const Clock::time_point start = Clock::now();
+  std::thread writer([&] {
+    for (size_t i = 0; i < total; ++i) {
+      if (a.rate > 0.0)
+        std::this_thread::sleep_until(start + std::chrono::nanoseconds(static_cast<long long>(1e9 * i / a.rate)));
+      v1::PlanGraspRequest request = base;
+      for (const v1::Vector3& p : frames[i % frames.size()]) *request.mutable_human()->add_landmarks() = p;
+      {
+        const std::lock_guard<std::mutex> lock(mutex);
+        sent[i] = Clock::now();
+      }
+      if (!stream->Write(request)) break;
+    }
+    stream->WritesDone();
+  });
+
+  std::vector<double> latency_ms;
+  std::map<std::string, int> outcomes;
+  long long skipped = 0;
+  size_t answered = 0;
+  v1::PlanGraspResponse answer;
+  while (stream->Read(&answer)) {
+    const Clock::time_point now = Clock::now();
+    double ms = 0.0;
+    {
+      const std::lock_guard<std::mutex> lock(mutex);
+      if (answer.frame() < total) ms = std::chrono::duration<double, std::milli>(now - sent[answer.frame()]).count();
+    }
+    latency_ms.push_back(ms);
+    ++answered;
+    skipped += answer.skipped_frames();
+    if (answer.has_error())
+      ++outcomes[std::string("error ") + grasp::client::StatusCodeName(static_cast<grpc::StatusCode>(answer.error().code()))];
+    else
+      ++outcomes[v1::PlanStatus_Name(answer.status())];
+    std::cout << "{\"latency_ms\":" << ms << ",\"answer\":" << OneLine(answer) << "}\n";
+  }
+  writer.join();
+  const grpc::Status status = stream->Finish();
+  const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  std::cout.flush();
+  const int optimal = outcomes.count("PLAN_STATUS_OPTIMAL") ? outcomes["PLAN_STATUS_OPTIMAL"] : 0;
+  std::ostringstream summary;
+  summary << "{\"frames\":" << total << ",\"answered\":" << answered << ",\"skipped\":" << skipped
+          << ",\"optimal_percent\":" << (answered > 0 ? 100.0 * optimal / static_cast<double>(answered) : 0.0)
+          << ",\"latency_ms\":{\"p50\":" << Percentile(latency_ms, 0.5) << ",\"p99\":" << Percentile(latency_ms, 0.99)
+          << ",\"max\":" << Percentile(latency_ms, 1.0) << "},\"answers_per_s\":"
+          << (elapsed > 0.0 ? static_cast<double>(answered) / elapsed : 0.0) << ",\"outcomes\":{";
+  bool first = true;
+  for (const auto& [name, count] : outcomes) {
+    summary << (first ? "" : ",") << "\"" << name << "\":" << count;
+    first = false;
+  }
+  summary << "}}";
+  std::cerr << "summary " << summary.str() << "\n";
+  if (!status.ok()) return RpcError(status);
+  return kOk;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -76,7 +237,8 @@ int main(int argc, char** argv) {
       "Requests and responses are proto3 JSON; FILE may be - for standard input."};
   app.footer(
       "Exit codes: 0 success; 2 usage or input error; 3 RPC error (code and message on stderr);\n"
-      "4 plan answered but not PLAN_STATUS_OPTIMAL, or health not SERVING.");
+      "4 plan answered but not PLAN_STATUS_OPTIMAL, or health not SERVING.\n"
+      "stream prints one JSON line per answer on stdout and a summary line on stderr.");
   app.add_option("--server", server, "graspd address (any gRPC target)")->capture_default_str();
   app.add_option("--timeout", timeout_s, "deadline of the call, seconds")
       ->check(CLI::PositiveNumber)
@@ -90,6 +252,27 @@ int main(int argc, char** argv) {
   evaluate->add_option("FILE", evaluate_file, "an EvaluateDexterityRequest in proto3 JSON, or -")->required();
   CLI::App* hands = app.add_subcommand("hands", "ListHands: the hands the server knows");
   CLI::App* health = app.add_subcommand("health", "grpc.health.v1 Check of the server");
+  StreamArgs stream_args;
+  CLI::App* stream = app.add_subcommand(
+      "stream", "StreamPlanGrasp: replay landmark frames (a JSON array [frame][21][x,y,z]) at a rate");
+  stream->add_option("FILE", stream_args.file, "the frames, or -")->required();
+  stream->add_option("--rate", stream_args.rate, "frames per second; 0 = as fast as the stream takes them")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  stream->add_option("--hand", stream_args.hand, "hand_id (without --template)")->capture_default_str();
+  stream->add_option("--template", stream_args.template_file,
+                     "a PlanGraspRequest in proto3 JSON for every frame (its landmarks are replaced)");
+  stream->add_option("--handedness", stream_args.handedness, "right or left (default: the landmarks')")
+      ->check(CLI::IsMember({"right", "left"}));
+  stream->add_option("--finger-map", stream_args.finger_map, "ROBOT=HUMAN (repeatable; default: by name)");
+  stream->add_option("--max-joint-step", stream_args.max_joint_step,
+                     "bound on any hand variable's motion per frame (rad or m; 0 = none)")
+      ->check(CLI::NonNegativeNumber);
+  stream->add_option("--frame-budget", stream_args.frame_budget_s, "time budget per frame, seconds")
+      ->check(CLI::NonNegativeNumber);
+  stream->add_option("--repeat", stream_args.repeat, "replay the file this many times")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -126,6 +309,7 @@ int main(int argc, char** argv) {
     Print(response);
     return kOk;
   }
+  if (*stream) return Stream(client, stream_args, timeout_s, request_id);
   (void)health;
   ::grpc::health::v1::HealthCheckResponse::ServingStatus serving{};
   const grpc::Status status = client.Health(&serving, "", options);

@@ -2,6 +2,7 @@
 add_library(grasp_server STATIC
   conversions.cc
   hand_registry.cc
+  landmark_inputs.cc
   request_log.cc
   service.cc
   validation.cc)

@@ -67,6 +67,7 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
   out.human.reach = request.human().reach();
   const v1::PlanOptions& o = request.options();
   out.options.scale = o.scale();
+  out.options.max_joint_step = o.max_joint_step();
   switch (o.solver()) {
     case v1::SOLVER_IPOPT:
       out.options.solver = Solver::kIpopt;

@@ -3,10 +3,15 @@
 #include <grpcpp/server_context.h>
 
 #include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <optional>
 #include <random>
 #include <stdexcept>
+#include <thread>
 
 #include "conversions.h"
+#include "landmark_inputs.h"
 #include "grasp/dexterity.h"
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
@@ -143,7 +148,19 @@ grpc::Status GraspPlannerService::Plan(grpc::ServerContext* context, const v1::P
   HandModelPtr model;
   status = hands_.Resolve(request.hand(), &model);
   if (!status.ok()) return status;
-  status = ValidateContactFingers(request.contacts(), *model);
+  if (!request.human().landmarks().empty()) {  // derive what the request leaves to the landmarks
+    v1::PlanGraspRequest derived = request;
+    status = ApplyLandmarks(*model, derived);
+    if (!status.ok()) return status;
+    return Solve(context, derived, *model, response);
+  }
+  return Solve(context, request, *model, response);
+}
+
+grpc::Status GraspPlannerService::Solve(grpc::ServerContext* context, const v1::PlanGraspRequest& request,
+                                        const HandModel& hand, v1::PlanGraspResponse* response) {
+  const HandModel* model = &hand;
+  grpc::Status status = ValidateContactFingers(request.contacts(), *model);
   if (!status.ok()) return status;
   if (request.options().has_warm_start()) {
     status =
@@ -259,10 +276,100 @@ grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const 
   });
 }
 
+// StreamPlanGrasp: a reader thread keeps only the newest unanswered frame (newest wins; the ones it
+// replaces are counted as skipped); this thread plans frames one at a time, each warm-started from
+// the previous answer for the same hand, and writes one answer per planned frame, in order. A frame
+// that fails gets its error in the answer and the stream goes on.
 grpc::Status GraspPlannerService::StreamPlanGrasp(
-    grpc::ServerContext* context, grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>*) {
-  return Handle("StreamPlanGrasp", context, draining_, [](LogLine&) {
-    return grpc::Status(grpc::StatusCode::UNIMPLEMENTED, "StreamPlanGrasp is not implemented yet");
+    grpc::ServerContext* context, grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>* stream) {
+  return Handle("StreamPlanGrasp", context, draining_, [&](LogLine& line) {
+    std::mutex mutex;
+    std::condition_variable arrived;
+    std::optional<v1::PlanGraspRequest> pending;
+    std::uint64_t received = 0, pending_index = 0;
+    std::uint32_t skipped = 0, total_skipped = 0;
+    bool closed = false;
+    std::thread reader([&] {
+      v1::PlanGraspRequest frame;
+      while (stream->Read(&frame)) {
+        const std::lock_guard<std::mutex> lock(mutex);
+        if (pending) ++skipped;
+        pending = std::move(frame);
+        pending_index = received++;
+        arrived.notify_one();
+      }
+      const std::lock_guard<std::mutex> lock(mutex);
+      closed = true;
+      arrived.notify_one();
+    });
+
+    grpc::Status status = grpc::Status::OK;
+    std::uint64_t answered = 0, planned_ok = 0;
+    std::optional<v1::PlanGraspResponse> previous;  // the last answer, for warm starts
+    std::string previous_hand;
+    for (;;) {
+      v1::PlanGraspRequest frame;
+      std::uint64_t index = 0;
+      std::uint32_t dropped = 0;
+      {
+        std::unique_lock<std::mutex> lock(mutex);
+        while (!pending && !closed && !draining_.load() && !context->IsCancelled())
+          arrived.wait_for(lock, std::chrono::milliseconds(50));
+        if (!pending && closed) break;
+        if (draining_.load()) {
+          status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server draining");
+          break;
+        }
+        if (context->IsCancelled()) {
+          status = grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
+          break;
+        }
+        frame = std::move(*pending);
+        pending.reset();
+        index = pending_index;
+        dropped = skipped;
+        total_skipped += skipped;
+        skipped = 0;
+      }
+      const std::string hand_key = frame.hand().SerializeAsString();
+      if (previous && hand_key == previous_hand && !frame.options().has_warm_start()) {
+        v1::WarmStart* warm = frame.mutable_options()->mutable_warm_start();
+        *warm->mutable_palm_pose() = previous->palm_pose();
+        *warm->mutable_joints() = previous->joints();
+      }
+      v1::PlanGraspResponse answer;
+      grpc::Status frame_status;
+      try {
+        frame_status = Plan(context, frame, &answer);
+      } catch (const std::invalid_argument& e) {
+        frame_status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, e.what());
+      }
+      if (frame_status.ok()) {
+        ++planned_ok;
+        // Every answer carries a posture (the reachable contacts' when some are not): the one the
+        // robot is sent to, so the next frame starts, and is step-bounded, from it.
+        previous = answer;
+        previous_hand = hand_key;
+      } else {
+        answer.Clear();
+        answer.mutable_error()->set_code(static_cast<int>(frame_status.error_code()));
+        answer.mutable_error()->set_message(frame_status.error_message());
+      }
+      answer.set_frame(index);
+      answer.set_skipped_frames(dropped);
+      if (!stream->Write(answer)) {
+        status = grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
+        break;
+      }
+      ++answered;
+    }
+    if (!status.ok()) context->TryCancel();  // unblocks the reader
+    reader.join();
+    line.Add("frames", static_cast<long long>(received))
+        .Add("answered", static_cast<long long>(answered))
+        .Add("planned", static_cast<long long>(planned_ok))
+        .Add("skipped", static_cast<long long>(total_skipped));
+    return status;
   });
 }
 

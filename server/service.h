@@ -37,6 +37,9 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
  private:
   grpc::Status Plan(grpc::ServerContext* context, const v1::PlanGraspRequest& request,
                     v1::PlanGraspResponse* response);
+  // After validation, the hand resolved and landmarks applied.
+  grpc::Status Solve(grpc::ServerContext* context, const v1::PlanGraspRequest& request, const HandModel& hand,
+                     v1::PlanGraspResponse* response);
   grpc::Status Evaluate(const v1::EvaluateDexterityRequest& request, v1::EvaluateDexterityResponse* response);
 
   HandRegistry& hands_;

@@ -4,6 +4,8 @@
 #include <sstream>
 #include <unordered_set>
 
+#include "grasp/landmarks.h"
+
 namespace grasp::server {
 namespace {
 
@@ -134,18 +136,44 @@ grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits&
 
 grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const RequestLimits& limits) {
   GRASP_RETURN_IF_ERROR(ValidateHandSource(request.hand(), limits));
-  GRASP_RETURN_IF_ERROR(CheckContacts(request.contacts(), limits, true));
   const v1::HumanHand& human = request.human();
-  if (!human.landmarks().empty())
-    return grpc::Status(grpc::StatusCode::UNIMPLEMENTED,
-                        "human.landmarks: deriving inputs from landmarks is not supported yet");
-  if (!human.has_palm_pose()) return Invalid("human.palm_pose", "missing");
-  GRASP_RETURN_IF_ERROR(CheckPose(human.palm_pose(), "human.palm_pose"));
+  // With landmarks, the contacts, the palm pose and the lengths may be left to them.
+  const bool landmarks = !human.landmarks().empty();
+  GRASP_RETURN_IF_ERROR(CheckContacts(request.contacts(), limits, !landmarks));
+  if (landmarks) {
+    if (human.landmarks_size() != kNumLandmarks)
+      return Invalid("human.landmarks", "expected the " + std::to_string(kNumLandmarks) +
+                                            " MediaPipe hand landmarks, got " +
+                                            std::to_string(human.landmarks_size()));
+    for (int i = 0; i < human.landmarks_size(); ++i)
+      GRASP_RETURN_IF_ERROR(CheckVector(human.landmarks(i), Index("human.landmarks", i)));
+    if (human.has_landmarks_pose()) GRASP_RETURN_IF_ERROR(CheckPose(human.landmarks_pose(), "human.landmarks_pose"));
+  } else if (human.has_landmarks_pose()) {
+    return Invalid("human.landmarks_pose", "given without human.landmarks");
+  }
+  if (!v1::Handedness_IsValid(human.handedness()))
+    return Invalid("human.handedness", "unknown value " + std::to_string(human.handedness()));
+  if (human.finger_map_size() > limits.max_fingers)
+    return Invalid("human.finger_map", "at most " + std::to_string(limits.max_fingers) + " entries, got " +
+                                           std::to_string(human.finger_map_size()));
+  for (const auto& [robot, person] : human.finger_map()) {
+    const std::string path = "human.finger_map[\"" + robot.substr(0, 64) + "\"]";
+    if (!landmarks) return Invalid("human.finger_map", "given without human.landmarks");
+    if (robot.empty()) return Invalid("human.finger_map", "empty robot finger name");
+    if (!HumanFingerFromName(person))
+      return Invalid(path, "unknown human finger '" + person.substr(0, 64) +
+                               "' (expected thumb, index, middle, ring or pinky)");
+  }
+  if (!landmarks || human.has_palm_pose()) {
+    if (!human.has_palm_pose()) return Invalid("human.palm_pose", "missing");
+    GRASP_RETURN_IF_ERROR(CheckPose(human.palm_pose(), "human.palm_pose"));
+  }
   GRASP_RETURN_IF_ERROR(CheckNonNegative(human.finger_length(), "human.finger_length"));
   GRASP_RETURN_IF_ERROR(CheckNonNegative(human.reach(), "human.reach"));
   const v1::PlanOptions& o = request.options();
   GRASP_RETURN_IF_ERROR(CheckNonNegative(o.scale(), "options.scale"));
-  if (o.scale() == 0.0 && !(human.finger_length() > 0.0 && human.reach() > 0.0))
+  GRASP_RETURN_IF_ERROR(CheckNonNegative(o.max_joint_step(), "options.max_joint_step"));
+  if (o.scale() == 0.0 && !landmarks && !(human.finger_length() > 0.0 && human.reach() > 0.0))
     return Invalid(
         "options.scale",
         "0 means derive k from the human hand: give human.finger_length and human.reach (> 0), or a scale");

@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <sstream>
 #include <thread>
 
 #include "grasp/builtin_hands.h"
@@ -321,8 +322,25 @@ TEST_F(Service, EveryValidationRule) {
          w->add_joints()->set_name("thumb_lateral");
        },
        StatusCode::INVALID_ARGUMENT, "options.warm_start.joints: missing joint 'thumb_flex1'"},
-      {"landmarks not supported yet", [](auto& r) { r.mutable_human()->add_landmarks(); },
-       StatusCode::UNIMPLEMENTED, "human.landmarks:"},
+      {"landmarks: not 21", [](auto& r) { r.mutable_human()->add_landmarks(); }, StatusCode::INVALID_ARGUMENT,
+       "human.landmarks: expected the 21 MediaPipe hand landmarks, got 1"},
+      {"finger_map: unknown human finger",
+       [](auto& r) {
+         for (int i = 0; i < 21; ++i) r.mutable_human()->add_landmarks();
+         (*r.mutable_human()->mutable_finger_map())["thumb"] = "toe";
+       },
+       StatusCode::INVALID_ARGUMENT, "human.finger_map[\"thumb\"]: unknown human finger 'toe'"},
+      {"finger_map without landmarks",
+       [](auto& r) { (*r.mutable_human()->mutable_finger_map())["thumb"] = "thumb"; },
+       StatusCode::INVALID_ARGUMENT, "human.finger_map: given without human.landmarks"},
+      {"degenerate landmarks",
+       [](auto& r) {
+         r.clear_contacts();
+         for (int i = 0; i < 21; ++i) r.mutable_human()->add_landmarks();
+       },
+       StatusCode::INVALID_ARGUMENT, "human.landmarks: wrist (0) and middle MCP (9) coincide"},
+      {"max_joint_step negative", [](auto& r) { r.mutable_options()->set_max_joint_step(-1.0); },
+       StatusCode::INVALID_ARGUMENT, "options.max_joint_step:"},
       {"free orientation not supported yet",
        [](auto& r) { r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE); },
        StatusCode::UNIMPLEMENTED, "options.orientation_mode:"},
@@ -444,17 +462,157 @@ TEST_F(Service, WarmStartFromThePreviousAnswer) {
   }
 }
 
-TEST_F(Service, StreamPlanGraspIsNotImplementedYet) {
-  auto stub =
-      v1::GraspPlanner::NewStub(grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials()));
+// A stream answers every frame it plans, in order, with its index; a bad frame gets its error in
+// its answer and the stream goes on.
+TEST_F(Service, StreamAnswersInOrderAndABadFrameDoesNotEndIt) {
   grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
-  auto stream = stub->StreamPlanGrasp(&context);
-  stream->Write(PaperRequest());
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  auto stream = client_->StreamPlanGrasp(&context);
+  v1::PlanGraspRequest bad = PaperRequest();
+  bad.mutable_contacts(1)->mutable_position()->set_x(std::nan(""));
+  std::vector<v1::PlanGraspResponse> answers;
+  for (const v1::PlanGraspRequest& frame : {PaperRequest(), bad, PaperRequest()}) {
+    ASSERT_TRUE(stream->Write(frame));
+    v1::PlanGraspResponse answer;
+    ASSERT_TRUE(stream->Read(&answer));  // one at a time: nothing to skip
+    answers.push_back(answer);
+  }
   stream->WritesDone();
-  v1::PlanGraspResponse response;
-  EXPECT_FALSE(stream->Read(&response));
-  EXPECT_EQ(stream->Finish().error_code(), StatusCode::UNIMPLEMENTED);
+  v1::PlanGraspResponse extra;
+  EXPECT_FALSE(stream->Read(&extra));
+  EXPECT_TRUE(stream->Finish().ok());
+  ASSERT_EQ(answers.size(), 3u);
+  for (uint64_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(answers[i].frame(), i);
+    EXPECT_EQ(answers[i].skipped_frames(), 0u);
+  }
+  EXPECT_EQ(answers[0].status(), v1::PLAN_STATUS_OPTIMAL);
+  EXPECT_FALSE(answers[0].has_error());
+  EXPECT_EQ(answers[1].error().code(), static_cast<int>(StatusCode::INVALID_ARGUMENT));
+  EXPECT_NE(answers[1].error().message().find("contacts[1].position.x: not finite"), std::string::npos)
+      << answers[1].error().message();
+  EXPECT_EQ(answers[2].status(), v1::PLAN_STATUS_OPTIMAL);
+  // The third frame was warm-started from the first answer (the bad frame left it in place).
+  EXPECT_EQ(answers[2].stats().starts(), 1) << answers[2].message();
+  ExpectOnContacts(PaperRequest(), answers[2]);
+}
+
+// Frames faster than they are solved: the newest wins and the others are counted as skipped.
+TEST_F(Service, StreamNewestFrameWins) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  auto stream = client_->StreamPlanGrasp(&context);
+  v1::PlanGraspRequest slow = PaperRequest();
+  slow.mutable_options()->set_solver(v1::SOLVER_IPOPT);  // ~0.1 s a frame
+  constexpr int kFrames = 20;
+  for (int i = 0; i < kFrames; ++i) ASSERT_TRUE(stream->Write(slow));
+  stream->WritesDone();
+  v1::PlanGraspResponse answer;
+  std::vector<v1::PlanGraspResponse> answers;
+  while (stream->Read(&answer)) answers.push_back(answer);
+  EXPECT_TRUE(stream->Finish().ok());
+  ASSERT_FALSE(answers.empty());
+  uint64_t accounted = 0;
+  for (size_t i = 0; i < answers.size(); ++i) {
+    if (i > 0) {
+      EXPECT_GT(answers[i].frame(), answers[i - 1].frame());
+    }
+    accounted += 1 + answers[i].skipped_frames();
+    EXPECT_EQ(answers[i].status(), v1::PLAN_STATUS_OPTIMAL) << answers[i].message();
+  }
+  EXPECT_EQ(accounted, static_cast<uint64_t>(kFrames));  // every frame answered or counted as skipped
+  EXPECT_LT(answers.size(), static_cast<size_t>(kFrames));
+  EXPECT_EQ(answers.back().frame(), static_cast<uint64_t>(kFrames - 1));  // the newest is answered
+}
+
+// The real recorded MediaPipe frames through graspctl stream at 100 Hz, bh3 taking thumb, index and
+// middle (the default finger map by name).
+struct StreamRun {
+  std::vector<v1::PlanGraspResponse> answers;
+  std::string summary;
+  int exit_code = -1;
+};
+
+StreamRun RunStream(const GraspdProcess& server, std::vector<std::string> extra) {
+  std::vector<std::string> args = {GRASPCTL_PATH, "--server", server.address(), "stream",
+                                   std::string(GRASP_SHARED_DIR) + "/data/mediapipe/asl_hand_3d.full.json",
+                                   "--rate", "100", "--frame-budget", "0.008"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  const CommandResult r = RunCommand(args);
+  StreamRun run;
+  run.exit_code = r.exit_code;
+  std::istringstream lines(r.out);
+  for (std::string line; std::getline(lines, line);) {
+    const size_t at = line.find("\"answer\":");
+    if (at == std::string::npos || line.back() != '}') continue;
+    v1::PlanGraspResponse answer;
+    const std::string json = line.substr(at + 9, line.size() - at - 10);
+    EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(json, &answer).ok()) << line;
+    run.answers.push_back(answer);
+  }
+  const size_t s = r.err.find("summary ");
+  if (s != std::string::npos) run.summary = r.err.substr(s);
+  return run;
+}
+
+TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
+  const StreamRun run = RunStream(*server_, {});
+  ASSERT_EQ(run.exit_code, 0) << run.summary;  // never a stream error
+  std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz: " << run.summary;  // quoted in the README
+  ASSERT_FALSE(run.answers.empty());
+  uint64_t accounted = 0;
+  int optimal = 0, unreachable = 0;
+  for (size_t i = 0; i < run.answers.size(); ++i) {
+    const v1::PlanGraspResponse& a = run.answers[i];
+    if (i > 0) {
+      EXPECT_GT(a.frame(), run.answers[i - 1].frame());
+    }
+    accounted += 1 + a.skipped_frames();
+    EXPECT_FALSE(a.has_error()) << a.error().message();
+    if (a.status() == v1::PLAN_STATUS_OPTIMAL) {
+      ++optimal;
+      ASSERT_EQ(a.fingers_size(), 3);
+      for (const v1::FingerResult& f : a.fingers()) {
+        EXPECT_TRUE(f.reached());
+        EXPECT_LE(f.residual(), 1e-6) << "frame " << a.frame() << " " << f.name();
+      }
+      for (const v1::JointState& j : a.joints()) {
+        EXPECT_GE(j.position(), j.lower()) << "frame " << a.frame() << " " << j.name();
+        EXPECT_LE(j.position(), j.upper()) << "frame " << a.frame() << " " << j.name();
+      }
+    } else if (a.status() == v1::PLAN_STATUS_UNREACHABLE) {
+      ++unreachable;
+      bool named = false;
+      for (const v1::FingerResult& f : a.fingers())
+        if (!f.reached()) named = named || a.message().find(" " + f.name() + " by ") != std::string::npos;
+      EXPECT_TRUE(named) << a.message();
+    }
+  }
+  EXPECT_EQ(accounted, 325u);  // every frame answered or counted as skipped
+  EXPECT_GE(run.answers.size(), 290u);  // at 100 Hz with an 8 ms budget per frame nearly all are answered
+  EXPECT_GE(optimal, 150);
+  std::cout << "  answered " << run.answers.size() << ", OPTIMAL " << optimal << ", UNREACHABLE " << unreachable
+            << "\n";
+}
+
+TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
+  constexpr double kStep = 0.3;
+  const StreamRun run = RunStream(*server_, {"--max-joint-step", std::to_string(kStep)});
+  ASSERT_EQ(run.exit_code, 0) << run.summary;
+  std::cout << "with --max-joint-step " << kStep << ": " << run.summary;
+  int pairs = 0;
+  for (size_t i = 1; i < run.answers.size(); ++i) {
+    const v1::PlanGraspResponse& a = run.answers[i - 1];
+    const v1::PlanGraspResponse& b = run.answers[i];
+    if (a.has_error() || b.has_error()) continue;
+    // Every answer is bounded by the one before it (the stream's warm start), OPTIMAL or not.
+    ASSERT_EQ(a.joints_size(), b.joints_size());
+    for (int j = 0; j < a.joints_size(); ++j)
+      EXPECT_LE(std::abs(b.joints(j).position() - a.joints(j).position()), kStep + 1e-6)
+          << "frames " << a.frame() << " -> " << b.frame() << " " << b.joints(j).name();
+    pairs += a.status() == v1::PLAN_STATUS_OPTIMAL && b.status() == v1::PLAN_STATUS_OPTIMAL;
+  }
+  EXPECT_GE(pairs, 50);
 }
 
 // ---- graspctl ----

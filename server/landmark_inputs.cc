@@ -1,0 +1,65 @@
+#include "landmark_inputs.h"
+
+#include <map>
+
+#include "conversions.h"
+#include "grasp/landmarks.h"
+
+namespace grasp::server {
+
+grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& request) {
+  v1::HumanHand& human = *request.mutable_human();
+  if (human.landmarks().empty()) return grpc::Status::OK;
+  const auto invalid = [](const std::string& what) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, what);
+  };
+
+  // Robot finger → human finger, in the hand's finger order.
+  std::map<int, HumanFinger> mapping;
+  if (human.finger_map().empty()) {
+    for (size_t f = 0; f < model.fingers().size(); ++f) {
+      std::string name = model.fingers()[f].name;
+      if (name == "first") name = "index";  // the Shadow hand's name for it
+      if (const auto h = HumanFingerFromName(name)) mapping[static_cast<int>(f)] = *h;
+    }
+    if (mapping.empty())
+      return invalid("human.finger_map: hand '" + model.id() +
+                     "' has no finger named like a human finger (thumb, index, middle, ring, pinky): "
+                     "give the map");
+  } else {
+    for (const auto& [robot, person] : human.finger_map()) {
+      const int f = model.FindFinger(robot);
+      if (f < 0) return invalid("human.finger_map: hand '" + model.id() + "' has no finger '" + robot + "'");
+      mapping[f] = *HumanFingerFromName(person);  // the name was validated
+    }
+  }
+
+  std::vector<Eigen::Vector3d> points;
+  for (const v1::Vector3& v : human.landmarks()) points.push_back(FromProto(v));
+  const Eigen::Isometry3d X_WM =
+      human.has_landmarks_pose() ? FromProto(human.landmarks_pose()) : Eigen::Isometry3d::Identity();
+  const Handedness declared = human.handedness() == v1::HANDEDNESS_RIGHT  ? Handedness::kRight
+                              : human.handedness() == v1::HANDEDNESS_LEFT ? Handedness::kLeft
+                                                                          : Handedness::kUnknown;
+  const LandmarkHand hand = HumanHandFromLandmarks(points, X_WM, declared);  // throws naming the field
+
+  if (request.contacts().empty()) {
+    for (const auto& [f, h] : mapping) {
+      v1::Contact* c = request.add_contacts();
+      c->set_finger(model.fingers()[f].name);
+      *c->mutable_position() = ToProto(hand.tip_W[static_cast<size_t>(h)]);
+    }
+  }
+  if (!human.has_palm_pose()) *human.mutable_palm_pose() = ToProto(hand.X_WH);
+  double straight = 0.0, reach = 0.0;
+  for (const auto& [f, h] : mapping) {
+    straight += hand.straight_length[static_cast<size_t>(h)];
+    reach += hand.reach[static_cast<size_t>(h)];
+  }
+  if (human.finger_length() == 0.0) human.set_finger_length(straight / static_cast<double>(mapping.size()));
+  if (human.reach() == 0.0) human.set_reach(reach / static_cast<double>(mapping.size()));
+  human.set_handedness(hand.handedness == Handedness::kLeft ? v1::HANDEDNESS_LEFT : v1::HANDEDNESS_RIGHT);
+  return grpc::Status::OK;
+}
+
+}  // namespace grasp::server

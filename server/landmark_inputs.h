@@ -1,0 +1,20 @@
+#pragma once
+
+// PlanGraspRequest with human.landmarks: fills in what the request leaves unset (contacts, the
+// human palm pose, L_H, L_θ) from the landmarks (core grasp/landmarks.h) and the finger map.
+
+#include <grpcpp/support/status.h>
+
+#include "grasp/hand_model.h"
+#include "graspplan/v1/grasp_planner.pb.h"
+
+namespace grasp::server {
+
+namespace v1 = ::graspplan::v1;
+
+/// The robot finger → human finger map of `request` (or the default by finger names) must name
+/// fingers of `model`; INVALID_ARGUMENT naming human.finger_map otherwise. Call after
+/// ValidatePlanRequest; does nothing without landmarks.
+[[nodiscard]] grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& request);
+
+}  // namespace grasp::server
