@@ -6,6 +6,7 @@
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <condition_variable>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -166,12 +167,18 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
   if (!request_id.empty()) context.AddMetadata("x-request-id", request_id);
   auto stream = client.StreamPlanGrasp(&context);
   std::mutex mutex;
+  std::condition_variable progressed;
   std::vector<Clock::time_point> sent(total);
+  size_t settled = 0;  // frames answered or counted as skipped
   const Clock::time_point start = Clock::now();
   std::thread writer([&] {
     for (size_t i = 0; i < total; ++i) {
-      if (a.rate > 0.0)
+      if (a.rate > 0.0) {
         std::this_thread::sleep_until(start + std::chrono::nanoseconds(static_cast<long long>(1e9 * i / a.rate)));
+      } else {  // lock step: the next frame once the previous one is answered
+        std::unique_lock<std::mutex> lock(mutex);
+        progressed.wait(lock, [&] { return settled >= i; });
+      }
       v1::PlanGraspRequest request = base;
       for (const v1::Vector3& p : frames[i % frames.size()]) *request.mutable_human()->add_landmarks() = p;
       {
@@ -194,7 +201,9 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
     {
       const std::lock_guard<std::mutex> lock(mutex);
       if (answer.frame() < total) ms = std::chrono::duration<double, std::milli>(now - sent[answer.frame()]).count();
+      settled += 1 + answer.skipped_frames();
     }
+    progressed.notify_one();
     latency_ms.push_back(ms);
     ++answered;
     skipped += answer.skipped_frames();
@@ -256,7 +265,7 @@ int main(int argc, char** argv) {
   CLI::App* stream = app.add_subcommand(
       "stream", "StreamPlanGrasp: replay landmark frames (a JSON array [frame][21][x,y,z]) at a rate");
   stream->add_option("FILE", stream_args.file, "the frames, or -")->required();
-  stream->add_option("--rate", stream_args.rate, "frames per second; 0 = as fast as the stream takes them")
+  stream->add_option("--rate", stream_args.rate, "frames per second; 0 = lock step (each frame once the previous is answered)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   stream->add_option("--hand", stream_args.hand, "hand_id (without --template)")->capture_default_str();
