@@ -343,6 +343,10 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
         frame_status = Plan(context, frame, &answer);
       } catch (const std::invalid_argument& e) {
         frame_status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, e.what());
+      } catch (const std::exception& e) {  // a bug: this frame's, not the stream's (nor the reader's)
+        LogLine bug("stream_frame");
+        bug.Add("frame", static_cast<long long>(index)).Add("internal_error", e.what()).Error();
+        frame_status = grpc::Status(grpc::StatusCode::INTERNAL, "internal error (frame " + std::to_string(index) + ")");
       }
       if (frame_status.ok()) {
         ++planned_ok;
