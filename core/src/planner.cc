@@ -146,6 +146,9 @@ Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
   c.max_residual = cj.MaxResidual();
   c.dexterity = HandDexterity(model, model.JointPositions(c.q));
   c.valid = std::isfinite(c.dexterity) && std::isfinite(c.max_residual);
+  // A solver stopped early (Ipopt's and SLSQP's iterates need not be feasible) may be outside the
+  // step bound: then it is no answer.
+  if (q_ref != nullptr && (c.q - *q_ref).cwiseAbs().maxCoeff() > step * (1.0 + 1e-9)) c.valid = false;
   return c;
 }
 
@@ -464,9 +467,11 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   }
   if (!best.valid) {  // nothing solved (time up before the first start, or solver failures)
     SolveOutcome from_start;
-    from_start.x.p_WL = mapping.X_WL.translation();
-    from_start.x.q = start_ik.q;
-    best = Evaluate(model, R_WL, targets, from_start);
+    const bool bounded = options.max_joint_step > 0.0 && options.warm_start.has_value();
+    from_start.x.p_WL = bounded ? options.warm_start->p_WL : mapping.X_WL.translation();
+    from_start.x.q = bounded ? options.warm_start->q : start_ik.q;  // a step bound: stay where it was
+    best = bounded ? Evaluate(model, R_WL, targets, from_start, &options.warm_start->q, options.max_joint_step)
+                   : Evaluate(model, R_WL, targets, from_start);
     best.converged = false;
   }
 
