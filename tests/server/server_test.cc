@@ -612,7 +612,9 @@ TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
           << "frames " << a.frame() << " -> " << b.frame() << " " << b.joints(j).name();
     pairs += a.status() == v1::PLAN_STATUS_OPTIMAL && b.status() == v1::PLAN_STATUS_OPTIMAL;
   }
-  EXPECT_GE(pairs, 50);
+  // (A sanity check that OPTIMAL answers were among those compared: ~180 pairs on the 2-core
+  // machine; a much slower build, e.g. under sanitizers, runs out of its frame budget more often.)
+  EXPECT_GE(pairs, 10);
 }
 
 // ---- graspctl ----
