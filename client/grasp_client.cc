@@ -12,6 +12,17 @@ const char* StatusCodeName(grpc::StatusCode code) {
   return c >= 0 && c <= 16 ? kNames[c] : "UNKNOWN";
 }
 
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target, const ChannelSecurity& security) {
+  if (!security.tls) return grpc::CreateChannel(target, grpc::InsecureChannelCredentials());
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = security.ca_pem;
+  ssl.pem_private_key = security.key_pem;
+  ssl.pem_cert_chain = security.cert_pem;
+  grpc::ChannelArguments args;
+  if (!security.server_name.empty()) args.SetSslTargetNameOverride(security.server_name);
+  return grpc::CreateCustomChannel(target, grpc::SslCredentials(ssl), args);
+}
+
 GraspClient::GraspClient(const std::string& target)
     : GraspClient(grpc::CreateChannel(target, grpc::InsecureChannelCredentials())) {}
 
@@ -25,6 +36,7 @@ grpc::Status GraspClient::Invoke(const CallOptions& options, Call&& call) {
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + options.timeout);
   if (!options.request_id.empty()) context.AddMetadata("x-request-id", options.request_id);
+  if (!options.token.empty()) context.AddMetadata("authorization", "Bearer " + options.token);
   const grpc::Status status = call(&context);
   if (options.response_request_id != nullptr) {
     const auto& md = context.GetServerInitialMetadata();

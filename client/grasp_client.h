@@ -18,8 +18,21 @@ namespace v1 = ::graspplan::v1;
 struct CallOptions {
   std::chrono::milliseconds timeout{10000};    ///< the call's deadline, from now
   std::string request_id;                      ///< sent as x-request-id when not empty
+  std::string token;                           ///< sent as "authorization: Bearer <token>" when not empty
   std::string* response_request_id = nullptr;  ///< receives the x-request-id the server echoed
 };
+
+/// How to reach a TLS graspd: tls on, the CA that signed its certificate (PEM; empty = the
+/// system's roots), and for mutual TLS this client's certificate and key (PEM).
+struct ChannelSecurity {
+  bool tls = false;
+  std::string ca_pem, cert_pem, key_pem;
+  std::string server_name;  ///< overrides the name checked against the certificate (empty = the target's)
+};
+
+/// A channel to `target` (any gRPC target), plaintext or TLS.
+[[nodiscard]] std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target,
+                                                         const ChannelSecurity& security = {});
 
 /// The canonical name of a status code ("INVALID_ARGUMENT").
 [[nodiscard]] const char* StatusCodeName(grpc::StatusCode code);

@@ -132,7 +132,7 @@ struct StreamArgs {
 // Replays landmark frames through StreamPlanGrasp at a fixed rate: one JSON line per answer on
 // stdout ({"latency_ms": ..., "answer": PlanGraspResponse}), a summary on stderr.
 int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeout_s,
-           const std::string& request_id) {
+           const std::string& request_id, const std::string& token) {
   std::vector<std::vector<v1::Vector3>> frames;
   if (!ReadFrames(a.file, &frames)) return kUsage;
   v1::PlanGraspRequest base;
@@ -165,6 +165,7 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
   context.set_deadline(std::chrono::system_clock::now() +
                        std::chrono::milliseconds(static_cast<long long>((duration_s + timeout_s) * 1000)));
   if (!request_id.empty()) context.AddMetadata("x-request-id", request_id);
+  if (!token.empty()) context.AddMetadata("authorization", "Bearer " + token);
   auto stream = client.StreamPlanGrasp(&context);
   std::mutex mutex;
   std::condition_variable progressed;
@@ -253,6 +254,14 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   app.add_option("--request-id", request_id, "x-request-id to send (the server echoes it in its log)");
+  grasp::client::ChannelSecurity security;
+  std::string tls_ca, tls_cert, tls_key, token_file;
+  app.add_flag("--tls", security.tls, "connect with TLS (implied by the --tls-* options)");
+  app.add_option("--tls-ca", tls_ca, "PEM CA that signed the server's certificate (default: system roots)");
+  app.add_option("--tls-cert", tls_cert, "mutual TLS: this client's PEM certificate");
+  app.add_option("--tls-key", tls_key, "mutual TLS: the PEM key of --tls-cert");
+  app.add_option("--tls-server-name", security.server_name, "name to check the server's certificate against");
+  app.add_option("--token-file", token_file, "send 'authorization: Bearer <first line of FILE>'");
   app.require_subcommand(1);
   std::string plan_file, evaluate_file;
   CLI::App* plan = app.add_subcommand("plan", "PlanGrasp: plan the request in FILE");
@@ -289,10 +298,30 @@ int main(int argc, char** argv) {
     return code == 0 ? kOk : kUsage;
   }
 
-  grasp::client::GraspClient client(server);
+  std::string token;
+  const auto read_file = [](const std::string& path, std::string* out) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) {
+      std::cerr << "graspctl: cannot read " << path << "\n";
+      return false;
+    }
+    std::ostringstream s;
+    s << in.rdbuf();
+    *out = s.str();
+    return true;
+  };
+  if ((!tls_ca.empty() && !read_file(tls_ca, &security.ca_pem)) ||
+      (!tls_cert.empty() && !read_file(tls_cert, &security.cert_pem)) ||
+      (!tls_key.empty() && !read_file(tls_key, &security.key_pem)) ||
+      (!token_file.empty() && !read_file(token_file, &token)))
+    return kUsage;
+  security.tls = security.tls || !tls_ca.empty() || !tls_cert.empty() || !tls_key.empty();
+  token = token.substr(0, token.find_first_of("\r\n"));
+  grasp::client::GraspClient client(grasp::client::MakeChannel(server, security));
   grasp::client::CallOptions options;
   options.timeout = std::chrono::milliseconds(static_cast<long long>(timeout_s * 1000));
   options.request_id = request_id;
+  options.token = token;
   if (*plan) {
     v1::PlanGraspRequest request;
     if (!ParseInput(plan_file, &request)) return kUsage;
@@ -318,7 +347,7 @@ int main(int argc, char** argv) {
     Print(response);
     return kOk;
   }
-  if (*stream) return Stream(client, stream_args, timeout_s, request_id);
+  if (*stream) return Stream(client, stream_args, timeout_s, request_id, token);
   (void)health;
   ::grpc::health::v1::HealthCheckResponse::ServingStatus serving{};
   const grpc::Status status = client.Health(&serving, "", options);

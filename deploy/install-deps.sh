@@ -7,7 +7,7 @@ packages=(
   build-essential cmake pkg-config
   libeigen3-dev          # linear algebra (public headers of the core)
   coinor-libipopt-dev    # the general NLP solver (with MUMPS)
-  libnlopt-cxx-dev       # SLSQP, the fast dense NLP solver
+  libnlopt-cxx-dev       # SLSQP, an alternative dense NLP solver
   liburdfdom-dev         # URDF parsing
   libgtest-dev           # unit tests
   libbenchmark-dev       # in-process benchmarks
@@ -15,6 +15,7 @@ packages=(
   libspdlog-dev          # graspd's log lines
   libcli11-dev           # command lines of graspd and graspctl
   python3-grpcio python3-protobuf  # the independent Python client of the integration tests
+  openssl                          # certificates made at test time for the TLS tests
 )
 
 missing=()

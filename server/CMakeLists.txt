@@ -4,6 +4,7 @@ add_library(grasp_server STATIC
   hand_registry.cc
   landmark_inputs.cc
   request_log.cc
+  security.cc
   service.cc
   validation.cc)
 add_library(grasp::server ALIAS grasp_server)

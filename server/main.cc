@@ -13,6 +13,7 @@
 
 #include "hand_registry.h"
 #include "request_log.h"
+#include "security.h"
 #include "service.h"
 
 namespace {
@@ -26,6 +27,7 @@ struct Options {
   double shutdown_grace_s = 10.0;
   std::string port_file;
   int max_message_bytes = 4 << 20;
+  grasp::server::SecurityOptions security;
 };
 
 }  // namespace
@@ -59,6 +61,13 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1024, 1 << 30))
       ->capture_default_str();
   app.add_option("--port-file", o.port_file, "write the port actually bound to this file once serving");
+  app.add_option("--tls-cert", o.security.tls_cert_file, "serve TLS with this PEM certificate (chain)");
+  app.add_option("--tls-key", o.security.tls_key_file, "the PEM private key of --tls-cert");
+  app.add_option("--tls-client-ca", o.security.tls_client_ca_file,
+                 "mutual TLS: require client certificates signed by this PEM CA");
+  app.add_option("--auth-tokens", o.security.auth_tokens_file,
+                 "require 'authorization: Bearer <token>' with a token from this file (one per line); "
+                 "health checks need none");
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -79,6 +88,16 @@ int main(int argc, char** argv) {
   grasp::server::HandRegistry hands;
   grasp::server::ServiceConfig config;
   config.max_concurrent_solves = o.max_concurrent_solves;
+  std::shared_ptr<grpc::ServerCredentials> credentials;
+  try {
+    credentials = grasp::server::MakeServerCredentials(o.security);
+    if (!o.security.auth_tokens_file.empty())
+      config.auth_tokens = grasp::server::LoadTokens(o.security.auth_tokens_file);
+  } catch (const std::exception& e) {
+    LogLine("startup_failed").Add("reason", e.what()).Error();
+    std::cerr << "graspd: " << e.what() << "\n";
+    return 2;
+  }
   if (!o.hands_dir.empty()) {
     try {
       hands.LoadDirectory(o.hands_dir, config.limits.max_urdf_bytes);
@@ -94,7 +113,7 @@ int main(int argc, char** argv) {
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(o.listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(o.listen, credentials, &port);
   builder.SetMaxReceiveMessageSize(o.max_message_bytes);
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
@@ -112,7 +131,13 @@ int main(int argc, char** argv) {
   }
   std::string ids;
   for (const auto& e : hands.List()) ids += (ids.empty() ? "" : ",") + e.model->id();
-  LogLine("serving").Add("listen", o.listen).Add("port", port).Add("hands", ids).Info();
+  LogLine("serving")
+      .Add("listen", o.listen)
+      .Add("port", port)
+      .Add("hands", ids)
+      .Add("tls", o.security.tls_cert_file.empty() ? "off" : o.security.tls_client_ca_file.empty() ? "on" : "mutual")
+      .Add("auth", config.auth_tokens.empty() ? "off" : "bearer")
+      .Info();
 
   std::thread signal_thread([&] {
     int sig = 0;

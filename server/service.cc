@@ -12,6 +12,7 @@
 
 #include "conversions.h"
 #include "landmark_inputs.h"
+#include "security.h"
 #include "grasp/dexterity.h"
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
@@ -85,13 +86,16 @@ class SolveSlot {
 // one log line.
 template <typename Body>
 grpc::Status Handle(const char* method, grpc::ServerContext* context, const std::atomic<bool>& draining,
-                    Body&& body) {
+                    const std::vector<std::string>& tokens, Body&& body) {
   const Clock::time_point start = Clock::now();
   const std::string request_id = RequestId(context);
   LogLine line("rpc");
   line.Add("method", method).Add("request_id", request_id).Add("peer", context->peer());
   grpc::Status status;
-  if (draining.load()) {
+  if (!Authorized(*context, tokens)) {
+    status = grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                          "missing or unknown bearer token (authorization: Bearer <token>)");
+  } else if (draining.load()) {
     status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server draining");
   } else {
     try {
@@ -125,7 +129,7 @@ GraspPlannerService::GraspPlannerService(HandRegistry& hands, ServiceConfig conf
 
 grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const v1::PlanGraspRequest* request,
                                             v1::PlanGraspResponse* response) {
-  return Handle("PlanGrasp", context, draining_, [&](LogLine& line) {
+  return Handle("PlanGrasp", context, draining_, config_.auth_tokens, [&](LogLine& line) {
     const grpc::Status status = Plan(context, *request, response);
     if (status.ok()) {
       line.Add("hand", request->hand().has_description() ? request->hand().description().id()
@@ -205,7 +209,7 @@ grpc::Status GraspPlannerService::Solve(grpc::ServerContext* context, const v1::
 grpc::Status GraspPlannerService::EvaluateDexterity(grpc::ServerContext* context,
                                                     const v1::EvaluateDexterityRequest* request,
                                                     v1::EvaluateDexterityResponse* response) {
-  return Handle("EvaluateDexterity", context, draining_, [&](LogLine& line) {
+  return Handle("EvaluateDexterity", context, draining_, config_.auth_tokens, [&](LogLine& line) {
     const grpc::Status status = Evaluate(*request, response);
     if (status.ok()) line.Add("dxt", response->dexterity());
     return status;
@@ -268,7 +272,7 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
 
 grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const v1::ListHandsRequest*,
                                             v1::ListHandsResponse* response) {
-  return Handle("ListHands", context, draining_, [&](LogLine& line) {
+  return Handle("ListHands", context, draining_, config_.auth_tokens, [&](LogLine& line) {
     for (const HandRegistry::Entry& e : hands_.List())
       HandInfoToProto(*e.model, e.source, response->add_hands());
     line.Add("hands", response->hands_size());
@@ -282,7 +286,7 @@ grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const 
 // that fails gets its error in the answer and the stream goes on.
 grpc::Status GraspPlannerService::StreamPlanGrasp(
     grpc::ServerContext* context, grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>* stream) {
-  return Handle("StreamPlanGrasp", context, draining_, [&](LogLine& line) {
+  return Handle("StreamPlanGrasp", context, draining_, config_.auth_tokens, [&](LogLine& line) {
     std::mutex mutex;
     std::condition_variable arrived;
     std::optional<v1::PlanGraspRequest> pending;

@@ -5,6 +5,8 @@
 // status, and writes one log line with method, request id, outcome and solve time.
 
 #include <atomic>
+#include <string>
+#include <vector>
 
 #include "graspplan/v1/grasp_planner.grpc.pb.h"
 #include "hand_registry.h"
@@ -15,6 +17,8 @@ namespace grasp::server {
 struct ServiceConfig {
   int max_concurrent_solves = 4;  ///< more solves in progress or waiting → RESOURCE_EXHAUSTED
   RequestLimits limits;
+  /// Bearer tokens (--auth-tokens); empty = no authentication. Health checks need none.
+  std::vector<std::string> auth_tokens;
 };
 
 class GraspPlannerService final : public v1::GraspPlanner::Service {

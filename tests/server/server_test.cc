@@ -697,7 +697,8 @@ TEST(Graspd, HelpDocumentsEveryFlag) {
   const CommandResult help = RunCommand({GRASPD_PATH, "--help"});
   EXPECT_EQ(help.exit_code, 0);
   for (const char* flag : {"--listen", "--hands-dir", "--max-concurrent-solves", "--log-level",
-                           "--log-format", "--shutdown-grace", "--max-message-bytes", "--port-file"})
+                           "--log-format", "--shutdown-grace", "--max-message-bytes", "--port-file",
+                           "--tls-cert", "--tls-key", "--tls-client-ca", "--auth-tokens"})
     EXPECT_NE(help.out.find(flag), std::string::npos) << flag;
 }
 
@@ -901,6 +902,105 @@ TEST(Graspd, JsonLogLines) {
   const std::string log = server.log();
   EXPECT_NE(log.find(R"("event":"rpc","method":"ListHands","request_id":"json-7")"), std::string::npos)
       << log;
+}
+
+}  // namespace
+}  // namespace grasp::testing
+
+namespace grasp::testing {
+namespace {
+
+// Certificates made here with openssl: a CA, a server certificate for 127.0.0.1 and localhost, a
+// client certificate, and a second CA that signed neither.
+struct Pki {
+  std::string dir;
+  bool ok = false;
+};
+
+Pki MakePki() {
+  Pki p;
+  p.dir = MakeTempDir();
+  const std::string d = p.dir;
+  const std::string script =
+      "set -e; cd '" + d + "'\n"
+      "openssl req -x509 -newkey rsa:2048 -nodes -keyout ca.key -out ca.pem -days 2 -subj /CN=graspplan-test-ca 2>/dev/null\n"
+      "openssl req -x509 -newkey rsa:2048 -nodes -keyout other.key -out other.pem -days 2 -subj /CN=other-ca 2>/dev/null\n"
+      "printf 'subjectAltName=IP:127.0.0.1,DNS:localhost\\n' > san.ext\n"
+      "openssl req -newkey rsa:2048 -nodes -keyout server.key -out server.csr -subj /CN=localhost 2>/dev/null\n"
+      "openssl x509 -req -in server.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out server.pem -days 2 -extfile san.ext 2>/dev/null\n"
+      "openssl req -newkey rsa:2048 -nodes -keyout client.key -out client.csr -subj /CN=operator 2>/dev/null\n"
+      "openssl x509 -req -in client.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out client.pem -days 2 2>/dev/null\n"
+      "printf '# operators\\nsecret-token-1\\n\\n  secret-token-2  \\n' > tokens.txt\n"
+      "printf 'secret-token-2\\n' > good.token; printf 'wrong-token\\n' > bad.token\n";
+  p.ok = RunCommand({"/bin/sh", "-c", script}).exit_code == 0;
+  return p;
+}
+
+CommandResult Ctl(const GraspdProcess& server, std::vector<std::string> args) {
+  args.insert(args.begin(), {GRASPCTL_PATH, "--server", server.address(), "--timeout", "5"});
+  return RunCommand(args);
+}
+
+TEST(Graspd, MutualTlsAndBearerTokens) {
+  const Pki pki = MakePki();
+  ASSERT_TRUE(pki.ok) << "openssl failed in " << pki.dir;
+  const std::string d = pki.dir + "/";
+  GraspdProcess server({"--tls-cert", d + "server.pem", "--tls-key", d + "server.key", "--tls-client-ca",
+                        d + "ca.pem", "--auth-tokens", d + "tokens.txt"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  const std::vector<std::string> client_cert = {"--tls-ca", d + "ca.pem", "--tls-cert", d + "client.pem",
+                                                "--tls-key", d + "client.key"};
+  const auto with = [&](std::vector<std::string> a, const std::vector<std::string>& b) {
+    a.insert(a.end(), b.begin(), b.end());
+    return a;
+  };
+  const std::vector<std::string> plan = {"plan", kPaperFile};
+
+  // The right CA, certificate and token: answered.
+  const CommandResult ok = Ctl(server, with(with(client_cert, {"--token-file", d + "good.token"}), plan));
+  EXPECT_EQ(ok.exit_code, 0) << ok.err;
+  EXPECT_NE(ok.out.find("PLAN_STATUS_OPTIMAL"), std::string::npos);
+  // Health needs no token.
+  EXPECT_EQ(Ctl(server, with(client_cert, {"health"})).exit_code, 0);
+  // No token, or a wrong one: UNAUTHENTICATED.
+  const CommandResult none = Ctl(server, with(client_cert, plan));
+  EXPECT_EQ(none.exit_code, 3);
+  EXPECT_NE(none.err.find("UNAUTHENTICATED"), std::string::npos) << none.err;
+  const CommandResult wrong = Ctl(server, with(with(client_cert, {"--token-file", d + "bad.token"}), plan));
+  EXPECT_NE(wrong.err.find("UNAUTHENTICATED"), std::string::npos) << wrong.err;
+  // Plaintext to a TLS server: refused (UNAVAILABLE: no TLS handshake).
+  const CommandResult plain = Ctl(server, with({"--token-file", d + "good.token"}, plan));
+  EXPECT_EQ(plain.exit_code, 3);
+  EXPECT_NE(plain.err.find("UNAVAILABLE"), std::string::npos) << plain.err;
+  // TLS without a client certificate: refused by mutual TLS.
+  const CommandResult no_cert = Ctl(server, with({"--tls-ca", d + "ca.pem", "--token-file", d + "good.token"}, plan));
+  EXPECT_EQ(no_cert.exit_code, 3) << no_cert.out;
+  // A client that trusts another CA refuses the server.
+  const CommandResult other_ca = Ctl(
+      server, with({"--tls-ca", d + "other.pem", "--tls-cert", d + "client.pem", "--tls-key", d + "client.key",
+                    "--token-file", d + "good.token"},
+                   plan));
+  EXPECT_EQ(other_ca.exit_code, 3) << other_ca.out;
+  EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
+  EXPECT_NE(server.log().find("tls=mutual auth=bearer"), std::string::npos) << server.log();
+}
+
+TEST(Graspd, TlsFlagsAreChecked) {
+  const Pki pki = MakePki();
+  ASSERT_TRUE(pki.ok);
+  const std::string d = pki.dir + "/";
+  const CommandResult key_only = RunCommand({GRASPD_PATH, "--listen", "127.0.0.1:0", "--tls-key", d + "server.key"});
+  EXPECT_EQ(key_only.exit_code, 2);
+  EXPECT_NE(key_only.err.find("--tls-cert and --tls-key go together"), std::string::npos) << key_only.err;
+  const CommandResult missing =
+      RunCommand({GRASPD_PATH, "--listen", "127.0.0.1:0", "--auth-tokens", d + "no-such-file"});
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_NE(missing.err.find("cannot read"), std::string::npos) << missing.err;
+  // TLS alone (no client certificates asked): a client with the CA is answered.
+  GraspdProcess server({"--tls-cert", d + "server.pem", "--tls-key", d + "server.key"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  EXPECT_EQ(Ctl(server, {"--tls-ca", d + "ca.pem", "plan", kPaperFile}).exit_code, 0);
+  EXPECT_EQ(Ctl(server, {"plan", kPaperFile}).exit_code, 3);  // plaintext refused
 }
 
 }  // namespace

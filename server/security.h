@@ -1,0 +1,36 @@
+#pragma once
+
+// Transport security and authentication of graspd: TLS (--tls-cert/--tls-key), mutual TLS
+// (--tls-client-ca: client certificates required and verified against it) and bearer tokens
+// (--auth-tokens FILE: one token per line; "authorization: Bearer <token>" metadata).
+
+#include <grpcpp/security/server_credentials.h>
+#include <grpcpp/server_context.h>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace grasp::server {
+
+struct SecurityOptions {
+  std::string tls_cert_file, tls_key_file, tls_client_ca_file, auth_tokens_file;
+};
+
+/// Reads a whole file; throws std::runtime_error naming it when it cannot.
+[[nodiscard]] std::string ReadSecretFile(const std::string& path);
+
+/// Insecure credentials without --tls-cert; TLS (and mTLS with a client CA) otherwise. Throws
+/// std::runtime_error for unreadable files or inconsistent flags (a key without a certificate, a
+/// client CA without TLS).
+[[nodiscard]] std::shared_ptr<grpc::ServerCredentials> MakeServerCredentials(const SecurityOptions& o);
+
+/// The tokens of an --auth-tokens file: one per line, surrounding blanks trimmed, empty lines and
+/// lines starting with '#' skipped. Throws std::runtime_error when it holds none.
+[[nodiscard]] std::vector<std::string> LoadTokens(const std::string& path);
+
+/// True when `tokens` is empty (no authentication) or the call carries "authorization: Bearer T"
+/// with T one of them (compared in constant time).
+[[nodiscard]] bool Authorized(const grpc::ServerContext& context, const std::vector<std::string>& tokens);
+
+}  // namespace grasp::server
