@@ -22,6 +22,7 @@ struct Options {
   std::string listen = "0.0.0.0:50051";
   std::string hands_dir;
   int max_concurrent_solves = 4;
+  int max_streams = 16;
   std::string log_level = "info";
   std::string log_format = "text";
   double shutdown_grace_s = 10.0;
@@ -46,6 +47,10 @@ int main(int argc, char** argv) {
       "relative to it); any broken manifest stops start-up");
   app.add_option("--max-concurrent-solves", o.max_concurrent_solves,
                  "solves in progress or waiting at once; more get RESOURCE_EXHAUSTED")
+      ->check(CLI::Range(1, 4096))
+      ->capture_default_str();
+  app.add_option("--max-streams", o.max_streams,
+                 "StreamPlanGrasp calls open at once (each holds a thread); more get RESOURCE_EXHAUSTED")
       ->check(CLI::Range(1, 4096))
       ->capture_default_str();
   app.add_option("--log-level", o.log_level, "trace, debug, info, warn, error, critical or off")
@@ -88,6 +93,7 @@ int main(int argc, char** argv) {
   grasp::server::HandRegistry hands;
   grasp::server::ServiceConfig config;
   config.max_concurrent_solves = o.max_concurrent_solves;
+  config.max_streams = o.max_streams;
   std::shared_ptr<grpc::ServerCredentials> credentials;
   try {
     credentials = grasp::server::MakeServerCredentials(o.security);

@@ -287,6 +287,11 @@ grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const 
 grpc::Status GraspPlannerService::StreamPlanGrasp(
     grpc::ServerContext* context, grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>* stream) {
   return Handle("StreamPlanGrasp", context, draining_, config_.auth_tokens, [&](LogLine& line) {
+    // Each open stream holds a server thread: bounded.
+    const SolveSlot open(streams_, config_.max_streams);
+    if (!open.acquired())
+      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                          "too many streams: " + std::to_string(config_.max_streams) + " open (--max-streams)");
     std::mutex mutex;
     std::condition_variable arrived;
     std::optional<v1::PlanGraspRequest> pending;

@@ -17,6 +17,7 @@ namespace grasp::server {
 struct ServiceConfig {
   int max_concurrent_solves = 4;  ///< more solves in progress or waiting → RESOURCE_EXHAUSTED
   RequestLimits limits;
+  int max_streams = 16;  ///< StreamPlanGrasp calls open at once; more → RESOURCE_EXHAUSTED
   /// Bearer tokens (--auth-tokens); empty = no authentication. Health checks need none.
   std::vector<std::string> auth_tokens;
 };
@@ -49,6 +50,7 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
   HandRegistry& hands_;
   const ServiceConfig config_;
   std::atomic<int> solves_{0};
+  std::atomic<int> streams_{0};
   std::atomic<bool> draining_{false};
 };
 

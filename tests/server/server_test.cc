@@ -698,7 +698,7 @@ TEST(Graspd, HelpDocumentsEveryFlag) {
   EXPECT_EQ(help.exit_code, 0);
   for (const char* flag : {"--listen", "--hands-dir", "--max-concurrent-solves", "--log-level",
                            "--log-format", "--shutdown-grace", "--max-message-bytes", "--port-file",
-                           "--tls-cert", "--tls-key", "--tls-client-ca", "--auth-tokens"})
+                           "--tls-cert", "--tls-key", "--tls-client-ca", "--auth-tokens", "--max-streams"})
     EXPECT_NE(help.out.find(flag), std::string::npos) << flag;
 }
 
@@ -1001,6 +1001,47 @@ TEST(Graspd, TlsFlagsAreChecked) {
   ASSERT_TRUE(server.serving()) << server.log();
   EXPECT_EQ(Ctl(server, {"--tls-ca", d + "ca.pem", "plan", kPaperFile}).exit_code, 0);
   EXPECT_EQ(Ctl(server, {"plan", kPaperFile}).exit_code, 3);  // plaintext refused
+}
+
+}  // namespace
+}  // namespace grasp::testing
+
+namespace grasp::testing {
+namespace {
+
+TEST(Graspd, OpenStreamsAreBounded) {
+  GraspdProcess server({"--max-streams", "1"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  client::GraspClient c(server.address());
+  grpc::ClientContext first_context;
+  first_context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  auto first = c.StreamPlanGrasp(&first_context);
+  ASSERT_TRUE(first->Write(PaperRequest()));
+  v1::PlanGraspResponse answer;
+  ASSERT_TRUE(first->Read(&answer));  // the first stream is open and served
+  {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    auto second = c.StreamPlanGrasp(&context);
+    second->WritesDone();
+    v1::PlanGraspResponse none;
+    EXPECT_FALSE(second->Read(&none));
+    const grpc::Status s = second->Finish();
+    EXPECT_EQ(s.error_code(), StatusCode::RESOURCE_EXHAUSTED);
+    EXPECT_NE(s.error_message().find("--max-streams"), std::string::npos) << s.error_message();
+  }
+  first->WritesDone();
+  EXPECT_FALSE(first->Read(&answer));
+  EXPECT_TRUE(first->Finish().ok());
+  // Its slot is free again.
+  grpc::ClientContext third_context;
+  third_context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  auto third = c.StreamPlanGrasp(&third_context);
+  ASSERT_TRUE(third->Write(PaperRequest()));
+  EXPECT_TRUE(third->Read(&answer));
+  EXPECT_EQ(answer.status(), v1::PLAN_STATUS_OPTIMAL);
+  third->WritesDone();
+  EXPECT_TRUE(third->Finish().ok());
 }
 
 }  // namespace
