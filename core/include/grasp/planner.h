@@ -6,7 +6,8 @@
 //
 // Thread safety: PlanGrasp may be called from any number of threads at once with shared models.
 // Ipopt 3.11.9 + MUMPS is not reentrant, so Ipopt solves are serialised process-wide inside the
-// library; SLSQP, the contact fit and the penalty solver run without a lock.
+// library; the interior-point fast path, SLSQP, the contact fit and the penalty solver run without
+// a lock.
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -24,7 +25,8 @@
 namespace grasp {
 
 enum class Solver {
-  kAuto,     ///< the default: SLSQP, with Ipopt where SLSQP does not end converged and within limits
+  kAuto,     ///< the default: the interior-point fast path, with Ipopt where it does not end converged,
+             ///< on every contact and within limits
   kIpopt,    ///< epigraph NLP with exact first and second derivatives, several starts (a least-squares
              ///< contact fit instead when the contacts leave the hand no freedom)
   kPenalty,  ///< the paper's baseline: palm position by a penalty method, joints by finger IK
@@ -90,7 +92,7 @@ struct FingerOutcome {
 };
 
 struct SolveStats {
-  std::string solver;  ///< "ipopt" or "penalty"
+  std::string solver;  ///< "interior-point", "ipopt", "slsqp", "penalty" or "contact-fit"
   int iterations = 0;  ///< summed over starts
   int starts = 0;      ///< starts run
   std::chrono::nanoseconds solve_time{0};
