@@ -299,21 +299,10 @@ int main(int argc, char** argv) {
   }
 
   std::string token;
-  const auto read_file = [](const std::string& path, std::string* out) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) {
-      std::cerr << "graspctl: cannot read " << path << "\n";
-      return false;
-    }
-    std::ostringstream s;
-    s << in.rdbuf();
-    *out = s.str();
-    return true;
-  };
-  if ((!tls_ca.empty() && !read_file(tls_ca, &security.ca_pem)) ||
-      (!tls_cert.empty() && !read_file(tls_cert, &security.cert_pem)) ||
-      (!tls_key.empty() && !read_file(tls_key, &security.key_pem)) ||
-      (!token_file.empty() && !read_file(token_file, &token)))
+  if ((!tls_ca.empty() && !ReadInput(tls_ca, &security.ca_pem)) ||
+      (!tls_cert.empty() && !ReadInput(tls_cert, &security.cert_pem)) ||
+      (!tls_key.empty() && !ReadInput(tls_key, &security.key_pem)) ||
+      (!token_file.empty() && !ReadInput(token_file, &token)))
     return kUsage;
   security.tls = security.tls || !tls_ca.empty() || !tls_cert.empty() || !tls_key.empty();
   token = token.substr(0, token.find_first_of("\r\n"));

@@ -163,17 +163,16 @@ grpc::Status GraspPlannerService::Plan(grpc::ServerContext* context, const v1::P
 
 grpc::Status GraspPlannerService::Solve(grpc::ServerContext* context, const v1::PlanGraspRequest& request,
                                         const HandModel& hand, v1::PlanGraspResponse* response) {
-  const HandModel* model = &hand;
-  grpc::Status status = ValidateContactFingers(request.contacts(), *model);
+  grpc::Status status = ValidateContactFingers(request.contacts(), hand);
   if (!status.ok()) return status;
   if (request.options().has_warm_start()) {
     status =
-        ValidateJointStates(request.options().warm_start().joints(), *model, "options.warm_start.joints");
+        ValidateJointStates(request.options().warm_start().joints(), hand, "options.warm_start.joints");
     if (!status.ok()) return status;
   }
 
   // The RPC deadline becomes the solver's (steady clock); a call already late is not solved.
-  PlanRequest plan = FromProto(request, *model);
+  PlanRequest plan = FromProto(request, hand);
   const auto rpc_deadline = context->deadline();
   std::optional<Clock::time_point> deadline;
   if (rpc_deadline != std::chrono::system_clock::time_point::max()) {
@@ -191,7 +190,7 @@ grpc::Status GraspPlannerService::Solve(grpc::ServerContext* context, const v1::
     return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
                         "server saturated: " + std::to_string(config_.max_concurrent_solves) +
                             " solves in progress (--max-concurrent-solves)");
-  const PlanResult result = grasp::PlanGrasp(*model, plan);
+  const PlanResult result = grasp::PlanGrasp(hand, plan);
   // gRPC also marks a call cancelled when its deadline passes, and its timer may fire a moment
   // before our clock reads the deadline: a stop that near the deadline is the deadline's.
   const bool late = deadline && Clock::now() + std::chrono::milliseconds(20) >= *deadline;
@@ -202,7 +201,7 @@ grpc::Status GraspPlannerService::Solve(grpc::ServerContext* context, const v1::
   if (result.termination == Termination::kCancelled && context->IsCancelled())
     return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   if (!AllFinite(result)) throw std::logic_error("solver returned a non-finite answer: " + result.message);
-  ToProto(*model, result, response);
+  ToProto(hand, result, response);
   return grpc::Status::OK;
 }
 

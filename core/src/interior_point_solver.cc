@@ -47,16 +47,16 @@ class DenseProblem {
     for (int r = 0; r < mi; ++r) s[r] = 1.0 - g_[me + r];
   }
 
-  // J = ∂c/∂x (me × n) and A = ∂(t ± s_j)/∂x (mi × n, constant).
-  void Jacobians(const Eigen::VectorXd& x, Eigen::MatrixXd& J, Eigen::MatrixXd& A) {
+  // J = ∂c/∂x (me × n) and, when asked, A = ∂(linear rows)/∂x (mi × n, constant: once per solve).
+  void Jacobians(const Eigen::VectorXd& x, Eigen::MatrixXd& J, Eigen::MatrixXd* A = nullptr) {
     p_.JacobianValues(x.data(), jac_values_.data());
     J.setZero();
-    A.setZero();
+    if (A != nullptr) A->setZero();
     for (size_t e = 0; e < jac_rows_.size(); ++e) {
       if (jac_rows_[e] < me)
         J(jac_rows_[e], jac_cols_[e]) += jac_values_[e];
-      else
-        A(jac_rows_[e] - me, jac_cols_[e]) += jac_values_[e];
+      else if (A != nullptr)
+        (*A)(jac_rows_[e] - me, jac_cols_[e]) += jac_values_[e];
     }
   }
 
@@ -160,7 +160,7 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
   grad_f[t_index] = -1.0;
 
   problem.Pack(start.p_WL, start.q, start.t, x.data());
-  dp.Jacobians(x, J, A);
+  dp.Jacobians(x, J, &A);
   const LinearRows rows(A, t_index);
   dp.Values(x, c, s);
   double mu = options.initial_mu;
@@ -197,7 +197,7 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
   for (;;) {
     out.termination = limits.Check();
     if (out.termination != Termination::kConverged) break;
-    dp.Jacobians(x, J, A);  // (A is constant: only J is new)
+    dp.Jacobians(x, J);
     qr.compute(J.transpose());
     const auto R = qr.matrixQR().topLeftCorner(me, me);
     const double r_max = R.diagonal().cwiseAbs().maxCoeff();

@@ -123,6 +123,18 @@ void PolishContacts(ContactJacobian& cj, Eigen::VectorXd& q) {
   }
 }
 
+// The step bound's reference posture (the warm start) when PlanOptions::max_joint_step applies.
+const Eigen::VectorXd* StepReference(const PlanOptions& options) {
+  return options.max_joint_step > 0.0 && options.warm_start ? &options.warm_start->q : nullptr;
+}
+
+// q within `bound` of q_ref, per variable (only where `only` is true, when given).
+void ClampToStep(Eigen::VectorXd& q, const Eigen::VectorXd& q_ref, double bound,
+                 const std::vector<bool>* only = nullptr) {
+  for (Eigen::Index v = 0; v < q.size(); ++v)
+    if (only == nullptr || (*only)[v]) q[v] = std::clamp(q[v], q_ref[v] - bound, q_ref[v] + bound);
+}
+
 // With a step bound (q_ref, step), the polish may not take the posture outside it.
 Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
                    const std::vector<FingerTarget>& targets, const SolveOutcome& outcome,
@@ -204,9 +216,8 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   model.VariableBounds(lo, hi);
   Random random(options.seed);
   // A step bound about the warm start (streams): the problem's step rows, and starts inside them.
-  const bool bounded = options.max_joint_step > 0.0 && options.warm_start.has_value();
-  const Eigen::VectorXd* q_ref = bounded ? &options.warm_start->q : nullptr;
-  GraspProblem problem(model, R_WL, targets, q_mid, q_ref, bounded ? options.max_joint_step : 0.0);
+  const Eigen::VectorXd* q_ref = StepReference(options);
+  GraspProblem problem(model, R_WL, targets, q_mid, q_ref, q_ref != nullptr ? options.max_joint_step : 0.0);
   const std::vector<bool> used = UsedVariables(model, targets);
   const double sigma = 0.25 * model.characteristic_length();
   const Backend backend = !penalty && FixesPosture(model, targets) ? Backend::kContactFit : requested;
@@ -232,11 +243,7 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
       start.p_WL = X_WL.translation();
       start.q = SolveFingerIk(model, X_WL, targets, seed, start_ik).q;
     }
-    if (bounded) {
-      const double b = 0.9 * options.max_joint_step;
-      for (int v = 0; v < model.num_variables(); ++v)
-        if (used[v]) start.q[v] = std::clamp(start.q[v], (*q_ref)[v] - b, (*q_ref)[v] + b);
-    }
+    if (q_ref != nullptr) ClampToStep(start.q, *q_ref, 0.9 * options.max_joint_step, &used);
     start.t = HandDexterity(model, model.JointPositions(start.q));
     return start;
   };
@@ -458,20 +465,16 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     X_WL.linear() = R_WL;
     X_WL.translation() = best.p_WL;
     best.q = SolveFingerIk(model, X_WL, far, best.q).q;
-    if (options.max_joint_step > 0.0 && options.warm_start) {  // as close as the step bound allows
-      const Eigen::VectorXd& q_ref = options.warm_start->q;
-      const double b = options.max_joint_step;
-      for (Eigen::Index v = 0; v < best.q.size(); ++v) best.q[v] = std::clamp(best.q[v], q_ref[v] - b, q_ref[v] + b);
-    }
+    if (const Eigen::VectorXd* q_ref = StepReference(options))  // as close as the step bound allows
+      ClampToStep(best.q, *q_ref, options.max_joint_step);
     best.converged = false;
   }
   if (!best.valid) {  // nothing solved (time up before the first start, or solver failures)
     SolveOutcome from_start;
-    const bool bounded = options.max_joint_step > 0.0 && options.warm_start.has_value();
-    from_start.x.p_WL = bounded ? options.warm_start->p_WL : mapping.X_WL.translation();
-    from_start.x.q = bounded ? options.warm_start->q : start_ik.q;  // a step bound: stay where it was
-    best = bounded ? Evaluate(model, R_WL, targets, from_start, &options.warm_start->q, options.max_joint_step)
-                   : Evaluate(model, R_WL, targets, from_start);
+    const Eigen::VectorXd* q_ref = StepReference(options);  // a step bound: stay where it was
+    from_start.x.p_WL = q_ref != nullptr ? options.warm_start->p_WL : mapping.X_WL.translation();
+    from_start.x.q = q_ref != nullptr ? *q_ref : start_ik.q;
+    best = Evaluate(model, R_WL, targets, from_start, q_ref, options.max_joint_step);
     best.converged = false;
   }
 
