@@ -9,6 +9,24 @@ endif()
 option(GRASP_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(GRASP_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
 option(GRASP_BUILD_SERVICE "Build the gRPC service (proto, graspd, graspctl)" ON)
+option(GRASP_BUILD_FUZZERS "Build the libFuzzer targets (needs Clang; tests/fuzz)" OFF)
+set(GRASP_SANITIZE "" CACHE STRING
+    "Sanitizers for every target, e.g. \"address;undefined\" or \"thread\" (empty: none)")
+
+# Sanitizers apply to every target of the build (the system libraries stay uninstrumented).
+# Any report ends the process with an error, so a test that triggers one fails.
+if(GRASP_SANITIZE)
+  list(JOIN GRASP_SANITIZE "," grasp_sanitizers)
+  add_compile_options(-fsanitize=${grasp_sanitizers} -fno-omit-frame-pointer -fno-sanitize-recover=all -g)
+  add_link_options(-fsanitize=${grasp_sanitizers})
+endif()
+if(GRASP_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "GRASP_BUILD_FUZZERS needs Clang (libFuzzer), e.g. -DCMAKE_CXX_COMPILER=clang++-14")
+  endif()
+  # Coverage instrumentation for everything; only the fuzz targets link libFuzzer's main.
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 # Per-target warnings: applied with grasp_target_warnings(<target>), never globally.
 function(grasp_target_warnings target)

@@ -118,6 +118,18 @@ grpc::Status Handle(const char* method, grpc::ServerContext* context, const std:
   return status;
 }
 
+// The RPC's deadline on the steady clock, if it has one.
+std::optional<Clock::time_point> SteadyDeadline(const grpc::ServerContext& context) {
+  const auto rpc_deadline = context.deadline();
+  if (rpc_deadline == std::chrono::system_clock::time_point::max()) return std::nullopt;
+  const auto remaining = rpc_deadline - std::chrono::system_clock::now();
+  return Clock::now() + std::chrono::duration_cast<Clock::duration>(remaining);
+}
+
+CallControl ControlOf(grpc::ServerContext* context, const StopToken& stop) {
+  return {SteadyDeadline(*context), &stop, [context] { return context->IsCancelled(); }};
+}
+
 bool AllFinite(const PlanResult& r) {
   return r.X_WL.matrix().allFinite() && r.theta.allFinite() && std::isfinite(r.dexterity);
 }
@@ -130,7 +142,8 @@ GraspPlannerService::GraspPlannerService(HandRegistry& hands, ServiceConfig conf
 grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const v1::PlanGraspRequest* request,
                                             v1::PlanGraspResponse* response) {
   return Handle("PlanGrasp", context, draining_, config_.auth_tokens, [&](LogLine& line) {
-    const grpc::Status status = Plan(context, *request, response);
+    const CallStopToken stop(context);
+    const grpc::Status status = Plan(*request, response, ControlOf(context, stop));
     if (status.ok()) {
       line.Add("hand", request->hand().has_description() ? request->hand().description().id()
                                                          : request->hand().hand_id())
@@ -145,8 +158,8 @@ grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const 
   });
 }
 
-grpc::Status GraspPlannerService::Plan(grpc::ServerContext* context, const v1::PlanGraspRequest& request,
-                                       v1::PlanGraspResponse* response) {
+grpc::Status GraspPlannerService::Plan(const v1::PlanGraspRequest& request, v1::PlanGraspResponse* response,
+                                       const CallControl& call) {
   grpc::Status status = ValidatePlanRequest(request, config_.limits);
   if (!status.ok()) return status;
   HandModelPtr model;
@@ -156,13 +169,13 @@ grpc::Status GraspPlannerService::Plan(grpc::ServerContext* context, const v1::P
     v1::PlanGraspRequest derived = request;
     status = ApplyLandmarks(*model, derived);
     if (!status.ok()) return status;
-    return Solve(context, derived, *model, response);
+    return Solve(derived, *model, response, call);
   }
-  return Solve(context, request, *model, response);
+  return Solve(request, *model, response, call);
 }
 
-grpc::Status GraspPlannerService::Solve(grpc::ServerContext* context, const v1::PlanGraspRequest& request,
-                                        const HandModel& hand, v1::PlanGraspResponse* response) {
+grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, const HandModel& hand,
+                                        v1::PlanGraspResponse* response, const CallControl& call) {
   grpc::Status status = ValidateContactFingers(request.contacts(), hand);
   if (!status.ok()) return status;
   if (request.options().has_warm_start()) {
@@ -173,17 +186,13 @@ grpc::Status GraspPlannerService::Solve(grpc::ServerContext* context, const v1::
 
   // The RPC deadline becomes the solver's (steady clock); a call already late is not solved.
   PlanRequest plan = FromProto(request, hand);
-  const auto rpc_deadline = context->deadline();
-  std::optional<Clock::time_point> deadline;
-  if (rpc_deadline != std::chrono::system_clock::time_point::max()) {
-    const auto remaining = rpc_deadline - std::chrono::system_clock::now();
-    if (remaining <= std::chrono::system_clock::duration::zero())
+  const std::optional<Clock::time_point>& deadline = call.deadline;
+  if (deadline) {
+    if (*deadline <= Clock::now())
       return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "deadline passed before the solve started");
-    deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(remaining);
     plan.options.deadline = deadline;
   }
-  CallStopToken stop(context);
-  plan.options.stop = &stop;
+  plan.options.stop = call.stop;
 
   const SolveSlot slot(solves_, config_.max_concurrent_solves);
   if (!slot.acquired())
@@ -198,7 +207,7 @@ grpc::Status GraspPlannerService::Solve(grpc::ServerContext* context, const v1::
       result.termination == Termination::kTimeBudget || result.termination == Termination::kCancelled;
   if (stopped && late)
     return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "deadline exceeded during the solve");
-  if (result.termination == Termination::kCancelled && context->IsCancelled())
+  if (result.termination == Termination::kCancelled && call.cancelled && call.cancelled())
     return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   if (!AllFinite(result)) throw std::logic_error("solver returned a non-finite answer: " + result.message);
   ToProto(hand, result, response);
@@ -311,6 +320,8 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
       arrived.notify_one();
     });
 
+    const CallStopToken stop(context);
+    const CallControl call = ControlOf(context, stop);
     grpc::Status status = grpc::Status::OK;
     std::uint64_t answered = 0, planned_ok = 0;
     std::optional<v1::PlanGraspResponse> previous;  // the last answer, for warm starts
@@ -348,7 +359,7 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
       v1::PlanGraspResponse answer;
       grpc::Status frame_status;
       try {
-        frame_status = Plan(context, frame, &answer);
+        frame_status = Plan(frame, &answer, call);
       } catch (const std::invalid_argument& e) {
         frame_status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, e.what());
       } catch (const std::exception& e) {  // a bug: this frame's, not the stream's (nor the reader's)

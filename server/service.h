@@ -5,8 +5,13 @@
 // status, and writes one log line with method, request id, outcome and solve time.
 
 #include <atomic>
+#include <chrono>
+#include <functional>
+#include <optional>
 #include <string>
 #include <vector>
+
+#include "grasp/stop_token.h"
 
 #include "graspplan/v1/grasp_planner.grpc.pb.h"
 #include "hand_registry.h"
@@ -20,6 +25,13 @@ struct ServiceConfig {
   int max_streams = 16;  ///< StreamPlanGrasp calls open at once; more → RESOURCE_EXHAUSTED
   /// Bearer tokens (--auth-tokens); empty = no authentication. Health checks need none.
   std::vector<std::string> auth_tokens;
+};
+
+/// What a call brings besides its request: when it must be answered and how to tell its caller left.
+struct CallControl {
+  std::optional<std::chrono::steady_clock::time_point> deadline;
+  const StopToken* stop = nullptr;  ///< polled by the solver; may be null
+  std::function<bool()> cancelled;  ///< true once the caller has gone; may be empty
 };
 
 class GraspPlannerService final : public v1::GraspPlanner::Service {
@@ -39,13 +51,17 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
   /// From now on every new call gets UNAVAILABLE; calls in progress finish.
   void StartDraining() { draining_.store(true); }
 
- private:
-  grpc::Status Plan(grpc::ServerContext* context, const v1::PlanGraspRequest& request,
-                    v1::PlanGraspResponse* response);
-  // After validation, the hand resolved and landmarks applied.
-  grpc::Status Solve(grpc::ServerContext* context, const v1::PlanGraspRequest& request, const HandModel& hand,
-                     v1::PlanGraspResponse* response);
+  /// The bodies of PlanGrasp and EvaluateDexterity without the transport (no authentication, no
+  /// log line): validation, the hand, the solve, the answer. The RPC handlers call these; so do
+  /// in-process callers such as the fuzz targets.
+  grpc::Status Plan(const v1::PlanGraspRequest& request, v1::PlanGraspResponse* response,
+                    const CallControl& call);
   grpc::Status Evaluate(const v1::EvaluateDexterityRequest& request, v1::EvaluateDexterityResponse* response);
+
+ private:
+  // After validation, the hand resolved and landmarks applied.
+  grpc::Status Solve(const v1::PlanGraspRequest& request, const HandModel& hand, v1::PlanGraspResponse* response,
+                     const CallControl& call);
 
   HandRegistry& hands_;
   const ServiceConfig config_;

@@ -58,3 +58,7 @@ endif()
 if(GRASP_BUILD_BENCHMARKS AND GRASP_BUILD_SERVICE)
   add_subdirectory(bench)
 endif()
+
+# Fuzz targets: with GRASP_BUILD_FUZZERS (Clang) real libFuzzer binaries and a smoke run of each;
+# otherwise the same targets replay their committed corpus as an ordinary test.
+add_subdirectory(fuzz)
