@@ -7,6 +7,7 @@
 
 #include <CLI/CLI.hpp>
 #include <chrono>
+#include <climits>
 #include <fstream>
 #include <iostream>
 #include <thread>
@@ -28,8 +29,20 @@ struct Options {
   double shutdown_grace_s = 10.0;
   std::string port_file;
   int max_message_bytes = 4 << 20;
+  int max_threads = 256;
+  std::size_t inline_hand_cache = grasp::server::HandRegistry::kDefaultInlineCacheSize;
+  grasp::server::RequestLimits limits;
+  // Connection management (seconds; 0 turns a timer off).
+  double keepalive_time_s = 60.0;
+  double keepalive_timeout_s = 20.0;
+  double min_ping_interval_s = 10.0;
+  int max_ping_strikes = 2;
+  double max_connection_idle_s = 300.0;
+  double max_connection_age_s = 0.0;
   grasp::server::SecurityOptions security;
 };
+
+int Milliseconds(double seconds) { return static_cast<int>(seconds * 1000.0 + 0.5); }
 
 }  // namespace
 
@@ -46,7 +59,7 @@ int main(int argc, char** argv) {
       "load every *.hand.json manifest in this directory (a HandDescription in proto3 JSON, urdf_file "
       "relative to it); any broken manifest stops start-up");
   app.add_option("--max-concurrent-solves", o.max_concurrent_solves,
-                 "solves in progress or waiting at once; more get RESOURCE_EXHAUSTED")
+                 "solves in progress at once; one more is answered RESOURCE_EXHAUSTED at once (no queue)")
       ->check(CLI::Range(1, 4096))
       ->capture_default_str();
   app.add_option("--max-streams", o.max_streams,
@@ -62,8 +75,64 @@ int main(int argc, char** argv) {
                  "on SIGTERM/SIGINT: seconds in-flight RPCs get to finish before they are cancelled")
       ->check(CLI::Range(0.0, 3600.0))
       ->capture_default_str();
-  app.add_option("--max-message-bytes", o.max_message_bytes, "largest request accepted (bytes)")
+  app.add_option("--max-message-bytes", o.max_message_bytes,
+                 "largest request accepted (bytes); larger ones get RESOURCE_EXHAUSTED")
       ->check(CLI::Range(1024, 1 << 30))
+      ->capture_default_str();
+  app.add_option("--max-threads", o.max_threads,
+                 "server threads at most (one per call in progress); calls beyond get RESOURCE_EXHAUSTED")
+      ->check(CLI::Range(8, 65536))
+      ->capture_default_str();
+  auto* limits = app.add_option_group("Request limits", "larger requests get INVALID_ARGUMENT naming the flag");
+  limits->add_option("--max-contacts", o.limits.max_contacts, "contacts in one request")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  limits->add_option("--max-fingers", o.limits.max_fingers, "fingers of an inline hand (and finger_map entries)")
+      ->check(CLI::Range(1, 256))
+      ->capture_default_str();
+  limits->add_option("--max-joints", o.limits.max_joints,
+                     "joints of an inline hand (and its couplings, joint limits; joint lists)")
+      ->check(CLI::Range(1, 4096))
+      ->capture_default_str();
+  limits->add_option("--max-urdf-bytes", o.limits.max_urdf_bytes,
+                     "URDF text of an inline hand or of a hands-directory manifest (bytes)")
+      ->check(CLI::Range(std::size_t{1024}, std::size_t{64} << 20))
+      ->capture_default_str();
+  limits->add_option("--max-starts", o.limits.max_starts, "options.num_starts")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  limits->add_option("--max-time-budget", o.limits.max_time_budget_s, "options.time_budget (seconds)")
+      ->check(CLI::Range(0.001, 3600.0))
+      ->capture_default_str();
+  limits->add_option("--inline-hand-cache", o.inline_hand_cache,
+                     "inline hands kept parsed (by SHA-256 of the description; least recently used out)")
+      ->check(CLI::Range(std::size_t{0}, std::size_t{4096}))
+      ->capture_default_str();
+  auto* conn = app.add_option_group("Connections", "HTTP/2 keepalive and connection lifetime (seconds; 0 = off)");
+  conn->add_option("--keepalive-time", o.keepalive_time_s,
+                   "ping a connection after this long without traffic, to find dead peers")
+      ->check(CLI::Range(0.0, 86400.0))
+      ->capture_default_str();
+  conn->add_option("--keepalive-timeout", o.keepalive_timeout_s,
+                   "close a connection whose ping is not answered within this")
+      ->check(CLI::Range(0.1, 3600.0))
+      ->capture_default_str();
+  conn->add_option("--min-ping-interval", o.min_ping_interval_s,
+                   "clients may ping at most this often; each earlier ping is a strike")
+      ->check(CLI::Range(0.0, 86400.0))
+      ->capture_default_str();
+  conn->add_option("--max-ping-strikes", o.max_ping_strikes,
+                   "strikes after which a connection is closed (GOAWAY too_many_pings); 0 = never")
+      ->check(CLI::Range(0, 1000))
+      ->capture_default_str();
+  conn->add_option("--max-connection-idle", o.max_connection_idle_s,
+                   "close connections without calls for this long (clients reconnect when they need to)")
+      ->check(CLI::Range(0.0, 86400.0 * 30))
+      ->capture_default_str();
+  conn->add_option("--max-connection-age", o.max_connection_age_s,
+                   "close every connection after this long, letting its calls finish within --shutdown-grace "
+                   "(spreads clients over new replicas)")
+      ->check(CLI::Range(0.0, 86400.0 * 30))
       ->capture_default_str();
   app.add_option("--port-file", o.port_file, "write the port actually bound to this file once serving");
   app.add_option("--tls-cert", o.security.tls_cert_file, "serve TLS with this PEM certificate (chain)");
@@ -74,6 +143,13 @@ int main(int argc, char** argv) {
                  "require 'authorization: Bearer <token>' with a token from this file (one per line); "
                  "health checks need none");
   CLI11_PARSE(app, argc, argv);
+  const int needed_threads = o.max_concurrent_solves + o.max_streams + 8;
+  if (o.max_threads < needed_threads) {
+    std::cerr << "graspd: --max-threads " << o.max_threads << " is too few for --max-concurrent-solves "
+              << o.max_concurrent_solves << " and --max-streams " << o.max_streams << " (need at least "
+              << needed_threads << ")\n";
+    return 2;
+  }
 
   try {
     grasp::server::ConfigureLogging(o.log_level, o.log_format == "json" ? grasp::server::LogFormat::kJson
@@ -90,10 +166,11 @@ int main(int argc, char** argv) {
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  grasp::server::HandRegistry hands;
+  grasp::server::HandRegistry hands(o.inline_hand_cache);
   grasp::server::ServiceConfig config;
   config.max_concurrent_solves = o.max_concurrent_solves;
   config.max_streams = o.max_streams;
+  config.limits = o.limits;
   std::shared_ptr<grpc::ServerCredentials> credentials;
   try {
     credentials = grasp::server::MakeServerCredentials(o.security);
@@ -106,7 +183,7 @@ int main(int argc, char** argv) {
   }
   if (!o.hands_dir.empty()) {
     try {
-      hands.LoadDirectory(o.hands_dir, config.limits.max_urdf_bytes);
+      hands.LoadDirectory(o.hands_dir, o.limits.max_urdf_bytes);
     } catch (const std::exception& e) {
       LogLine("startup_failed").Add("reason", e.what()).Error();
       std::cerr << "graspd: hands directory rejected: " << e.what() << "\n";
@@ -121,6 +198,27 @@ int main(int argc, char** argv) {
   int port = 0;
   builder.AddListeningPort(o.listen, credentials, &port);
   builder.SetMaxReceiveMessageSize(o.max_message_bytes);
+  grpc::ResourceQuota quota("graspd");
+  quota.SetMaxThreads(o.max_threads);
+  builder.SetResourceQuota(quota);
+  if (o.keepalive_time_s > 0.0) {
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, Milliseconds(o.keepalive_time_s));
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, Milliseconds(o.keepalive_timeout_s));
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  } else {
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, INT_MAX);
+  }
+  // Pings from clients: the interval applies with or without calls in progress (teleoperation
+  // clients keep their connection warm between streams).
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS,
+                             Milliseconds(o.min_ping_interval_s));
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, o.max_ping_strikes);
+  if (o.max_connection_idle_s > 0.0)
+    builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS, Milliseconds(o.max_connection_idle_s));
+  if (o.max_connection_age_s > 0.0) {
+    builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS, Milliseconds(o.max_connection_age_s));
+    builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS, Milliseconds(o.shutdown_grace_s));
+  }
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {

@@ -158,12 +158,26 @@ grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const 
   });
 }
 
+grpc::Status GraspPlannerService::ResolveHand(const v1::HandSource& source, HandModelPtr* model) {
+  const grpc::Status status = hands_.Resolve(source, model);
+  if (!status.ok() || !source.has_description()) return status;
+  // An inline hand is the client's: the joint limit applies to it (never to the server's own hands).
+  const int joints = (*model)->num_joints();
+  if (joints > config_.limits.max_joints) {
+    model->reset();
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "hand.description.urdf: " + std::to_string(joints) + " joints, over the limit of " +
+                            std::to_string(config_.limits.max_joints) + " (graspd --max-joints)");
+  }
+  return grpc::Status::OK;
+}
+
 grpc::Status GraspPlannerService::Plan(const v1::PlanGraspRequest& request, v1::PlanGraspResponse* response,
                                        const CallControl& call) {
   grpc::Status status = ValidatePlanRequest(request, config_.limits);
   if (!status.ok()) return status;
   HandModelPtr model;
-  status = hands_.Resolve(request.hand(), &model);
+  status = ResolveHand(request.hand(), &model);
   if (!status.ok()) return status;
   if (!request.human().landmarks().empty()) {  // derive what the request leaves to the landmarks
     v1::PlanGraspRequest derived = request;
@@ -229,7 +243,7 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
   grpc::Status status = ValidateEvaluateRequest(request, config_.limits);
   if (!status.ok()) return status;
   HandModelPtr model;
-  status = hands_.Resolve(request.hand(), &model);
+  status = ResolveHand(request.hand(), &model);
   if (!status.ok()) return status;
   const HandModel& hand = *model;
 

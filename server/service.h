@@ -59,6 +59,8 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
   grpc::Status Evaluate(const v1::EvaluateDexterityRequest& request, v1::EvaluateDexterityResponse* response);
 
  private:
+  // The registry's answer, plus the request limits that apply to an inline hand.
+  grpc::Status ResolveHand(const v1::HandSource& source, HandModelPtr* model);
   // After validation, the hand resolved and landmarks applied.
   grpc::Status Solve(const v1::PlanGraspRequest& request, const HandModel& hand, v1::PlanGraspResponse* response,
                      const CallControl& call);

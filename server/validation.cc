@@ -65,7 +65,7 @@ grpc::Status CheckContacts(const google::protobuf::RepeatedPtrField<v1::Contact>
   if (required && contacts.empty()) return Invalid("contacts", "expected at least one contact, got none");
   if (contacts.size() > limits.max_contacts) {
     return Invalid("contacts", "at most " + std::to_string(limits.max_contacts) + " contacts, got " +
-                                   std::to_string(contacts.size()));
+                                   std::to_string(contacts.size()) + " (graspd --max-contacts)");
   }
   for (int i = 0; i < contacts.size(); ++i) {
     const v1::Contact& c = contacts[i];
@@ -98,13 +98,13 @@ grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits&
   if (d.urdf().empty()) return Invalid(path + ".urdf", "missing");
   if (d.urdf().size() > limits.max_urdf_bytes) {
     return Invalid(path + ".urdf", std::to_string(d.urdf().size()) + " bytes, over the limit of " +
-                                       std::to_string(limits.max_urdf_bytes));
+                                       std::to_string(limits.max_urdf_bytes) + " (graspd --max-urdf-bytes)");
   }
   if (d.palm_link().empty()) return Invalid(path + ".palm_link", "missing");
   if (d.fingers().empty()) return Invalid(path + ".fingers", "expected at least one finger, got none");
   if (d.fingers_size() > limits.max_fingers) {
     return Invalid(path + ".fingers", "at most " + std::to_string(limits.max_fingers) + " fingers, got " +
-                                          std::to_string(d.fingers_size()));
+                                          std::to_string(d.fingers_size()) + " (graspd --max-fingers)");
   }
   for (int i = 0; i < d.fingers_size(); ++i) {
     const std::string fp = Index(path + ".fingers", i);
@@ -112,9 +112,9 @@ grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits&
     if (d.fingers(i).tip_link().empty()) return Invalid(fp + ".tip_link", "missing");
     GRASP_RETURN_IF_ERROR(CheckVector(d.fingers(i).tip_offset(), fp + ".tip_offset"));
   }
-  if (d.couplings_size() > limits.max_couplings) {
-    return Invalid(path + ".couplings", "at most " + std::to_string(limits.max_couplings) +
-                                            " couplings, got " + std::to_string(d.couplings_size()));
+  if (d.couplings_size() > limits.max_joints) {
+    return Invalid(path + ".couplings", "at most " + std::to_string(limits.max_joints) + " couplings, got " +
+                                            std::to_string(d.couplings_size()) + " (graspd --max-joints)");
   }
   for (int i = 0; i < d.couplings_size(); ++i) {
     const std::string cp = Index(path + ".couplings", i);
@@ -123,7 +123,7 @@ grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits&
   }
   if (d.joint_limits_size() > limits.max_joints) {
     return Invalid(path + ".joint_limits", "at most " + std::to_string(limits.max_joints) + " entries, got " +
-                                               std::to_string(d.joint_limits_size()));
+                                               std::to_string(d.joint_limits_size()) + " (graspd --max-joints)");
   }
   for (int i = 0; i < d.joint_limits_size(); ++i) {
     const std::string lp = Index(path + ".joint_limits", i);
@@ -155,7 +155,7 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
     return Invalid("human.handedness", "unknown value " + std::to_string(human.handedness()));
   if (human.finger_map_size() > limits.max_fingers)
     return Invalid("human.finger_map", "at most " + std::to_string(limits.max_fingers) + " entries, got " +
-                                           std::to_string(human.finger_map_size()));
+                                           std::to_string(human.finger_map_size()) + " (graspd --max-fingers)");
   for (const auto& [robot, person] : human.finger_map()) {
     const std::string path = "human.finger_map[\"" + robot.substr(0, 64) + "\"]";
     if (!landmarks) return Invalid("human.finger_map", "given without human.landmarks");
@@ -192,20 +192,20 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
     if (d.seconds() == 0 && d.nanos() == 0)
       return Invalid("options.time_budget", "zero: leave it unset for no budget");
     if (static_cast<double>(d.seconds()) + 1e-9 * d.nanos() > limits.max_time_budget_s)
-      return Invalid("options.time_budget",
-                     "over the limit of " + std::to_string(limits.max_time_budget_s) + " s");
+      return Invalid("options.time_budget", "over the limit of " + std::to_string(limits.max_time_budget_s) +
+                                                " s (graspd --max-time-budget)");
   }
   if (o.has_warm_start()) {
     if (!o.warm_start().has_palm_pose()) return Invalid("options.warm_start.palm_pose", "missing");
     GRASP_RETURN_IF_ERROR(CheckPose(o.warm_start().palm_pose(), "options.warm_start.palm_pose"));
     if (o.warm_start().joints_size() > limits.max_joints)
       return Invalid("options.warm_start.joints", "at most " + std::to_string(limits.max_joints) +
-                                                      " joints, got " +
-                                                      std::to_string(o.warm_start().joints_size()));
+                                                      " joints, got " + std::to_string(o.warm_start().joints_size()) +
+                                                      " (graspd --max-joints)");
   }
   if (o.num_starts() < 0 || o.num_starts() > limits.max_starts)
     return Invalid("options.num_starts", "expected 0 (default) to " + std::to_string(limits.max_starts) +
-                                             ", got " + std::to_string(o.num_starts()));
+                                             ", got " + std::to_string(o.num_starts()) + " (graspd --max-starts)");
   return grpc::Status::OK;
 }
 
@@ -237,7 +237,7 @@ grpc::Status ValidateEvaluateRequest(const v1::EvaluateDexterityRequest& request
   if (by_joints) {
     if (request.joints_size() > limits.max_joints)
       return Invalid("joints", "at most " + std::to_string(limits.max_joints) + " joints, got " +
-                                   std::to_string(request.joints_size()));
+                                   std::to_string(request.joints_size()) + " (graspd --max-joints)");
     for (int i = 0; i < request.joints_size(); ++i) {
       if (request.joints(i).name().empty()) return Invalid(Index("joints", i) + ".name", "missing");
       GRASP_RETURN_IF_ERROR(CheckFinite(request.joints(i).position(), Index("joints", i) + ".position"));

@@ -16,15 +16,15 @@ namespace grasp::server {
 
 namespace v1 = ::graspplan::v1;
 
-/// Size limits on what a request may carry.
+/// What one request may carry: graspd's limit flags (named in every message that applies one).
 struct RequestLimits {
-  int max_contacts = 32;
-  int max_fingers = 16;  ///< in an inline hand description
-  int max_couplings = 64;
-  int max_joints = 128;  ///< EvaluateDexterity joint list
-  std::size_t max_urdf_bytes = 1 << 20;
-  int max_starts = 1000;
-  double max_time_budget_s = 60.0;
+  int max_contacts = 32;  ///< --max-contacts: contacts of a request
+  int max_fingers = 16;   ///< --max-fingers: fingers of an inline hand, entries of human.finger_map
+  /// --max-joints: joints of an inline hand, its couplings and joint_limits entries, joint lists
+  int max_joints = 128;
+  std::size_t max_urdf_bytes = 1 << 20;  ///< --max-urdf-bytes: an inline hand's URDF text
+  int max_starts = 1000;                 ///< --max-starts: options.num_starts
+  double max_time_budget_s = 60.0;       ///< --max-time-budget: options.time_budget
 };
 
 /// The hand source alone (hand_id or an inline description; never urdf_file over the wire).

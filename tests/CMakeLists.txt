@@ -41,6 +41,12 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   grasp_target_warnings(server_tests)
   gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
+  # The server library in process: the inline-hand cache.
+  add_executable(server_unit_tests server/hand_registry_test.cc)
+  target_link_libraries(server_unit_tests PRIVATE grasp::server GTest::gtest_main)
+  grasp_target_warnings(server_unit_tests)
+  gtest_discover_tests(server_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
   # The six real hands from their manifests (parsed like graspd does, hence the server library).
   add_executable(hands_tests hands/real_hands_test.cc)
   target_link_libraries(hands_tests PRIVATE grasp::server grasp_test_support GTest::gtest_main)

@@ -698,7 +698,11 @@ TEST(Graspd, HelpDocumentsEveryFlag) {
   EXPECT_EQ(help.exit_code, 0);
   for (const char* flag : {"--listen", "--hands-dir", "--max-concurrent-solves", "--log-level",
                            "--log-format", "--shutdown-grace", "--max-message-bytes", "--port-file",
-                           "--tls-cert", "--tls-key", "--tls-client-ca", "--auth-tokens", "--max-streams"})
+                           "--tls-cert", "--tls-key", "--tls-client-ca", "--auth-tokens", "--max-streams",
+                           "--max-threads", "--max-contacts", "--max-fingers", "--max-joints",
+                           "--max-urdf-bytes", "--max-starts", "--max-time-budget", "--inline-hand-cache",
+                           "--keepalive-time", "--keepalive-timeout", "--min-ping-interval",
+                           "--max-ping-strikes", "--max-connection-idle", "--max-connection-age"})
     EXPECT_NE(help.out.find(flag), std::string::npos) << flag;
 }
 
@@ -1042,6 +1046,114 @@ TEST(Graspd, OpenStreamsAreBounded) {
   EXPECT_EQ(answer.status(), v1::PLAN_STATUS_OPTIMAL);
   third->WritesDone();
   EXPECT_TRUE(third->Finish().ok());
+}
+
+// The D'Claw inline with one finger (its 3 joints) and one contact; a URDF of several kilobytes.
+v1::PlanGraspRequest InlineDclawRequest() {
+  v1::PlanGraspRequest request = PaperRequest();
+  v1::HandDescription* d = request.mutable_hand()->mutable_description();
+  d->set_id("dclaw-inline");
+  d->set_urdf(ReadText(std::string(GRASP_SHARED_DIR) + "/hands/dclaw_gripper/dclaw_gripper.urdf"));
+  d->set_palm_link("base_link");
+  d->add_fingers()->set_name("f1");
+  d->mutable_fingers(0)->set_tip_link("link_f1_head");
+  request.mutable_contacts()->DeleteSubrange(1, request.contacts_size() - 1);
+  request.mutable_contacts(0)->set_finger("f1");
+  return request;
+}
+
+void ExpectLimit(client::GraspClient& c, const v1::PlanGraspRequest& request, const std::string& message) {
+  v1::PlanGraspResponse response;
+  const grpc::Status s = c.PlanGrasp(request, &response);
+  EXPECT_EQ(s.error_code(), StatusCode::INVALID_ARGUMENT) << message;
+  EXPECT_NE(s.error_message().find(message), std::string::npos) << s.error_message();
+}
+
+TEST(Graspd, RequestLimitsAreFlagsNamedInTheirErrors) {
+  GraspdProcess server({"--max-contacts", "2", "--max-starts", "10", "--max-time-budget", "0.5",
+                        "--max-urdf-bytes", "2048"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  client::GraspClient c(server.address());
+  ExpectLimit(c, PaperRequest(), "contacts: at most 2 contacts, got 3 (graspd --max-contacts)");
+  v1::PlanGraspRequest two = PaperRequest();
+  two.mutable_contacts()->RemoveLast();
+  v1::PlanGraspRequest starts = two;
+  starts.mutable_options()->set_num_starts(11);
+  ExpectLimit(c, starts, "options.num_starts: expected 0 (default) to 10, got 11 (graspd --max-starts)");
+  v1::PlanGraspRequest budget = two;
+  budget.mutable_options()->mutable_time_budget()->set_seconds(1);
+  ExpectLimit(c, budget, "options.time_budget: over the limit of 0.5");
+  ExpectLimit(c, budget, "(graspd --max-time-budget)");
+  ExpectLimit(c, InlineDclawRequest(), "hand.description.urdf:");
+  ExpectLimit(c, InlineDclawRequest(), "over the limit of 2048 (graspd --max-urdf-bytes)");
+  // Within every limit the same server plans.
+  v1::PlanGraspResponse response;
+  two.mutable_options()->set_num_starts(10);
+  const grpc::Status ok = c.PlanGrasp(two, &response);
+  EXPECT_TRUE(ok.ok()) << ok.error_message();
+
+  // The joint limit applies to inline hands (whose joints only the parsed model knows).
+  GraspdProcess few_joints({"--max-joints", "2"});
+  ASSERT_TRUE(few_joints.serving()) << few_joints.log();
+  client::GraspClient c3(few_joints.address());
+  ExpectLimit(c3, InlineDclawRequest(), "hand.description.urdf: 3 joints, over the limit of 2 (graspd --max-joints)");
+
+  // Limits that cannot work together stop start-up.
+  const CommandResult threads = RunCommand({GRASPD_PATH, "--listen", "127.0.0.1:0", "--max-threads", "8"});
+  EXPECT_EQ(threads.exit_code, 2);
+  EXPECT_NE(threads.err.find("--max-threads 8 is too few"), std::string::npos) << threads.err;
+}
+
+// Waits up to `within` for the channel to leave READY; returns its last state.
+grpc_connectivity_state WaitWhileReady(grpc::Channel& channel, std::chrono::milliseconds within) {
+  const auto end = std::chrono::steady_clock::now() + within;
+  grpc_connectivity_state state = channel.GetState(false);
+  while (state == GRPC_CHANNEL_READY && std::chrono::steady_clock::now() < end) {
+    channel.WaitForStateChange(state, std::chrono::system_clock::now() + std::chrono::milliseconds(100));
+    state = channel.GetState(false);
+  }
+  return state;
+}
+
+TEST(Graspd, IdleConnectionsAreClosed) {
+  GraspdProcess server({"--max-connection-idle", "0.5"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  auto channel = grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials());
+  client::GraspClient c(channel);
+  v1::ListHandsResponse hands;
+  ASSERT_TRUE(c.ListHands(&hands).ok());
+  EXPECT_EQ(channel->GetState(false), GRPC_CHANNEL_READY);
+  EXPECT_NE(WaitWhileReady(*channel, std::chrono::seconds(5)), GRPC_CHANNEL_READY)
+      << "graspd kept an idle connection open past --max-connection-idle";
+  // The client reconnects when it next needs to.
+  EXPECT_TRUE(c.ListHands(&hands).ok());
+}
+
+// A client that pings an idle connection every 200 ms: a graspd that allows one ping per 10 s
+// closes the connection (GOAWAY too_many_pings); one told never to count strikes keeps it.
+TEST(Graspd, ClientsThatPingTooOftenAreDisconnected) {
+  auto pinging_channel = [](const std::string& address) {
+    grpc::ChannelArguments args;
+    args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 200);
+    args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 1000);
+    args.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+    args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
+    args.SetInt(GRPC_ARG_HTTP2_MIN_SENT_PING_INTERVAL_WITHOUT_DATA_MS, 100);
+    return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  };
+  GraspdProcess strict({"--min-ping-interval", "10", "--max-ping-strikes", "1"});
+  GraspdProcess lenient({"--min-ping-interval", "10", "--max-ping-strikes", "0"});
+  ASSERT_TRUE(strict.serving()) << strict.log();
+  ASSERT_TRUE(lenient.serving()) << lenient.log();
+  auto to_strict = pinging_channel(strict.address());
+  auto to_lenient = pinging_channel(lenient.address());
+  v1::ListHandsResponse hands;
+  ASSERT_TRUE(client::GraspClient(to_strict).ListHands(&hands).ok());
+  ASSERT_TRUE(client::GraspClient(to_lenient).ListHands(&hands).ok());
+  EXPECT_NE(WaitWhileReady(*to_strict, std::chrono::seconds(5)), GRPC_CHANNEL_READY)
+      << "graspd --max-ping-strikes 1 kept a connection pinged every 200 ms";
+  EXPECT_EQ(WaitWhileReady(*to_lenient, std::chrono::seconds(2)), GRPC_CHANNEL_READY)
+      << "graspd --max-ping-strikes 0 closed a connection for its pings";
 }
 
 }  // namespace
