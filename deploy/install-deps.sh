@@ -16,6 +16,7 @@ packages=(
   libcli11-dev           # command lines of graspd and graspctl
   python3-grpcio python3-protobuf  # the independent Python client of the integration tests
   openssl                          # certificates made at test time for the TLS tests
+  libssl-dev                       # SHA-256 of inline hand descriptions (libcrypto, already under gRPC)
 )
 
 missing=()

@@ -9,7 +9,10 @@ add_library(grasp_server STATIC
   validation.cc)
 add_library(grasp::server ALIAS grasp_server)
 target_include_directories(grasp_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(grasp_server PUBLIC grasp::core grasp::proto gRPC::grpc++ spdlog::spdlog)
+# OpenSSL's libcrypto (already under gRPC) hashes inline hand descriptions for their cache.
+find_package(OpenSSL REQUIRED)
+target_link_libraries(grasp_server PUBLIC grasp::core grasp::proto gRPC::grpc++ spdlog::spdlog
+                      PRIVATE OpenSSL::Crypto)
 grasp_target_warnings(grasp_server)
 
 add_executable(graspd main.cc)

@@ -1,6 +1,9 @@
 #include "hand_registry.h"
 
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 #include <google/protobuf/util/json_util.h>
+#include <openssl/evp.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -15,7 +18,29 @@
 namespace grasp::server {
 namespace fs = std::filesystem;
 
-HandRegistry::HandRegistry() { Add(MakeBh3Hand(), "built-in", hands_); }
+HandRegistry::HandRegistry(std::size_t inline_cache_size) : inline_cache_size_(inline_cache_size) {
+  Add(MakeBh3Hand(), "built-in", hands_);
+}
+
+std::string HandRegistry::ContentHash(const v1::HandDescription& description) {
+  std::string bytes;
+  {
+    google::protobuf::io::StringOutputStream out(&bytes);
+    google::protobuf::io::CodedOutputStream coded(&out);
+    coded.SetSerializationDeterministic(true);
+    description.SerializeToCodedStream(&coded);
+  }
+  unsigned char digest[EVP_MAX_MD_SIZE];
+  unsigned int length = 0;
+  if (EVP_Digest(bytes.data(), bytes.size(), digest, &length, EVP_sha256(), nullptr) != 1)
+    throw std::runtime_error("SHA-256 of a hand description failed");
+  return std::string(reinterpret_cast<const char*>(digest), length);
+}
+
+HandRegistry::CacheStats HandRegistry::InlineCacheStats() const {
+  const std::lock_guard<std::mutex> lock(inline_mutex_);
+  return {inline_lru_.size(), hits_, misses_};
+}
 
 void HandRegistry::Add(HandModelPtr model, const std::string& source,
                        std::unordered_map<std::string, Entry>& into) const {
@@ -101,27 +126,28 @@ grpc::Status HandRegistry::Resolve(const v1::HandSource& source, HandModelPtr* m
     }
     return grpc::Status::OK;
   }
-  std::string key;
-  source.description().SerializeToString(&key);  // deterministic for the same message in one binary
+  const std::string key = ContentHash(source.description());
   {
-    std::lock_guard<std::mutex> lock(inline_mutex_);
+    const std::lock_guard<std::mutex> lock(inline_mutex_);
     const auto it = inline_index_.find(key);
     if (it != inline_index_.end()) {
       inline_lru_.splice(inline_lru_.begin(), inline_lru_, it->second);
       *model = it->second->second;
+      ++hits_;
       return grpc::Status::OK;
     }
+    ++misses_;
   }
   try {
     *model = LoadHand(FromProto(source.description(), source.description().urdf()));
   } catch (const std::invalid_argument& e) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, std::string("hand.description.") + e.what());
   }
-  std::lock_guard<std::mutex> lock(inline_mutex_);
-  if (inline_index_.count(key) == 0) {
+  const std::lock_guard<std::mutex> lock(inline_mutex_);
+  if (inline_cache_size_ > 0 && inline_index_.count(key) == 0) {
     inline_lru_.emplace_front(key, *model);
     inline_index_[key] = inline_lru_.begin();
-    if (inline_lru_.size() > kInlineCacheSize) {
+    if (inline_lru_.size() > inline_cache_size_) {
       inline_index_.erase(inline_lru_.back().first);
       inline_lru_.pop_back();
     }
