@@ -12,6 +12,7 @@
 #include <iostream>
 #include <thread>
 
+#include "grasp/urdf_loader.h"
 #include "hand_registry.h"
 #include "request_log.h"
 #include "security.h"
@@ -95,8 +96,9 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 4096))
       ->capture_default_str();
   limits->add_option("--max-urdf-bytes", o.limits.max_urdf_bytes,
-                     "URDF text of an inline hand or of a hands-directory manifest (bytes)")
-      ->check(CLI::Range(std::size_t{1024}, std::size_t{64} << 20))
+                     "URDF text of an inline hand or of a hands-directory manifest (bytes; the "
+                     "loader's own cap is the maximum)")
+      ->check(CLI::Range(std::size_t{1024}, grasp::kMaxUrdfBytes))
       ->capture_default_str();
   limits->add_option("--max-starts", o.limits.max_starts, "options.num_starts")
       ->check(CLI::Range(1, 100000))

@@ -20,6 +20,7 @@ if(GRASP_BUILD_TESTS)
     core/landmarks_test.cc
     core/mapping_test.cc
     core/planner_test.cc
+    core/urdf_hostile_test.cc
     core/urdf_loader_test.cc)
   target_link_libraries(core_tests PRIVATE grasp::core grasp_test_support GTest::gtest_main)
   target_compile_definitions(core_tests PRIVATE GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")

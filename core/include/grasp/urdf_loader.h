@@ -3,15 +3,43 @@
 // Loading a hand from URDF text plus a manifest (the core side of API.md's HandDescription).
 //
 // Only kinematics are read: links, joints (origin, axis, limits, <mimic>). Visuals, collisions and
-// meshes are ignored, and no file or package:// path inside the URDF is ever opened.
+// meshes are ignored.
+//
+// URDF text may come from untrusted clients, so LoadHand is safe for any byte string: it returns a
+// valid model or throws std::invalid_argument, in time and memory bounded by the caps below.
+// - No file or network access: the text is parsed from memory (urdfdom 3.0.1, which on Debian 12
+//   uses TinyXML 2.6.2), and nothing named inside it is ever opened: mesh and texture filenames,
+//   package:// URIs, <xacro:include>, a DOCTYPE's SYSTEM id (checked with strace).
+// - Before the parser sees it, the text is checked without recursion: at most kMaxUrdfBytes,
+//   valid UTF-8 without NUL bytes, no DOCTYPE or ENTITY declaration (nor any other <!...> besides
+//   comments and CDATA), well-formed, elements nested at most kMaxUrdfDepth deep with at most
+//   kMaxUrdfAttributes attributes each, at most kMaxUrdfLinks links and kMaxUrdfJoints joints, no
+//   '%' outside comments (urdfdom 3.0.1 hands some attribute values to printf as the format).
+// - The joints must make a tree: every joint names an existing parent and child link, no link is
+//   the child of two joints, no link is its own ancestor.
+// - Every number the loader uses is finite: origin xyz and rpy, axis (also non-zero), limit lower
+//   and upper (lower < upper), mimic multiplier and offset. Effort and velocity are not used.
 
 #include <Eigen/Geometry>
+#include <cstddef>
 #include <string>
 #include <vector>
 
 #include "grasp/hand_model.h"
 
 namespace grasp {
+
+/// Caps on a URDF (hostile input). The largest real hand (Shadow: 31 kB, 33 links, 32 joints, 5
+/// levels of elements) is far below each. The server caps a whole request separately.
+/// Bytes of URDF text: 1 MiB, over 30 times the Shadow hand.
+inline constexpr std::size_t kMaxUrdfBytes = std::size_t{1} << 20;
+/// Element nesting depth (<robot> is level 1; URDF needs about 5). The parser recurses per level.
+inline constexpr int kMaxUrdfDepth = 32;
+/// Attributes on one element (URDF needs at most 4); the parser finds each by a linear search.
+inline constexpr int kMaxUrdfAttributes = 32;
+/// <link> and <joint> elements of the robot: room for a hand on an arm on a body.
+inline constexpr int kMaxUrdfLinks = 256;
+inline constexpr int kMaxUrdfJoints = 256;
 
 /// A fingertip: the point `tip_offset` (m) in the frame of link `tip_link`.
 struct FingerDescription {
@@ -43,9 +71,11 @@ struct HandDescription {
 
 /// Builds the model. Every finger's chain runs from `palm_link` down to its tip link; fixed
 /// joints are folded into the transforms; revolute and prismatic joints become hand joints.
-/// Throws std::invalid_argument saying what was expected and what came: malformed XML (with the
-/// parser's own message), unknown palm or tip link, a tip link not below the palm link, a
-/// continuous, floating or planar joint in a chain, missing limits, non-finite numbers, bad couplings.
+/// Throws std::invalid_argument saying what was expected and what came: text over a cap above,
+/// malformed XML (with the parser's own message), a DOCTYPE or ENTITY declaration, joints that do
+/// not make a tree, unknown palm or tip link, a tip link not below the palm link, a continuous,
+/// floating or planar joint in a chain, missing limits, non-finite numbers, a zero axis, lower
+/// above upper, bad couplings. No other exception escapes.
 [[nodiscard]] HandModelPtr LoadHand(const HandDescription& description);
 
 }  // namespace grasp
