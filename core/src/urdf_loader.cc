@@ -571,7 +571,9 @@ HandModelPtr LoadHand(const HandDescription& d) {
                                  << "' is not a movable joint of any finger");
     spec.couplings.push_back(d.couplings[i]);
   }
-  for (const auto& [name, mimic] : mimics) {
+  for (const auto& entry : mimics) {
+    const std::string& name = entry.first;  // no structured binding: Clang 14 cannot capture one
+    const auto& mimic = entry.second;
     const bool overridden = std::any_of(d.couplings.begin(), d.couplings.end(),
                                         [&](const JointCoupling& c) { return c.joint == name; });
     if (overridden) continue;
