@@ -1,6 +1,10 @@
-// graspbench: a closed-loop load generator for graspd. N callers, each on its own channel, send
-// the same PlanGraspRequest back to back for a fixed duration (and at most a bounded number of
-// requests), then it prints requests/s, latency percentiles and error counts (text or JSON).
+// graspbench: a load generator for graspd's PlanGrasp, sending the same PlanGraspRequest for a fixed
+// duration (and at most a bounded number of requests), then printing requests/s, latency
+// percentiles and counts per status code (text or JSON).
+//  - closed loop (default): N callers, each on its own channel, call back to back;
+//  - open loop (--rate R): R requests/s issued on schedule whatever the answers (asynchronous calls
+//    over N channels, at most --max-in-flight unanswered; a scheduled request finding that many is
+//    not sent and counted as shed), latency measured from the scheduled send time.
 
 #include <google/protobuf/util/json_util.h>
 
@@ -8,10 +12,13 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <sstream>
 #include <thread>
@@ -29,30 +36,266 @@ double Percentile(const std::vector<double>& sorted, double p) {
   return sorted[i];
 }
 
+double MillisecondsSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// What the calls got: latencies by status code name ("OK", "RESOURCE_EXHAUSTED", ...).
+struct Tally {
+  std::map<std::string, std::vector<double>> latencies_ms;
+  long long not_optimal = 0;
+
+  void Add(const grpc::Status& s, const v1::PlanGraspResponse& response, double ms) {
+    latencies_ms[grasp::client::StatusCodeName(s.error_code())].push_back(ms);
+    not_optimal += s.ok() && response.status() != v1::PLAN_STATUS_OPTIMAL;
+  }
+  void Merge(Tally&& other) {
+    for (auto& [code, ms] : other.latencies_ms) {
+      std::vector<double>& mine = latencies_ms[code];
+      mine.insert(mine.end(), ms.begin(), ms.end());
+    }
+    not_optimal += other.not_optimal;
+  }
+  void Sort() {
+    for (auto& [code, ms] : latencies_ms) std::sort(ms.begin(), ms.end());
+  }
+  [[nodiscard]] const std::vector<double>& Ok() const {
+    static const std::vector<double> kNone;
+    const auto it = latencies_ms.find("OK");
+    return it == latencies_ms.end() ? kNone : it->second;
+  }
+  [[nodiscard]] long long Errors() const {
+    long long n = 0;
+    for (const auto& [code, ms] : latencies_ms) n += code == "OK" ? 0 : static_cast<long long>(ms.size());
+    return n;
+  }
+  // ,"status_codes":{...},"latency_ms":{"OK":{"p50":..},...} (every code, OK included)
+  [[nodiscard]] std::string JsonByCode() const {
+    std::ostringstream out;
+    out << ",\"status_codes\":{";
+    bool first = true;
+    for (const auto& [code, ms] : latencies_ms) {
+      out << (first ? "" : ",") << '"' << code << "\":" << ms.size();
+      first = false;
+    }
+    out << "},\"latency_ms\":{";
+    first = true;
+    char buf[256];
+    for (const auto& [code, ms] : latencies_ms) {
+      std::snprintf(buf, sizeof buf, "%s\"%s\":{\"p50\":%.3f,\"p90\":%.3f,\"p99\":%.3f,\"max\":%.3f}",
+                    first ? "" : ",", code.c_str(), Percentile(ms, 0.5), Percentile(ms, 0.9),
+                    Percentile(ms, 0.99), ms.empty() ? 0.0 : ms.back());
+      out << buf;
+      first = false;
+    }
+    out << "}";
+    return out.str();
+  }
+  // ,"error_codes":{...} (the codes other than OK)
+  [[nodiscard]] std::string JsonErrorCodes() const {
+    std::ostringstream out;
+    out << ",\"error_codes\":{";
+    bool first = true;
+    for (const auto& [code, ms] : latencies_ms) {
+      if (code == "OK") continue;
+      out << (first ? "" : ",") << '"' << code << "\":" << ms.size();
+      first = false;
+    }
+    out << "}";
+    return out.str();
+  }
+  void PrintByCode() const {
+    for (const auto& [code, ms] : latencies_ms)
+      std::printf("%s: %zu, latency ms p50 %.3f  p90 %.3f  p99 %.3f  max %.3f\n", code.c_str(), ms.size(),
+                  Percentile(ms, 0.5), Percentile(ms, 0.9), Percentile(ms, 0.99), ms.empty() ? 0.0 : ms.back());
+  }
+};
+
+struct Settings {
+  std::string server;
+  int concurrency = 16;
+  double duration_s = 10.0, timeout_s = 10.0, rate = 0.0;
+  long long max_requests = 1000000;
+  int max_in_flight = 2000;
+  bool json = false;
+};
+
+Clock::duration Seconds(double s) {
+  return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
+}
+
+int RunClosedLoop(const Settings& o, const v1::PlanGraspRequest& request) {
+  std::atomic<long long> issued{0};
+  std::mutex mutex;
+  Tally tally;
+  const Clock::time_point start = Clock::now();
+  const Clock::time_point end = start + Seconds(o.duration_s);
+  std::vector<std::thread> callers;
+  for (int c = 0; c < o.concurrency; ++c) {
+    callers.emplace_back([&] {
+      grasp::client::GraspClient client(o.server);
+      grasp::client::CallOptions options;
+      options.timeout = std::chrono::milliseconds(static_cast<long long>(o.timeout_s * 1000));
+      Tally mine;
+      while (Clock::now() < end && issued.fetch_add(1) < o.max_requests) {
+        v1::PlanGraspResponse response;
+        const Clock::time_point t0 = Clock::now();
+        const grpc::Status s = client.PlanGrasp(request, &response, options);
+        mine.Add(s, response, MillisecondsSince(t0));
+      }
+      std::lock_guard<std::mutex> lock(mutex);
+      tally.Merge(std::move(mine));
+    });
+  }
+  for (std::thread& t : callers) t.join();
+  const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  tally.Sort();
+  const std::vector<double>& ok = tally.Ok();
+  const long long error_count = tally.Errors();
+  const double rps = static_cast<double>(ok.size()) / elapsed;
+  if (o.json) {
+    std::printf(
+        "{\"concurrency\":%d,\"duration_s\":%.3f,\"ok\":%zu,\"not_optimal\":%lld,\"errors\":%lld,"
+        "\"requests_per_s\":%.1f,\"p50_ms\":%.3f,\"p90_ms\":%.3f,\"p99_ms\":%.3f,\"max_ms\":%.3f%s%s}\n",
+        o.concurrency, elapsed, ok.size(), tally.not_optimal, error_count, rps, Percentile(ok, 0.5),
+        Percentile(ok, 0.9), Percentile(ok, 0.99), ok.empty() ? 0.0 : ok.back(), tally.JsonErrorCodes().c_str(),
+        tally.JsonByCode().c_str());
+  } else {
+    std::printf("concurrency %d, %.2f s: %zu ok (%lld not OPTIMAL), %lld errors\n", o.concurrency, elapsed,
+                ok.size(), tally.not_optimal, error_count);
+    std::printf("requests/s %.1f\nlatency ms: p50 %.3f  p90 %.3f  p99 %.3f  max %.3f\n", rps, Percentile(ok, 0.5),
+                Percentile(ok, 0.9), Percentile(ok, 0.99), ok.empty() ? 0.0 : ok.back());
+    for (const auto& [code, ms] : tally.latencies_ms)
+      if (code != "OK") std::printf("error %s: %zu\n", code.c_str(), ms.size());
+  }
+  return error_count == 0 ? 0 : 3;
+}
+
+// One asynchronous call in flight; deleted by its completion callback.
+struct OpenCall {
+  grpc::ClientContext context;
+  v1::PlanGraspResponse response;
+  Clock::time_point scheduled;
+};
+
+int RunOpenLoop(const Settings& o, const v1::PlanGraspRequest& request) {
+  // Each channel its own connection (gRPC otherwise shares one between channels to one target).
+  std::vector<std::unique_ptr<v1::GraspPlanner::Stub>> stubs;
+  for (int c = 0; c < o.concurrency; ++c) {
+    grpc::ChannelArguments args;
+    args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+    stubs.push_back(
+        v1::GraspPlanner::NewStub(grpc::CreateCustomChannel(o.server, grpc::InsecureChannelCredentials(), args)));
+  }
+  std::mutex mutex;
+  std::condition_variable done;
+  Tally tally;
+  int in_flight = 0, peak_in_flight = 0;
+  long long issued = 0, shed = 0;
+  std::vector<double> lag_ms;  // how late each call was sent after its scheduled time
+  const auto timeout = std::chrono::milliseconds(static_cast<long long>(o.timeout_s * 1000));
+  const double period_s = 1.0 / o.rate;
+  const Clock::time_point start = Clock::now();
+  const Clock::time_point end = start + Seconds(o.duration_s);
+  Clock::time_point last = start;
+  for (long long n = 0; n < o.max_requests; ++n) {
+    const Clock::time_point at = start + Seconds(period_s * static_cast<double>(n));
+    if (at >= end) break;
+    std::this_thread::sleep_until(at);
+    last = at;
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      if (in_flight >= o.max_in_flight) {
+        ++shed;
+        continue;
+      }
+      peak_in_flight = std::max(peak_in_flight, ++in_flight);
+    }
+    auto* call = new OpenCall;
+    call->scheduled = at;
+    call->context.set_deadline(std::chrono::system_clock::now() + timeout);
+    lag_ms.push_back(MillisecondsSince(at));
+    ++issued;
+    stubs[static_cast<size_t>(n) % stubs.size()]->async()->PlanGrasp(
+        &call->context, &request, &call->response, [&, call](grpc::Status s) {
+          const double ms = MillisecondsSince(call->scheduled);
+          std::lock_guard<std::mutex> lock(mutex);
+          tally.Add(s, call->response, ms);
+          delete call;
+          if (--in_flight == 0) done.notify_all();
+        });
+  }
+  const double elapsed = std::max(1e-9, std::chrono::duration<double>(last - start).count() + period_s);
+  {
+    // Every call has a deadline: the last answer is due within the timeout (plus a margin).
+    std::unique_lock<std::mutex> lock(mutex);
+    if (!done.wait_for(lock, timeout + std::chrono::seconds(5), [&] { return in_flight == 0; })) {
+      std::cerr << "graspbench: " << in_flight << " calls still unanswered past their deadline\n";
+      std::fflush(nullptr);
+      std::_Exit(3);
+    }
+  }
+  tally.Sort();
+  std::sort(lag_ms.begin(), lag_ms.end());
+  const std::vector<double>& ok = tally.Ok();
+  const long long error_count = tally.Errors();
+  const double offered = static_cast<double>(issued) / elapsed, rps = static_cast<double>(ok.size()) / elapsed;
+  if (o.json) {
+    std::printf(
+        "{\"mode\":\"open\",\"rate\":%.1f,\"channels\":%d,\"duration_s\":%.3f,\"issued\":%lld,\"shed\":%lld,"
+        "\"peak_in_flight\":%d,\"ok\":%zu,\"not_optimal\":%lld,\"errors\":%lld,\"offered_per_s\":%.1f,"
+        "\"requests_per_s\":%.1f,\"p50_ms\":%.3f,\"p90_ms\":%.3f,\"p99_ms\":%.3f,\"max_ms\":%.3f,"
+        "\"send_lag_p99_ms\":%.3f,\"send_lag_max_ms\":%.3f%s%s}\n",
+        o.rate, o.concurrency, elapsed, issued, shed, peak_in_flight, ok.size(), tally.not_optimal, error_count,
+        offered, rps, Percentile(ok, 0.5), Percentile(ok, 0.9), Percentile(ok, 0.99), ok.empty() ? 0.0 : ok.back(),
+        Percentile(lag_ms, 0.99), lag_ms.empty() ? 0.0 : lag_ms.back(), tally.JsonErrorCodes().c_str(),
+        tally.JsonByCode().c_str());
+  } else {
+    std::printf("open loop at %.1f/s over %d channels, %.2f s: %lld issued (%.1f/s), %lld shed, peak %d in flight\n",
+                o.rate, o.concurrency, elapsed, issued, offered, shed, peak_in_flight);
+    std::printf("%zu ok (%lld not OPTIMAL, %.1f/s), %lld errors; sent late by p99 %.3f ms, max %.3f ms\n", ok.size(),
+                tally.not_optimal, rps, error_count, Percentile(lag_ms, 0.99), lag_ms.empty() ? 0.0 : lag_ms.back());
+    tally.PrintByCode();
+  }
+  return error_count == 0 ? 0 : 3;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string server = "localhost:50051", request_file;
-  int concurrency = 16;
-  double duration_s = 10.0, timeout_s = 10.0;
-  long long max_requests = 1000000;
-  bool json = false;
-  CLI::App app{"graspbench: closed-loop load on graspd's PlanGrasp (N callers, fixed duration)."};
-  app.add_option("--server", server, "graspd address (any gRPC target)")->capture_default_str();
+  Settings o;
+  o.server = "localhost:50051";
+  std::string request_file;
+  CLI::App app{
+      "graspbench: load on graspd's PlanGrasp for a fixed duration: closed loop (N callers back to back) or, "
+      "with --rate, open loop (requests issued on schedule whatever the answers).\n"
+      "Exit code 0 if every call answered OK, 3 if any did not (counts per status code are printed)."};
+  app.add_option("--server", o.server, "graspd address (any gRPC target)")->capture_default_str();
   app.add_option("--request", request_file, "a PlanGraspRequest in proto3 JSON")->required();
-  app.add_option("--concurrency", concurrency, "callers, each with its own channel")
+  app.add_option("--concurrency", o.concurrency,
+                 "callers, each with its own channel (open loop: channels, each its own connection, "
+                 "the calls spread over them in turn)")
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
-  app.add_option("--duration", duration_s, "seconds of load")
+  app.add_option("--duration", o.duration_s, "seconds of load")
       ->check(CLI::Range(0.1, 3600.0))
       ->capture_default_str();
-  app.add_option("--max-requests", max_requests, "stop after this many requests in all")
+  app.add_option("--max-requests", o.max_requests, "stop after this many requests in all")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  app.add_option("--timeout", timeout_s, "deadline of each call, seconds")
+  app.add_option("--timeout", o.timeout_s, "deadline of each call, seconds")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  app.add_flag("--json", json, "print the summary as one JSON object");
+  app.add_option("--rate", o.rate,
+                 "open loop: requests per second, issued on schedule whatever the answers (0 = closed loop); "
+                 "latencies count from the scheduled send time")
+      ->check(CLI::Range(0.0, 1e6))
+      ->capture_default_str();
+  app.add_option("--max-in-flight", o.max_in_flight,
+                 "open loop: unanswered calls at most; a scheduled request finding that many is shed (not sent)")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  app.add_flag("--json", o.json, "print the summary as one JSON object");
   CLI11_PARSE(app, argc, argv);
 
   std::ifstream in(request_file);
@@ -67,69 +310,5 @@ int main(int argc, char** argv) {
     std::cerr << "graspbench: " << request_file << ": not a PlanGraspRequest in proto3 JSON\n";
     return 2;
   }
-
-  std::atomic<long long> issued{0};
-  std::mutex mutex;
-  std::vector<double> latencies_ms;
-  std::map<std::string, long long> errors;
-  long long not_optimal = 0;
-  const Clock::time_point start = Clock::now();
-  const Clock::time_point end =
-      start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(duration_s));
-  std::vector<std::thread> callers;
-  for (int c = 0; c < concurrency; ++c) {
-    callers.emplace_back([&] {
-      grasp::client::GraspClient client(server);
-      grasp::client::CallOptions options;
-      options.timeout = std::chrono::milliseconds(static_cast<long long>(timeout_s * 1000));
-      std::vector<double> mine;
-      std::map<std::string, long long> my_errors;
-      long long my_not_optimal = 0;
-      while (Clock::now() < end && issued.fetch_add(1) < max_requests) {
-        v1::PlanGraspResponse response;
-        const Clock::time_point t0 = Clock::now();
-        const grpc::Status s = client.PlanGrasp(request, &response, options);
-        const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-        if (s.ok()) {
-          mine.push_back(ms);
-          my_not_optimal += response.status() != v1::PLAN_STATUS_OPTIMAL;
-        } else {
-          ++my_errors[grasp::client::StatusCodeName(s.error_code())];
-        }
-      }
-      std::lock_guard<std::mutex> lock(mutex);
-      latencies_ms.insert(latencies_ms.end(), mine.begin(), mine.end());
-      for (const auto& [code, n] : my_errors) errors[code] += n;
-      not_optimal += my_not_optimal;
-    });
-  }
-  for (std::thread& t : callers) t.join();
-  const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
-  std::sort(latencies_ms.begin(), latencies_ms.end());
-  long long error_count = 0;
-  for (const auto& [code, n] : errors) error_count += n;
-  const double rps = static_cast<double>(latencies_ms.size()) / elapsed;
-  if (json) {
-    std::printf(
-        "{\"concurrency\":%d,\"duration_s\":%.3f,\"ok\":%zu,\"not_optimal\":%lld,\"errors\":%lld,"
-        "\"requests_per_s\":%.1f,\"p50_ms\":%.3f,\"p90_ms\":%.3f,\"p99_ms\":%.3f,\"max_ms\":%.3f,\"error_"
-        "codes\":{",
-        concurrency, elapsed, latencies_ms.size(), not_optimal, error_count, rps,
-        Percentile(latencies_ms, 0.5), Percentile(latencies_ms, 0.9), Percentile(latencies_ms, 0.99),
-        latencies_ms.empty() ? 0.0 : latencies_ms.back());
-    bool first = true;
-    for (const auto& [code, n] : errors) {
-      std::printf("%s\"%s\":%lld", first ? "" : ",", code.c_str(), n);
-      first = false;
-    }
-    std::printf("}}\n");
-  } else {
-    std::printf("concurrency %d, %.2f s: %zu ok (%lld not OPTIMAL), %lld errors\n", concurrency, elapsed,
-                latencies_ms.size(), not_optimal, error_count);
-    std::printf("requests/s %.1f\nlatency ms: p50 %.3f  p90 %.3f  p99 %.3f  max %.3f\n", rps,
-                Percentile(latencies_ms, 0.5), Percentile(latencies_ms, 0.9), Percentile(latencies_ms, 0.99),
-                latencies_ms.empty() ? 0.0 : latencies_ms.back());
-    for (const auto& [code, n] : errors) std::printf("error %s: %lld\n", code.c_str(), n);
-  }
-  return error_count == 0 ? 0 : 3;
+  return o.rate > 0 ? RunOpenLoop(o, request) : RunClosedLoop(o, request);
 }

@@ -6,6 +6,7 @@
 #include <signal.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <climits>
 #include <fstream>
@@ -23,7 +24,8 @@ namespace {
 struct Options {
   std::string listen = "0.0.0.0:50051";
   std::string hands_dir;
-  int max_concurrent_solves = 4;
+  // One solve per core: more at once only make each slower (and under overload every call waits).
+  int max_concurrent_solves = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   int max_streams = 16;
   std::string log_level = "info";
   std::string log_format = "text";

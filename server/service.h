@@ -20,7 +20,7 @@
 namespace grasp::server {
 
 struct ServiceConfig {
-  int max_concurrent_solves = 4;  ///< more solves in progress or waiting → RESOURCE_EXHAUSTED
+  int max_concurrent_solves = 4;  ///< more solves in progress at once → RESOURCE_EXHAUSTED (graspd: one per core)
   RequestLimits limits;
   int max_streams = 16;  ///< StreamPlanGrasp calls open at once; more → RESOURCE_EXHAUSTED
   /// Bearer tokens (--auth-tokens); empty = no authentication. Health checks need none.

@@ -3,7 +3,7 @@ set(GRASP_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH
 
 # Scenarios and seeded random cases shared by the tests and the benchmarks.
 add_library(grasp_test_support STATIC core/test_util.cc)
-target_include_directories(grasp_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core)
+target_include_directories(grasp_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(grasp_test_support PUBLIC grasp::core)
 target_compile_definitions(grasp_test_support PRIVATE GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")
 grasp_target_warnings(grasp_test_support)
@@ -32,7 +32,8 @@ endif()
 
 # Integration tests: a real graspd on loopback, the C++ client, graspctl and a Python client.
 if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
-  add_executable(server_tests server/process.cc server/server_test.cc)
+  add_executable(server_tests server/process.cc server/server_test.cc server/reliability_test.cc)
+  target_include_directories(server_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(server_tests PRIVATE grasp::client grasp::core GTest::gtest_main)
   target_compile_definitions(server_tests PRIVATE
     GRASPD_PATH="$<TARGET_FILE:graspd>" GRASPCTL_PATH="$<TARGET_FILE:graspctl>"
@@ -41,6 +42,11 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   add_dependencies(server_tests graspd graspctl graspbench)
   grasp_target_warnings(server_tests)
   gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  # The overload soak test (server/reliability_test.cc): skipped unless GRASP_SOAK=1, run by this
+  # test with the label "soak" (ctest -L soak; -LE soak leaves it out); GRASP_SOAK_SECONDS sets its
+  # overload time (default 120 s; beyond ~25 min raise the timeout with ctest --timeout).
+  add_test(NAME soak_overload COMMAND server_tests --gtest_filter=Soak.OverloadAtTwiceCapacity)
+  set_tests_properties(soak_overload PROPERTIES LABELS soak TIMEOUT 1800 ENVIRONMENT GRASP_SOAK=1 RUN_SERIAL TRUE)
 
   # The server library in process: the inline-hand cache.
   add_executable(server_unit_tests server/hand_registry_test.cc)

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -115,7 +116,63 @@ int GraspdProcess::Stop(int signal, std::chrono::milliseconds timeout) {
   return exit_code_;
 }
 
+int GraspdProcess::WaitForExit(std::chrono::milliseconds timeout) {
+  if (pid_ <= 0) return exit_code_;
+  exit_code_ = WaitFor(pid_, timeout);
+  if (exit_code_ >= 0) pid_ = -1;
+  return exit_code_;
+}
+
 std::string GraspdProcess::log() const { return ReadText(dir_ + "/stderr"); }
+
+BackgroundCommand::BackgroundCommand(const std::vector<std::string>& argv) : dir_(MakeTempDir()) {
+  pid_ = Spawn(argv, "", dir_ + "/out", dir_ + "/err");
+}
+
+BackgroundCommand::~BackgroundCommand() {
+  if (pid_ > 0) {
+    kill(pid_, SIGKILL);
+    WaitFor(pid_, std::chrono::seconds(10));
+  }
+  std::error_code ec;
+  std::filesystem::remove_all(dir_, ec);
+}
+
+void BackgroundCommand::Signal(int signal) {
+  if (pid_ > 0) kill(pid_, signal);
+}
+
+CommandResult BackgroundCommand::Wait(std::chrono::milliseconds timeout) {
+  if (pid_ > 0) {
+    exit_code_ = WaitFor(pid_, timeout);
+    if (exit_code_ >= 0) pid_ = -1;
+  }
+  CommandResult r;
+  r.exit_code = exit_code_;
+  r.out = ReadText(dir_ + "/out");
+  r.err = ReadText(dir_ + "/err");
+  return r;
+}
+
+ProcStatus ReadProcStatus(int pid) {
+  ProcStatus s;
+  if (pid <= 0) return s;
+  std::istringstream lines(ReadText("/proc/" + std::to_string(pid) + "/status"));
+  std::string line;
+  while (std::getline(lines, line)) {
+    auto value = [&](const char* key) { return std::strtol(line.c_str() + std::strlen(key), nullptr, 10); };
+    if (line.rfind("VmRSS:", 0) == 0) s.rss_kb = value("VmRSS:");
+    if (line.rfind("VmHWM:", 0) == 0) s.hwm_kb = value("VmHWM:");
+    if (line.rfind("Threads:", 0) == 0) s.threads = static_cast<int>(value("Threads:"));
+  }
+  std::error_code ec;
+  int fds = 0;
+  for (std::filesystem::directory_iterator it("/proc/" + std::to_string(pid) + "/fd", ec), end; !ec && it != end;
+       it.increment(ec))
+    ++fds;
+  if (!ec) s.fds = fds;
+  return s;
+}
 
 CommandResult RunCommand(const std::vector<std::string>& argv, const std::string& input,
                          std::chrono::seconds timeout) {

@@ -21,10 +21,14 @@ class GraspdProcess {
   /// False if it exited before it served (see exit_code() and log()).
   [[nodiscard]] bool serving() const { return port_ > 0; }
   [[nodiscard]] int port() const { return port_; }
+  /// Its process id while it runs (-1 once it has exited).
+  [[nodiscard]] int pid() const { return pid_; }
   [[nodiscard]] std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
   [[nodiscard]] bool Alive();
   /// Sends `signal` and waits up to `timeout`; returns the exit code, or -1 if it did not exit.
   int Stop(int signal, std::chrono::milliseconds timeout);
+  /// Waits up to `timeout` for it to exit (signalled by someone else); the exit code, or -1.
+  int WaitForExit(std::chrono::milliseconds timeout);
   [[nodiscard]] int exit_code() const { return exit_code_; }
   /// Everything it wrote to stderr so far.
   [[nodiscard]] std::string log() const;
@@ -44,6 +48,36 @@ struct CommandResult {
 /// Runs argv[0] with arguments, optional standard input text; waits (bounded) for it to end.
 CommandResult RunCommand(const std::vector<std::string>& argv, const std::string& input = "",
                          std::chrono::seconds timeout = std::chrono::seconds(120));
+
+/// A command running in the background (stdin /dev/null, stdout and stderr kept); the destructor
+/// kills it (SIGKILL) if it still runs.
+class BackgroundCommand {
+ public:
+  explicit BackgroundCommand(const std::vector<std::string>& argv);
+  ~BackgroundCommand();
+  BackgroundCommand(const BackgroundCommand&) = delete;
+  BackgroundCommand& operator=(const BackgroundCommand&) = delete;
+
+  [[nodiscard]] int pid() const { return pid_; }
+  /// Sends `signal` (if it still runs).
+  void Signal(int signal);
+  /// Waits up to `timeout` for it to end; exit_code -1 if it did not (it keeps running).
+  CommandResult Wait(std::chrono::milliseconds timeout);
+
+ private:
+  std::string dir_;
+  int pid_ = -1;
+  int exit_code_ = -1;
+};
+
+/// What /proc/<pid>/status and /proc/<pid>/fd say of a running process (all -1 if unreadable).
+struct ProcStatus {
+  long rss_kb = -1;  ///< VmRSS
+  long hwm_kb = -1;  ///< VmHWM (peak RSS)
+  int threads = -1;  ///< Threads
+  int fds = -1;      ///< open file descriptors (sockets included)
+};
+ProcStatus ReadProcStatus(int pid);
 
 /// A fresh temporary directory.
 std::string MakeTempDir();
