@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages graspplan needs to build and test, only those missing.
 # Needs root (or sudo) when something is missing; does nothing when all are present.
+# --sanitizers: the Clang 14 toolchain of the sanitizer and fuzzing builds instead.
 set -euo pipefail
 
 packages=(
@@ -18,6 +19,10 @@ packages=(
   openssl                          # certificates made at test time for the TLS tests
   libssl-dev                       # SHA-256 of inline hand descriptions (libcrypto, already under gRPC)
 )
+
+if [ "${1:-}" = "--sanitizers" ]; then
+  packages=(clang-14 libclang-rt-14-dev)  # ASan, UBSan, TSan and libFuzzer runtimes
+fi
 
 missing=()
 for p in "${packages[@]}"; do

@@ -1,11 +1,56 @@
 #!/usr/bin/env bash
-# Runs every test on a fresh Debian 12 machine: installs missing packages, configures, builds,
-# then runs the whole ctest suite. Usage: tests/run.sh [extra ctest arguments]
+# Runs every test on a fresh Debian 12 machine: installs missing packages, configures, builds and
+# runs, in three stages (each its own build directory):
+#   plain  the whole ctest suite, Release build with the default compiler (the fuzz targets replay
+#          their corpus; the overload soak runs here);
+#   asan   the whole suite again under AddressSanitizer + UndefinedBehaviorSanitizer (Clang 14),
+#          plus a short libFuzzer run of each fuzz target (the soak is left out: its latency
+#          criterion means nothing at the sanitizer's speed);
+#   tsan   the concurrency tests under ThreadSanitizer (Clang 14).
+# Any sanitizer report fails the test that caused it.
+#
+# Usage: tests/run.sh [--stages plain,asan,tsan] [extra ctest arguments]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${GRASP_BUILD_DIR:-$root/build}"
+stages="plain,asan,tsan"
+if [ "${1:-}" = "--stages" ]; then
+  stages="$2"
+  shift 2
+fi
+jobs="$(nproc)"
 
 "$root/deploy/install-deps.sh"
-cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release
-cmake --build "$build" -j "$(nproc)"
-ctest --test-dir "$build" --output-on-failure "$@"
+if [[ ",$stages," == *,asan,* || ",$stages," == *,tsan,* ]]; then
+  "$root/deploy/install-deps.sh" --sanitizers
+fi
+
+stage() { echo "=== tests/run.sh: $1 ===" >&2; }
+
+if [[ ",$stages," == *,plain,* ]]; then
+  stage "plain (Release)"
+  cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release
+  cmake --build "$build" -j "$jobs"
+  ctest --test-dir "$build" --output-on-failure "$@"
+fi
+
+# Reports go to stderr and end the process with an error; leaks are checked at exit (ASan).
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:detect_stack_use_after_return=1:strict_string_checks=1"
+export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1"
+clang=(-DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_BUILD_TYPE=RelWithDebInfo -DGRASP_BUILD_BENCHMARKS=OFF)
+
+if [[ ",$stages," == *,asan,* ]]; then
+  stage "asan (AddressSanitizer + UndefinedBehaviorSanitizer, Clang 14, with the fuzzers)"
+  cmake -S "$root" -B "$build-asan" "${clang[@]}" -DGRASP_SANITIZE="address;undefined" -DGRASP_BUILD_FUZZERS=ON
+  cmake --build "$build-asan" -j "$jobs"
+  ctest --test-dir "$build-asan" --output-on-failure -LE soak "$@"
+fi
+
+if [[ ",$stages," == *,tsan,* ]]; then
+  stage "tsan (ThreadSanitizer, Clang 14: the concurrency tests)"
+  cmake -S "$root" -B "$build-tsan" "${clang[@]}" -DGRASP_SANITIZE=thread
+  cmake --build "$build-tsan" -j "$jobs" --target core_tests server_tests graspd graspctl graspbench
+  concurrency='^(Planner\.(EightThreads|StopTokenFromAnotherThread)|Service\.(SixteenConcurrent|StreamAnswersInOrder|StreamNewestFrameWins)|Graspd\.(AdmissionIsBounded|CancelAndDeadline|SigtermWith|OpenStreamsAreBounded)|Faults\.)'
+  ctest --test-dir "$build-tsan" --output-on-failure -R "$concurrency" "$@"
+fi

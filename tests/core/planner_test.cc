@@ -13,6 +13,7 @@
 #include "grasp/dexterity.h"
 #include "grasp/kinematics.h"
 #include "grasp/urdf_loader.h"
+#include "sanitized.h"
 #include "test_util.h"
 
 namespace grasp {
@@ -125,8 +126,9 @@ TEST(Planner, PenaltyBaselineOnThePaperScenario) {
 TEST(Planner, FastPathAgreesWithIpopt) {
   const HandModelPtr hand = MakeBh3Hand();
   std::mt19937_64 rng(5150);
+  const int cases = testing::kSanitized ? 10 : 200;  // the same first cases, fewer under a sanitizer
   int agree = 0;
-  for (int i = 0; i < 200; ++i) {
+  for (int i = 0; i < cases; ++i) {
     testing::RandomCase c = testing::MakeRandomCase(*hand, rng);
     c.request.options.solver = Solver::kInteriorPoint;
     const PlanResult fast = PlanGrasp(*hand, c.request);
@@ -136,8 +138,8 @@ TEST(Planner, FastPathAgreesWithIpopt) {
     if (fast.status == PlanStatus::kOptimal) ExpectSound(*hand, c.request, fast);
     agree += fast.status == PlanStatus::kOptimal && fast.dexterity >= ipopt.dexterity - 1e-4;
   }
-  std::cout << "fast path within 1e-4 of Ipopt or better: " << agree << "/200\n";
-  EXPECT_GE(agree, 199);
+  std::cout << "fast path within 1e-4 of Ipopt or better: " << agree << "/" << cases << "\n";
+  EXPECT_GE(agree, cases - 1);
 }
 
 // Warm starts: contacts moving 1 mm per frame, each plan started from the previous answer.
@@ -304,7 +306,8 @@ TEST(Planner, EightThreadsAgreeWithSequentialAnswers) {
   const HandModelPtr hand = MakeBh3Hand();
   std::mt19937_64 rng(8);
   std::vector<PlanRequest> requests;
-  for (int i = 0; i < 16; ++i) requests.push_back(testing::MakeRandomCase(*hand, rng).request);
+  const int cases = testing::kSanitized ? 4 : 16, num_threads = testing::kSanitized ? 4 : 8;
+  for (int i = 0; i < cases; ++i) requests.push_back(testing::MakeRandomCase(*hand, rng).request);
   requests.push_back(testing::PaperScenario());
   // Mostly the fast path (no lock), some penalty, some Ipopt (serialised inside the library).
   for (size_t i = 0; i < requests.size(); i += 3) requests[i].options.solver = Solver::kPenalty;
@@ -312,9 +315,9 @@ TEST(Planner, EightThreadsAgreeWithSequentialAnswers) {
   std::vector<PlanResult> sequential;
   for (const PlanRequest& r : requests) sequential.push_back(PlanGrasp(*hand, r));
 
-  std::vector<std::vector<PlanResult>> parallel(8);
+  std::vector<std::vector<PlanResult>> parallel(num_threads);
   std::vector<std::thread> threads;
-  for (int t = 0; t < 8; ++t) {
+  for (int t = 0; t < num_threads; ++t) {
     threads.emplace_back([&, t] {
       for (size_t i = 0; i < requests.size(); ++i) {
         const size_t k = (i + static_cast<size_t>(t) * 5) % requests.size();  // different orders
@@ -323,7 +326,7 @@ TEST(Planner, EightThreadsAgreeWithSequentialAnswers) {
     });
   }
   for (std::thread& t : threads) t.join();
-  for (int t = 0; t < 8; ++t) {
+  for (int t = 0; t < num_threads; ++t) {
     for (size_t i = 0; i < requests.size(); ++i) {
       const size_t k = (i + static_cast<size_t>(t) * 5) % requests.size();
       EXPECT_EQ(parallel[t][i].q, sequential[k].q) << "thread " << t << " request " << k;
@@ -371,14 +374,14 @@ TEST(Planner, TimeBudgetEndsTheSolveWithTheBestAnswerSoFar) {
   const HandModelPtr hand = MakeBh3Hand();
   PlanRequest request = testing::PaperScenario();
   request.options.num_starts = 1000;
-  request.options.time_budget = std::chrono::milliseconds(50);
+  request.options.time_budget = std::chrono::milliseconds(50 * testing::kSlowdown);
   const PlanResult r = PlanGrasp(*hand, request);
   EXPECT_EQ(r.termination, Termination::kTimeBudget);
   EXPECT_LT(r.stats.starts, 1000);
   EXPECT_GE(r.stats.starts, 1);
   ExpectSound(*hand, request, r);  // the first start finished: a sound answer
   // Not a speed test: a bound that only a solve ignoring its budget would break.
-  EXPECT_LT(r.stats.solve_time, std::chrono::seconds(2));
+  EXPECT_LT(r.stats.solve_time, std::chrono::seconds(2 * testing::kSlowdown));
 
   request.options.deadline = std::chrono::steady_clock::now() - std::chrono::seconds(1);
   const PlanResult late = PlanGrasp(*hand, request);

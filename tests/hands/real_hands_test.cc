@@ -9,6 +9,7 @@
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
 #include "hand_registry.h"
+#include "sanitized.h"
 #include "test_util.h"
 
 namespace grasp {
@@ -38,8 +39,9 @@ TEST_P(RealHand, InvariantOnTwoHundredRandomCases) {
   const HandModelPtr model = hand();
   ASSERT_NE(model, nullptr);
   std::mt19937_64 rng(4000 + std::hash<std::string>{}(GetParam()) % 1000);
+  const int cases = testing::kSanitized ? 20 : 200;  // the same first cases, fewer under a sanitizer
   int optimal = 0;
-  for (int i = 0; i < 200; ++i) {
+  for (int i = 0; i < cases; ++i) {
     const testing::RandomCase c = testing::MakeRandomCase(*model, rng);
     const PlanResult r = PlanGrasp(*model, c.request);
     if (r.status != PlanStatus::kOptimal) {
@@ -59,8 +61,8 @@ TEST_P(RealHand, InvariantOnTwoHundredRandomCases) {
     EXPECT_GE(r.dexterity, c.dexterity - 1e-6) << GetParam() << " case " << i;
     EXPECT_GE(r.limiting_joint, 0);
   }
-  std::cout << GetParam() << ": " << optimal << "/200 OPTIMAL\n";
-  EXPECT_GE(optimal, 198) << GetParam();
+  std::cout << GetParam() << ": " << optimal << "/" << cases << " OPTIMAL\n";
+  EXPECT_GE(optimal, cases - 2) << GetParam();
 }
 
 // A contact moved 0.5 m away: UNREACHABLE, that finger named with its distance and closest point,

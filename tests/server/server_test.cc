@@ -14,6 +14,7 @@
 #include "grasp/kinematics.h"
 #include "grasp_client.h"
 #include "process.h"
+#include "sanitized.h"
 
 namespace grasp::testing {
 namespace {
@@ -536,7 +537,9 @@ struct StreamRun {
 StreamRun RunStream(const GraspdProcess& server, std::vector<std::string> extra) {
   std::vector<std::string> args = {GRASPCTL_PATH, "--server", server.address(), "stream",
                                    std::string(GRASP_SHARED_DIR) + "/data/mediapipe/asl_hand_3d.full.json",
-                                   "--rate", "100", "--frame-budget", "0.008"};
+                                   // 100 Hz and 8 ms a frame; as much slower as a sanitizer build is
+                                   "--rate", std::to_string(100 / kSlowdown), "--frame-budget",
+                                   std::to_string(0.008 * kSlowdown)};
   args.insert(args.end(), extra.begin(), extra.end());
   const CommandResult r = RunCommand(args);
   StreamRun run;
@@ -673,7 +676,7 @@ TEST_F(Service, GraspctlExitCodes) {
   // A plan that is answered but not OPTIMAL: the response is printed, the exit code says so.
   v1::PlanGraspRequest far = PaperRequest();
   far.mutable_contacts(0)->mutable_position()->set_y(-1.0);
-  const CommandResult unreachable = Graspctl(*server_, {"plan", "-"}, ToJson(far));
+  const CommandResult unreachable = Graspctl(*server_, {"--timeout", "120", "plan", "-"}, ToJson(far));
   EXPECT_EQ(unreachable.exit_code, 4) << unreachable.err;
   EXPECT_EQ(ParseJson<v1::PlanGraspResponse>(unreachable.out).status(), v1::PLAN_STATUS_UNREACHABLE);
 }
