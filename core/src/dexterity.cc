@@ -1,6 +1,7 @@
 #include "grasp/dexterity.h"
 
 #include <Eigen/SVD>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -12,7 +13,9 @@ namespace grasp {
 double JointDexterity(double theta, double lower, double upper) {
   const double mid = 0.5 * (upper + lower);
   const double half = 0.5 * (upper - lower);
-  return 1.0 - std::abs(theta - mid) / half;
+  // Finite for every finite θ: far outside a narrow range the quotient overflows, and -inf would
+  // reach answers (and JSON) as a non-number; the lowest double keeps the order.
+  return std::max(1.0 - std::abs(theta - mid) / half, std::numeric_limits<double>::lowest());
 }
 
 double HandDexterity(const HandModel& model, const Eigen::VectorXd& theta, int* limiting_joint) {

@@ -13,6 +13,16 @@ namespace {
 
 bool AllFinite(const Eigen::Isometry3d& X) { return X.matrix().allFinite(); }
 
+// The largest distance (m) a joint origin, a fingertip offset, a prismatic limit or the palm frame
+// may have: any real hand is far smaller, and finite but huge numbers (1e308) overflow the lengths,
+// kinematics and dexterity computed from them.
+constexpr double kMaxLength = 1e3;
+// The largest |limit| of any joint (rad or m), so that mid-range, half range and coupled joint
+// positions stay far from overflow.
+constexpr double kMaxJointValue = 1e6;
+
+bool Bounded(const Eigen::Vector3d& v) { return v.cwiseAbs().maxCoeff() <= kMaxLength; }
+
 void ValidateJoint(const Joint& j, int index, int num_joints) {
   const std::string where = "joint '" + j.name + "'";
   GRASP_CHECK_ARG(!j.name.empty(), "joint " << index << ": expected a name, got an empty one");
@@ -27,6 +37,14 @@ void ValidateJoint(const Joint& j, int index, int num_joints) {
                   where << ": expected finite limits, got [" << j.lower << ", " << j.upper << "]");
   GRASP_CHECK_ARG(j.lower < j.upper,
                   where << ": expected lower < upper, got [" << j.lower << ", " << j.upper << "]");
+  GRASP_CHECK_ARG(std::abs(j.lower) <= kMaxJointValue && std::abs(j.upper) <= kMaxJointValue,
+                  where << ": limits beyond " << kMaxJointValue << ", got [" << j.lower << ", " << j.upper << "]");
+  GRASP_CHECK_ARG(Bounded(j.X_AJ.translation()),
+                  where << ": origin more than " << kMaxLength << " m away, got ("
+                        << j.X_AJ.translation().transpose() << ")");
+  GRASP_CHECK_ARG(j.type != JointType::kPrismatic || (std::abs(j.lower) <= kMaxLength && std::abs(j.upper) <= kMaxLength),
+                  where << ": prismatic limits beyond " << kMaxLength << " m, got [" << j.lower << ", " << j.upper
+                        << "]");
 }
 
 }  // namespace
@@ -38,6 +56,8 @@ std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
   GRASP_CHECK_ARG(!spec.fingers.empty(), "hand '" << spec.id << "': expected fingers, got none");
   GRASP_CHECK_ARG(AllFinite(spec.X_LF) && IsRotation(spec.X_LF.linear()),
                   "hand '" << spec.id << "': palm_frame is not a finite rigid transform");
+  GRASP_CHECK_ARG(Bounded(spec.X_LF.translation()),
+                  "hand '" << spec.id << "': palm_frame origin more than " << kMaxLength << " m away");
 
   const int n = static_cast<int>(spec.joints.size());
   std::unordered_map<std::string, int> joint_index;
@@ -80,6 +100,12 @@ std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
       a = a * mult[k];
       k = source[k];
     }
+    // The composed coupling over the source's whole range must stay finite (multipliers multiply).
+    const double from = a * spec.joints[k].lower + b, to = a * spec.joints[k].upper + b;
+    GRASP_CHECK_ARG(std::abs(from) <= kMaxJointValue && std::abs(to) <= kMaxJointValue,
+                    "coupling of joint '" << spec.joints[i].name << "': theta = " << a << " * theta('"
+                                          << spec.joints[k].name << "') + " << b << " leaves +-" << kMaxJointValue
+                                          << " over the source's range");
     root[i] = k;
     spec.joints[i].multiplier = a;
     spec.joints[i].offset = b;
@@ -101,6 +127,8 @@ std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
     GRASP_CHECK_ARG(f.chain.size() == 1 && f.chain[0] >= 0 && f.chain[0] < n,
                     "finger '" << f.name << "': expected the index of its last movable joint");
     GRASP_CHECK_ARG(f.p_ET.allFinite(), "finger '" << f.name << "': tip offset has a non-finite number");
+    GRASP_CHECK_ARG(Bounded(f.p_ET), "finger '" << f.name << "': tip offset more than " << kMaxLength
+                                                << " m away, got (" << f.p_ET.transpose() << ")");
     std::vector<int> chain;
     for (int j = f.chain[0]; j >= 0; j = spec.joints[j].parent) chain.push_back(j);
     std::reverse(chain.begin(), chain.end());

@@ -35,6 +35,9 @@ MappingResult MapHumanToRobot(const HandModel& model, const std::vector<Eigen::V
     m.k_theta = human.reach / human.finger_length;
     m.scale = m.k_L * m.k_theta;
   }
+  // A scale this large (a tiny L_H, say) puts the palm start beyond any solver's reach and overflows.
+  GRASP_CHECK_ARG(m.scale <= 1e6, "options.scale: k = " << m.scale << " (given or derived from human.finger_length "
+                                                         "and human.reach) is beyond 1e6");
   m.X_WF.linear() = human.X_WH.linear();
   m.X_WF.translation() = m.scale * (human.X_WH.translation() - m.p_WC) + m.p_WC;
   m.X_WL = m.X_WF * model.X_LF().inverse();

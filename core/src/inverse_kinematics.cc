@@ -138,7 +138,11 @@ IkResult SolveFingerIk(const HandModel& model, const Eigen::Isometry3d& X_WL,
   all.Evaluate(q);
   result.reached = all.MaxResidual() <= options.tolerance;
   for (size_t t = 0; t < targets.size(); ++t) {
-    result.residual.push_back(all.r.segment<3>(static_cast<Eigen::Index>(3 * t)).norm());
+    // norm() squares the components: infinite for a finite distance beyond ~1e154 m (a contact that
+    // far away); stableNorm() rescales, at a cost paid only then.
+    const Eigen::Vector3d r = all.r.segment<3>(static_cast<Eigen::Index>(3 * t));
+    const double distance = r.norm();
+    result.residual.push_back(std::isinf(distance) ? r.stableNorm() : distance);
     result.p_WT.push_back(X_WL * all.p_LT[t]);
   }
   const Eigen::VectorXd theta = model.JointPositions(q);

@@ -49,6 +49,13 @@ class Random {
   std::uint64_t state_;
 };
 
+// The farthest from the world origin (m) a contact, the human palm or a warm start may be, and
+// the largest warm-start variable and scale: finite but huge numbers (1e308) overflow the
+// mapping, the solvers and the residuals (non-finite answers, a limiting joint of -1).
+constexpr double kMaxCoordinate = 1e6;
+
+bool Bounded(const Eigen::Vector3d& v) { return v.cwiseAbs().maxCoeff() <= kMaxCoordinate; }
+
 void ValidateRequest(const HandModel& model, const PlanRequest& request) {
   GRASP_CHECK_ARG(!request.contacts.empty(), "contacts: expected at least one contact, got none");
   std::unordered_set<std::string> seen;
@@ -65,8 +72,12 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
                     where << ".finger: finger '" << c.finger << "' has two contacts");
     GRASP_CHECK_ARG(c.p_WC.allFinite(), where << ".position: not finite");
     GRASP_CHECK_ARG(!c.n_W || c.n_W->allFinite(), where << ".normal: not finite");
+    GRASP_CHECK_ARG(Bounded(c.p_WC), where << ".position: more than " << kMaxCoordinate << " m from the origin");
+    GRASP_CHECK_ARG(!c.n_W || Bounded(*c.n_W), where << ".normal: a component beyond " << kMaxCoordinate);
   }
   GRASP_CHECK_ARG(request.human.X_WH.matrix().allFinite(), "human.palm_pose: not finite");
+  GRASP_CHECK_ARG(Bounded(request.human.X_WH.translation()),
+                  "human.palm_pose.position: more than " << kMaxCoordinate << " m from the origin");
   GRASP_CHECK_ARG(IsRotation(request.human.X_WH.linear()), "human.palm_pose.orientation: not a rotation");
   const PlanOptions& o = request.options;
   GRASP_CHECK_ARG(o.num_starts >= 0 && o.num_starts <= 1000,
@@ -79,9 +90,16 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
                                                     << o.warm_start->q.size());
     GRASP_CHECK_ARG(o.warm_start->p_WL.allFinite() && o.warm_start->q.allFinite(),
                     "options.warm_start: not finite");
+    GRASP_CHECK_ARG(Bounded(o.warm_start->p_WL),
+                    "options.warm_start.palm_pose.position: more than " << kMaxCoordinate << " m from the origin");
+    GRASP_CHECK_ARG(o.warm_start->q.size() == 0 || o.warm_start->q.cwiseAbs().maxCoeff() <= kMaxCoordinate,
+                    "options.warm_start.joints: a position beyond " << kMaxCoordinate);
   }
-  GRASP_CHECK_ARG(std::isfinite(o.max_joint_step) && o.max_joint_step >= 0.0,
-                  "options.max_joint_step: expected a finite bound >= 0 (0 = none), got " << o.max_joint_step);
+  // The step rows scale by 1/max_joint_step: a bound below kMinJointStep (a subnormal, say) would
+  // make them infinite.
+  GRASP_CHECK_ARG(std::isfinite(o.max_joint_step) && (o.max_joint_step == 0.0 || o.max_joint_step >= kMinJointStep),
+                  "options.max_joint_step: expected 0 (none) or a bound >= " << kMinJointStep << ", got "
+                                                                            << o.max_joint_step);
   GRASP_CHECK_ARG(
       !o.time_budget || o.time_budget->count() > 0,
       "options.time_budget: expected a positive duration, got " << o.time_budget->count() << " ns");
@@ -496,7 +514,9 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     FingerOutcome f;
     f.name = request.contacts[k].finger;
     f.p_WT = result.X_WL * FingertipPosition(model, targets[k].finger, result.theta);
-    f.residual = (f.p_WT - targets[k].p_WC).norm();
+    const Eigen::Vector3d d = f.p_WT - targets[k].p_WC;
+    f.residual = d.norm();
+    if (std::isinf(f.residual)) f.residual = d.stableNorm();  // norm() overflows beyond ~1e154 m
     f.reached = f.residual <= kContactTolerance;
     all_reached = all_reached && f.reached;
     result.fingers.push_back(f);
@@ -515,7 +535,8 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
 
   std::ostringstream msg;
   msg << ToString(result.status) << ": DXT " << result.dexterity << " (limiting joint '"
-      << model.joints()[result.limiting_joint].name << "'), start DXT " << result.initial_dexterity;
+      << (result.limiting_joint >= 0 ? model.joints()[result.limiting_joint].name : std::string("none"))
+      << "'), start DXT " << result.initial_dexterity;
   if (!all_reached) {
     msg << "; not reached:";
     for (const FingerOutcome& f : result.fingers) {
