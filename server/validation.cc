@@ -5,6 +5,7 @@
 #include <unordered_set>
 
 #include "grasp/landmarks.h"
+#include "grasp/planner.h"
 
 namespace grasp::server {
 namespace {
@@ -173,6 +174,11 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
   const v1::PlanOptions& o = request.options();
   GRASP_RETURN_IF_ERROR(CheckNonNegative(o.scale(), "options.scale"));
   GRASP_RETURN_IF_ERROR(CheckNonNegative(o.max_joint_step(), "options.max_joint_step"));
+  if (o.max_joint_step() > 0.0 && o.max_joint_step() < kMinJointStep) {
+    std::ostringstream s;
+    s << "expected 0 (none) or at least " << kMinJointStep << ", got " << o.max_joint_step();
+    return Invalid("options.max_joint_step", s.str());
+  }
   if (o.scale() == 0.0 && !landmarks && !(human.finger_length() > 0.0 && human.reach() > 0.0))
     return Invalid(
         "options.scale",

@@ -3,6 +3,7 @@
 #include <IpIpoptApplication.hpp>
 #include <IpTNLP.hpp>
 #include <algorithm>
+#include <cmath>
 #include <mutex>
 #include <sstream>
 #include <thread>
@@ -13,6 +14,10 @@ namespace grasp {
 namespace {
 
 constexpr double kInfinity = 2e19;  // beyond Ipopt's nlp_{lower,upper}_bound_inf
+
+bool AllFinite(const Ipopt::Number* values, Ipopt::Index n) {
+  return std::all_of(values, values + n, [](Ipopt::Number v) { return std::isfinite(v); });
+}
 
 class GraspTnlp final : public Ipopt::TNLP {
  public:
@@ -55,9 +60,11 @@ class GraspTnlp final : public Ipopt::TNLP {
     return true;
   }
 
-  bool eval_g(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Index, Ipopt::Number* g) override {
+  // A non-finite value is reported as an evaluation error (Ipopt then steps back) and never reaches
+  // MUMPS, whose factorisation corrupts memory on one.
+  bool eval_g(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Index m, Ipopt::Number* g) override {
     problem_.Constraints(x, g);
-    return true;
+    return AllFinite(g, m);
   }
 
   bool eval_jac_g(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Index, Ipopt::Index, Ipopt::Index* iRow,
@@ -66,6 +73,7 @@ class GraspTnlp final : public Ipopt::TNLP {
       problem_.JacobianStructure(iRow, jCol);
     } else {
       problem_.JacobianValues(x, values);
+      return AllFinite(values, problem_.nnz_jacobian());
     }
     return true;
   }
@@ -77,6 +85,7 @@ class GraspTnlp final : public Ipopt::TNLP {
       problem_.HessianStructure(iRow, jCol);
     } else {
       problem_.HessianValues(x, lambda, values);
+      return AllFinite(values, problem_.nnz_hessian());
     }
     return true;
   }

@@ -1,6 +1,7 @@
 #include "process.h"
 
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -92,6 +93,12 @@ GraspdProcess::~GraspdProcess() {
   if (pid_ > 0) {
     kill(pid_, SIGKILL);
     WaitFor(pid_, std::chrono::seconds(10));
+  }
+  // In a sanitizer build a report from graspd fails the test that ran it, whenever it came.
+  const std::string text = log();
+  for (const char* report : {"ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "WARNING: ThreadSanitizer",
+                             "runtime error:"}) {
+    if (text.find(report) != std::string::npos) ADD_FAILURE() << "graspd: " << report << "\n" << text;
   }
   std::error_code ec;
   std::filesystem::remove_all(dir_, ec);

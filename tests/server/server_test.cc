@@ -342,6 +342,9 @@ TEST_F(Service, EveryValidationRule) {
        StatusCode::INVALID_ARGUMENT, "human.landmarks: wrist (0) and middle MCP (9) coincide"},
       {"max_joint_step negative", [](auto& r) { r.mutable_options()->set_max_joint_step(-1.0); },
        StatusCode::INVALID_ARGUMENT, "options.max_joint_step:"},
+      // A subnormal bound once made the step rows infinite, and MUMPS corrupt the heap (fuzzing).
+      {"max_joint_step tiny", [](auto& r) { r.mutable_options()->set_max_joint_step(1.4e-315); },
+       StatusCode::INVALID_ARGUMENT, "options.max_joint_step: expected 0 (none) or at least 1e-06"},
       {"free orientation not supported yet",
        [](auto& r) { r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE); },
        StatusCode::UNIMPLEMENTED, "options.orientation_mode:"},

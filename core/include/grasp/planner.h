@@ -50,6 +50,9 @@ struct WarmStart {
   Eigen::VectorXd q;
 };
 
+/// The smallest PlanOptions::max_joint_step accepted (rad or m): finer than any joint encoder.
+inline constexpr double kMinJointStep = 1e-6;
+
 struct PlanOptions {
   double scale = 0.0;  ///< k of eq. (4); 0 = derive k = k_θ·k_L from the human hand
   Solver solver = Solver::kAuto;
@@ -67,7 +70,7 @@ struct PlanOptions {
   /// With a warm start: no hand variable may move more than this from the warm start's (rad or m;
   /// 0 = no bound), for smooth streams. Honoured by the NLP back ends (not the penalty baseline);
   /// contacts that cannot be followed within it come back UNREACHABLE.
-  double max_joint_step = 0.0;
+  double max_joint_step = 0.0;  ///< 0 or at least kMinJointStep
 
   static constexpr int kDefaultStarts = 8;       ///< Ipopt
   static constexpr int kDefaultFastStarts = 16;   ///< the interior-point fast path (coarse to fine)
