@@ -168,9 +168,14 @@ SolveOutcome SolveWithIpopt(GraspProblem& problem, const PalmPoint& start, const
   none.termination = limits.Check();
   if (none.termination != Termination::kConverged) return none;
 
-  Ipopt::SmartPtr<GraspTnlp> tnlp = new GraspTnlp(problem, start, limits);
+  // Ipopt's reference counts are not atomic, and the application keeps a reference to the last
+  // problem until the next solve releases it (in another thread, under the lock): every reference
+  // to our TNLP is taken and dropped under the lock, and only a copy of its outcome leaves it.
+  bool finalized = false;
+  SolveOutcome outcome;
   {
     std::lock_guard<std::mutex> lock(IpoptMutex());
+    Ipopt::SmartPtr<GraspTnlp> tnlp = new GraspTnlp(problem, start, limits);
     Ipopt::SmartPtr<Ipopt::IpoptApplication>& app = Application();
     app->Options()->SetIntegerValue("max_iter", limits.max_iterations);
     const double remaining =
@@ -180,12 +185,14 @@ SolveOutcome SolveWithIpopt(GraspProblem& problem, const PalmPoint& start, const
     const double cores = std::max(1u, std::thread::hardware_concurrency());
     app->Options()->SetNumericValue("max_cpu_time", std::clamp(remaining * cores, 1e-6, 1e6));
     app->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(GetRawPtr(tnlp)));
+    finalized = tnlp->finalized();
+    if (finalized) outcome = tnlp->outcome();
   }
-  if (!tnlp->finalized()) {  // Ipopt gave up before it had a point (e.g. evaluation error)
+  if (!finalized) {  // Ipopt gave up before it had a point (e.g. evaluation error)
     none.termination = Termination::kConverged;
     return none;
   }
-  return tnlp->outcome();
+  return outcome;
 }
 
 }  // namespace grasp
