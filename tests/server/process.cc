@@ -1,6 +1,7 @@
 #include "process.h"
 
 #include <fcntl.h>
+#include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -52,6 +53,21 @@ int WaitFor(int pid, std::chrono::milliseconds timeout) {
 }
 
 }  // namespace
+
+const std::string kPaperFile = std::string(GRASP_TEST_DATA_DIR) + "/paper_sphere.request.json";
+
+::graspplan::v1::PlanGraspRequest PaperRequest() {
+  ::graspplan::v1::PlanGraspRequest r;
+  const auto status = google::protobuf::util::JsonStringToMessage(ReadText(kPaperFile), &r);
+  EXPECT_TRUE(status.ok()) << status.message();
+  return r;
+}
+
+std::string ToJson(const google::protobuf::Message& m) {
+  std::string out;
+  (void)google::protobuf::util::MessageToJsonString(m, &out);
+  return out;
+}
 
 std::string MakeTempDir() {
   std::string pattern = (std::getenv("TMPDIR") ? std::string(std::getenv("TMPDIR")) : std::string("/tmp")) +

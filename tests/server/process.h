@@ -1,11 +1,15 @@
 #pragma once
 
 // Real processes for the integration tests: a graspd on a free loopback port, and one-shot
-// commands (graspctl) with their output.
+// commands (graspctl) with their output; the paper request the server tests share.
+
+#include <google/protobuf/message.h>
 
 #include <chrono>
 #include <string>
 #include <vector>
+
+#include "graspplan/v1/grasp_planner.pb.h"
 
 namespace grasp::testing {
 
@@ -80,6 +84,12 @@ struct ProcStatus {
 ProcStatus ReadProcStatus(int pid);
 
 /// A fresh temporary directory.
+/// tests/data/paper_sphere.request.json, the paper's scenario, and that request parsed.
+extern const std::string kPaperFile;
+::graspplan::v1::PlanGraspRequest PaperRequest();
+/// A message in proto3 JSON.
+std::string ToJson(const google::protobuf::Message& m);
+
 std::string MakeTempDir();
 std::string ReadText(const std::string& path);
 void WriteText(const std::string& path, const std::string& text);

@@ -32,14 +32,6 @@ using ::grpc::StatusCode;
 using Clock = std::chrono::steady_clock;
 using ServingStatus = ::grpc::health::v1::HealthCheckResponse::ServingStatus;
 
-const std::string kPaperFile = std::string(GRASP_TEST_DATA_DIR) + "/paper_sphere.request.json";
-
-v1::PlanGraspRequest PaperRequest() {
-  v1::PlanGraspRequest r;
-  const auto status = google::protobuf::util::JsonStringToMessage(ReadText(kPaperFile), &r);
-  EXPECT_TRUE(status.ok()) << status.message();
-  return r;
-}
 
 // A plan that takes ~100 s of Ipopt unless cancelled.
 v1::PlanGraspRequest SlowRequest() {
@@ -55,11 +47,6 @@ v1::PlanGraspRequest QuickRequest() {
   return r;
 }
 
-std::string ToJson(const google::protobuf::Message& m) {
-  std::string out;
-  (void)google::protobuf::util::MessageToJsonString(m, &out);
-  return out;
-}
 
 // graspbench's --json summary, parsed.
 google::protobuf::Struct ParseSummary(const std::string& out) {

@@ -23,14 +23,6 @@ namespace v1 = ::graspplan::v1;
 using ::grpc::StatusCode;
 using ServingStatus = ::grpc::health::v1::HealthCheckResponse::ServingStatus;
 
-const std::string kPaperFile = std::string(GRASP_TEST_DATA_DIR) + "/paper_sphere.request.json";
-
-v1::PlanGraspRequest PaperRequest() {
-  v1::PlanGraspRequest r;
-  const auto status = google::protobuf::util::JsonStringToMessage(ReadText(kPaperFile), &r);
-  EXPECT_TRUE(status.ok()) << status.message();
-  return r;
-}
 
 template <typename Message>
 Message ParseJson(const std::string& text) {
@@ -40,11 +32,6 @@ Message ParseJson(const std::string& text) {
   return m;
 }
 
-std::string ToJson(const google::protobuf::Message& m) {
-  std::string out;
-  (void)google::protobuf::util::MessageToJsonString(m, &out);
-  return out;
-}
 
 // Everything of an answer but its timing.
 v1::PlanGraspResponse WithoutTiming(v1::PlanGraspResponse r) {
