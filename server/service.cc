@@ -11,12 +11,12 @@
 #include <thread>
 
 #include "conversions.h"
-#include "landmark_inputs.h"
-#include "security.h"
 #include "grasp/dexterity.h"
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
+#include "landmark_inputs.h"
 #include "request_log.h"
+#include "security.h"
 
 namespace grasp::server {
 namespace {
@@ -142,6 +142,9 @@ GraspPlannerService::GraspPlannerService(HandRegistry& hands, ServiceConfig conf
 grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const v1::PlanGraspRequest* request,
                                             v1::PlanGraspResponse* response) {
   return Handle("PlanGrasp", context, draining_, config_.auth_tokens, [&](LogLine& line) {
+    // Saturated: refused before validation and the hand, so that under overload a refusal costs
+    // next to nothing (Solve takes the slot itself; this early look may let a few more reach it).
+    if (solves_.load() >= config_.max_concurrent_solves) return Saturated();
     const CallStopToken stop(context);
     const grpc::Status status = Plan(*request, response, ControlOf(context, stop));
     if (status.ok()) {
@@ -156,6 +159,12 @@ grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const 
     }
     return status;
   });
+}
+
+grpc::Status GraspPlannerService::Saturated() const {
+  return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                      "server saturated: " + std::to_string(config_.max_concurrent_solves) +
+                          " solves in progress (--max-concurrent-solves)");
 }
 
 grpc::Status GraspPlannerService::ResolveHand(const v1::HandSource& source, HandModelPtr* model) {
@@ -193,8 +202,7 @@ grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, con
   grpc::Status status = ValidateContactFingers(request.contacts(), hand);
   if (!status.ok()) return status;
   if (request.options().has_warm_start()) {
-    status =
-        ValidateJointStates(request.options().warm_start().joints(), hand, "options.warm_start.joints");
+    status = ValidateJointStates(request.options().warm_start().joints(), hand, "options.warm_start.joints");
     if (!status.ok()) return status;
   }
 
@@ -209,10 +217,7 @@ grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, con
   plan.options.stop = call.stop;
 
   const SolveSlot slot(solves_, config_.max_concurrent_solves);
-  if (!slot.acquired())
-    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                        "server saturated: " + std::to_string(config_.max_concurrent_solves) +
-                            " solves in progress (--max-concurrent-solves)");
+  if (!slot.acquired()) return Saturated();
   const PlanResult result = grasp::PlanGrasp(hand, plan);
   // gRPC also marks a call cancelled when its deadline passes, and its timer may fire a moment
   // before our clock reads the deadline: a stop that near the deadline is the deadline's.
@@ -307,13 +312,15 @@ grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const 
 // the previous answer for the same hand, and writes one answer per planned frame, in order. A frame
 // that fails gets its error in the answer and the stream goes on.
 grpc::Status GraspPlannerService::StreamPlanGrasp(
-    grpc::ServerContext* context, grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>* stream) {
+    grpc::ServerContext* context,
+    grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>* stream) {
   return Handle("StreamPlanGrasp", context, draining_, config_.auth_tokens, [&](LogLine& line) {
     // Each open stream holds a server thread: bounded.
     const SolveSlot open(streams_, config_.max_streams);
     if (!open.acquired())
-      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                          "too many streams: " + std::to_string(config_.max_streams) + " open (--max-streams)");
+      return grpc::Status(
+          grpc::StatusCode::RESOURCE_EXHAUSTED,
+          "too many streams: " + std::to_string(config_.max_streams) + " open (--max-streams)");
     std::mutex mutex;
     std::condition_variable arrived;
     std::optional<v1::PlanGraspRequest> pending;
@@ -379,7 +386,8 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
       } catch (const std::exception& e) {  // a bug: this frame's, not the stream's (nor the reader's)
         LogLine bug("stream_frame");
         bug.Add("frame", static_cast<long long>(index)).Add("internal_error", e.what()).Error();
-        frame_status = grpc::Status(grpc::StatusCode::INTERNAL, "internal error (frame " + std::to_string(index) + ")");
+        frame_status =
+            grpc::Status(grpc::StatusCode::INTERNAL, "internal error (frame " + std::to_string(index) + ")");
       }
       if (frame_status.ok()) {
         ++planned_ok;

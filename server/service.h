@@ -59,6 +59,8 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
   grpc::Status Evaluate(const v1::EvaluateDexterityRequest& request, v1::EvaluateDexterityResponse* response);
 
  private:
+  // RESOURCE_EXHAUSTED naming --max-concurrent-solves.
+  grpc::Status Saturated() const;
   // The registry's answer, plus the request limits that apply to an inline hand.
   grpc::Status ResolveHand(const v1::HandSource& source, HandModelPtr* model);
   // After validation, the hand resolved and landmarks applied.
