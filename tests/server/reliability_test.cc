@@ -98,10 +98,13 @@ bool QuickPlanAdmittedWithin(client::GraspClient& probe, std::chrono::millisecon
   return false;
 }
 
-// True once a quick plan is refused RESOURCE_EXHAUSTED (graspd's only solve slot is taken, i.e. the
-// slow call is being solved), polling for at most `within`.
+// True once graspd's only solve slot is taken (the slow call is being solved), polling for at most
+// `within`. The probe is a request without contacts: refused RESOURCE_EXHAUSTED while the slot is
+// taken (graspd looks at its slots before validating), INVALID_ARGUMENT otherwise, so the probe
+// itself never holds the slot the slow call needs.
 bool SlotTakenWithin(client::GraspClient& probe, std::chrono::milliseconds within) {
-  const v1::PlanGraspRequest quick = QuickRequest();
+  v1::PlanGraspRequest quick = PaperRequest();
+  quick.clear_contacts();
   const auto end = Clock::now() + within;
   while (Clock::now() < end) {
     v1::PlanGraspResponse r;
