@@ -805,7 +805,7 @@ TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
     });
   }
   while (started.load() < 20) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  std::this_thread::sleep_for(std::chrono::milliseconds(150));  // the calls reach the server
+  std::this_thread::sleep_for(std::chrono::milliseconds(150 * kSlowdown));  // the calls reach the server
   const int code = server.Stop(SIGTERM, std::chrono::seconds(60));
   for (std::thread& t : threads) t.join();  // none hangs: each has returned
   EXPECT_EQ(code, 0) << server.log();
