@@ -1,30 +1,44 @@
 #include "grasp_client.h"
 
+#include <stdexcept>
+
 namespace grasp::client {
 
-const char* StatusCodeName(grpc::StatusCode code) {
-  static const char* const kNames[] = {
-      "OK",        "CANCELLED",      "UNKNOWN",           "INVALID_ARGUMENT",   "DEADLINE_EXCEEDED",
-      "NOT_FOUND", "ALREADY_EXISTS", "PERMISSION_DENIED", "RESOURCE_EXHAUSTED", "FAILED_PRECONDITION",
-      "ABORTED",   "OUT_OF_RANGE",   "UNIMPLEMENTED",     "INTERNAL",           "UNAVAILABLE",
-      "DATA_LOSS", "UNAUTHENTICATED"};
-  const int c = static_cast<int>(code);
-  return c >= 0 && c <= 16 ? kNames[c] : "UNKNOWN";
+std::string ServiceConfigJson(const ChannelPolicy& policy) {
+  if (policy.load_balancing != "round_robin" && policy.load_balancing != "pick_first")
+    throw std::invalid_argument("load balancing policy '" + policy.load_balancing +
+                                "': expected round_robin or pick_first");
+  if (policy.max_attempts < 1 || policy.max_attempts > 5)
+    throw std::invalid_argument("max attempts " + std::to_string(policy.max_attempts) + ": expected 1 to 5");
+  std::string json = R"({"loadBalancingConfig": [{")" + policy.load_balancing + R"(": {}}])";
+  if (policy.max_attempts > 1) {
+    // UNAVAILABLE only: the call did not run (connection refused or lost, replica draining).
+    // Other codes are answers. Throttling stops retries while most calls fail (every replica
+    // down), so that retries cannot multiply an outage's load.
+    json += R"(, "methodConfig": [{"name": [{"service": "graspplan.v1.GraspPlanner"}],)"
+            R"( "retryPolicy": {"maxAttempts": )" +
+            std::to_string(policy.max_attempts) +
+            R"(, "initialBackoff": "0.02s", "maxBackoff": "0.5s", "backoffMultiplier": 2,)"
+            R"( "retryableStatusCodes": ["UNAVAILABLE"]}}],)"
+            R"( "retryThrottling": {"maxTokens": 100, "tokenRatio": 0.1})";
+  }
+  return json + "}";
 }
 
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target, const ChannelSecurity& security) {
-  if (!security.tls) return grpc::CreateChannel(target, grpc::InsecureChannelCredentials());
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target, const ChannelSecurity& security,
+                                           const ChannelPolicy& policy) {
+  grpc::ChannelArguments args;
+  args.SetServiceConfigJSON(ServiceConfigJson(policy));
+  if (!security.tls) return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
   grpc::SslCredentialsOptions ssl;
   ssl.pem_root_certs = security.ca_pem;
   ssl.pem_private_key = security.key_pem;
   ssl.pem_cert_chain = security.cert_pem;
-  grpc::ChannelArguments args;
   if (!security.server_name.empty()) args.SetSslTargetNameOverride(security.server_name);
   return grpc::CreateCustomChannel(target, grpc::SslCredentials(ssl), args);
 }
 
-GraspClient::GraspClient(const std::string& target)
-    : GraspClient(grpc::CreateChannel(target, grpc::InsecureChannelCredentials())) {}
+GraspClient::GraspClient(const std::string& target) : GraspClient(MakeChannel(target)) {}
 
 GraspClient::GraspClient(std::shared_ptr<grpc::Channel> channel)
     : channel_(std::move(channel)),

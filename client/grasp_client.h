@@ -9,6 +9,7 @@
 #include <string>
 
 #include "graspplan/v1/grasp_planner.grpc.pb.h"
+#include "status_code_name.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 
 namespace grasp::client {
@@ -30,16 +31,33 @@ struct ChannelSecurity {
   std::string server_name;  ///< overrides the name checked against the certificate (empty = the target's)
 };
 
-/// A channel to `target` (any gRPC target), plaintext or TLS.
+/// How a channel spreads and retries its calls (the channel's default service config).
+struct ChannelPolicy {
+  /// "round_robin": every address the target names or resolves to ("ipv4:10.0.0.1:50051,10.0.0.2:50051",
+  /// "dns:///graspd-headless:50051" over a Kubernetes headless Service) gets a connection and calls go
+  /// to each in turn; "pick_first": one connection, to the first address that answers.
+  std::string load_balancing = "round_robin";
+  /// Attempts per call (1 to 5) while it fails UNAVAILABLE before any answer reached the client
+  /// (a replica that died or is draining): the retry goes to the next address. 1 = no retries.
+  int max_attempts = 4;
+};
+
+/// The service config JSON of `policy` (throws std::invalid_argument for an unknown policy or
+/// attempts outside 1..5).
+[[nodiscard]] std::string ServiceConfigJson(const ChannelPolicy& policy);
+
+/// A channel to `target` (any gRPC target), plaintext or TLS, balanced and retried by `policy`.
 [[nodiscard]] std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target,
-                                                         const ChannelSecurity& security = {});
+                                                         const ChannelSecurity& security = {},
+                                                         const ChannelPolicy& policy = {});
 
 /// The canonical name of a status code ("INVALID_ARGUMENT").
-[[nodiscard]] const char* StatusCodeName(grpc::StatusCode code);
+using ::grasp::StatusCodeName;
 
 class GraspClient {
  public:
-  /// An insecure channel to `target` (any gRPC target: "host:port", "ipv4:...", "dns:///...").
+  /// A plaintext channel to `target` (any gRPC target: "host:port", "ipv4:...", "dns:///..."),
+  /// with the default ChannelPolicy.
   explicit GraspClient(const std::string& target);
   explicit GraspClient(std::shared_ptr<grpc::Channel> channel);
 

@@ -242,6 +242,7 @@ int main(int argc, char** argv) {
   std::string server = "localhost:50051";
   double timeout_s = 10.0;
   std::string request_id;
+  grasp::client::ChannelPolicy policy;
   CLI::App app{
       "graspctl: client of the graspd grasp-planning service (graspplan.v1).\n"
       "Requests and responses are proto3 JSON; FILE may be - for standard input."};
@@ -249,7 +250,17 @@ int main(int argc, char** argv) {
       "Exit codes: 0 success; 2 usage or input error; 3 RPC error (code and message on stderr);\n"
       "4 plan answered but not PLAN_STATUS_OPTIMAL, or health not SERVING.\n"
       "stream prints one JSON line per answer on stdout and a summary line on stderr.");
-  app.add_option("--server", server, "graspd address (any gRPC target)")->capture_default_str();
+  app.add_option("--server", server,
+                 "graspd address: any gRPC target (HOST:PORT, ipv4:ADDR:PORT,ADDR:PORT,..., dns:///NAME:PORT)")
+      ->capture_default_str();
+  app.add_option("--lb-policy", policy.load_balancing,
+                 "round_robin (calls spread over every address of --server) or pick_first (one)")
+      ->check(CLI::IsMember({"round_robin", "pick_first"}))
+      ->capture_default_str();
+  app.add_option("--max-attempts", policy.max_attempts,
+                 "attempts per call while it fails UNAVAILABLE (the next address each time); 1 = no retries")
+      ->check(CLI::Range(1, 5))
+      ->capture_default_str();
   app.add_option("--timeout", timeout_s, "deadline of the call, seconds")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
@@ -306,7 +317,7 @@ int main(int argc, char** argv) {
     return kUsage;
   security.tls = security.tls || !tls_ca.empty() || !tls_cert.empty() || !tls_key.empty();
   token = token.substr(0, token.find_first_of("\r\n"));
-  grasp::client::GraspClient client(grasp::client::MakeChannel(server, security));
+  grasp::client::GraspClient client(grasp::client::MakeChannel(server, security, policy));
   grasp::client::CallOptions options;
   options.timeout = std::chrono::milliseconds(static_cast<long long>(timeout_s * 1000));
   options.request_id = request_id;

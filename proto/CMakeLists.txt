@@ -1,10 +1,12 @@
-# grasp::proto: the graspplan.v1 contract and the standard health protocol, C++ messages and gRPC stubs.
+# grasp::proto: the graspplan.v1 contract and the standard health protocol, C++ messages and gRPC stubs;
+# the names of gRPC status codes.
 add_library(grasp_proto STATIC
   graspplan/v1/grasp_planner.proto
-  grpc/health/v1/health.proto)
+  grpc/health/v1/health.proto
+  status_code_name.cc)
 add_library(grasp::proto ALIAS grasp_proto)
 target_link_libraries(grasp_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
-target_include_directories(grasp_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+target_include_directories(grasp_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
 set_target_properties(grasp_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 protobuf_generate(TARGET grasp_proto LANGUAGE cpp
   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
