@@ -15,8 +15,10 @@ packages=(
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler  # the service
   libspdlog-dev          # graspd's log lines
   libcli11-dev           # command lines of graspd and graspctl
+  prometheus-cpp-dev     # graspd's metrics and their /metrics endpoint
   python3-grpcio python3-protobuf  # the independent Python client of the integration tests
   openssl                          # certificates made at test time for the TLS tests
+  python3-yaml                     # the Kubernetes manifest test reads kubectl kustomize's output
   libssl-dev                       # SHA-256 of inline hand descriptions (libcrypto, already under gRPC)
 )
 

@@ -3,6 +3,7 @@ add_library(grasp_server STATIC
   conversions.cc
   hand_registry.cc
   landmark_inputs.cc
+  metrics.cc
   request_log.cc
   security.cc
   service.cc
@@ -11,10 +12,12 @@ add_library(grasp::server ALIAS grasp_server)
 target_include_directories(grasp_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # OpenSSL's libcrypto (already under gRPC) hashes inline hand descriptions for their cache.
 find_package(OpenSSL REQUIRED)
+# prometheus-cpp: the metrics registry (core) in the library, its HTTP endpoint (pull) in graspd.
+find_package(prometheus-cpp CONFIG REQUIRED)
 target_link_libraries(grasp_server PUBLIC grasp::core grasp::proto gRPC::grpc++ spdlog::spdlog
-                      PRIVATE OpenSSL::Crypto)
+                      PRIVATE OpenSSL::Crypto prometheus-cpp::core)
 grasp_target_warnings(grasp_server)
 
 add_executable(graspd main.cc)
-target_link_libraries(graspd PRIVATE grasp::server gRPC::grpc++_reflection CLI11::CLI11)
+target_link_libraries(graspd PRIVATE grasp::server gRPC::grpc++_reflection CLI11::CLI11 prometheus-cpp::pull)
 grasp_target_warnings(graspd)

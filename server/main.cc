@@ -5,6 +5,9 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <signal.h>
 
+#include <prometheus/exposer.h>
+#include <prometheus/registry.h>
+
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
@@ -15,6 +18,7 @@
 
 #include "grasp/urdf_loader.h"
 #include "hand_registry.h"
+#include "metrics.h"
 #include "request_log.h"
 #include "security.h"
 #include "service.h"
@@ -31,6 +35,8 @@ struct Options {
   std::string log_format = "text";
   double shutdown_grace_s = 10.0;
   std::string port_file;
+  std::string metrics_listen;  // empty: no metrics endpoint
+  std::string metrics_port_file;
   int max_message_bytes = 4 << 20;
   int max_threads = 256;
   std::size_t inline_hand_cache = grasp::server::HandRegistry::kDefaultInlineCacheSize;
@@ -46,6 +52,12 @@ struct Options {
 };
 
 int Milliseconds(double seconds) { return static_cast<int>(seconds * 1000.0 + 0.5); }
+
+// Written whole, then renamed: a reader never sees half a number.
+void WritePortFile(const std::string& path, int port) {
+  std::ofstream(path + ".tmp") << port << "\n";
+  std::rename((path + ".tmp").c_str(), path.c_str());
+}
 
 }  // namespace
 
@@ -139,6 +151,11 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 86400.0 * 30))
       ->capture_default_str();
   app.add_option("--port-file", o.port_file, "write the port actually bound to this file once serving");
+  app.add_option("--metrics-listen", o.metrics_listen,
+                 "serve Prometheus metrics at http://HOST:PORT/metrics (plaintext HTTP, no authentication: "
+                 "bind it where only the scraper reaches; port 0 picks a free one); default off");
+  app.add_option("--metrics-port-file", o.metrics_port_file,
+                 "write the metrics port actually bound to this file (before --port-file)");
   app.add_option("--tls-cert", o.security.tls_cert_file, "serve TLS with this PEM certificate (chain)");
   app.add_option("--tls-key", o.security.tls_key_file, "the PEM private key of --tls-cert");
   app.add_option("--tls-client-ca", o.security.tls_client_ca_file,
@@ -173,6 +190,7 @@ int main(int argc, char** argv) {
   grasp::server::HandRegistry hands(o.inline_hand_cache);
   grasp::server::ServiceConfig config;
   config.max_concurrent_solves = o.max_concurrent_solves;
+  config.metrics = std::make_shared<grasp::server::Metrics>(o.max_concurrent_solves);
   config.max_streams = o.max_streams;
   config.limits = o.limits;
   std::shared_ptr<grpc::ServerCredentials> credentials;
@@ -193,6 +211,20 @@ int main(int argc, char** argv) {
       std::cerr << "graspd: hands directory rejected: " << e.what() << "\n";
       return 1;
     }
+  }
+  std::unique_ptr<prometheus::Exposer> exposer;
+  if (!o.metrics_listen.empty()) {
+    try {
+      exposer = std::make_unique<prometheus::Exposer>(o.metrics_listen, 2);
+    } catch (const std::exception& e) {
+      LogLine("startup_failed").Add("reason", "cannot serve metrics on " + o.metrics_listen).Error();
+      std::cerr << "graspd: cannot serve metrics on " << o.metrics_listen << ": " << e.what() << "\n";
+      return 1;
+    }
+    exposer->RegisterCollectable(config.metrics->registry());
+    const std::vector<int> ports = exposer->GetListeningPorts();
+    if (!o.metrics_port_file.empty() && !ports.empty()) WritePortFile(o.metrics_port_file, ports.front());
+    LogLine("metrics").Add("listen", o.metrics_listen).Add("port", ports.empty() ? 0 : ports.front()).Info();
   }
   grasp::server::GraspPlannerService service(hands, config);
 
@@ -233,10 +265,7 @@ int main(int argc, char** argv) {
   grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
   health->SetServingStatus(true);
   health->SetServingStatus("graspplan.v1.GraspPlanner", true);
-  if (!o.port_file.empty()) {
-    std::ofstream(o.port_file + ".tmp") << port << "\n";
-    std::rename((o.port_file + ".tmp").c_str(), o.port_file.c_str());
-  }
+  if (!o.port_file.empty()) WritePortFile(o.port_file, port);
   std::string ids;
   for (const auto& e : hands.List()) ids += (ids.empty() ? "" : ",") + e.model->id();
   LogLine("serving")

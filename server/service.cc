@@ -23,6 +23,8 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+const std::string kInlineHandLabel = "inline";
+
 // The client's x-request-id, or a fresh one; echoed in the response's initial metadata.
 std::string RequestId(grpc::ServerContext* context) {
   const auto& md = context->client_metadata();
@@ -86,16 +88,18 @@ class SolveSlot {
 // one log line.
 template <typename Body>
 grpc::Status Handle(const char* method, grpc::ServerContext* context, const std::atomic<bool>& draining,
-                    const std::vector<std::string>& tokens, Body&& body) {
+                    const std::vector<std::string>& tokens, Metrics& metrics, Body&& body) {
   const Clock::time_point start = Clock::now();
   const std::string request_id = RequestId(context);
   LogLine line("rpc");
   line.Add("method", method).Add("request_id", request_id).Add("peer", context->peer());
   grpc::Status status;
   if (!Authorized(*context, tokens)) {
+    metrics.Rejected(Metrics::Rejection::kUnauthenticated);
     status = grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
                           "missing or unknown bearer token (authorization: Bearer <token>)");
   } else if (draining.load()) {
+    metrics.Rejected(Metrics::Rejection::kDraining);
     status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server draining");
   } else {
     try {
@@ -109,7 +113,9 @@ grpc::Status Handle(const char* method, grpc::ServerContext* context, const std:
   }
   line.Add("code", static_cast<int>(status.error_code()));
   if (!status.ok()) line.Add("error", status.error_message());
-  line.Add("ms", std::chrono::duration<double, std::milli>(Clock::now() - start).count());
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  metrics.Rpc(method, status.error_code(), seconds);
+  line.Add("ms", 1e3 * seconds);
   if (status.error_code() == grpc::StatusCode::INTERNAL) {
     line.Error();
   } else {
@@ -137,11 +143,13 @@ bool AllFinite(const PlanResult& r) {
 }  // namespace
 
 GraspPlannerService::GraspPlannerService(HandRegistry& hands, ServiceConfig config)
-    : hands_(hands), config_(config) {}
+    : hands_(hands),
+      config_(std::move(config)),
+      metrics_(config_.metrics ? config_.metrics : std::make_shared<Metrics>(config_.max_concurrent_solves)) {}
 
 grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const v1::PlanGraspRequest* request,
                                             v1::PlanGraspResponse* response) {
-  return Handle("PlanGrasp", context, draining_, config_.auth_tokens, [&](LogLine& line) {
+  return Handle("PlanGrasp", context, draining_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
     // Saturated: refused before validation and the hand, so that under overload a refusal costs
     // next to nothing (Solve takes the slot itself; this early look may let a few more reach it).
     if (solves_.load() >= config_.max_concurrent_solves) return Saturated();
@@ -162,6 +170,7 @@ grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const 
 }
 
 grpc::Status GraspPlannerService::Saturated() const {
+  metrics_->Rejected(Metrics::Rejection::kSaturated);
   return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
                       "server saturated: " + std::to_string(config_.max_concurrent_solves) +
                           " solves in progress (--max-concurrent-solves)");
@@ -218,7 +227,12 @@ grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, con
 
   const SolveSlot slot(solves_, config_.max_concurrent_solves);
   if (!slot.acquired()) return Saturated();
-  const PlanResult result = grasp::PlanGrasp(hand, plan);
+  const Clock::time_point solve_start = Clock::now();
+  const PlanResult result = [&] {
+    const Metrics::InFlight in_flight = metrics_->SolveInProgress();
+    return grasp::PlanGrasp(hand, plan);
+  }();
+  const double solve_seconds = std::chrono::duration<double>(Clock::now() - solve_start).count();
   // gRPC also marks a call cancelled when its deadline passes, and its timer may fire a moment
   // before our clock reads the deadline: a stop that near the deadline is the deadline's.
   const bool late = deadline && Clock::now() + std::chrono::milliseconds(20) >= *deadline;
@@ -230,13 +244,17 @@ grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, con
     return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   if (!AllFinite(result)) throw std::logic_error("solver returned a non-finite answer: " + result.message);
   ToProto(hand, result, response);
+  // Hands sent in requests share one label: clients cannot grow the label set.
+  const std::string& hand_label = request.hand().has_description() ? kInlineHandLabel : request.hand().hand_id();
+  metrics_->Solve(hand_label, response->stats().solver(), solve_seconds);
+  metrics_->Plan(hand_label, v1::PlanStatus_Name(response->status()));
   return grpc::Status::OK;
 }
 
 grpc::Status GraspPlannerService::EvaluateDexterity(grpc::ServerContext* context,
                                                     const v1::EvaluateDexterityRequest* request,
                                                     v1::EvaluateDexterityResponse* response) {
-  return Handle("EvaluateDexterity", context, draining_, config_.auth_tokens, [&](LogLine& line) {
+  return Handle("EvaluateDexterity", context, draining_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
     const grpc::Status status = Evaluate(*request, response);
     if (status.ok()) line.Add("dxt", response->dexterity());
     return status;
@@ -299,7 +317,7 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
 
 grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const v1::ListHandsRequest*,
                                             v1::ListHandsResponse* response) {
-  return Handle("ListHands", context, draining_, config_.auth_tokens, [&](LogLine& line) {
+  return Handle("ListHands", context, draining_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
     for (const HandRegistry::Entry& e : hands_.List())
       HandInfoToProto(*e.model, e.source, response->add_hands());
     line.Add("hands", response->hands_size());
@@ -314,13 +332,16 @@ grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const 
 grpc::Status GraspPlannerService::StreamPlanGrasp(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>* stream) {
-  return Handle("StreamPlanGrasp", context, draining_, config_.auth_tokens, [&](LogLine& line) {
+  return Handle("StreamPlanGrasp", context, draining_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
     // Each open stream holds a server thread: bounded.
     const SolveSlot open(streams_, config_.max_streams);
-    if (!open.acquired())
+    if (!open.acquired()) {
+      metrics_->Rejected(Metrics::Rejection::kTooManyStreams);
       return grpc::Status(
           grpc::StatusCode::RESOURCE_EXHAUSTED,
           "too many streams: " + std::to_string(config_.max_streams) + " open (--max-streams)");
+    }
+    const Metrics::InFlight open_stream = metrics_->StreamOpen();
     std::mutex mutex;
     std::condition_variable arrived;
     std::optional<v1::PlanGraspRequest> pending;
@@ -369,6 +390,7 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
         index = pending_index;
         dropped = skipped;
         total_skipped += skipped;
+        if (skipped > 0) metrics_->Frames(Metrics::FrameOutcome::kSkipped, skipped);
         skipped = 0;
       }
       const std::string hand_key = frame.hand().SerializeAsString();
@@ -400,6 +422,7 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
         answer.mutable_error()->set_code(static_cast<int>(frame_status.error_code()));
         answer.mutable_error()->set_message(frame_status.error_message());
       }
+      metrics_->Frames(frame_status.ok() ? Metrics::FrameOutcome::kPlanned : Metrics::FrameOutcome::kError);
       answer.set_frame(index);
       answer.set_skipped_frames(dropped);
       if (!stream->Write(answer)) {

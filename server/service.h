@@ -7,6 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -15,6 +16,7 @@
 
 #include "graspplan/v1/grasp_planner.grpc.pb.h"
 #include "hand_registry.h"
+#include "metrics.h"
 #include "validation.h"
 
 namespace grasp::server {
@@ -25,6 +27,9 @@ struct ServiceConfig {
   int max_streams = 16;  ///< StreamPlanGrasp calls open at once; more → RESOURCE_EXHAUSTED
   /// Bearer tokens (--auth-tokens); empty = no authentication. Health checks need none.
   std::vector<std::string> auth_tokens;
+  /// Where the service counts and times its calls (graspd exposes it with --metrics-listen);
+  /// null: the service keeps its own, unexposed.
+  std::shared_ptr<Metrics> metrics;
 };
 
 /// What a call brings besides its request: when it must be answered and how to tell its caller left.
@@ -69,6 +74,7 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
 
   HandRegistry& hands_;
   const ServiceConfig config_;
+  const std::shared_ptr<Metrics> metrics_;
   std::atomic<int> solves_{0};
   std::atomic<int> streams_{0};
   std::atomic<bool> draining_{false};

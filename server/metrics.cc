@@ -1,0 +1,137 @@
+#include "metrics.h"
+
+#include <prometheus/counter.h>
+#include <prometheus/family.h>
+#include <prometheus/gauge.h>
+#include <prometheus/histogram.h>
+#include <prometheus/registry.h>
+
+#include "status_code_name.h"
+
+namespace grasp::server {
+namespace {
+
+// Latency buckets, seconds: 100 us to 30 s, about three to a decade (plans take 0.3-5 ms on the
+// built-in hand; a budget may allow seconds).
+prometheus::Histogram::BucketBoundaries LatencyBuckets() {
+  return {0.0001, 0.0002, 0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05,
+          0.1,    0.2,    0.5,    1.0,   2.0,   5.0,   10.0,  30.0};
+}
+
+const char* RejectionName(Metrics::Rejection r) {
+  switch (r) {
+    case Metrics::Rejection::kSaturated: return "saturated";
+    case Metrics::Rejection::kTooManyStreams: return "too_many_streams";
+    case Metrics::Rejection::kDraining: return "draining";
+    case Metrics::Rejection::kUnauthenticated: return "unauthenticated";
+  }
+  return "other";
+}
+
+const char* FrameOutcomeName(Metrics::FrameOutcome o) {
+  switch (o) {
+    case Metrics::FrameOutcome::kPlanned: return "planned";
+    case Metrics::FrameOutcome::kError: return "error";
+    case Metrics::FrameOutcome::kSkipped: return "skipped";
+  }
+  return "other";
+}
+
+}  // namespace
+
+Metrics::Metrics(int solve_slots)
+    : registry_(std::make_shared<prometheus::Registry>()),
+      rpcs_(prometheus::BuildCounter()
+                .Name("graspd_rpcs_total")
+                .Help("RPCs answered, by method and gRPC status code")
+                .Register(*registry_)),
+      rpc_seconds_(prometheus::BuildHistogram()
+                       .Name("graspd_rpc_duration_seconds")
+                       .Help("Time from a call's arrival in its handler to its answer, by method")
+                       .Register(*registry_)),
+      rejected_(prometheus::BuildCounter()
+                    .Name("graspd_rejected_requests_total")
+                    .Help("Calls refused before any work: saturated (--max-concurrent-solves), "
+                          "too_many_streams (--max-streams), draining, unauthenticated")
+                    .Register(*registry_)),
+      solve_seconds_(prometheus::BuildHistogram()
+                         .Name("graspd_solve_duration_seconds")
+                         .Help("Time in the planner per solve, by hand (\"inline\": a hand sent in the "
+                               "request) and solver")
+                         .Register(*registry_)),
+      plans_(prometheus::BuildCounter()
+                 .Name("graspd_plans_total")
+                 .Help("Plans answered, by hand and plan status")
+                 .Register(*registry_)),
+      frames_(prometheus::BuildCounter()
+                  .Name("graspd_stream_frames_total")
+                  .Help("StreamPlanGrasp frames: planned (answered with a plan), error (answered with "
+                        "an error), skipped (replaced by a newer frame before being planned)")
+                  .Register(*registry_)),
+      solves_in_flight_(prometheus::BuildGauge()
+                            .Name("graspd_solves_in_flight")
+                            .Help("Solves in progress")
+                            .Register(*registry_)
+                            .Add({})),
+      streams_open_(prometheus::BuildGauge()
+                        .Name("graspd_streams_open")
+                        .Help("StreamPlanGrasp calls open")
+                        .Register(*registry_)
+                        .Add({})) {
+  prometheus::BuildGauge()
+      .Name("graspd_solve_slots")
+      .Help("Solves allowed at once (--max-concurrent-solves)")
+      .Register(*registry_)
+      .Add({})
+      .Set(solve_slots);
+  // The refusal reasons and frame outcomes exist from the start (at 0), so rates need no absent
+  // series.
+  for (Rejection r : {Rejection::kSaturated, Rejection::kTooManyStreams, Rejection::kDraining,
+                      Rejection::kUnauthenticated})
+    rejected_.Add({{"reason", RejectionName(r)}});
+  for (FrameOutcome o : {FrameOutcome::kPlanned, FrameOutcome::kError, FrameOutcome::kSkipped})
+    frames_.Add({{"outcome", FrameOutcomeName(o)}});
+}
+
+Metrics::~Metrics() = default;
+
+template <typename T, typename... Args>
+T& Metrics::Get(prometheus::Family<T>& family, const std::string& key,
+                const std::map<std::string, std::string>& labels, Args&&... args) {
+  const std::string cache_key = family.GetName() + '\0' + key;
+  const std::lock_guard<std::mutex> lock(mutex_);
+  auto it = cache_.find(cache_key);
+  if (it == cache_.end())
+    it = cache_.emplace(cache_key, &family.Add(labels, std::forward<Args>(args)...)).first;
+  return *static_cast<T*>(it->second);
+}
+
+void Metrics::Rpc(const std::string& method, grpc::StatusCode code, double seconds) {
+  const std::string code_name = StatusCodeName(code);
+  Get(rpcs_, method + '\0' + code_name, {{"method", method}, {"code", code_name}}).Increment();
+  Get(rpc_seconds_, method, {{"method", method}}, LatencyBuckets()).Observe(seconds);
+}
+
+void Metrics::Rejected(Rejection reason) {
+  const char* name = RejectionName(reason);
+  Get(rejected_, name, {{"reason", name}}).Increment();
+}
+
+void Metrics::Solve(const std::string& hand, const std::string& solver, double seconds) {
+  Get(solve_seconds_, hand + '\0' + solver, {{"hand", hand}, {"solver", solver}}, LatencyBuckets())
+      .Observe(seconds);
+}
+
+void Metrics::Plan(const std::string& hand, const std::string& status) {
+  Get(plans_, hand + '\0' + status, {{"hand", hand}, {"status", status}}).Increment();
+}
+
+void Metrics::Frames(FrameOutcome outcome, double count) {
+  const char* name = FrameOutcomeName(outcome);
+  Get(frames_, name, {{"outcome", name}}).Increment(count);
+}
+
+Metrics::InFlight::InFlight(prometheus::Gauge& gauge) : gauge_(gauge) { gauge_.Increment(); }
+Metrics::InFlight::~InFlight() { gauge_.Decrement(); }
+
+}  // namespace grasp::server
