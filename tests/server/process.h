@@ -83,14 +83,22 @@ struct ProcStatus {
 };
 ProcStatus ReadProcStatus(int pid);
 
-/// A fresh temporary directory.
 /// tests/data/paper_sphere.request.json, the paper's scenario, and that request parsed.
 extern const std::string kPaperFile;
 ::graspplan::v1::PlanGraspRequest PaperRequest();
 /// A message in proto3 JSON.
 std::string ToJson(const google::protobuf::Message& m);
 
+/// A fresh temporary directory.
 std::string MakeTempDir();
+
+/// The whole HTTP/1.0 response (status line, headers, body) of GET `path` on 127.0.0.1:`port`;
+/// empty if the connection failed.
+std::string HttpGet(int port, const std::string& path,
+                    std::chrono::milliseconds timeout = std::chrono::milliseconds(10000));
+/// The value of `series` (a metric name with its labels as exposed, e.g.
+/// `graspd_rpcs_total{code="OK",method="PlanGrasp"}`) in a Prometheus text exposition; NaN if absent.
+double MetricValue(const std::string& exposition, const std::string& series);
 std::string ReadText(const std::string& path);
 void WriteText(const std::string& path, const std::string& text);
 

@@ -695,7 +695,8 @@ TEST(Graspd, HelpDocumentsEveryFlag) {
                            "--max-threads", "--max-contacts", "--max-fingers", "--max-joints",
                            "--max-urdf-bytes", "--max-starts", "--max-time-budget", "--inline-hand-cache",
                            "--keepalive-time", "--keepalive-timeout", "--min-ping-interval",
-                           "--max-ping-strikes", "--max-connection-idle", "--max-connection-age"})
+                           "--max-ping-strikes", "--max-connection-idle", "--max-connection-age",
+                           "--metrics-listen", "--metrics-port-file"})
     EXPECT_NE(help.out.find(flag), std::string::npos) << flag;
 }
 

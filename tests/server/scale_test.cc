@@ -1,0 +1,396 @@
+// Scale-out on loopback: graspd replicas behind one client channel (round_robin and the retry
+// policy of grasp::client::MakeChannel) and the Prometheus endpoint that counts what each replica
+// did. Which replica answered a call is the client's own record (ClientContext::peer); the
+// replicas' metrics must agree with it.
+
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <atomic>
+#include <cmath>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "grasp_client.h"
+#include "process.h"
+#include "sanitized.h"
+
+namespace grasp::testing {
+namespace {
+
+namespace v1 = ::graspplan::v1;
+using Clock = std::chrono::steady_clock;
+using grpc::StatusCode;
+
+constexpr int kCalls = 3000;
+constexpr int kCallers = 4;
+
+// A graspd on a free loopback port with its metrics endpoint on another. As many solve slots as
+// there are callers: round_robin may send every caller's call to one replica at once, and a
+// saturated replica's RESOURCE_EXHAUSTED is an answer (not retried), which is not what these
+// tests are about.
+class Replica {
+ public:
+  explicit Replica(std::vector<std::string> extra = {}, int solve_slots = kCallers) : dir_(MakeTempDir()) {
+    std::vector<std::string> args = {"--metrics-listen", "127.0.0.1:0", "--metrics-port-file",
+                                     dir_ + "/metrics-port", "--max-concurrent-solves",
+                                     std::to_string(solve_slots)};
+    args.insert(args.end(), extra.begin(), extra.end());
+    process_ = std::make_unique<GraspdProcess>(args);
+    const std::string port = ReadText(dir_ + "/metrics-port");
+    metrics_port_ = port.empty() ? 0 : std::stoi(port);
+  }
+  GraspdProcess& process() { return *process_; }
+  [[nodiscard]] bool serving() const { return process_->serving() && metrics_port_ > 0; }
+  [[nodiscard]] std::string peer() const { return "ipv4:" + process_->address(); }
+  [[nodiscard]] int metrics_port() const { return metrics_port_; }
+  // The body of a scrape of /metrics.
+  [[nodiscard]] std::string Scrape() const {
+    const std::string response = HttpGet(metrics_port_, "/metrics");
+    const size_t body = response.find("\r\n\r\n");
+    return body == std::string::npos ? "" : response.substr(body + 4);
+  }
+  [[nodiscard]] double Metric(const std::string& series) const { return MetricValue(Scrape(), series); }
+
+ private:
+  std::string dir_;
+  std::unique_ptr<GraspdProcess> process_;
+  int metrics_port_ = 0;
+};
+
+std::string Target(const std::vector<Replica*>& replicas) {
+  std::string target = "ipv4:";
+  for (size_t i = 0; i < replicas.size(); ++i)
+    target += (i ? "," : "") + replicas[i]->process().address();
+  return target;
+}
+
+constexpr char kPlanOk[] = R"(graspd_rpcs_total{code="OK",method="PlanGrasp"})";
+
+// `total` PlanGrasp calls of the paper request from `callers` threads over one channel; `at(n)` is
+// called by the thread that completed the n-th call (1-based) before it starts another.
+struct CallTally {
+  std::map<std::string, int> ok_by_peer;
+  std::map<StatusCode, int> failures;
+  int ok = 0;
+  int in_flight_at_kill = -1;
+};
+
+class Caller {
+ public:
+  Caller(std::shared_ptr<grpc::Channel> channel, int total, int callers)
+      : stub_(v1::GraspPlanner::NewStub(std::move(channel))), total_(total), callers_(callers) {}
+
+  // Runs every call; `event` runs once, in its own thread, when `trigger_after` calls have completed.
+  CallTally Go(int trigger_after, const std::function<void(Caller&)>& event) {
+    std::vector<std::thread> threads;
+    for (int t = 0; t < callers_; ++t) threads.emplace_back([this] { Loop(); });
+    std::thread side;
+    if (event) {
+      side = std::thread([&] {
+        while (completed_.load() < trigger_after && completed_.load() + failed_.load() < total_)
+          std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        event(*this);
+      });
+    }
+    for (std::thread& t : threads) t.join();
+    if (side.joinable()) side.join();
+    return run_;
+  }
+  // Calls started and not yet answered.
+  [[nodiscard]] int InFlight() const { return started_.load() - completed_.load() - failed_.load(); }
+  [[nodiscard]] int Answered() const { return completed_.load() + failed_.load(); }
+  void RecordInFlightAtKill(int n) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    run_.in_flight_at_kill = n;
+  }
+
+ private:
+  void Loop() {
+    const v1::PlanGraspRequest request = PaperRequest();
+    while (next_.fetch_add(1) < total_) {
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+      v1::PlanGraspResponse response;
+      ++started_;
+      const grpc::Status status = stub_->PlanGrasp(&context, request, &response);
+      {
+        const std::lock_guard<std::mutex> lock(mutex_);
+        if (status.ok()) {
+          ++run_.ok_by_peer[context.peer()];
+          ++run_.ok;
+        } else {
+          ++run_.failures[status.error_code()];
+        }
+      }
+      (status.ok() ? completed_ : failed_)++;
+    }
+  }
+
+  std::unique_ptr<v1::GraspPlanner::Stub> stub_;
+  const int total_, callers_;
+  std::atomic<int> next_{0}, started_{0}, completed_{0}, failed_{0};
+  std::mutex mutex_;
+  CallTally run_;
+};
+
+void Report(const char* what, const CallTally& run) {
+  std::cout << "[ info     ] " << what << ": " << run.ok << " OK";
+  for (const auto& [peer, n] : run.ok_by_peer) std::cout << ", " << peer << " " << n;
+  for (const auto& [code, n] : run.failures) std::cout << ", " << StatusCodeName(code) << " " << n;
+  if (run.in_flight_at_kill >= 0) std::cout << "; " << run.in_flight_at_kill << " in flight at the kill";
+  std::cout << "\n";
+}
+
+// Stops a replica (SIGSTOP) so that the calls it is sent hang, waits until no call has been
+// answered for a while (every caller is then waiting on it), then kills it (SIGKILL) with those
+// calls in flight: the way a machine or a pod dies under load, made repeatable.
+void FreezeThenKill(Caller& caller, Replica& replica) {
+  kill(replica.process().pid(), SIGSTOP);
+  const auto quiet = std::chrono::milliseconds(300 * kSlowdown);
+  const auto end = Clock::now() + std::chrono::seconds(30);
+  int answered = caller.Answered();
+  auto since = Clock::now();
+  while (Clock::now() < end && Clock::now() - since < quiet) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    if (caller.Answered() != answered) {
+      answered = caller.Answered();
+      since = Clock::now();
+    }
+  }
+  caller.RecordInFlightAtKill(caller.InFlight());
+  kill(replica.process().pid(), SIGKILL);
+  replica.process().WaitForExit(std::chrono::seconds(10));
+}
+
+// 3,000 calls over three replicas: each answers at least a fifth, and each replica's own count of
+// the calls it answered equals the client's.
+TEST(LoadBalancing, RoundRobinSpreadsCallsOverThreeReplicas) {
+  Replica a, b, c;
+  ASSERT_TRUE(a.serving() && b.serving() && c.serving());
+  Caller caller(client::MakeChannel(Target({&a, &b, &c})), kCalls, kCallers);
+  const CallTally run = caller.Go(0, nullptr);
+  Report("three replicas", run);
+  EXPECT_EQ(run.ok, kCalls);
+  EXPECT_TRUE(run.failures.empty());
+  ASSERT_EQ(run.ok_by_peer.size(), 3u);
+  for (Replica* r : {&a, &b, &c}) {
+    const int answered = run.ok_by_peer.count(r->peer()) ? run.ok_by_peer.at(r->peer()) : 0;
+    EXPECT_GE(answered, kCalls / 5) << r->peer();
+    EXPECT_EQ(r->Metric(kPlanOk), answered) << r->peer();
+  }
+}
+
+// The same with one replica dying mid-run with calls in flight: the retry policy sends those calls
+// to the others and every call succeeds; the dead replica answers nothing after its death.
+TEST(LoadBalancing, AReplicaKilledMidRunLosesNoCall) {
+  Replica a, b, c;
+  ASSERT_TRUE(a.serving() && b.serving() && c.serving());
+  Caller caller(client::MakeChannel(Target({&a, &b, &c})), kCalls, kCallers);
+  const CallTally run = caller.Go(kCalls / 3, [&](Caller& k) { FreezeThenKill(k, c); });
+  Report("one killed, with retries", run);
+  EXPECT_EQ(run.ok, kCalls);
+  EXPECT_TRUE(run.failures.empty()) << run.failures.size() << " codes failed, e.g. "
+                                    << (run.failures.empty() ? "" : StatusCodeName(run.failures.begin()->first));
+  EXPECT_GE(run.in_flight_at_kill, 1) << "the kill found no call in flight: the test proved nothing";
+  EXPECT_FALSE(c.process().Alive());
+  // The survivors counted what the client says they answered; the dead one answered the rest.
+  int survivors = 0;
+  for (Replica* r : {&a, &b}) {
+    const int answered = run.ok_by_peer.count(r->peer()) ? run.ok_by_peer.at(r->peer()) : 0;
+    EXPECT_EQ(r->Metric(kPlanOk), answered) << r->peer();
+    survivors += answered;
+  }
+  const int by_dead = run.ok_by_peer.count(c.peer()) ? run.ok_by_peer.at(c.peer()) : 0;
+  EXPECT_EQ(survivors + by_dead, kCalls);
+  EXPECT_GT(by_dead, 0);
+  EXPECT_LE(by_dead, kCalls / 3 + kCallers);  // nothing after the freeze at a third of the run
+}
+
+// The control: without retries the calls in flight on the killed replica fail UNAVAILABLE, so it
+// is the retry policy that saves them above.
+TEST(LoadBalancing, WithoutRetriesTheCallsInFlightOnAKilledReplicaFail) {
+  Replica a, b, c;
+  ASSERT_TRUE(a.serving() && b.serving() && c.serving());
+  client::ChannelPolicy no_retries;
+  no_retries.max_attempts = 1;
+  Caller caller(client::MakeChannel(Target({&a, &b, &c}), {}, no_retries), kCalls / 3, kCallers);
+  const CallTally run = caller.Go(kCalls / 9, [&](Caller& k) { FreezeThenKill(k, c); });
+  Report("one killed, no retries", run);
+  ASSERT_GE(run.in_flight_at_kill, 1);
+  int failed = 0;
+  for (const auto& [code, n] : run.failures) {
+    EXPECT_EQ(code, StatusCode::UNAVAILABLE) << StatusCodeName(code);
+    failed += n;
+  }
+  EXPECT_GE(failed, 1);
+  // Those in flight, and at most one more per caller sent in the moment before the channel saw
+  // the connection gone.
+  EXPECT_LE(failed, run.in_flight_at_kill + kCallers);
+  EXPECT_EQ(run.ok + failed, kCalls / 3);
+}
+
+TEST(LoadBalancing, PolicyIsChecked) {
+  client::ChannelPolicy bad;
+  bad.load_balancing = "least_request";
+  EXPECT_THROW((void)client::ServiceConfigJson(bad), std::invalid_argument);
+  bad = {};
+  bad.max_attempts = 6;  // gRPC caps attempts at 5
+  EXPECT_THROW((void)client::ServiceConfigJson(bad), std::invalid_argument);
+  // graspctl refuses the same, exit 2.
+  const CommandResult r = RunCommand({GRASPCTL_PATH, "--lb-policy", "least_request", "hands"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  // And balances over any target list: three replicas, three ListHands via round_robin.
+  Replica a, b, c;
+  ASSERT_TRUE(a.serving() && b.serving() && c.serving());
+  for (int i = 0; i < 3; ++i) {
+    const CommandResult h = RunCommand({GRASPCTL_PATH, "--server", Target({&a, &b, &c}), "hands"});
+    EXPECT_EQ(h.exit_code, 0) << h.err;
+  }
+}
+
+// What the metrics endpoint counts, call by call, against what the calls were answered.
+TEST(Metrics, EndpointCountsCallsSolvesRejectionsAndFrames) {
+  const std::string dir = MakeTempDir();
+  WriteText(dir + "/tokens", "metrics-test-token\n");
+  Replica r({"--auth-tokens", dir + "/tokens"}, 1);
+  ASSERT_TRUE(r.serving()) << r.process().log();
+  client::GraspClient c(r.process().address());
+  client::CallOptions with_token;
+  with_token.token = "metrics-test-token";
+
+  // Before any call: the fixed series exist at zero, the slot gauge is the flag.
+  const std::string empty = r.Scrape();
+  EXPECT_EQ(MetricValue(empty, "graspd_solve_slots"), 1);
+  EXPECT_EQ(MetricValue(empty, "graspd_solves_in_flight"), 0);
+  EXPECT_EQ(MetricValue(empty, R"(graspd_rejected_requests_total{reason="saturated"})"), 0);
+  EXPECT_TRUE(std::isnan(MetricValue(empty, kPlanOk)));
+  const std::string http = HttpGet(r.metrics_port(), "/metrics");
+  EXPECT_EQ(http.rfind("HTTP/1.1 200", 0), 0u) << http.substr(0, 80);
+  EXPECT_NE(http.find("text/plain"), std::string::npos);
+
+  // Five plans on the built-in hand, one inline hand, one unknown hand, one invalid request.
+  constexpr int kPlans = 5;
+  for (int i = 0; i < kPlans; ++i) {
+    v1::PlanGraspResponse response;
+    ASSERT_TRUE(c.PlanGrasp(PaperRequest(), &response, with_token).ok());
+    ASSERT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL);
+  }
+  v1::PlanGraspRequest inline_hand = PaperRequest();
+  v1::HandDescription* d = inline_hand.mutable_hand()->mutable_description();
+  d->set_id("dclaw-inline");
+  d->set_urdf(ReadText(std::string(GRASP_SHARED_DIR) + "/hands/dclaw_gripper/dclaw_gripper.urdf"));
+  d->set_palm_link("base_link");
+  d->add_fingers()->set_name("f1");
+  d->mutable_fingers(0)->set_tip_link("link_f1_head");
+  inline_hand.mutable_contacts()->DeleteSubrange(1, inline_hand.contacts_size() - 1);
+  inline_hand.mutable_contacts(0)->set_finger("f1");
+  v1::PlanGraspResponse inline_response;
+  ASSERT_TRUE(c.PlanGrasp(inline_hand, &inline_response, with_token).ok());
+  v1::PlanGraspRequest unknown = PaperRequest();
+  unknown.mutable_hand()->set_hand_id("no-such-hand");
+  v1::PlanGraspResponse ignored;
+  EXPECT_EQ(c.PlanGrasp(unknown, &ignored, with_token).error_code(), StatusCode::NOT_FOUND);
+  v1::PlanGraspRequest invalid = PaperRequest();
+  invalid.mutable_options()->set_num_starts(-1);
+  EXPECT_EQ(c.PlanGrasp(invalid, &ignored, with_token).error_code(), StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(c.PlanGrasp(PaperRequest(), &ignored).error_code(), StatusCode::UNAUTHENTICATED);
+
+  // Saturation: slow IPOPT plans from six callers at once on one slot; some are refused.
+  std::atomic<int> exhausted{0};
+  std::atomic<int> ok{0}, ok_optimal{0};
+  {
+    std::vector<std::thread> threads;
+    for (int i = 0; i < 6; ++i) {
+      threads.emplace_back([&] {
+        client::GraspClient own(r.process().address());
+        v1::PlanGraspRequest slow = PaperRequest();
+        slow.mutable_options()->set_solver(v1::SOLVER_IPOPT);
+        v1::PlanGraspResponse response;
+        const grpc::Status s = own.PlanGrasp(slow, &response, with_token);
+        if (s.error_code() == StatusCode::RESOURCE_EXHAUSTED) ++exhausted;
+        if (s.ok()) ++ok;
+        if (s.ok() && response.status() == v1::PLAN_STATUS_OPTIMAL) ++ok_optimal;
+      });
+    }
+    for (std::thread& t : threads) t.join();
+  }
+  ASSERT_GE(exhausted.load(), 1);
+
+  // A stream of four frames, all planned.
+  {
+    grpc::ClientContext context;
+    context.AddMetadata("authorization", "Bearer metrics-test-token");
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60 * kSlowdown));
+    auto stream = c.StreamPlanGrasp(&context);
+    v1::PlanGraspResponse answer;
+    for (int i = 0; i < 4; ++i) {
+      ASSERT_TRUE(stream->Write(PaperRequest()));
+      ASSERT_TRUE(stream->Read(&answer));  // lock step: none skipped
+      EXPECT_FALSE(answer.has_error());
+    }
+    stream->WritesDone();
+    EXPECT_FALSE(stream->Read(&answer));
+    ASSERT_TRUE(stream->Finish().ok());
+  }
+
+  const std::string m = r.Scrape();
+  const double builtin_plans = kPlans + ok.load() + 4;  // every answered plan of the built-in hand
+  EXPECT_EQ(MetricValue(m, kPlanOk), kPlans + 1 + ok.load());
+  EXPECT_EQ(MetricValue(m, R"(graspd_rpcs_total{code="NOT_FOUND",method="PlanGrasp"})"), 1);
+  EXPECT_EQ(MetricValue(m, R"(graspd_rpcs_total{code="INVALID_ARGUMENT",method="PlanGrasp"})"), 1);
+  EXPECT_EQ(MetricValue(m, R"(graspd_rpcs_total{code="UNAUTHENTICATED",method="PlanGrasp"})"), 1);
+  EXPECT_EQ(MetricValue(m, R"(graspd_rpcs_total{code="RESOURCE_EXHAUSTED",method="PlanGrasp"})"),
+            exhausted.load());
+  EXPECT_EQ(MetricValue(m, R"(graspd_rpcs_total{code="OK",method="StreamPlanGrasp"})"), 1);
+  EXPECT_EQ(MetricValue(m, R"(graspd_rejected_requests_total{reason="saturated"})"), exhausted.load());
+  EXPECT_EQ(MetricValue(m, R"(graspd_rejected_requests_total{reason="unauthenticated"})"), 1);
+  EXPECT_EQ(MetricValue(m, R"(graspd_rejected_requests_total{reason="too_many_streams"})"), 0);
+  EXPECT_EQ(MetricValue(m, R"(graspd_plans_total{hand="bh3",status="PLAN_STATUS_OPTIMAL"})"),
+            kPlans + ok_optimal.load() + 4);
+  EXPECT_EQ(MetricValue(m, std::string(R"(graspd_plans_total{hand="inline",status=")") +
+                               v1::PlanStatus_Name(inline_response.status()) + "\"}"),
+            1);
+  EXPECT_TRUE(std::isnan(MetricValue(m, R"(graspd_plans_total{hand="no-such-hand",status="PLAN_STATUS_OPTIMAL"})")));
+  EXPECT_TRUE(std::isnan(MetricValue(m, R"(graspd_plans_total{hand="dclaw-inline",status="PLAN_STATUS_OPTIMAL"})")));
+  EXPECT_EQ(MetricValue(m, R"(graspd_stream_frames_total{outcome="planned"})"), 4);
+  EXPECT_EQ(MetricValue(m, R"(graspd_stream_frames_total{outcome="skipped"})"), 0);
+  EXPECT_EQ(MetricValue(m, "graspd_solves_in_flight"), 0);
+  EXPECT_EQ(MetricValue(m, "graspd_streams_open"), 0);
+  // The solve histogram: every solve of the built-in hand by either solver, buckets cumulative.
+  double solves = 0;
+  for (const char* solver : {"interior-point", "ipopt"}) {
+    const std::string labels = std::string(R"(hand="bh3",solver=")") + solver + "\"";
+    const double count = MetricValue(m, "graspd_solve_duration_seconds_count{" + labels + "}");
+    if (std::isnan(count)) continue;
+    solves += count;
+    EXPECT_GT(MetricValue(m, "graspd_solve_duration_seconds_sum{" + labels + "}"), 0);
+    EXPECT_EQ(MetricValue(m, "graspd_solve_duration_seconds_bucket{" + labels + R"(,le="+Inf"})"), count);
+    double previous = 0;
+    for (const char* le : {"0.0001", "0.001", "0.01", "0.1", "1", "10"}) {
+      const double in_bucket =
+          MetricValue(m, "graspd_solve_duration_seconds_bucket{" + labels + ",le=\"" + le + "\"}");
+      EXPECT_GE(in_bucket, previous) << solver << " le=" << le;
+      previous = in_bucket;
+    }
+  }
+  EXPECT_EQ(solves, builtin_plans);
+  EXPECT_EQ(r.process().Stop(SIGTERM, std::chrono::seconds(30)), 0);
+}
+
+TEST(Metrics, EndpointThatCannotListenStopsStartUp) {
+  Replica first;
+  ASSERT_TRUE(first.serving());
+  // The same metrics port again: taken.
+  const CommandResult r = RunCommand(
+      {GRASPD_PATH, "--listen", "127.0.0.1:0", "--metrics-listen", "127.0.0.1:" + std::to_string(first.metrics_port())},
+      "", std::chrono::seconds(30));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("cannot serve metrics on 127.0.0.1:"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace grasp::testing
