@@ -32,7 +32,8 @@ endif()
 
 # Integration tests: a real graspd on loopback, the C++ client, graspctl and a Python client.
 if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
-  add_executable(server_tests server/process.cc server/server_test.cc server/reliability_test.cc)
+  add_executable(server_tests server/process.cc server/server_test.cc server/reliability_test.cc
+                            server/scale_test.cc)
   target_include_directories(server_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(server_tests PRIVATE grasp::client grasp::core GTest::gtest_main)
   target_compile_definitions(server_tests PRIVATE
@@ -75,3 +76,8 @@ endif()
 # Fuzz targets: with GRASP_BUILD_FUZZERS (Clang) real libFuzzer binaries and a smoke run of each;
 # otherwise the same targets replay their committed corpus as an ordinary test.
 add_subdirectory(fuzz)
+
+# The container image and the Kubernetes manifests (deploy/).
+if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
+  add_subdirectory(deploy)
+endif()
