@@ -184,6 +184,7 @@ int RunOpenLoop(const Settings& o, const v1::PlanGraspRequest& request) {
   for (int c = 0; c < o.concurrency; ++c) {
     grpc::ChannelArguments args;
     args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+    args.SetServiceConfigJSON(grasp::client::ServiceConfigJson({}));  // round_robin over every address
     stubs.push_back(
         v1::GraspPlanner::NewStub(grpc::CreateCustomChannel(o.server, grpc::InsecureChannelCredentials(), args)));
   }
@@ -270,7 +271,9 @@ int main(int argc, char** argv) {
       "graspbench: load on graspd's PlanGrasp for a fixed duration: closed loop (N callers back to back) or, "
       "with --rate, open loop (requests issued on schedule whatever the answers).\n"
       "Exit code 0 if every call answered OK, 3 if any did not (counts per status code are printed)."};
-  app.add_option("--server", o.server, "graspd address (any gRPC target)")->capture_default_str();
+  app.add_option("--server", o.server,
+                 "graspd address: any gRPC target; calls go round_robin over every address it names or resolves to")
+      ->capture_default_str();
   app.add_option("--request", request_file, "a PlanGraspRequest in proto3 JSON")->required();
   app.add_option("--concurrency", o.concurrency,
                  "callers, each with its own channel (open loop: channels, each its own connection, "
