@@ -220,6 +220,19 @@ CommandResult RunCommand(const std::vector<std::string>& argv, const std::string
   return r;
 }
 
+::graspplan::v1::PlanGraspRequest InlineDclawRequest() {
+  ::graspplan::v1::PlanGraspRequest request = PaperRequest();
+  ::graspplan::v1::HandDescription* d = request.mutable_hand()->mutable_description();
+  d->set_id("dclaw-inline");
+  d->set_urdf(ReadText(std::string(GRASP_SHARED_DIR) + "/hands/dclaw_gripper/dclaw_gripper.urdf"));
+  d->set_palm_link("base_link");
+  d->add_fingers()->set_name("f1");
+  d->mutable_fingers(0)->set_tip_link("link_f1_head");
+  request.mutable_contacts()->DeleteSubrange(1, request.contacts_size() - 1);
+  request.mutable_contacts(0)->set_finger("f1");
+  return request;
+}
+
 std::string HttpGet(int port, const std::string& path, std::chrono::milliseconds timeout) {
   const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
   if (fd < 0) return "";

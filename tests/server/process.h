@@ -86,6 +86,9 @@ ProcStatus ReadProcStatus(int pid);
 /// tests/data/paper_sphere.request.json, the paper's scenario, and that request parsed.
 extern const std::string kPaperFile;
 ::graspplan::v1::PlanGraspRequest PaperRequest();
+/// The paper request on the D'Claw (../shared/hands) sent inline, with one finger (its 3 joints)
+/// and one contact; a URDF of several kilobytes.
+::graspplan::v1::PlanGraspRequest InlineDclawRequest();
 /// A message in proto3 JSON.
 std::string ToJson(const google::protobuf::Message& m);
 

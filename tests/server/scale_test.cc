@@ -279,15 +279,7 @@ TEST(Metrics, EndpointCountsCallsSolvesRejectionsAndFrames) {
     ASSERT_TRUE(c.PlanGrasp(PaperRequest(), &response, with_token).ok());
     ASSERT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL);
   }
-  v1::PlanGraspRequest inline_hand = PaperRequest();
-  v1::HandDescription* d = inline_hand.mutable_hand()->mutable_description();
-  d->set_id("dclaw-inline");
-  d->set_urdf(ReadText(std::string(GRASP_SHARED_DIR) + "/hands/dclaw_gripper/dclaw_gripper.urdf"));
-  d->set_palm_link("base_link");
-  d->add_fingers()->set_name("f1");
-  d->mutable_fingers(0)->set_tip_link("link_f1_head");
-  inline_hand.mutable_contacts()->DeleteSubrange(1, inline_hand.contacts_size() - 1);
-  inline_hand.mutable_contacts(0)->set_finger("f1");
+  const v1::PlanGraspRequest inline_hand = InlineDclawRequest();
   v1::PlanGraspResponse inline_response;
   ASSERT_TRUE(c.PlanGrasp(inline_hand, &inline_response, with_token).ok());
   v1::PlanGraspRequest unknown = PaperRequest();

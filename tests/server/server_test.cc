@@ -1042,20 +1042,6 @@ TEST(Graspd, OpenStreamsAreBounded) {
   EXPECT_TRUE(third->Finish().ok());
 }
 
-// The D'Claw inline with one finger (its 3 joints) and one contact; a URDF of several kilobytes.
-v1::PlanGraspRequest InlineDclawRequest() {
-  v1::PlanGraspRequest request = PaperRequest();
-  v1::HandDescription* d = request.mutable_hand()->mutable_description();
-  d->set_id("dclaw-inline");
-  d->set_urdf(ReadText(std::string(GRASP_SHARED_DIR) + "/hands/dclaw_gripper/dclaw_gripper.urdf"));
-  d->set_palm_link("base_link");
-  d->add_fingers()->set_name("f1");
-  d->mutable_fingers(0)->set_tip_link("link_f1_head");
-  request.mutable_contacts()->DeleteSubrange(1, request.contacts_size() - 1);
-  request.mutable_contacts(0)->set_finger("f1");
-  return request;
-}
-
 void ExpectLimit(client::GraspClient& c, const v1::PlanGraspRequest& request, const std::string& message) {
   v1::PlanGraspResponse response;
   const grpc::Status s = c.PlanGrasp(request, &response);
