@@ -1,0 +1,26 @@
+# The plaintext base: a stateless gRPC service (Deployment) behind two Services (ClusterIP
+# `graspd` for L4 clients, headless `graspd-headless` for client-side round_robin), an HPA on CPU,
+# a PDB, and the hands directory as a generated ConfigMap (../hands).
+apiVersion: kustomize.config.k8s.io/v1beta1
+kind: Kustomization
+
+resources:
+  - serviceaccount.yaml
+  - deployment.yaml
+  - service.yaml
+  - hpa.yaml
+  - pdb.yaml
+  - ../hands
+
+# Added to every object and pod template, but NOT to selectors (selectors are immutable; they are
+# spelled out in each object: app.kubernetes.io/name=graspd, app.kubernetes.io/component=server).
+labels:
+  - pairs:
+      app.kubernetes.io/part-of: graspplan
+    includeSelectors: false
+    includeTemplates: true
+
+# For a registry, in an overlay: `kustomize edit set image localhost/graspplan/graspd=REGISTRY/graspd:TAG`.
+images:
+  - name: localhost/graspplan/graspd
+    newTag: latest
