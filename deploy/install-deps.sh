@@ -2,12 +2,14 @@
 # Installs the Debian 12 packages graspplan needs to build and test, only those missing.
 # Needs root (or sudo) when something is missing; does nothing when all are present.
 # --sanitizers: the Clang 14 toolchain of the sanitizer and fuzzing builds instead.
+# --image: what the container image is built with instead (podman, and debootstrap for its base).
 set -euo pipefail
 
 packages=(
   build-essential cmake pkg-config
   libeigen3-dev          # linear algebra (public headers of the core)
   coinor-libipopt-dev    # the general NLP solver (with MUMPS)
+  liblapack-dev libblas-dev  # Ipopt's pkg-config file links them, its package does not pull them in
   libnlopt-cxx-dev       # SLSQP, an alternative dense NLP solver
   liburdfdom-dev         # URDF parsing
   libgtest-dev           # unit tests
@@ -22,9 +24,12 @@ packages=(
   libssl-dev                       # SHA-256 of inline hand descriptions (libcrypto, already under gRPC)
 )
 
-if [ "${1:-}" = "--sanitizers" ]; then
-  packages=(clang-14 libclang-rt-14-dev)  # ASan, UBSan, TSan and libFuzzer runtimes
-fi
+case "${1:-}" in
+  --sanitizers) packages=(clang-14 libclang-rt-14-dev) ;;  # ASan, UBSan, TSan and libFuzzer runtimes
+  --image) packages=(podman debootstrap) ;;                # no Docker engine or registry needed
+  "") ;;
+  *) echo "install-deps: unknown option '$1' (--sanitizers, --image)" >&2; exit 2 ;;
+esac
 
 missing=()
 for p in "${packages[@]}"; do
