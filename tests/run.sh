@@ -2,7 +2,8 @@
 # Runs every test on a fresh Debian 12 machine: installs missing packages, configures, builds and
 # runs, in three stages (each its own build directory):
 #   plain  the whole ctest suite, Release build with the default compiler (the fuzz targets replay
-#          their corpus; the overload soak runs here);
+#          their corpus; the overload soak runs here; so do the deployment tests: the container
+#          image is built with podman and run from its root, the Kubernetes manifests rendered);
 #   asan   the whole suite again under AddressSanitizer + UndefinedBehaviorSanitizer (Clang 14),
 #          plus a short libFuzzer run of each fuzz target (the soak is left out: its latency
 #          criterion means nothing at the sanitizer's speed);
@@ -21,6 +22,9 @@ fi
 jobs="$(nproc)"
 
 "$root/deploy/install-deps.sh"
+if [[ ",$stages," == *,plain,* ]]; then
+  "$root/deploy/install-deps.sh" --image  # podman, debootstrap: the image test (deploy_image) builds it
+fi
 if [[ ",$stages," == *,asan,* || ",$stages," == *,tsan,* ]]; then
   "$root/deploy/install-deps.sh" --sanitizers
 fi
