@@ -97,8 +97,8 @@ spec:
               protocol: TCP
           # CPU: one core per solve slot, request = limit = --max-concurrent-solves. A plan is
           # single-threaded CPU work (~1.14 ms median for the paper scenario on one core); with
-          # 2 slots one graspd answered ~1,300 plans/s closed loop (16 callers) on 2 cores, and
-          # with 1 slot ~570 plans/s open loop before overload. More slots than cores only adds
+          # 2 slots one graspd answered a median 769 plans/s (tests/bench/capacity.sh 1 2, the
+          # load generator on the same 2 cores), p50 3.8 ms, p99 10 ms. More slots than cores only adds
           # CFS throttling (latency); fewer leaves paid cores idle.
           # Memory (measured RSS of graspd, Release build, these args and hands directory):
           #   idle after start-up                                       ~21 MiB

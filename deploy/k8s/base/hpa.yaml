@@ -1,10 +1,11 @@
 # Scale on CPU: a plan is pure CPU (~1.14 ms median on one core for the paper scenario), so CPU
 # utilisation of the 2-core request tracks how many of the pod's 2 solve slots are busy.
 # graspd does not queue: when every slot is busy a PlanGrasp is refused at once with
-# RESOURCE_EXHAUSTED, and latency climbs as the slots fill (open loop, 1 slot: ~570 plans/s
-# capacity, p99 3.1 ms unloaded). Hence a 60 % target: a pod (2 slots, measured ~1,300 plans/s
-# closed loop) runs at ~700-800 plans/s before the HPA adds pods, leaving headroom for bursts
-# while new pods start. 3 pods ≈ 2,300 plans/s sustained; 12 pods ≈ 9,000 plans/s (24 cores).
+# RESOURCE_EXHAUSTED, and latency climbs as the slots fill. Capacity of one pod's worth (graspd
+# with 2 slots, tests/bench/capacity.sh 1 2): a median 769 plans/s with the load generator on the
+# same 2 cores; the cores alone bound it at 2 / 1.14 ms ~ 1,750 plans/s. Hence a 60 % target: a
+# pod runs at roughly 0.6 of that before the HPA adds pods, leaving headroom for bursts while new
+# pods start (3 to 12 pods: 6 to 24 cores).
 apiVersion: autoscaling/v2
 kind: HorizontalPodAutoscaler
 metadata:
