@@ -40,6 +40,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
 pkg_check_modules(NLOPT REQUIRED IMPORTED_TARGET nlopt)
 pkg_check_modules(URDFDOM REQUIRED IMPORTED_TARGET urdfdom)
+find_package(Qhull CONFIG REQUIRED)  # the grasp wrench space's convex hull (reentrant libqhull_r)
 
 add_subdirectory(core)
 

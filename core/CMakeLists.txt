@@ -4,6 +4,7 @@ add_library(grasp_core
   src/dexterity.cc
   src/fit_solver.cc
   src/grasp_problem.cc
+  src/grasp_quality.cc
   src/hand_model.cc
   src/human_mapping.cc
   src/inverse_kinematics.cc
@@ -21,7 +22,8 @@ target_include_directories(grasp_core
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_features(grasp_core PUBLIC cxx_std_17)
-# Eigen is part of the public headers; Ipopt and urdfdom stay behind the seam.
-target_link_libraries(grasp_core PUBLIC Eigen3::Eigen PRIVATE PkgConfig::IPOPT PkgConfig::NLOPT PkgConfig::URDFDOM)
+# Eigen is part of the public headers; Ipopt, NLopt, urdfdom and qhull stay behind the seam.
+target_link_libraries(grasp_core PUBLIC Eigen3::Eigen
+                      PRIVATE PkgConfig::IPOPT PkgConfig::NLOPT PkgConfig::URDFDOM Qhull::qhull_r)
 set_target_properties(grasp_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 grasp_target_warnings(grasp_core)

@@ -12,6 +12,7 @@ packages=(
   liblapack-dev libblas-dev  # Ipopt's pkg-config file links them, its package does not pull them in
   libnlopt-cxx-dev       # SLSQP, an alternative dense NLP solver
   liburdfdom-dev         # URDF parsing
+  libqhull-dev           # convex hulls: the grasp wrench space of the grasp-quality measure
   libgtest-dev           # unit tests
   libbenchmark-dev       # in-process benchmarks
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler  # the service

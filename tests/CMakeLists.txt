@@ -15,6 +15,7 @@ if(GRASP_BUILD_TESTS)
   add_executable(core_tests
     core/dexterity_test.cc
     core/grasp_problem_test.cc
+    core/grasp_quality_test.cc
     core/hand_model_test.cc
     core/kinematics_test.cc
     core/landmarks_test.cc
