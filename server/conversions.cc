@@ -187,4 +187,35 @@ void HandInfoToProto(const HandModel& model, const std::string& source, v1::Hand
   }
 }
 
+bool QualityToProto(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
+                    const std::vector<bool>& reached, const v1::QualityOptions& options, v1::GraspQuality* out) {
+  if (contacts.empty()) return false;
+  for (const v1::Contact& c : contacts) {
+    if (!c.has_normal()) return false;
+  }
+  GraspQualityOptions o;
+  o.friction = options.has_friction_coefficient() ? options.friction_coefficient() : 0.5;
+  if (options.friction_cone_edges() != 0) o.cone_edges = options.friction_cone_edges();
+  o.model = options.contact_model() == v1::CONTACT_MODEL_SOFT_FINGER ? ContactModel::kSoftFinger
+                                                                    : ContactModel::kPointWithFriction;
+  o.torsional_friction = options.torsional_friction();
+  o.characteristic_length = options.characteristic_length();
+  std::vector<QualityContact> touched;
+  for (int i = 0; i < contacts.size(); ++i) {
+    if (reached[i]) touched.push_back({FromProto(contacts[i].position()), FromProto(contacts[i].normal())});
+  }
+  const GraspQuality q = EvaluateGraspQuality(touched, o);
+  out->set_force_closure(q.force_closure);
+  out->set_epsilon(q.epsilon);
+  out->set_characteristic_length(q.characteristic_length);
+  out->set_contacts(static_cast<int>(touched.size()));
+  out->set_primitive_wrenches(q.primitive_wrenches);
+  std::string message = q.message;
+  if (touched.size() < static_cast<size_t>(contacts.size()))
+    message += (message.empty() ? "" : "; ") + std::to_string(contacts.size() - touched.size()) +
+               " contact(s) not reached, left out";
+  out->set_message(message);
+  return true;
+}
+
 }  // namespace grasp::server

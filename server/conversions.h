@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 
 #include "grasp/dexterity.h"
+#include "grasp/grasp_quality.h"
 #include "grasp/hand_model.h"
 #include "grasp/planner.h"
 #include "grasp/status.h"
@@ -34,5 +35,10 @@ void ToProto(const HandModel& model, const PlanResult& result, v1::PlanGraspResp
 void JointStatesToProto(const HandModel& model, const Eigen::VectorXd& theta,
                         google::protobuf::RepeatedPtrField<v1::JointState>* out);
 void HandInfoToProto(const HandModel& model, const std::string& source, v1::HandInfo* info);
+
+/// When every contact has a normal: the grasp quality of the contacts whose `reached` entry is
+/// true (those a fingertip touches) into `out`, and true; false, `out` untouched, otherwise.
+bool QualityToProto(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
+                    const std::vector<bool>& reached, const v1::QualityOptions& options, v1::GraspQuality* out);
 
 }  // namespace grasp::server

@@ -244,6 +244,11 @@ grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, con
     return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   if (!AllFinite(result)) throw std::logic_error("solver returned a non-finite answer: " + result.message);
   ToProto(hand, result, response);
+  std::vector<bool> reached;
+  for (const v1::FingerResult& f : response->fingers()) reached.push_back(f.reached());
+  v1::GraspQuality quality;
+  if (QualityToProto(request.contacts(), reached, request.options().quality(), &quality))
+    *response->mutable_quality() = std::move(quality);
   // Hands sent in requests share one label: clients cannot grow the label set.
   const std::string& hand_label = request.hand().has_description() ? kInlineHandLabel : request.hand().hand_id();
   metrics_->Solve(hand_label, response->stats().solver(), solve_seconds);
@@ -311,6 +316,13 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
     }
     out->set_manipulability(report.fingers[f].manipulability);
     out->set_inverse_condition_number(report.fingers[f].inverse_condition_number);
+  }
+  if (by_pose) {
+    std::vector<bool> reached;
+    for (const double r : residual) reached.push_back(r <= kContactTolerance);
+    v1::GraspQuality quality;
+    if (QualityToProto(request.contacts(), reached, request.quality(), &quality))
+      *response->mutable_quality() = std::move(quality);
   }
   return grpc::Status::OK;
 }

@@ -4,6 +4,7 @@
 #include <sstream>
 #include <unordered_set>
 
+#include "grasp/grasp_quality.h"
 #include "grasp/landmarks.h"
 #include "grasp/planner.h"
 
@@ -74,7 +75,40 @@ grpc::Status CheckContacts(const google::protobuf::RepeatedPtrField<v1::Contact>
     if (c.finger().empty()) return Invalid(path + ".finger", "missing");
     if (!c.has_position()) return Invalid(path + ".position", "missing");
     GRASP_RETURN_IF_ERROR(CheckVector(c.position(), path + ".position"));
-    if (c.has_normal()) GRASP_RETURN_IF_ERROR(CheckVector(c.normal(), path + ".normal"));
+    if (c.has_normal()) {
+      GRASP_RETURN_IF_ERROR(CheckVector(c.normal(), path + ".normal"));
+      const double n = std::hypot(c.normal().x(), c.normal().y(), c.normal().z());
+      if (!(n >= 1e-9)) return Invalid(path + ".normal", "zero length (a direction is needed)");
+    }
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status CheckQualityOptions(const v1::QualityOptions& q, int contacts, const std::string& path) {
+  if (q.has_friction_coefficient()) {
+    GRASP_RETURN_IF_ERROR(CheckNonNegative(q.friction_coefficient(), path + ".friction_coefficient"));
+    if (q.friction_coefficient() > 100.0)
+      return Invalid(path + ".friction_coefficient", "expected at most 100, got " + std::to_string(q.friction_coefficient()));
+  }
+  if (!v1::ContactModel_IsValid(q.contact_model()))
+    return Invalid(path + ".contact_model", "unknown value " + std::to_string(q.contact_model()));
+  if (q.friction_cone_edges() != 0 && (q.friction_cone_edges() < 3 || q.friction_cone_edges() > 64))
+    return Invalid(path + ".friction_cone_edges",
+                   "expected 0 (default 8) or 3 to 64, got " + std::to_string(q.friction_cone_edges()));
+  GRASP_RETURN_IF_ERROR(CheckNonNegative(q.torsional_friction(), path + ".torsional_friction"));
+  GRASP_RETURN_IF_ERROR(CheckNonNegative(q.characteristic_length(), path + ".characteristic_length"));
+  for (const auto& [value, name] : {std::pair{q.torsional_friction(), ".torsional_friction"},
+                                    std::pair{q.characteristic_length(), ".characteristic_length"}}) {
+    if (value > 1e3) return Invalid(path + name, "expected at most 1000 m, got " + std::to_string(value));
+  }
+  const int edges = q.friction_cone_edges() == 0 ? GraspQualityOptions{}.cone_edges : q.friction_cone_edges();
+  const int per_edge = q.contact_model() == v1::CONTACT_MODEL_SOFT_FINGER ? 2 : 1;
+  if (contacts * edges * per_edge > kMaxPrimitiveWrenches) {
+    return Invalid(path + ".friction_cone_edges",
+                   std::to_string(contacts) + " contacts x " + std::to_string(edges) + " edges" +
+                       (per_edge == 2 ? " x 2 (soft finger)" : "") + " = " +
+                       std::to_string(contacts * edges * per_edge) + " primitive wrenches, over the limit of " +
+                       std::to_string(kMaxPrimitiveWrenches));
   }
   return grpc::Status::OK;
 }
@@ -212,7 +246,7 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
   if (o.num_starts() < 0 || o.num_starts() > limits.max_starts)
     return Invalid("options.num_starts", "expected 0 (default) to " + std::to_string(limits.max_starts) +
                                              ", got " + std::to_string(o.num_starts()) + " (graspd --max-starts)");
-  return grpc::Status::OK;
+  return CheckQualityOptions(o.quality(), request.contacts_size(), "options.quality");
 }
 
 grpc::Status ValidateContactFingers(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
@@ -235,6 +269,7 @@ grpc::Status ValidateContactFingers(const google::protobuf::RepeatedPtrField<v1:
 grpc::Status ValidateEvaluateRequest(const v1::EvaluateDexterityRequest& request,
                                      const RequestLimits& limits) {
   GRASP_RETURN_IF_ERROR(ValidateHandSource(request.hand(), limits));
+  GRASP_RETURN_IF_ERROR(CheckQualityOptions(request.quality(), request.contacts_size(), "quality"));
   const bool by_joints = !request.joints().empty();
   const bool by_pose = request.has_palm_pose() || !request.contacts().empty();
   if (by_joints && by_pose)

@@ -210,6 +210,49 @@ TEST_F(Service, InlineHandDescription) {
   EXPECT_GT(response.dexterity(), 0.99);
 }
 
+// The paper's contacts lie 120 degrees apart on the equator of a sphere (centre (0, 0, 0.04),
+// radius 0.04): with their outward normals the grasp is force-closure for μ = 0.5, not without
+// friction, its ε grows with μ, and EvaluateDexterity at the answer gives the same quality.
+TEST_F(Service, GraspQualityOfTheContactsWithNormals) {
+  const auto with_normals = [](double mu, bool set_mu) {
+    v1::PlanGraspRequest r = PaperRequest();
+    for (v1::Contact& c : *r.mutable_contacts()) {
+      c.mutable_normal()->set_x(c.position().x() / 0.04);
+      c.mutable_normal()->set_y(c.position().y() / 0.04);
+      c.mutable_normal()->set_z((c.position().z() - 0.04) / 0.04);
+    }
+    if (set_mu) r.mutable_options()->mutable_quality()->set_friction_coefficient(mu);
+    return r;
+  };
+  v1::PlanGraspResponse plain, by_default, frictionless, rough;
+  ASSERT_TRUE(client_->PlanGrasp(PaperRequest(), &plain).ok());
+  EXPECT_FALSE(plain.has_quality());  // no normals, no measure
+  ASSERT_TRUE(client_->PlanGrasp(with_normals(0.0, false), &by_default).ok());
+  ASSERT_EQ(by_default.status(), v1::PLAN_STATUS_OPTIMAL);
+  ASSERT_TRUE(by_default.has_quality());
+  EXPECT_TRUE(by_default.quality().force_closure()) << by_default.quality().message();  // μ unset = 0.5
+  EXPECT_GT(by_default.quality().epsilon(), 0.0);
+  EXPECT_EQ(by_default.quality().contacts(), 3);
+  EXPECT_EQ(by_default.quality().primitive_wrenches(), 24);
+  EXPECT_NEAR(by_default.quality().characteristic_length(), 0.04, 1e-9);
+  ASSERT_TRUE(client_->PlanGrasp(with_normals(0.0, true), &frictionless).ok());
+  EXPECT_FALSE(frictionless.quality().force_closure());
+  EXPECT_EQ(frictionless.quality().epsilon(), 0.0);
+  EXPECT_FALSE(frictionless.quality().message().empty());
+  ASSERT_TRUE(client_->PlanGrasp(with_normals(0.9, true), &rough).ok());
+  EXPECT_GT(rough.quality().epsilon(), by_default.quality().epsilon());
+  // The same contacts evaluated at the answer's palm pose: reached, the same measure.
+  v1::EvaluateDexterityRequest e;
+  e.mutable_hand()->set_hand_id("bh3");
+  *e.mutable_palm_pose() = by_default.palm_pose();
+  *e.mutable_contacts() = with_normals(0.0, false).contacts();
+  v1::EvaluateDexterityResponse evaluated;
+  ASSERT_TRUE(client_->EvaluateDexterity(e, &evaluated).ok());
+  ASSERT_TRUE(evaluated.has_quality());
+  EXPECT_EQ(evaluated.quality().contacts(), 3);
+  EXPECT_NEAR(evaluated.quality().epsilon(), by_default.quality().epsilon(), 1e-12);
+}
+
 // One request per validation rule: the status code and the field path at the start of the message.
 struct Rule {
   const char* name;
@@ -224,6 +267,26 @@ TEST_F(Service, EveryValidationRule) {
        StatusCode::INVALID_ARGUMENT, "contacts[1].position.x: not finite"},
       {"infinite normal", [](auto& r) { r.mutable_contacts(0)->mutable_normal()->set_z(INFINITY); },
        StatusCode::INVALID_ARGUMENT, "contacts[0].normal.z: not finite"},
+      {"zero normal", [](auto& r) { r.mutable_contacts(1)->mutable_normal(); }, StatusCode::INVALID_ARGUMENT,
+       "contacts[1].normal: zero length"},
+      {"negative friction", [](auto& r) { r.mutable_options()->mutable_quality()->set_friction_coefficient(-0.1); },
+       StatusCode::INVALID_ARGUMENT, "options.quality.friction_coefficient: expected >= 0"},
+      {"two cone edges", [](auto& r) { r.mutable_options()->mutable_quality()->set_friction_cone_edges(2); },
+       StatusCode::INVALID_ARGUMENT, "options.quality.friction_cone_edges: expected 0 (default 8) or 3 to 64"},
+      {"unknown contact model",
+       [](auto& r) { r.mutable_options()->mutable_quality()->set_contact_model(static_cast<v1::ContactModel>(9)); },
+       StatusCode::INVALID_ARGUMENT, "options.quality.contact_model: unknown value 9"},
+      {"too many wrenches",
+       [](auto& r) {
+         r.mutable_options()->mutable_quality()->set_friction_cone_edges(64);
+         r.mutable_options()->mutable_quality()->set_contact_model(v1::CONTACT_MODEL_SOFT_FINGER);
+       },
+       StatusCode::INVALID_ARGUMENT,
+       "options.quality.friction_cone_edges: 3 contacts x 64 edges x 2 (soft finger) = 384 primitive wrenches, "
+       "over the limit of 256"},
+      {"NaN characteristic length",
+       [](auto& r) { r.mutable_options()->mutable_quality()->set_characteristic_length(NAN); },
+       StatusCode::INVALID_ARGUMENT, "options.quality.characteristic_length: not finite"},
       {"missing position", [](auto& r) { r.mutable_contacts(2)->clear_position(); },
        StatusCode::INVALID_ARGUMENT, "contacts[2].position: missing"},
       {"unknown finger", [](auto& r) { r.mutable_contacts(0)->set_finger("ring"); },
