@@ -216,6 +216,18 @@ void CheckDexterity(double dexterity, const std::string& limiting_joint,
   FUZZ_CHECK(found, "limiting_joint '" + limiting_joint + "' is not among the joints");
 }
 
+// The grasp quality: present exactly when every contact has a normal; ε >= 0, and > 0 exactly
+// when force-closure.
+void CheckQuality(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts, bool has, const v1::GraspQuality& q) {
+  bool all_normals = !contacts.empty();
+  for (const v1::Contact& c : contacts) all_normals = all_normals && c.has_normal();
+  FUZZ_CHECK(has == all_normals, "grasp quality present iff every contact has a normal");
+  if (!has) return;
+  FUZZ_CHECK(std::isfinite(q.epsilon()) && q.epsilon() >= 0.0, "epsilon not finite and >= 0");
+  FUZZ_CHECK(q.force_closure() == (q.epsilon() > 0.0), "force_closure disagrees with epsilon");
+  FUZZ_CHECK(q.contacts() <= contacts.size(), "more contacts evaluated than given");
+}
+
 void FuzzPlan(const uint8_t* data, size_t size) {
   v1::PlanGraspRequest request;
   if (!request.ParseFromArray(data, static_cast<int>(size))) return;
@@ -286,6 +298,7 @@ void FuzzPlan(const uint8_t* data, size_t size) {
       Fail("unknown " + what);
   }
   FUZZ_CHECK(response.stats().scale() > 0.0, "scale k not positive");
+  CheckQuality(request.contacts(), response.has_quality(), response.quality());
 }
 
 void FuzzEvaluate(const uint8_t* data, size_t size) {
@@ -306,7 +319,7 @@ void FuzzEvaluate(const uint8_t* data, size_t size) {
     case grpc::StatusCode::OK:
       break;
     case grpc::StatusCode::INVALID_ARGUMENT:
-      CheckFieldPath(status.error_message(), {"hand", "joints", "palm_pose", "contacts"});
+      CheckFieldPath(status.error_message(), {"hand", "joints", "palm_pose", "contacts", "quality"});
       return;
     case grpc::StatusCode::NOT_FOUND:
       FUZZ_CHECK(request.hand().has_hand_id(), "NOT_FOUND for an inline hand: " + Describe(status));
@@ -329,6 +342,7 @@ void FuzzEvaluate(const uint8_t* data, size_t size) {
                "reached with a residual over the tolerance, finger '" + f.name() + "'");
     FUZZ_CHECK(f.manipulability() >= 0.0, "negative manipulability of finger '" + f.name() + "'");
   }
+  CheckQuality(request.contacts(), response.has_quality(), response.quality());
 }
 
 }  // namespace
