@@ -6,5 +6,5 @@ grasp_target_warnings(graspplan_bench)
 
 # The benchmarks must keep running: a short smoke run belongs to the test suite (figures come
 # from the full command in the README, never from this run).
-add_test(NAME bench_smoke COMMAND graspplan_bench --benchmark_min_time=0.01 --benchmark_filter=bh3/.*/paper|FingerKinematics)
+add_test(NAME bench_smoke COMMAND graspplan_bench --benchmark_min_time=0.01 --benchmark_filter=bh3/.*/paper|FingerKinematics|GraspQuality/3contacts)
 set_tests_properties(bench_smoke PROPERTIES TIMEOUT 300)

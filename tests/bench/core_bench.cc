@@ -14,6 +14,7 @@
 #include <random>
 
 #include "grasp/builtin_hands.h"
+#include "grasp/grasp_quality.h"
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
 #include "hand_registry.h"
@@ -157,6 +158,31 @@ void BM_PlanRealHandWarm(benchmark::State& state, const char* id, Solver solver)
   RunWarm(state, *hand, testing::MakeRandomCase(*hand, rng).request, solver);
 }
 
+// The grasp-quality measure on `contacts` contacts spread evenly over a sphere (a Fibonacci
+// lattice), μ = 0.5, with `edges` cone edges: what a plan with contact normals adds.
+void BM_GraspQuality(benchmark::State& state, int contacts, int edges) {
+  std::vector<QualityContact> grasp;
+  for (int i = 0; i < contacts; ++i) {
+    const double z = 1.0 - (2.0 * i + 1.0) / contacts;
+    const double a = i * M_PI * (3.0 - std::sqrt(5.0));
+    const Eigen::Vector3d n(std::sqrt(1.0 - z * z) * std::cos(a), std::sqrt(1.0 - z * z) * std::sin(a), z);
+    grasp.push_back({0.04 * n, n});
+  }
+  GraspQualityOptions options;
+  options.cone_edges = edges;
+  GraspQuality q;
+  for (auto _ : state) {
+    q = EvaluateGraspQuality(grasp, options);
+    benchmark::DoNotOptimize(q.epsilon);
+  }
+  state.SetLabel(std::string(q.force_closure ? "force-closure" : "not force-closure") + ", epsilon " +
+                 std::to_string(q.epsilon));
+}
+
+BENCHMARK_CAPTURE(BM_GraspQuality, c3e8, 3, 8)->Name("GraspQuality/3contacts/8edges")->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_GraspQuality, c4e8, 4, 8)->Name("GraspQuality/4contacts/8edges")->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_GraspQuality, c5e8, 5, 8)->Name("GraspQuality/5contacts/8edges")->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_GraspQuality, c5e16, 5, 16)->Name("GraspQuality/5contacts/16edges")->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_FingerKinematics, thumb, 0)->Name("FingerKinematics/bh3/thumb");
 BENCHMARK_CAPTURE(BM_FingerKinematics, index, 1)->Name("FingerKinematics/bh3/index");
 BENCHMARK_CAPTURE(BM_FingerKinematics, middle, 2)->Name("FingerKinematics/bh3/middle");
