@@ -587,12 +587,12 @@ struct StreamRun {
   int exit_code = -1;
 };
 
-StreamRun RunStream(const GraspdProcess& server, std::vector<std::string> extra) {
+StreamRun RunStream(const GraspdProcess& server, std::vector<std::string> extra, double budget_factor = 1.0) {
   std::vector<std::string> args = {GRASPCTL_PATH, "--server", server.address(), "stream",
                                    std::string(GRASP_SHARED_DIR) + "/data/mediapipe/asl_hand_3d.full.json",
                                    // 100 Hz and 8 ms a frame; as much slower as a sanitizer build is
                                    "--rate", std::to_string(100 / kSlowdown), "--frame-budget",
-                                   std::to_string(0.008 * kSlowdown)};
+                                   std::to_string(0.008 * kSlowdown * budget_factor)};
   args.insert(args.end(), extra.begin(), extra.end());
   const CommandResult r = RunCommand(args);
   StreamRun run;
@@ -653,7 +653,10 @@ TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
 
 TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
   constexpr double kStep = 0.3;
-  const StreamRun run = RunStream(*server_, {"--max-joint-step", std::to_string(kStep)});
+  // Under a sanitizer step-bounded frames that fall back to the cold multi-start take about the
+  // whole scaled budget (p50 83 ms of 80 ms under ASan, 36 % OPTIMAL; none when the machine was
+  // busy besides): three times the budget there, newer frames replacing the waiting ones.
+  const StreamRun run = RunStream(*server_, {"--max-joint-step", std::to_string(kStep)}, kSanitized ? 3.0 : 1.0);
   ASSERT_EQ(run.exit_code, 0) << run.summary;
   std::cout << "with --max-joint-step " << kStep << ": " << run.summary;
   int pairs = 0;
