@@ -172,8 +172,9 @@ void BM_GraspQuality(benchmark::State& state, int contacts, int edges) {
   options.cone_edges = edges;
   GraspQuality q;
   for (auto _ : state) {
+    // No DoNotOptimize(q.epsilon) (see BM_PlanPaper: it miscompiled here too, epsilon came out as
+    // stack garbage); the hull is computed in a shared library, which cannot be optimised away.
     q = EvaluateGraspQuality(grasp, options);
-    benchmark::DoNotOptimize(q.epsilon);
   }
   state.SetLabel(std::string(q.force_closure ? "force-closure" : "not force-closure") + ", epsilon " +
                  std::to_string(q.epsilon));
