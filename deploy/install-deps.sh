@@ -25,9 +25,12 @@ packages=(
   libssl-dev                       # SHA-256 of inline hand descriptions (libcrypto, already under gRPC)
 )
 
+recommends=(--no-install-recommends)
 case "${1:-}" in
   --sanitizers) packages=(clang-14 libclang-rt-14-dev) ;;  # ASan, UBSan, TSan and libFuzzer runtimes
-  --image) packages=(podman debootstrap) ;;                # no Docker engine or registry needed
+  # No Docker engine or registry needed. With podman's recommended helpers (buildah, fuse-overlayfs,
+  # slirp4netns, uidmap, catatonit, ...): the set the image build and its test were run with.
+  --image) packages=(podman debootstrap); recommends=() ;;
   "") ;;
   *) echo "install-deps: unknown option '$1' (--sanitizers, --image)" >&2; exit 2 ;;
 esac
@@ -46,4 +49,4 @@ if [ "$(id -u)" -ne 0 ]; then
 fi
 export DEBIAN_FRONTEND=noninteractive
 "${as_root[@]}" apt-get update -qq
-"${as_root[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+"${as_root[@]}" apt-get install -y -qq "${recommends[@]}" "${missing[@]}"
