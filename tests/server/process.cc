@@ -260,6 +260,12 @@ std::string HttpGet(int port, const std::string& path, std::chrono::milliseconds
   return response;
 }
 
+std::string ScrapeMetrics(int port) {
+  const std::string response = HttpGet(port, "/metrics");
+  const size_t body = response.find("\r\n\r\n");
+  return body == std::string::npos ? "" : response.substr(body + 4);
+}
+
 double MetricValue(const std::string& exposition, const std::string& series) {
   std::istringstream lines(exposition);
   std::string line;

@@ -99,6 +99,8 @@ std::string MakeTempDir();
 /// empty if the connection failed.
 std::string HttpGet(int port, const std::string& path,
                     std::chrono::milliseconds timeout = std::chrono::milliseconds(10000));
+/// The body of GET /metrics on 127.0.0.1:`port` (graspd --metrics-listen); empty if none.
+std::string ScrapeMetrics(int port);
 /// The value of `series` (a metric name with its labels as exposed, e.g.
 /// `graspd_rpcs_total{code="OK",method="PlanGrasp"}`) in a Prometheus text exposition; NaN if absent.
 double MetricValue(const std::string& exposition, const std::string& series);

@@ -50,11 +50,7 @@ class Replica {
   [[nodiscard]] std::string peer() const { return "ipv4:" + process_->address(); }
   [[nodiscard]] int metrics_port() const { return metrics_port_; }
   // The body of a scrape of /metrics.
-  [[nodiscard]] std::string Scrape() const {
-    const std::string response = HttpGet(metrics_port_, "/metrics");
-    const size_t body = response.find("\r\n\r\n");
-    return body == std::string::npos ? "" : response.substr(body + 4);
-  }
+  [[nodiscard]] std::string Scrape() const { return ScrapeMetrics(metrics_port_); }
   [[nodiscard]] double Metric(const std::string& series) const { return MetricValue(Scrape(), series); }
 
  private:

@@ -848,8 +848,11 @@ TEST(Graspd, CancelAndDeadlineStopTheSolve) {
 }
 
 TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
-  GraspdProcess server({"--max-concurrent-solves", "64", "--shutdown-grace", "30"});
+  const std::string dir = MakeTempDir();
+  GraspdProcess server({"--max-concurrent-solves", "64", "--shutdown-grace", "30", "--metrics-listen",
+                        "127.0.0.1:0", "--metrics-port-file", dir + "/metrics-port"});
   ASSERT_TRUE(server.serving()) << server.log();
+  const int metrics_port = std::stoi(ReadText(dir + "/metrics-port"));
   std::atomic<int> completed{0}, unavailable{0}, other{0}, started{0};
   std::vector<std::thread> threads;
   for (int i = 0; i < 20; ++i) {
@@ -872,7 +875,16 @@ TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
     });
   }
   while (started.load() < 20) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  std::this_thread::sleep_for(std::chrono::milliseconds(150 * kSlowdown));  // the calls reach the server
+  // SIGTERM once graspd says solves are in progress (its own gauge; a fixed wait was too short
+  // under TSan on a busy machine), with a bound.
+  double in_flight = 0;
+  const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (std::chrono::steady_clock::now() < end) {
+    in_flight = MetricValue(ScrapeMetrics(metrics_port), "graspd_solves_in_flight");
+    if (in_flight >= 1) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_GE(in_flight, 1) << "no call reached a solve within 60 s";
   const int code = server.Stop(SIGTERM, std::chrono::seconds(60));
   for (std::thread& t : threads) t.join();  // none hangs: each has returned
   EXPECT_EQ(code, 0) << server.log();
