@@ -187,12 +187,7 @@ void HandInfoToProto(const HandModel& model, const std::string& source, v1::Hand
   }
 }
 
-bool QualityToProto(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
-                    const std::vector<bool>& reached, const v1::QualityOptions& options, v1::GraspQuality* out) {
-  if (contacts.empty()) return false;
-  for (const v1::Contact& c : contacts) {
-    if (!c.has_normal()) return false;
-  }
+GraspQualityOptions FromProto(const v1::QualityOptions& options) {
   GraspQualityOptions o;
   o.friction = options.has_friction_coefficient() ? options.friction_coefficient() : 0.5;
   if (options.friction_cone_edges() != 0) o.cone_edges = options.friction_cone_edges();
@@ -200,6 +195,16 @@ bool QualityToProto(const google::protobuf::RepeatedPtrField<v1::Contact>& conta
                                                                     : ContactModel::kPointWithFriction;
   o.torsional_friction = options.torsional_friction();
   o.characteristic_length = options.characteristic_length();
+  return o;
+}
+
+bool QualityToProto(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
+                    const std::vector<bool>& reached, const v1::QualityOptions& options, v1::GraspQuality* out) {
+  if (contacts.empty()) return false;
+  for (const v1::Contact& c : contacts) {
+    if (!c.has_normal()) return false;
+  }
+  const GraspQualityOptions o = FromProto(options);
   std::vector<QualityContact> touched;
   for (int i = 0; i < contacts.size(); ++i) {
     if (reached[i]) touched.push_back({FromProto(contacts[i].position()), FromProto(contacts[i].normal())});

@@ -36,6 +36,9 @@ void JointStatesToProto(const HandModel& model, const Eigen::VectorXd& theta,
                         google::protobuf::RepeatedPtrField<v1::JointState>* out);
 void HandInfoToProto(const HandModel& model, const std::string& source, v1::HandInfo* info);
 
+/// The core's quality options from a request's (validated): μ unset = 0.5, 0 cone edges = 8.
+[[nodiscard]] GraspQualityOptions FromProto(const v1::QualityOptions& options);
+
 /// When every contact has a normal: the grasp quality of the contacts whose `reached` entry is
 /// true (those a fingertip touches) into `out`, and true; false, `out` untouched, otherwise.
 bool QualityToProto(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,

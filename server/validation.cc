@@ -4,6 +4,7 @@
 #include <sstream>
 #include <unordered_set>
 
+#include "conversions.h"
 #include "grasp/grasp_quality.h"
 #include "grasp/landmarks.h"
 #include "grasp/planner.h"
@@ -101,13 +102,13 @@ grpc::Status CheckQualityOptions(const v1::QualityOptions& q, int contacts, cons
                                     std::pair{q.characteristic_length(), ".characteristic_length"}}) {
     if (value > 1e3) return Invalid(path + name, "expected at most 1000 m, got " + std::to_string(value));
   }
-  const int edges = q.friction_cone_edges() == 0 ? GraspQualityOptions{}.cone_edges : q.friction_cone_edges();
-  const int per_edge = q.contact_model() == v1::CONTACT_MODEL_SOFT_FINGER ? 2 : 1;
-  if (contacts * edges * per_edge > kMaxPrimitiveWrenches) {
+  const GraspQualityOptions o = FromProto(q);
+  const int wrenches = PrimitiveWrenches(contacts, o);
+  if (wrenches > kMaxPrimitiveWrenches) {
     return Invalid(path + ".friction_cone_edges",
-                   std::to_string(contacts) + " contacts x " + std::to_string(edges) + " edges" +
-                       (per_edge == 2 ? " x 2 (soft finger)" : "") + " = " +
-                       std::to_string(contacts * edges * per_edge) + " primitive wrenches, over the limit of " +
+                   std::to_string(contacts) + " contacts x " + std::to_string(o.cone_edges) + " edges" +
+                       (o.model == ContactModel::kSoftFinger ? " x 2 (soft finger)" : "") + " = " +
+                       std::to_string(wrenches) + " primitive wrenches, over the limit of " +
                        std::to_string(kMaxPrimitiveWrenches));
   }
   return grpc::Status::OK;

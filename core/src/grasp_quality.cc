@@ -97,9 +97,11 @@ GraspQuality EvaluateGraspQuality(const std::vector<QualityContact>& contacts, c
     quality.message = "no contacts";
     return quality;
   }
-  const bool soft = options.model == ContactModel::kSoftFinger;
-  const size_t wrenches = contacts.size() * static_cast<size_t>(options.cone_edges) * (soft ? 2 : 1);
-  if (wrenches > static_cast<size_t>(kMaxPrimitiveWrenches))
+  if (contacts.size() > static_cast<size_t>(kMaxPrimitiveWrenches))
+    throw std::invalid_argument(std::to_string(contacts.size()) + " contacts, over the limit of " +
+                                std::to_string(kMaxPrimitiveWrenches) + " primitive wrenches");
+  const int wrenches = PrimitiveWrenches(static_cast<int>(contacts.size()), options);
+  if (wrenches > kMaxPrimitiveWrenches)
     throw std::invalid_argument(std::to_string(wrenches) + " primitive wrenches, over the limit of " +
                                 std::to_string(kMaxPrimitiveWrenches) + " (fewer contacts or cone edges)");
   for (const QualityContact& c : contacts) {
@@ -135,7 +137,11 @@ GraspQuality EvaluateGraspQuality(const std::vector<QualityContact>& contacts, c
       const double phi = 2.0 * M_PI * j / options.cone_edges;
       const Eigen::Vector3d force = inward + options.friction * (std::cos(phi) * t1 + std::sin(phi) * t2);
       const Eigen::Vector3d torque = arm.cross(force) / length;
-      for (const double twist : soft ? std::vector<double>{1.0, -1.0} : std::vector<double>{0.0}) {
+      // Soft fingers: the edge with either sign of the torsional moment; point contacts: none.
+      const double twists[2] = {1.0, -1.0};
+      const int n_twists = options.model == ContactModel::kSoftFinger ? 2 : 1;
+      for (int k = 0; k < n_twists; ++k) {
+        const double twist = n_twists == 2 ? twists[k] : 0.0;
         const Eigen::Vector3d t = torque + twist * options.torsional_friction * inward / length;
         points.insert(points.end(), {force.x(), force.y(), force.z(), t.x(), t.y(), t.z()});
       }

@@ -50,6 +50,12 @@ struct GraspQuality {
   std::string message;                 ///< why not force-closure, when it is not
 };
 
+/// The primitive wrenches `contacts` contacts make under `options`: contacts × cone edges, × 2 for
+/// soft fingers (each edge with either sign of the torsional moment).
+[[nodiscard]] inline int PrimitiveWrenches(int contacts, const GraspQualityOptions& options) {
+  return contacts * options.cone_edges * (options.model == ContactModel::kSoftFinger ? 2 : 1);
+}
+
 /// The quality of a grasp by `contacts`. Throws std::invalid_argument for bad options, a
 /// non-finite or zero normal, or more than kMaxPrimitiveWrenches wrenches. Degenerate wrench sets (all in a hyperplane of the 6-D wrench space,
 /// e.g. two frictionless contacts) are not force-closure, ε = 0.
