@@ -3,17 +3,19 @@
 #include <Eigen/Cholesky>
 #include <vector>
 
+#include "check.h"
 #include "grasp/dexterity.h"
 
 namespace grasp {
 
 SolveOutcome SolveByContactFit(GraspProblem& problem, const PalmPoint& start, const SolveLimits& limits) {
+  GRASP_CHECK_LOGIC(!problem.free_orientation(), "the contact fit keeps the orientation fixed");
   const int n = problem.num_x() - 1;  // every unknown but t
   const int m = 3 * problem.num_targets();
   std::vector<int> rows(problem.nnz_jacobian()), cols(problem.nnz_jacobian());
   problem.JacobianStructure(rows.data(), cols.data());
   std::vector<double> x(problem.num_x()), trial(problem.num_x()), g(problem.num_g()), values(rows.size());
-  problem.Pack(start.p_WL, start.q, start.t, x.data());
+  problem.Pack(start, x.data());
 
   Eigen::VectorXd r(m);
   Eigen::MatrixXd J(m, n);
@@ -55,7 +57,7 @@ SolveOutcome SolveByContactFit(GraspProblem& problem, const PalmPoint& start, co
     residual(x);
     if (!improved) break;
   }
-  problem.Unpack(x.data(), out.x.p_WL, out.x.q, out.x.t);
+  problem.Unpack(x.data(), out.x);
   out.x.t = HandDexterity(problem.model(), problem.model().JointPositions(out.x.q));
   // The fit has no optimality of its own: it converged when the contacts are met.
   out.converged = out.termination == Termination::kConverged && std::sqrt(cost) <= 1e-9;

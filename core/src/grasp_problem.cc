@@ -1,16 +1,46 @@
 #include "grasp_problem.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
+#include <cmath>
 
 #include "check.h"
 
 namespace grasp {
+namespace {
 
-GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL,
+// Q(v)·b and its derivatives in v, with w = √(1 − vᵀv) (grasp_problem.h):
+//   Q(v)·b = (1 − 2vᵀv)·b + 2v·(vᵀb) + 2w·(v × b).
+Eigen::Vector3d RotationDerivative(const Eigen::Vector3d& v, double w, int i, const Eigen::Vector3d& b) {
+  const Eigen::Vector3d e = Eigen::Vector3d::Unit(i);
+  const double w_i = -v[i] / w;
+  return -4.0 * v[i] * b + 2.0 * e * v.dot(b) + 2.0 * v * b[i] + 2.0 * w_i * v.cross(b) + 2.0 * w * e.cross(b);
+}
+
+Eigen::Vector3d RotationSecondDerivative(const Eigen::Vector3d& v, double w, int i, int j,
+                                         const Eigen::Vector3d& b) {
+  const Eigen::Vector3d e_i = Eigen::Vector3d::Unit(i), e_j = Eigen::Vector3d::Unit(j);
+  const double delta = i == j ? 1.0 : 0.0;
+  const double w_i = -v[i] / w, w_j = -v[j] / w;
+  const double w_ij = -delta / w - v[i] * v[j] / (w * w * w);
+  return -4.0 * delta * b + 2.0 * e_i * b[j] + 2.0 * e_j * b[i] + 2.0 * w_ij * v.cross(b) +
+         2.0 * w_i * e_j.cross(b) + 2.0 * w_j * e_i.cross(b);
+}
+
+Eigen::Matrix3d RotationOf(const Eigen::Vector3d& v, double w) {
+  Eigen::Matrix3d cross;
+  cross << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return (1.0 - 2.0 * v.squaredNorm()) * Eigen::Matrix3d::Identity() + 2.0 * v * v.transpose() + 2.0 * w * cross;
+}
+
+}  // namespace
+
+GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
                            const std::vector<FingerTarget>& targets, const Eigen::VectorXd& q_fixed,
-                           const Eigen::VectorXd* q_ref, double step)
+                           const Eigen::VectorXd* q_ref, double step, double orientation_bound)
     : model_(model),
-      R_WL_(R_WL),
+      R_ref_(R_ref),
+      R_(R_ref),
       targets_(targets),
       x_of_var_(model.num_variables(), -1),
       q_(q_fixed),
@@ -18,16 +48,23 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL,
       fk_(targets.size(), FingerKinematics(model)),
       H_chain_(model.max_chain_length(), model.max_chain_length()) {
   GRASP_CHECK_LOGIC(q_fixed.size() == model.num_variables(), "q_fixed has the wrong size");
+  GRASP_CHECK_LOGIC(orientation_bound >= 0.0 && orientation_bound <= kMaxOrientationChange,
+                    "orientation bound " << orientation_bound << " outside [0, " << kMaxOrientationChange << "]");
   if (q_ref != nullptr && step > 0.0) {
     GRASP_CHECK_LOGIC(q_ref->size() == model.num_variables(), "q_ref has the wrong size");
     q_ref_ = *q_ref;
     step_ = step;
   }
+  if (orientation_bound > 0.0) {
+    orientation_bound_ = orientation_bound;
+    max_v_ = std::sin(0.5 * orientation_bound);
+    q0_ = 7;
+  }
   for (const FingerTarget& t : targets_)
     for (int v : model_.fingers()[t.finger].variables) x_of_var_[v] = 0;
   for (int v = 0; v < model_.num_variables(); ++v) {
     if (x_of_var_[v] == 0) {
-      x_of_var_[v] = 3 + static_cast<int>(active_.size());
+      x_of_var_[v] = q0_ + static_cast<int>(active_.size());
       active_.push_back(v);
     }
   }
@@ -35,11 +72,17 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL,
     if (x_of_var_[model_.joints()[i].variable] >= 0) dex_joints_.push_back(i);
   const int t_index = num_x() - 1;
 
-  // Jacobian structure: contact rows, then dexterity rows.
+  // Jacobian structure: contact rows, the angle row, dexterity rows, step rows.
   for (int k = 0; k < num_targets(); ++k) {
     for (int a = 0; a < 3; ++a) {
       jac_rows_.push_back(3 * k + a);
       jac_cols_.push_back(a);
+    }
+    for (int i = 0; i < (free_orientation() ? 3 : 0); ++i) {
+      for (int a = 0; a < 3; ++a) {
+        jac_rows_.push_back(3 * k + a);
+        jac_cols_.push_back(3 + i);
+      }
     }
     for (int v : model_.fingers()[targets_[k].finger].variables) {
       for (int a = 0; a < 3; ++a) {
@@ -48,58 +91,95 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL,
       }
     }
   }
+  if (free_orientation()) {
+    for (int c = 3; c < 7; ++c) {
+      jac_rows_.push_back(3 * num_targets());
+      jac_cols_.push_back(c);
+    }
+  }
   for (size_t d = 0; d < dex_joints_.size(); ++d) {
     const int x = x_of_var_[model_.joints()[dex_joints_[d]].variable];
     for (int s = 0; s < 2; ++s) {
-      const int row = 3 * num_targets() + 2 * static_cast<int>(d) + s;
+      const int row = first_dexterity_row() + 2 * static_cast<int>(d) + s;
       jac_rows_.push_back(row);
       jac_cols_.push_back(x);
       jac_rows_.push_back(row);
       jac_cols_.push_back(t_index);
     }
   }
-
-  const int first_step_row = 3 * num_targets() + 2 * static_cast<int>(dex_joints_.size());
   for (int r = 0; r < num_step_rows(); ++r) {
-    jac_rows_.push_back(first_step_row + r);
-    jac_cols_.push_back(3 + r / 2);
+    jac_rows_.push_back(first_step_row() + r);
+    jac_cols_.push_back(q0_ + r / 2);
   }
 
-  // Hessian structure: pairs of active variables that move the same targeted finger.
+  // Hessian structure: pairs of active variables that move the same targeted finger; with a free
+  // orientation also the rotation parameters among themselves and with those variables, and u.
   hess_index_ = Eigen::MatrixXi::Constant(num_x(), num_x(), -1);
-  x_last_.resize(static_cast<Eigen::Index>(active_.size()));
+  x_last_.resize(num_x() - 4);
+  const auto add = [&](int a, int b) {
+    const int r = std::max(a, b), c = std::min(a, b);
+    if (hess_index_(r, c) < 0) {
+      hess_index_(r, c) = static_cast<int>(hess_rows_.size());
+      hess_rows_.push_back(r);
+      hess_cols_.push_back(c);
+    }
+  };
   for (const FingerTarget& t : targets_) {
     const auto& vars = model_.fingers()[t.finger].variables;
-    for (int a : vars) {
-      for (int b : vars) {
-        const int r = std::max(x_of_var_[a], x_of_var_[b]);
-        const int c = std::min(x_of_var_[a], x_of_var_[b]);
-        if (hess_index_(r, c) < 0) {
-          hess_index_(r, c) = static_cast<int>(hess_rows_.size());
-          hess_rows_.push_back(r);
-          hess_cols_.push_back(c);
-        }
-      }
-    }
+    for (int a : vars)
+      for (int b : vars) add(x_of_var_[a], x_of_var_[b]);
+  }
+  if (free_orientation()) {
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j <= i; ++j) add(3 + i, 3 + j);
+    add(6, 6);
+    for (const FingerTarget& t : targets_)
+      for (int a : model_.fingers()[t.finger].variables)
+        for (int i = 0; i < 3; ++i) add(x_of_var_[a], 3 + i);
   }
 }
 
-void GraspProblem::Pack(const Eigen::Vector3d& p_WL, const Eigen::VectorXd& q, double t, double* x) const {
-  for (int a = 0; a < 3; ++a) x[a] = p_WL[a];
-  for (size_t i = 0; i < active_.size(); ++i) x[3 + i] = q[active_[i]];
-  x[num_x() - 1] = t;
+Eigen::Matrix3d RotationFromParameter(const Eigen::Matrix3d& R_ref, const Eigen::Vector3d& v) {
+  return R_ref * RotationOf(v, std::sqrt(std::max(0.0, 1.0 - v.squaredNorm())));
 }
 
-void GraspProblem::Unpack(const double* x, Eigen::Vector3d& p_WL, Eigen::VectorXd& q, double& t) const {
-  p_WL << x[0], x[1], x[2];
-  q = q_;
-  for (size_t i = 0; i < active_.size(); ++i) q[active_[i]] = x[3 + i];
-  t = x[num_x() - 1];
+Eigen::Vector3d RotationParameter(const Eigen::Matrix3d& R_ref, const Eigen::Matrix3d& R) {
+  Eigen::Quaterniond q(Eigen::Matrix3d(R_ref.transpose() * R));
+  q.normalize();
+  return q.w() >= 0.0 ? Eigen::Vector3d(q.vec()) : Eigen::Vector3d(-q.vec());
+}
+
+Eigen::Matrix3d GraspProblem::Orientation(const Eigen::Vector3d& v) const {
+  return free_orientation() ? RotationFromParameter(R_ref_, v) : R_ref_;
+}
+
+Eigen::Vector3d GraspProblem::WithinBound(const Eigen::Vector3d& v) const {
+  if (!free_orientation()) return Eigen::Vector3d::Zero();
+  return v.norm() > max_v_ ? Eigen::Vector3d(v * (max_v_ / v.norm())) : v;
+}
+
+void GraspProblem::Pack(const PalmPoint& point, double* x) const {
+  for (int a = 0; a < 3; ++a) x[a] = point.p_WL[a];
+  if (free_orientation()) {
+    const Eigen::Vector3d v = WithinBound(point.rotation);
+    for (int a = 0; a < 3; ++a) x[3 + a] = v[a];
+    x[6] = std::sqrt(std::max(0.0, max_v_ * max_v_ - v.squaredNorm()));
+  }
+  for (size_t i = 0; i < active_.size(); ++i) x[q0_ + i] = point.q[active_[i]];
+  x[num_x() - 1] = point.t;
+}
+
+void GraspProblem::Unpack(const double* x, PalmPoint& point) const {
+  point.p_WL << x[0], x[1], x[2];
+  point.rotation = free_orientation() ? Eigen::Vector3d(x[3], x[4], x[5]) : Eigen::Vector3d::Zero();
+  point.q = q_;
+  for (size_t i = 0; i < active_.size(); ++i) point.q[active_[i]] = x[q0_ + i];
+  point.t = x[num_x() - 1];
 }
 
 void GraspProblem::ConstraintBounds(double* g_l, double* g_u, double infinity) const {
-  for (int r = 0; r < 3 * num_targets(); ++r) g_l[r] = g_u[r] = 0.0;
-  for (int r = 3 * num_targets(); r < num_g(); ++r) {
+  for (int r = 0; r < num_equalities(); ++r) g_l[r] = g_u[r] = 0.0;
+  for (int r = num_equalities(); r < num_g(); ++r) {
     g_l[r] = -infinity;
     g_u[r] = 1.0;
   }
@@ -107,34 +187,50 @@ void GraspProblem::ConstraintBounds(double* g_l, double* g_u, double infinity) c
 
 void GraspProblem::Update(const double* x) {
   // Solvers ask for values, Jacobian and Hessian at the same point one after the other.
-  // Only the joint variables matter (slots 3 .. num_x() − 2).
+  // Only the rotation and joint variables matter (slots 3 .. num_x() − 2).
   const double* first = x + 3;
   const double* last = x + num_x() - 1;
   if (have_x_ && std::equal(first, last, x_last_.data())) return;
   std::copy(first, last, x_last_.data());
   have_x_ = true;
-  for (size_t i = 0; i < active_.size(); ++i) q_[active_[i]] = x[3 + i];
+  for (size_t i = 0; i < active_.size(); ++i) q_[active_[i]] = x[q0_ + i];
   model_.JointPositions(q_, theta_);
   for (int k = 0; k < num_targets(); ++k) ComputeFingerKinematics(model_, targets_[k].finger, theta_, fk_[k]);
+  if (free_orientation()) {
+    v_ << x[3], x[4], x[5];
+    w_ = std::sqrt(1.0 - v_.squaredNorm());  // NaN beyond |v| = 1: no rotation there, and the solvers back off
+    R_ = R_ref_ * RotationOf(v_, w_);
+  }
+}
+
+Eigen::Vector3d GraspProblem::VariableColumn(int k, int variable) const {
+  const Finger& f = model_.fingers()[targets_[k].finger];
+  Eigen::Vector3d column = Eigen::Vector3d::Zero();
+  for (int c = 0; c < fk_[k].size; ++c) {
+    const Joint& j = model_.joints()[f.chain[c]];
+    if (j.variable == variable) column += j.multiplier * fk_[k].J_LT.col(c);
+  }
+  return column;
 }
 
 void GraspProblem::Constraints(const double* x, double* g) {
   Update(x);
   const Eigen::Vector3d p(x[0], x[1], x[2]);
   for (int k = 0; k < num_targets(); ++k)
-    Eigen::Map<Eigen::Vector3d>(g + 3 * k) = p + R_WL_ * fk_[k].p_LT - targets_[k].p_WC;
+    Eigen::Map<Eigen::Vector3d>(g + 3 * k) = p + R_ * fk_[k].p_LT - targets_[k].p_WC;
+  if (free_orientation())
+    g[3 * num_targets()] = (v_.squaredNorm() + x[6] * x[6]) / (max_v_ * max_v_) - 1.0;
   const double t = x[num_x() - 1];
   for (size_t d = 0; d < dex_joints_.size(); ++d) {
     const Joint& j = model_.joints()[dex_joints_[d]];
     const double s = (theta_[dex_joints_[d]] - j.mid()) / j.half_range();
-    g[3 * num_targets() + 2 * d] = t + s;
-    g[3 * num_targets() + 2 * d + 1] = t - s;
+    g[first_dexterity_row() + 2 * d] = t + s;
+    g[first_dexterity_row() + 2 * d + 1] = t - s;
   }
-  const int first_step_row = 3 * num_targets() + 2 * static_cast<int>(dex_joints_.size());
   for (int r = 0; r < num_step_rows(); r += 2) {
-    const double u = (x[3 + r / 2] - q_ref_[active_[r / 2]]) / step_;
-    g[first_step_row + r] = u;
-    g[first_step_row + r + 1] = -u;
+    const double u = (x[q0_ + r / 2] - q_ref_[active_[r / 2]]) / step_;
+    g[first_step_row() + r] = u;
+    g[first_step_row() + r + 1] = -u;
   }
 }
 
@@ -148,16 +244,19 @@ void GraspProblem::JacobianValues(const double* x, double* values) {
   int e = 0;
   for (int k = 0; k < num_targets(); ++k) {
     for (int a = 0; a < 3; ++a) values[e++] = 1.0;
-    const Finger& f = model_.fingers()[targets_[k].finger];
-    for (int v : f.variables) {
-      Eigen::Vector3d column = Eigen::Vector3d::Zero();
-      for (int c = 0; c < fk_[k].size; ++c) {
-        const Joint& j = model_.joints()[f.chain[c]];
-        if (j.variable == v) column += j.multiplier * fk_[k].J_LT.col(c);
-      }
-      Eigen::Map<Eigen::Vector3d>(values + e) = R_WL_ * column;
+    for (int i = 0; i < (free_orientation() ? 3 : 0); ++i) {
+      Eigen::Map<Eigen::Vector3d>(values + e) = R_ref_ * RotationDerivative(v_, w_, i, fk_[k].p_LT);
       e += 3;
     }
+    for (int v : model_.fingers()[targets_[k].finger].variables) {
+      Eigen::Map<Eigen::Vector3d>(values + e) = R_ * VariableColumn(k, v);
+      e += 3;
+    }
+  }
+  if (free_orientation()) {
+    const double scale = 2.0 / (max_v_ * max_v_);
+    for (int a = 0; a < 3; ++a) values[e++] = scale * v_[a];
+    values[e++] = scale * x[6];
   }
   for (int joint : dex_joints_) {
     const Joint& j = model_.joints()[joint];
@@ -179,7 +278,8 @@ void GraspProblem::HessianValues(const double* x, const double* lambda, double* 
   Update(x);
   std::fill(values, values + nnz_hessian(), 0.0);
   for (int k = 0; k < num_targets(); ++k) {
-    const Eigen::Vector3d lambda_L = R_WL_.transpose() * Eigen::Map<const Eigen::Vector3d>(lambda + 3 * k);
+    const Eigen::Map<const Eigen::Vector3d> lambda_W(lambda + 3 * k);
+    const Eigen::Vector3d lambda_L = R_.transpose() * lambda_W;
     const int finger = targets_[k].finger;
     const int n = fk_[k].size;
     ContractedFingertipHessian(fk_[k], model_, finger, lambda_L, H_chain_.topLeftCorner(n, n));
@@ -194,6 +294,22 @@ void GraspProblem::HessianValues(const double* x, const double* lambda, double* 
         values[hess_index_(xc, xd)] += jc.multiplier * jd.multiplier * H_chain_(c, d);
       }
     }
+    if (!free_orientation()) continue;
+    // λᵀ R_ref ∂²(Q(v) p_LT)/∂v_i∂v_j and λᵀ R_ref ∂(Q(v) ∂p_LT/∂q_a)/∂v_i.
+    const Eigen::Vector3d lambda_Q = R_ref_.transpose() * lambda_W;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j <= i; ++j)
+        values[hess_index_(3 + i, 3 + j)] += lambda_Q.dot(RotationSecondDerivative(v_, w_, i, j, fk_[k].p_LT));
+    for (int v : model_.fingers()[finger].variables) {
+      const Eigen::Vector3d column = VariableColumn(k, v);
+      for (int i = 0; i < 3; ++i)
+        values[hess_index_(x_of_var_[v], 3 + i)] += lambda_Q.dot(RotationDerivative(v_, w_, i, column));
+    }
+  }
+  if (free_orientation()) {
+    const double angle_term = 2.0 * lambda[3 * num_targets()] / (max_v_ * max_v_);
+    for (int i = 0; i < 3; ++i) values[hess_index_(3 + i, 3 + i)] += angle_term;
+    values[hess_index_(6, 6)] += angle_term;
   }
 }
 

@@ -1,12 +1,19 @@
 #pragma once
 
-// The epigraph NLP of ARCHITECTURE.md §2 with the palm orientation fixed (private to the core):
+// The epigraph NLP of ARCHITECTURE.md §2 (private to the core), the palm orientation fixed or free:
 //
-//   x = [p_WL (3) | q_a (active variables) | t],   minimise −t
-//   contact rows (3 per target):   p_WL + R_WL · p_LT(q) − p_WC = 0
+//   x = [p_WL (3) | v (3), u (1): free orientation only | q_a (active variables) | t],  minimise −t
+//   contact rows (3 per target):   p_WL + R(v) · p_LT(q) − p_WC = 0
+//   angle row (free orientation):  (vᵀv + u²) / sin²(b/2) − 1 = 0
 //   dexterity rows (2 per joint):  t + (θ_i − θ_m,i)/Δθ_i ≤ 1,  t − (θ_i − θ_m,i)/Δθ_i ≤ 1
 //   step rows (2 per active variable, only with a step bound b about q_ref, for streams):
 //                                  ±(q_v − q_ref,v)/b ≤ 1
+//
+// R(v) = R_ref · Q(v): R_ref is the given orientation (the human palm's, through the palm frame),
+// Q(v) the rotation whose unit quaternion is (w, v), w = √(1 − vᵀv) > 0 — a minimal parametrisation
+// about R_ref, smooth for |v| < 1, with angle(Q) = 2·asin|v|. So angle(Q) ≤ b ⟺ |v| ≤ sin(b/2),
+// written as an equality with the slack u so that every inequality row stays linear (the dense
+// interior-point method relies on it). With the orientation fixed, v and u are absent and R = R_ref.
 //
 // Active variables are those that move a targeted finger; the others stay fixed (their joints
 // are evaluated in DXT afterwards). Joint limits are not bounds: DXT < 0 outside them, so
@@ -17,30 +24,48 @@
 
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
+#include "grasp/planner.h"
+#include "solver_common.h"
 
 namespace grasp {
+
+/// R_ref · Q(v) (|v| ≤ 1).
+[[nodiscard]] Eigen::Matrix3d RotationFromParameter(const Eigen::Matrix3d& R_ref, const Eigen::Vector3d& v);
+/// The v with R = R_ref · Q(v), w ≥ 0 (the shorter way from R_ref).
+[[nodiscard]] Eigen::Vector3d RotationParameter(const Eigen::Matrix3d& R_ref, const Eigen::Matrix3d& R);
 
 class GraspProblem {
  public:
   /// With step > 0, every active variable stays within `step` of q_ref (size num_variables).
-  GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_WL, const std::vector<FingerTarget>& targets,
-               const Eigen::VectorXd& q_fixed, const Eigen::VectorXd* q_ref = nullptr, double step = 0.0);
+  /// With orientation_bound > 0 (rad, at most kMaxOrientationChange: Q(v) is singular at π), the
+  /// orientation is free within that angle of R_ref.
+  GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref, const std::vector<FingerTarget>& targets,
+               const Eigen::VectorXd& q_fixed, const Eigen::VectorXd* q_ref = nullptr, double step = 0.0,
+               double orientation_bound = 0.0);
 
-  [[nodiscard]] int num_x() const { return 4 + static_cast<int>(active_.size()); }
+  [[nodiscard]] bool free_orientation() const { return orientation_bound_ > 0.0; }
+  [[nodiscard]] int num_x() const { return q0_ + static_cast<int>(active_.size()) + 1; }
+  /// Equality rows first: 3 per target, then the angle row of a free orientation.
+  [[nodiscard]] int num_equalities() const { return 3 * num_targets() + (free_orientation() ? 1 : 0); }
   [[nodiscard]] int num_g() const {
-    return 3 * num_targets() + 2 * static_cast<int>(dex_joints_.size()) + num_step_rows();
+    return num_equalities() + 2 * static_cast<int>(dex_joints_.size()) + num_step_rows();
   }
   [[nodiscard]] int num_step_rows() const { return step_ > 0.0 ? 2 * static_cast<int>(active_.size()) : 0; }
   [[nodiscard]] int num_targets() const { return static_cast<int>(targets_.size()); }
   [[nodiscard]] int nnz_jacobian() const { return static_cast<int>(jac_rows_.size()); }
   [[nodiscard]] int nnz_hessian() const { return static_cast<int>(hess_rows_.size()); }
   [[nodiscard]] const HandModel& model() const { return model_; }
-  [[nodiscard]] const Eigen::Matrix3d& R_WL() const { return R_WL_; }
+  [[nodiscard]] const Eigen::Matrix3d& R_ref() const { return R_ref_; }
   [[nodiscard]] const std::vector<FingerTarget>& targets() const { return targets_; }
+  /// The palm orientation at rotation parameter v: R_ref · Q(v) (R_ref when fixed).
+  [[nodiscard]] Eigen::Matrix3d Orientation(const Eigen::Vector3d& v) const;
+  /// v scaled back onto the bound |v| ≤ sin(b/2) when beyond it (0 when the orientation is fixed).
+  [[nodiscard]] Eigen::Vector3d WithinBound(const Eigen::Vector3d& v) const;
 
-  void Pack(const Eigen::Vector3d& p_WL, const Eigen::VectorXd& q, double t, double* x) const;
-  /// q gets every variable (fixed ones from q_fixed).
-  void Unpack(const double* x, Eigen::Vector3d& p_WL, Eigen::VectorXd& q, double& t) const;
+  /// A start's rotation parameter outside the bound is scaled back onto it.
+  void Pack(const PalmPoint& point, double* x) const;
+  /// q gets every variable (fixed ones from q_fixed); rotation is 0 when the orientation is fixed.
+  void Unpack(const double* x, PalmPoint& point) const;
 
   void ConstraintBounds(double* g_l, double* g_u, double infinity) const;
   void Constraints(const double* x, double* g);
@@ -51,12 +76,22 @@ class GraspProblem {
   void HessianValues(const double* x, const double* lambda, double* values);
 
  private:
-  void Update(const double* x);  // θ and fingertip kinematics at x
+  void Update(const double* x);  // θ, fingertip kinematics and the orientation at x
+  /// Σ multiplier · ∂p_LT/∂θ over target k's chain joints driven by `variable` (after Update).
+  [[nodiscard]] Eigen::Vector3d VariableColumn(int k, int variable) const;
+  int first_dexterity_row() const { return num_equalities(); }
+  int first_step_row() const { return num_equalities() + 2 * static_cast<int>(dex_joints_.size()); }
 
   const HandModel& model_;
-  Eigen::Matrix3d R_WL_;
+  Eigen::Matrix3d R_ref_;
+  double orientation_bound_ = 0.0;
+  double max_v_ = 0.0;           // sin(b/2)
+  int q0_ = 3;                   // x index of the first active variable
+  Eigen::Matrix3d R_;            // R(v) at the last x
+  Eigen::Vector3d v_ = Eigen::Vector3d::Zero();
+  double w_ = 1.0;
   std::vector<FingerTarget> targets_;
-  std::vector<int> active_;      // hand variable of each x slot 3..
+  std::vector<int> active_;      // hand variable of each x slot q0_..
   std::vector<int> x_of_var_;    // x index of each hand variable, or -1
   std::vector<int> dex_joints_;  // joints driven by active variables
   Eigen::VectorXd q_;            // every variable
@@ -66,7 +101,7 @@ class GraspProblem {
   std::vector<int> jac_rows_, jac_cols_;
   std::vector<int> hess_rows_, hess_cols_;
   Eigen::MatrixXi hess_index_;  // (row ≥ col) → position in values, or -1
-  Eigen::VectorXd x_last_;       // the point θ and fk_ were computed at
+  Eigen::VectorXd x_last_;       // the point θ, fk_ and R_ were computed at (slots 3 .. t)
   Eigen::VectorXd q_ref_;        // step rows: the reference posture
   double step_ = 0.0;
   bool have_x_ = false;

@@ -26,7 +26,7 @@ class DenseProblem {
   explicit DenseProblem(GraspProblem& problem)
       : p_(problem),
         n(problem.num_x()),
-        me(3 * problem.num_targets()),
+        me(problem.num_equalities()),
         mi(problem.num_g() - me),
         jac_rows_(problem.nnz_jacobian()),
         jac_cols_(problem.nnz_jacobian()),
@@ -159,7 +159,7 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
       grad_L(n), x_trial(n), c_trial(me), s_trial(mi), rhs(nz), tmp(n), dx_soc(n);
   grad_f[t_index] = -1.0;
 
-  problem.Pack(start.p_WL, start.q, start.t, x.data());
+  problem.Pack(start, x.data());
   dp.Jacobians(x, J, &A);
   const LinearRows rows(A, t_index);
   dp.Values(x, c, s);
@@ -335,7 +335,7 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
     // Keep z within a factor of the barrier's own multipliers μ/s (Ipopt's κ_Σ safeguard).
     for (int i = 0; i < mi; ++i) z[i] = std::clamp(z[i], mu / (1e10 * s[i]), 1e10 * mu / s[i]);
   }
-  problem.Unpack(x.data(), out.x.p_WL, out.x.q, out.x.t);
+  problem.Unpack(x.data(), out.x);
   return out;
 }
 

@@ -45,7 +45,7 @@ class GraspTnlp final : public Ipopt::TNLP {
   bool get_starting_point(Ipopt::Index, bool init_x, Ipopt::Number* x, bool init_z, Ipopt::Number*,
                           Ipopt::Number*, Ipopt::Index, bool init_lambda, Ipopt::Number*) override {
     if (!init_x || init_z || init_lambda) return false;
-    problem_.Pack(start_.p_WL, start_.q, start_.t, x);
+    problem_.Pack(start_, x);
     return true;
   }
 
@@ -103,7 +103,7 @@ class GraspTnlp final : public Ipopt::TNLP {
                          const Ipopt::Number*, const Ipopt::Number*, Ipopt::Index, const Ipopt::Number*,
                          const Ipopt::Number*, Ipopt::Number, const Ipopt::IpoptData*,
                          Ipopt::IpoptCalculatedQuantities*) override {
-    problem_.Unpack(x, outcome_.x.p_WL, outcome_.x.q, outcome_.x.t);
+    problem_.Unpack(x, outcome_.x);
     outcome_.converged = status == Ipopt::SUCCESS || status == Ipopt::STOP_AT_ACCEPTABLE_POINT;
     switch (status) {
       case Ipopt::USER_REQUESTED_STOP:

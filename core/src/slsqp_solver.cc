@@ -15,7 +15,7 @@ class Evaluator {
       : problem_(problem),
         limits_(limits),
         n_(problem.num_x()),
-        m_eq_(3 * problem.num_targets()),
+        m_eq_(problem.num_equalities()),
         rows_(problem.nnz_jacobian()),
         cols_(problem.nnz_jacobian()),
         values_(problem.nnz_jacobian()),
@@ -103,7 +103,7 @@ SolveOutcome SolveWithSlsqp(GraspProblem& problem, const PalmPoint& start, const
   opt.set_maxeval(std::max(10, limits.max_iterations));
 
   std::vector<double> x(n);
-  problem.Pack(start.p_WL, start.q, start.t, x.data());
+  problem.Pack(start, x.data());
   nlopt::result result = nlopt::FAILURE;
   double f = 0.0;
   try {
@@ -115,7 +115,7 @@ SolveOutcome SolveWithSlsqp(GraspProblem& problem, const PalmPoint& start, const
   } catch (const std::runtime_error&) {  // nlopt's generic failure
     result = nlopt::FAILURE;
   }
-  problem.Unpack(x.data(), out.x.p_WL, out.x.q, out.x.t);
+  problem.Unpack(x.data(), out.x);
   out.iterations = opt.get_numevals();
   out.converged = result == nlopt::SUCCESS || result == nlopt::FTOL_REACHED ||
                   result == nlopt::XTOL_REACHED || result == nlopt::STOPVAL_REACHED;

@@ -24,11 +24,13 @@ struct SolveLimits {
   }
 };
 
-/// A point of the palm problem: palm link position in world, every hand variable, epigraph t.
+/// A point of the palm problem: palm link position in world, every hand variable, epigraph t, and
+/// with a free orientation its rotation parameter v about the reference (grasp_problem.h).
 struct PalmPoint {
   Eigen::Vector3d p_WL = Eigen::Vector3d::Zero();
   Eigen::VectorXd q;
   double t = 0.0;
+  Eigen::Vector3d rotation = Eigen::Vector3d::Zero();
 };
 
 struct SolveOutcome {

@@ -52,8 +52,18 @@ void BM_FingerKinematics(benchmark::State& state, int finger) {
   }
 }
 
-void BM_PlanPaper(benchmark::State& state, Solver solver) {
+// orientation_bound > 0: ORIENTATION_MODE_FREE within that angle (rad).
+PlanRequest PaperRequest(double orientation_bound) {
   PlanRequest request = testing::PaperScenario();
+  if (orientation_bound > 0.0) {
+    request.options.orientation = Orientation::kFree;
+    request.options.max_orientation_change = orientation_bound;
+  }
+  return request;
+}
+
+void BM_PlanPaper(benchmark::State& state, Solver solver, double orientation_bound = 0.0) {
+  PlanRequest request = PaperRequest(orientation_bound);
   request.options.solver = solver;
   double dexterity = 0.0;
   for (auto _ : state) {
@@ -78,7 +88,7 @@ void RunWarm(benchmark::State& state, const HandModel& hand, const PlanRequest& 
     for (size_t c = 0; c < request.contacts.size(); ++c)
       request.contacts[c].p_WC = base.contacts[c].p_WC + offset;
     request.human.X_WH.translation() = base.human.X_WH.translation() + offset;
-    request.options.warm_start = WarmStart{previous.X_WL.translation(), previous.q};
+    request.options.warm_start = WarmStart{previous.X_WL.translation(), previous.q, previous.X_WL.linear()};
     previous = PlanGrasp(hand, request);
     optimal += previous.status == PlanStatus::kOptimal;
     starts += previous.stats.starts;
@@ -89,8 +99,8 @@ void RunWarm(benchmark::State& state, const HandModel& hand, const PlanRequest& 
 }
 
 // The paper's scenario on the BH-3.
-void BM_PlanWarm(benchmark::State& state, Solver solver) {
-  RunWarm(state, *Bh3(), testing::PaperScenario(), solver);
+void BM_PlanWarm(benchmark::State& state, Solver solver, double orientation_bound = 0.0) {
+  RunWarm(state, *Bh3(), PaperRequest(orientation_bound), solver);
 }
 
 // Distinct random cases per repetition: 5 repetitions of the fast path cover all 1,000 cases; Ipopt
@@ -195,8 +205,17 @@ BENCHMARK_CAPTURE(BM_PlanPaper, ipopt, Solver::kIpopt)
 BENCHMARK_CAPTURE(BM_PlanPaper, penalty, Solver::kPenalty)
     ->Name("PlanGrasp/bh3/penalty/cold/paper")
     ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanPaper, auto_free, Solver::kAuto, 0.3)
+    ->Name("PlanGrasp/bh3/auto/cold/paper/free")
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanPaper, ipopt_free, Solver::kIpopt, 0.3)
+    ->Name("PlanGrasp/bh3/ipopt/cold/paper/free")
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PlanWarm, auto, Solver::kAuto) -> Name("PlanGrasp/bh3/auto/warm")
     -> Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_PlanWarm, auto_free, Solver::kAuto, 0.3)
+    ->Name("PlanGrasp/bh3/auto/warm/free")
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_PlanWarm, ipopt, Solver::kIpopt)
     ->Name("PlanGrasp/bh3/ipopt/warm")
     ->Unit(benchmark::kMicrosecond);

@@ -1,5 +1,6 @@
 // The NLP the solvers see (core/src/grasp_problem.h), tested directly: constraint Jacobian and
-// Lagrangian Hessian against central differences, structure consistent with values.
+// Lagrangian Hessian against central differences, structure consistent with values, with the palm
+// orientation fixed and free.
 
 #include "grasp_problem.h"
 
@@ -44,14 +45,17 @@ HandModelPtr CoupledHand() {
   return HandModel::Create(s);
 }
 
-void CheckProblem(const HandModel& hand, std::mt19937_64& rng) {
+// orientation_bound > 0: the free orientation's rotation parameters v (|v| < 0.6 < 1) and slack u too.
+void CheckProblem(const HandModel& hand, std::mt19937_64& rng, double orientation_bound = 0.0) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::vector<FingerTarget> targets;
   for (int f = 0; f < static_cast<int>(hand.fingers().size()); ++f)
     targets.push_back({f, Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.1});
   const Eigen::Matrix3d R = testing::RandomRotation(rng);
-  GraspProblem problem(hand, R, targets, hand.MidRangeVariables());
+  GraspProblem problem(hand, R, targets, hand.MidRangeVariables(), nullptr, 0.0, orientation_bound);
   const int n = problem.num_x(), m = problem.num_g();
+  ASSERT_EQ(problem.free_orientation(), orientation_bound > 0.0);
+  ASSERT_EQ(problem.num_equalities(), 3 * problem.num_targets() + (orientation_bound > 0.0 ? 1 : 0));
 
   std::vector<int> jr(problem.nnz_jacobian()), jc(problem.nnz_jacobian());
   problem.JacobianStructure(jr.data(), jc.data());
@@ -68,6 +72,8 @@ void CheckProblem(const HandModel& hand, std::mt19937_64& rng) {
   for (int sample = 0; sample < 10; ++sample) {
     std::vector<double> x(n), lambda(m);
     for (double& v : x) v = u(rng);
+    if (orientation_bound > 0.0)
+      for (int i = 3; i < 6; ++i) x[i] *= 0.34;  // |v| < 0.6
     for (double& v : lambda) v = u(rng);
     std::vector<double> jv(jr.size()), hv(hr.size());
     problem.JacobianValues(x.data(), jv.data());
@@ -116,6 +122,43 @@ TEST(GraspProblem, DerivativesMatchCentralDifferences) {
   std::mt19937_64 rng(11);
   CheckProblem(*MakeBh3Hand(), rng);
   CheckProblem(*CoupledHand(), rng);
+}
+
+TEST(GraspProblem, FreeOrientationDerivativesMatchCentralDifferences) {
+  std::mt19937_64 rng(13);
+  CheckProblem(*MakeBh3Hand(), rng, 0.7);
+  CheckProblem(*CoupledHand(), rng, 2.5);
+}
+
+// R(v) = R_ref · Q(v) is a rotation at angle 2·asin|v| from R_ref; RotationParameter inverts it;
+// the packed start satisfies the angle row, with v scaled onto the bound when beyond it.
+TEST(GraspProblem, RotationParameterIsAMinimalParametrisationAboutTheReference) {
+  std::mt19937_64 rng(14);
+  std::uniform_real_distribution<double> u(-0.5, 0.5);
+  for (int i = 0; i < 50; ++i) {
+    const Eigen::Matrix3d R_ref = testing::RandomRotation(rng);
+    const Eigen::Vector3d v(u(rng), u(rng), u(rng));
+    const Eigen::Matrix3d R = RotationFromParameter(R_ref, v);
+    EXPECT_LT((R.transpose() * R - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+    EXPECT_NEAR(R.determinant(), 1.0, 1e-12);
+    EXPECT_NEAR(Eigen::AngleAxisd(Eigen::Matrix3d(R_ref.transpose() * R)).angle(), 2.0 * std::asin(v.norm()), 1e-12);
+    EXPECT_LT((RotationParameter(R_ref, R) - v).norm(), 1e-12);
+  }
+  const HandModelPtr hand = MakeBh3Hand();
+  const std::vector<FingerTarget> targets = {{0, Eigen::Vector3d(0.1, 0, 0)}};
+  const double bound = 0.4;
+  GraspProblem problem(*hand, Eigen::Matrix3d::Identity(), targets, hand->MidRangeVariables(), nullptr, 0.0, bound);
+  PalmPoint start;
+  start.q = hand->MidRangeVariables();
+  start.rotation = Eigen::Vector3d(1.0, 1.0, 0.0);  // beyond the bound
+  std::vector<double> x(problem.num_x()), g(problem.num_g());
+  problem.Pack(start, x.data());
+  problem.Constraints(x.data(), g.data());
+  EXPECT_NEAR(g[3], 0.0, 1e-12) << "angle row";
+  PalmPoint back;
+  problem.Unpack(x.data(), back);
+  EXPECT_NEAR(2.0 * std::asin(back.rotation.norm()), bound, 1e-12);
+  EXPECT_NEAR(back.rotation.x(), back.rotation.y(), 1e-15);
 }
 
 TEST(GraspProblem, SharedJointAcrossFingers) {

@@ -44,11 +44,22 @@ struct ContactPoint {
 };
 
 /// A previous answer to start from (the last frame of a stream, say): the palm link position in
-/// world and every hand variable (PlanResult::X_WL.translation() and PlanResult::q).
+/// world and every hand variable (PlanResult::X_WL.translation() and PlanResult::q), and its palm
+/// orientation (used with Orientation::kFree; the fixed orientation is the human palm's).
 struct WarmStart {
   Eigen::Vector3d p_WL = Eigen::Vector3d::Zero();
   Eigen::VectorXd q;
+  std::optional<Eigen::Matrix3d> R_WL;
 };
+
+enum class Orientation {
+  kFixed,  ///< the paper: the robot palm frame's orientation is the human palm's
+  kFree,   ///< optimised too, within PlanOptions::max_orientation_change of the human palm's
+};
+
+/// The largest PlanOptions::max_orientation_change accepted (rad): the rotation parametrisation
+/// about the human orientation is singular at π.
+inline constexpr double kMaxOrientationChange = 3.0;
 
 /// The smallest PlanOptions::max_joint_step accepted (rad or m): finer than any joint encoder.
 inline constexpr double kMinJointStep = 1e-6;
@@ -71,6 +82,12 @@ struct PlanOptions {
   /// 0 = no bound), for smooth streams. Honoured by the NLP back ends (not the penalty baseline);
   /// contacts that cannot be followed within it come back UNREACHABLE.
   double max_joint_step = 0.0;  ///< 0 or at least kMinJointStep
+  /// kFree: the palm orientation is optimised with the position, within max_orientation_change
+  /// (rad, 0 to kMaxOrientationChange; 0 = the same as kFixed) of the human palm's. The answer is
+  /// never worse than kFixed's: the free search starts from the fixed answer and keeps the better.
+  /// Not with the penalty baseline (position only).
+  Orientation orientation = Orientation::kFixed;
+  double max_orientation_change = 0.0;
 
   static constexpr int kDefaultStarts = 8;       ///< Ipopt
   static constexpr int kDefaultFastStarts = 16;   ///< the interior-point fast path (coarse to fine)
@@ -114,6 +131,8 @@ struct PlanResult {
   double dexterity = 0.0;          ///< DXT at the answer
   double initial_dexterity = 0.0;  ///< DXT at the start (negative where a joint is outside limits)
   int limiting_joint = -1;         ///< joint whose dxt equals DXT
+  /// Angle between the answer's palm frame orientation and the human palm's (rad; 0 when fixed).
+  double orientation_change = 0.0;
   std::vector<FingerOutcome> fingers;
   SolveStats stats;
   std::string message;  ///< one-line human-readable summary
