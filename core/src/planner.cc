@@ -100,6 +100,15 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
   GRASP_CHECK_ARG(std::isfinite(o.max_joint_step) && (o.max_joint_step == 0.0 || o.max_joint_step >= kMinJointStep),
                   "options.max_joint_step: expected 0 (none) or a bound >= " << kMinJointStep << ", got "
                                                                             << o.max_joint_step);
+  GRASP_CHECK_ARG(std::isfinite(o.max_orientation_change) && o.max_orientation_change >= 0.0 &&
+                      o.max_orientation_change <= kMaxOrientationChange,
+                  "options.max_orientation_change: expected 0 to " << kMaxOrientationChange << " rad, got "
+                                                                   << o.max_orientation_change);
+  GRASP_CHECK_ARG(o.orientation == Orientation::kFixed || o.solver != Solver::kPenalty,
+                  "options.orientation_mode: a free orientation needs an NLP solver (the penalty baseline "
+                  "optimises the palm position only)");
+  GRASP_CHECK_ARG(!o.warm_start || !o.warm_start->R_WL || IsRotation(*o.warm_start->R_WL),
+                  "options.warm_start.palm_pose.orientation: not a rotation");
   GRASP_CHECK_ARG(
       !o.time_budget || o.time_budget->count() > 0,
       "options.time_budget: expected a positive duration, got " << o.time_budget->count() << " ns");
@@ -109,6 +118,8 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
 struct Candidate {
   bool valid = false;
   Eigen::Vector3d p_WL = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d R_WL = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d rotation = Eigen::Vector3d::Zero();  ///< its rotation parameter (free orientation)
   Eigen::VectorXd q;
   double max_residual = 0.0;
   double dexterity = 0.0;
@@ -159,6 +170,7 @@ Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
                    const Eigen::VectorXd* q_ref = nullptr, double step = 0.0) {
   Candidate c;
   c.p_WL = outcome.x.p_WL;
+  c.R_WL = R_WL;
   c.q = outcome.x.q;
   c.converged = outcome.converged;
   c.termination = outcome.termination;
@@ -182,8 +194,6 @@ Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
   return c;
 }
 
-// More contact equations than unknowns (the palm position and the variables that move the
-// contacting fingers): the contacts fix the posture (fit_solver.h).
 // The variables that move the targeted fingers.
 std::vector<bool> UsedVariables(const HandModel& model, const std::vector<FingerTarget>& targets) {
   std::vector<bool> used(model.num_variables(), false);
@@ -192,9 +202,13 @@ std::vector<bool> UsedVariables(const HandModel& model, const std::vector<Finger
   return used;
 }
 
-bool FixesPosture(const HandModel& model, const std::vector<FingerTarget>& targets) {
+// More contact equations than unknowns (the palm position, with a free orientation its three
+// parameters, and the variables that move the contacting fingers): the contacts fix the posture
+// (fit_solver.h).
+bool FixesPosture(const HandModel& model, const std::vector<FingerTarget>& targets, bool free_orientation) {
   const std::vector<bool> used = UsedVariables(model, targets);
-  return 3 * targets.size() > 3 + static_cast<size_t>(std::count(used.begin(), used.end(), true));
+  return 3 * targets.size() >
+         (free_orientation ? 6u : 3u) + static_cast<size_t>(std::count(used.begin(), used.end(), true));
 }
 
 // The multi-start search of one set of contacts (see planner.h): returns the best answer found and
@@ -223,38 +237,52 @@ const char* BackendName(Backend b) {
 }
 
 // `first`, when given, replaces start 0 (a warm start, or the mapping's start already solved).
+// orientation_bound > 0: the orientation is free within that angle of X_WL_start's (the NLP back
+// ends; where the contacts fix even the free palm, the contact fit keeps it fixed).
 SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_start,
                          const std::vector<FingerTarget>& targets, const PlanOptions& options,
                          const SolveLimits& limits, int num_starts, Backend requested, SolveStats& stats,
-                         const PalmPoint* first = nullptr, bool warm = false) {
+                         double orientation_bound, const PalmPoint* first = nullptr, bool warm = false) {
   const bool penalty = requested == Backend::kPenalty;
-  const Eigen::Matrix3d R_WL = X_WL_start.linear();
+  const Eigen::Matrix3d R_ref = X_WL_start.linear();
   const Eigen::VectorXd q_mid = model.MidRangeVariables();
   Eigen::VectorXd lo, hi;
   model.VariableBounds(lo, hi);
   Random random(options.seed);
   // A step bound about the warm start (streams): the problem's step rows, and starts inside them.
   const Eigen::VectorXd* q_ref = StepReference(options);
-  GraspProblem problem(model, R_WL, targets, q_mid, q_ref, q_ref != nullptr ? options.max_joint_step : 0.0);
+  const bool free = !penalty && orientation_bound > 0.0;
+  const bool fit = !penalty && FixesPosture(model, targets, free);
+  GraspProblem problem(model, R_ref, targets, q_mid, q_ref, q_ref != nullptr ? options.max_joint_step : 0.0,
+                       free && !fit ? orientation_bound : 0.0);
   const std::vector<bool> used = UsedVariables(model, targets);
   const double sigma = 0.25 * model.characteristic_length();
-  const Backend backend = !penalty && FixesPosture(model, targets) ? Backend::kContactFit : requested;
+  const Backend backend = fit ? Backend::kContactFit : requested;
 
   // Start s (called in order, s = 0, 1, ...). Start 0: the mapping's palm with IK from mid-range
-  // (or `first`). Then seeded perturbations: odd starts move the palm, even starts try another IK
-  // branch from a random posture.
+  // (or `first`). Then seeded perturbations: odd starts move the palm (and turn it, uniformly
+  // within the bound, when its orientation is free), even starts try another IK branch from a
+  // random posture.
   IkOptions start_ik;  // a start need not be polished: a few iterations put it near enough
   start_ik.max_iterations = kStartIkIterations;
   const auto make_start = [&](int s) {
     PalmPoint start;
     if (s == 0 && first != nullptr) {
       start = *first;
+      start.rotation = problem.WithinBound(start.rotation);
     } else {
       Eigen::Isometry3d X_WL = X_WL_start;
       Eigen::VectorXd seed = q_mid;
       if (s > 0) {
-        if (s % 2 == 1)
+        if (s % 2 == 1) {
           X_WL.translation() += sigma * Eigen::Vector3d(random.Normal(), random.Normal(), random.Normal());
+          if (problem.free_orientation()) {  // an angle uniform in [0, b] about a random axis
+            const Eigen::Vector3d axis =
+                Eigen::Vector3d(random.Normal(), random.Normal(), random.Normal()).normalized();
+            start.rotation = std::sin(0.5 * orientation_bound * random.Uniform()) * axis;
+            X_WL.linear() = problem.Orientation(start.rotation);
+          }
+        }
         for (int v = 0; v < model.num_variables(); ++v)
           if (used[v] && lo[v] <= hi[v]) seed[v] = lo[v] + (hi[v] - lo[v]) * random.Uniform();
       }
@@ -268,7 +296,9 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   SearchOutcome out;
   const auto consider = [&](const SolveOutcome& outcome) {
     stats.iterations += outcome.iterations;
-    Candidate c = Evaluate(model, R_WL, targets, outcome, q_ref, options.max_joint_step);
+    const Eigen::Vector3d rotation = problem.WithinBound(outcome.x.rotation);
+    Candidate c = Evaluate(model, problem.Orientation(rotation), targets, outcome, q_ref, options.max_joint_step);
+    c.rotation = rotation;
     c.solver = BackendName(backend);
     if (c.BetterThan(out.best)) out.best = c;
   };
@@ -297,7 +327,7 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
           consider(SolveWithIpopt(problem, start, limits));
           break;
         case Backend::kPenalty:
-          consider(SolveWithPenalty(model, R_WL, targets, start, limits));
+          consider(SolveWithPenalty(model, R_ref, targets, start, limits));
           break;
         case Backend::kContactFit:
           consider(SolveByContactFit(problem, start, limits));
@@ -415,33 +445,54 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   const auto good = [](const Candidate& c) {
     return c.valid && c.reached() && c.dexterity >= 0.0 && c.converged;
   };
+  // Orientation::kFree: the free search starts from the fixed answer and the better answer wins,
+  // so a free orientation is never worse than the fixed one on the same request.
+  const bool free = options.orientation == Orientation::kFree && options.max_orientation_change > 0.0;
+  const double bound = free ? options.max_orientation_change : 0.0;
   SearchOutcome search;
   if (options.warm_start) {
     PalmPoint first;
     first.p_WL = options.warm_start->p_WL;
     first.q = options.warm_start->q;
-    search = MultiStart(model, mapping.X_WL, targets, options, limits, 1, primary, result.stats, &first, true);
+    if (free && options.warm_start->R_WL) first.rotation = RotationParameter(R_WL, *options.warm_start->R_WL);
+    search =
+        MultiStart(model, mapping.X_WL, targets, options, limits, 1, primary, result.stats, bound, &first, true);
   }
+  // The cold multi-start from `first` (with the orientation free within orientation_bound, or fixed).
+  // SOLVER_AUTO: where the fast path does not end converged, on every contact and within limits,
+  // Ipopt searches too and the better answer wins. A free search's answer replaces a good fixed
+  // one only if it is good too (a more dexterous answer from a solve stopped by its iteration
+  // limit would turn OPTIMAL into FEASIBLE).
+  const auto search_cold = [&](double orientation_bound, const PalmPoint& first) {
+    SearchOutcome cold = MultiStart(model, mapping.X_WL, targets, options, limits, num_starts, primary,
+                                    result.stats, orientation_bound, &first);
+    const bool keep_good = orientation_bound > 0.0 && good(search.best) && !good(cold.best);
+    if (!keep_good && (cold.best.BetterThan(search.best) || !search.best.valid)) search.best = cold.best;
+    search.stopped = cold.stopped;
+    if (options.solver == Solver::kAuto && !good(search.best) && search.stopped == Termination::kConverged &&
+        search.best.solver != std::string_view("contact-fit")) {
+      const int ipopt_starts = options.num_starts > 0 ? options.num_starts : PlanOptions::kDefaultStarts;
+      SearchOutcome fallback = MultiStart(model, mapping.X_WL, targets, options, limits, ipopt_starts,
+                                          Backend::kIpopt, result.stats, orientation_bound, &first);
+      if (fallback.best.BetterThan(search.best) || (good(fallback.best) && !good(search.best)))
+        search.best = fallback.best;
+      search.stopped = fallback.stopped;
+    }
+  };
   // Start 0 of a cold search is the mapping's palm with IK from mid-range: start_ik, computed above.
   PalmPoint mapped;
   mapped.p_WL = mapping.X_WL.translation();
   mapped.q = start_ik.q;
   if (!options.warm_start || (!good(search.best) && search.stopped == Termination::kConverged)) {
-    SearchOutcome cold =
-        MultiStart(model, mapping.X_WL, targets, options, limits, num_starts, primary, result.stats, &mapped);
-    if (cold.best.BetterThan(search.best) || !search.best.valid) search.best = cold.best;
-    search.stopped = cold.stopped;
-  }
-  // SOLVER_AUTO: where the fast path does not end converged, on every contact and within limits,
-  // Ipopt searches too and the better answer wins.
-  if (options.solver == Solver::kAuto && !good(search.best) && search.stopped == Termination::kConverged &&
-      search.best.solver != std::string_view("contact-fit")) {
-    const int ipopt_starts = options.num_starts > 0 ? options.num_starts : PlanOptions::kDefaultStarts;
-    SearchOutcome fallback = MultiStart(model, mapping.X_WL, targets, options, limits, ipopt_starts,
-                                        Backend::kIpopt, result.stats, &mapped);
-    if (fallback.best.BetterThan(search.best) || (good(fallback.best) && !good(search.best)))
-      search.best = fallback.best;
-    search.stopped = fallback.stopped;
+    search_cold(0.0, mapped);
+    if (free && search.stopped == Termination::kConverged) {
+      PalmPoint fixed = mapped;
+      if (search.best.valid) {
+        fixed.p_WL = search.best.p_WL;
+        fixed.q = search.best.q;
+      }
+      search_cold(bound, fixed);
+    }
   }
   Candidate best = search.best;
   Termination stopped = search.stopped;
@@ -462,7 +513,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
         for (size_t k : kept)
           if (k != kept[d]) subset.push_back(targets[k]);
         const SearchOutcome o = MultiStart(model, mapping.X_WL, subset, options, limits,
-                                           std::min(num_starts, kDiagnosisStarts), primary, result.stats);
+                                           std::min(num_starts, kDiagnosisStarts), primary, result.stats, 0.0);
         if (o.stopped != Termination::kConverged) stopped = o.stopped;
         if (o.best.BetterThan(best_subset)) {
           best_subset = o.best;
@@ -480,7 +531,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     for (size_t k = 0; k < targets.size(); ++k)
       if (dropped[k]) far.push_back(targets[k]);
     Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
-    X_WL.linear() = R_WL;
+    X_WL.linear() = best.R_WL;
     X_WL.translation() = best.p_WL;
     best.q = SolveFingerIk(model, X_WL, far, best.q).q;
     if (const Eigen::VectorXd* q_ref = StepReference(options))  // as close as the step bound allows
@@ -492,13 +543,21 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     const Eigen::VectorXd* q_ref = StepReference(options);  // a step bound: stay where it was
     from_start.x.p_WL = q_ref != nullptr ? options.warm_start->p_WL : mapping.X_WL.translation();
     from_start.x.q = q_ref != nullptr ? *q_ref : start_ik.q;
-    best = Evaluate(model, R_WL, targets, from_start, q_ref, options.max_joint_step);
+    // ... at the warm start's orientation too, as near as the bound allows, when it is free.
+    Eigen::Matrix3d R_start = R_WL;
+    if (q_ref != nullptr && free && options.warm_start->R_WL) {
+      const Eigen::Vector3d v = RotationParameter(R_WL, *options.warm_start->R_WL);
+      const double most = std::sin(0.5 * bound);
+      R_start = RotationFromParameter(R_WL, v.norm() > most ? Eigen::Vector3d(v * (most / v.norm())) : v);
+    }
+    best = Evaluate(model, R_start, targets, from_start, q_ref, options.max_joint_step);
     best.converged = false;
   }
 
   result.stats.solver = best.solver[0] != '\0' ? best.solver : BackendName(primary);
-  result.X_WL.linear() = R_WL;
+  result.X_WL.linear() = best.R_WL;
   result.X_WL.translation() = best.p_WL;
+  result.orientation_change = Eigen::AngleAxisd(Eigen::Matrix3d(R_WL.transpose() * best.R_WL)).angle();
   result.q = best.q;
   result.theta = model.JointPositions(best.q);
   result.dexterity = HandDexterity(model, result.theta, &result.limiting_joint);
@@ -554,6 +613,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
         msg << " " << j.name << " by " << excess << (j.type == JointType::kRevolute ? " rad;" : " m;");
     }
   }
+  if (free) msg << "; palm turned " << result.orientation_change << " rad from the human palm";
   msg << "; " << result.stats.starts << " start(s), " << result.stats.iterations << " iterations";
   if (result.termination != Termination::kConverged) msg << ", stopped: " << ToString(result.termination);
   result.message = msg.str();

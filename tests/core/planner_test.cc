@@ -152,7 +152,7 @@ TEST(Planner, WarmStartFollowsMovingContacts) {
   for (int frame = 0; frame < 30; ++frame) {
     for (ContactPoint& c : request.contacts) c.p_WC += Eigen::Vector3d(0.001, 0.0005, 0.0);
     request.human.X_WH.translation() += Eigen::Vector3d(0.001, 0.0005, 0.0);
-    request.options.warm_start = WarmStart{previous.X_WL.translation(), previous.q};
+    request.options.warm_start = WarmStart{previous.X_WL.translation(), previous.q, previous.X_WL.linear()};
     const PlanResult r = PlanGrasp(*hand, request);
     ASSERT_EQ(r.status, PlanStatus::kOptimal) << "frame " << frame << ": " << r.message;
     ExpectSound(*hand, request, r);
@@ -162,7 +162,7 @@ TEST(Planner, WarmStartFollowsMovingContacts) {
     previous = r;
   }
   EXPECT_GE(warm_only, 27);  // the warm start alone sufficed in ≥ 90 % of the frames
-  request.options.warm_start = WarmStart{Eigen::Vector3d::Zero(), Eigen::VectorXd::Zero(2)};
+  request.options.warm_start = WarmStart{Eigen::Vector3d::Zero(), Eigen::VectorXd::Zero(2), std::nullopt};
   EXPECT_THROW((void)PlanGrasp(*hand, request), std::invalid_argument);
 }
 
@@ -235,14 +235,18 @@ TEST(Planner, InvariantOnRandomReachableCases) {
 
 // Redundant fingers (four joints for a three-dimensional contact) on a real hand: the invariant
 // holds on the Allegro hand read from its URDF too.
-TEST(Planner, InvariantOnTheAllegroHand) {
+HandModelPtr AllegroHand() {
   HandDescription d;
   d.id = "allegro";
   d.urdf = testing::ReadFile(testing::SharedPath("hands/allegro_hand/allegro_hand_right.urdf"));
   d.palm_link = "base_link";
   for (const char* tip : {"link_3.0_tip", "link_7.0_tip", "link_11.0_tip", "link_15.0_tip"})
     d.fingers.push_back({tip, tip, Eigen::Vector3d::Zero()});
-  const HandModelPtr hand = LoadHand(d);
+  return LoadHand(d);
+}
+
+TEST(Planner, InvariantOnTheAllegroHand) {
+  const HandModelPtr hand = AllegroHand();
   std::mt19937_64 rng(16);
   for (int i = 0; i < 20; ++i) {
     const testing::RandomCase c = testing::MakeRandomCase(*hand, rng);
@@ -476,7 +480,7 @@ TEST(Planner, MaxJointStepBoundsTheMotionFromTheWarmStart) {
     request.options.solver = solver;
     const PlanResult first = PlanGrasp(*hand, request);
     ASSERT_EQ(first.status, PlanStatus::kOptimal);
-    request.options.warm_start = WarmStart{first.X_WL.translation(), first.q};
+    request.options.warm_start = WarmStart{first.X_WL.translation(), first.q, first.X_WL.linear()};
     request.options.max_joint_step = 0.05;
     for (ContactPoint& c : request.contacts) c.p_WC += Eigen::Vector3d(0.002, 0.0, 0.0);
     request.human.X_WH.translation() += Eigen::Vector3d(0.002, 0.0, 0.0);
@@ -495,6 +499,137 @@ TEST(Planner, MaxJointStepBoundsTheMotionFromTheWarmStart) {
   PlanRequest bad = testing::PaperScenario();
   bad.options.max_joint_step = -1.0;
   EXPECT_THROW((void)PlanGrasp(*hand, bad), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace grasp
+
+namespace grasp {
+namespace {
+
+double AngleBetween(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  return Eigen::AngleAxisd(Eigen::Matrix3d(a.transpose() * b)).angle();
+}
+
+PlanRequest Free(PlanRequest request, double bound) {
+  request.options.orientation = Orientation::kFree;
+  request.options.max_orientation_change = bound;
+  return request;
+}
+
+// The free answer: sound, turned no more than the bound from the human palm (the fixed answer's
+// orientation), and never less dexterous than the fixed answer to the same request.
+void ExpectFreeNoWorse(const HandModel& hand, const PlanRequest& request, double bound, const std::string& what,
+                       double* gain = nullptr) {
+  const PlanResult fixed = PlanGrasp(hand, request);
+  const PlanResult free = PlanGrasp(hand, Free(request, bound));
+  ASSERT_EQ(fixed.status, PlanStatus::kOptimal) << what << ": " << fixed.message;
+  ASSERT_EQ(free.status, PlanStatus::kOptimal) << what << ": " << free.message;
+  ExpectSound(hand, request, free);
+  EXPECT_GE(free.dexterity, fixed.dexterity - 1e-12) << what;
+  EXPECT_LE(free.orientation_change, bound + 1e-9) << what;
+  EXPECT_NEAR(free.orientation_change, AngleBetween(fixed.X_WL.linear(), free.X_WL.linear()), 1e-9) << what;
+  EXPECT_TRUE(free.X_WL_initial.isApprox(fixed.X_WL_initial, 1e-15)) << what;
+  if (gain != nullptr) *gain = free.dexterity - fixed.dexterity;
+}
+
+TEST(Planner, FreeOrientationOnThePaperScenario) {
+  const HandModelPtr hand = MakeBh3Hand();
+  const PlanRequest request = testing::PaperScenario();
+  const PlanResult fixed = PlanGrasp(*hand, request);
+  for (const double bound : {0.05, 0.2, 0.5}) {
+    const PlanResult free = PlanGrasp(*hand, Free(request, bound));
+    EXPECT_EQ(free.status, PlanStatus::kOptimal) << free.message;
+    ExpectSound(*hand, request, free);
+    // Turning the palm a little already lets the hand take a strictly more dexterous posture.
+    EXPECT_GT(free.dexterity, fixed.dexterity + 1e-3) << bound;
+    EXPECT_LE(free.orientation_change, bound + 1e-9);
+    std::cout << "paper scenario, free within " << bound << " rad: DXT " << fixed.dexterity << " ("
+              << hand->joints()[fixed.limiting_joint].name << ") -> " << free.dexterity << " ("
+              << hand->joints()[free.limiting_joint].name << "), palm turned " << free.orientation_change
+              << " rad (" << free.stats.starts << " starts, " << free.stats.solver << ")\n  theta* [deg] "
+              << free.theta.transpose() / kDeg << "\n";
+  }
+}
+
+TEST(Planner, FreeOrientationIsNeverWorseThanFixed) {
+  for (const char* id : {"bh3", "allegro"}) {
+    const HandModelPtr hand = std::string(id) == "bh3" ? MakeBh3Hand() : AllegroHand();
+    std::mt19937_64 rng(id[0] == 'b' ? 77 : 78);
+    for (int i = 0; i < 15; ++i) {
+      const testing::RandomCase c = testing::MakeRandomCase(*hand, rng);
+      ExpectFreeNoWorse(*hand, c.request, 0.3, std::string(id) + " case " + std::to_string(i));
+    }
+  }
+  // Every NLP back end.
+  const HandModelPtr hand = MakeBh3Hand();
+  for (const Solver solver : {Solver::kIpopt, Solver::kSlsqp, Solver::kInteriorPoint}) {
+    PlanRequest request = testing::PaperScenario();
+    request.options.solver = solver;
+    ExpectFreeNoWorse(*hand, request, 0.3, std::string(ToString(solver)));
+  }
+}
+
+TEST(Planner, FreeOrientationWithABoundOfZeroIsFixed) {
+  const HandModelPtr hand = MakeBh3Hand();
+  std::mt19937_64 rng(79);
+  std::vector<PlanRequest> requests = {testing::PaperScenario()};
+  for (int i = 0; i < 5; ++i) requests.push_back(testing::MakeRandomCase(*hand, rng).request);
+  for (const PlanRequest& request : requests) {
+    const PlanResult fixed = PlanGrasp(*hand, request);
+    const PlanResult zero = PlanGrasp(*hand, Free(request, 0.0));
+    EXPECT_EQ(zero.status, fixed.status);
+    EXPECT_TRUE(zero.X_WL.isApprox(fixed.X_WL, 0.0));
+    EXPECT_EQ(zero.q, fixed.q);
+    EXPECT_EQ(zero.dexterity, fixed.dexterity);
+    EXPECT_EQ(zero.orientation_change, 0.0);
+    // And the free optimum tends to the fixed one as the bound goes to 0.
+    const PlanResult tiny = PlanGrasp(*hand, Free(request, 1e-6));
+    EXPECT_EQ(tiny.status, PlanStatus::kOptimal) << tiny.message;
+    EXPECT_LE(tiny.orientation_change, 1e-6 + 1e-12);
+    EXPECT_GE(tiny.dexterity, fixed.dexterity - 1e-12);
+    EXPECT_LT(tiny.dexterity, fixed.dexterity + 1e-4);
+  }
+}
+
+// A stream's next frame warm-starts from the previous free answer, its orientation included: the
+// warm start alone answers, turned from the human palm as the previous answer was.
+TEST(Planner, FreeOrientationWarmStartKeepsTheAnswersOrientation) {
+  const HandModelPtr hand = MakeBh3Hand();
+  const PlanRequest request = Free(testing::PaperScenario(), 0.3);
+  const PlanResult first = PlanGrasp(*hand, request);
+  ASSERT_EQ(first.status, PlanStatus::kOptimal);
+  ASSERT_GT(first.orientation_change, 0.01);
+  PlanRequest next = request;
+  for (ContactPoint& c : next.contacts) c.p_WC += Eigen::Vector3d(0.001, 0.0, 0.0);
+  next.human.X_WH.translation() += Eigen::Vector3d(0.001, 0.0, 0.0);
+  next.options.warm_start = WarmStart{first.X_WL.translation(), first.q, first.X_WL.linear()};
+  const PlanResult warm = PlanGrasp(*hand, next);
+  EXPECT_EQ(warm.status, PlanStatus::kOptimal) << warm.message;
+  ExpectSound(*hand, next, warm);
+  EXPECT_EQ(warm.stats.starts, 1);
+  EXPECT_NEAR(warm.dexterity, first.dexterity, 1e-6);  // a translation of the whole grasp
+  EXPECT_LT(AngleBetween(warm.X_WL.linear(), first.X_WL.linear()), 1e-5);
+}
+
+TEST(Planner, FreeOrientationRejectsABadBoundAndThePenaltyBaseline) {
+  const HandModelPtr hand = MakeBh3Hand();
+  const auto message = [&](const PlanRequest& r) {
+    try {
+      (void)PlanGrasp(*hand, r);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  for (const double bad : {-0.1, 3.1, std::nan(""), double{INFINITY}}) {
+    const std::string m = message(Free(testing::PaperScenario(), bad));
+    EXPECT_NE(m.find("options.max_orientation_change: expected 0 to 3 rad"), std::string::npos) << m;
+  }
+  PlanRequest penalty = Free(testing::PaperScenario(), 0.2);
+  penalty.options.solver = Solver::kPenalty;
+  const std::string m = message(penalty);
+  EXPECT_NE(m.find("options.orientation_mode: a free orientation needs an NLP solver"), std::string::npos) << m;
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <random>
 
 #include "grasp/dexterity.h"
@@ -72,6 +73,47 @@ TEST_P(RealHand, InvariantOnTwoHundredRandomCases) {
   // bits of the arithmetic. In the Release build (GCC) no case of any hand ends below its
   // generating posture; the sanitizer stage's Clang build lands one D'Claw case in a lower basin.
   EXPECT_LE(short_of_start, testing::kSanitized ? 1 : 0) << GetParam();
+}
+
+// ORIENTATION_MODE_FREE on the same seeded random cases as above: never worse than the fixed
+// orientation on any case, within the bound; the median DXT gain per bound is printed (README).
+TEST_P(RealHand, FreeOrientationIsNeverWorseOnTheRandomCases) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  std::mt19937_64 rng(4000 + std::hash<std::string>{}(GetParam()) % 1000);
+  const int cases = testing::kSanitized ? 5 : 200;
+  const std::vector<double> bounds = {0.1, 0.3};
+  std::vector<std::vector<double>> gains(bounds.size());
+  for (int i = 0; i < cases; ++i) {
+    const testing::RandomCase c = testing::MakeRandomCase(*model, rng);
+    const PlanResult fixed = PlanGrasp(*model, c.request);
+    if (fixed.status != PlanStatus::kOptimal) continue;  // the ≤ 2 recorded above
+    for (size_t b = 0; b < bounds.size(); ++b) {
+      PlanRequest request = c.request;
+      request.options.orientation = Orientation::kFree;
+      request.options.max_orientation_change = bounds[b];
+      const PlanResult free = PlanGrasp(*model, request);
+      ASSERT_EQ(free.status, PlanStatus::kOptimal) << GetParam() << " case " << i << ": " << free.message;
+      EXPECT_GE(free.dexterity, fixed.dexterity - 1e-12) << GetParam() << " case " << i;
+      EXPECT_LE(free.orientation_change, bounds[b] + 1e-9) << GetParam() << " case " << i;
+      for (const FingerOutcome& f : free.fingers) EXPECT_LE(f.residual, kContactTolerance) << f.name;
+      for (int j = 0; j < model->num_joints(); ++j) {
+        EXPECT_GE(free.theta[j], model->joints()[j].lower) << model->joints()[j].name;
+        EXPECT_LE(free.theta[j], model->joints()[j].upper) << model->joints()[j].name;
+      }
+      gains[b].push_back(free.dexterity - fixed.dexterity);
+    }
+  }
+  for (size_t b = 0; b < bounds.size(); ++b) {
+    std::vector<double>& g = gains[b];
+    ASSERT_FALSE(g.empty());
+    std::sort(g.begin(), g.end());
+    const double improved = static_cast<double>(std::count_if(g.begin(), g.end(), [](double d) { return d > 1e-6; }));
+    std::cout << GetParam() << ": free within " << bounds[b] << " rad over " << g.size()
+              << " cases: DXT gain median " << g[g.size() / 2] << ", quartiles " << g[g.size() / 4] << " / "
+              << g[3 * g.size() / 4] << ", max " << g.back() << ", improved in " << 100.0 * improved / g.size()
+              << " %\n";
+  }
 }
 
 // A contact moved 0.5 m away: UNREACHABLE, that finger named with its distance and closest point,
