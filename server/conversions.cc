@@ -68,6 +68,9 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
   const v1::PlanOptions& o = request.options();
   out.options.scale = o.scale();
   out.options.max_joint_step = o.max_joint_step();
+  out.options.orientation =
+      o.orientation_mode() == v1::ORIENTATION_MODE_FREE ? Orientation::kFree : Orientation::kFixed;
+  out.options.max_orientation_change = o.max_orientation_change();
   switch (o.solver()) {
     case v1::SOLVER_IPOPT:
       out.options.solver = Solver::kIpopt;
@@ -93,6 +96,7 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
   if (o.has_warm_start()) {
     WarmStart warm;
     warm.p_WL = FromProto(o.warm_start().palm_pose().position());
+    warm.R_WL = FromProto(o.warm_start().palm_pose()).linear();
     warm.q = model.MidRangeVariables();
     for (const v1::JointState& j : o.warm_start().joints()) {
       const int index = model.FindJoint(j.name());
@@ -138,6 +142,7 @@ void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse*
   *response->mutable_initial_palm_pose() = ToProto(r.X_WL_initial);
   response->set_dexterity(r.dexterity);
   response->set_initial_dexterity(r.initial_dexterity);
+  response->set_orientation_change(r.orientation_change);
   JointStatesToProto(model, r.theta, response->mutable_joints());
   JointStatesToProto(model, r.theta_initial, response->mutable_initial_joints());
   if (r.limiting_joint >= 0) response->set_limiting_joint(model.joints()[r.limiting_joint].name);

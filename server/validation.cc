@@ -220,12 +220,19 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
         "0 means derive k from the human hand: give human.finger_length and human.reach (> 0), or a scale");
   if (!v1::OrientationMode_IsValid(o.orientation_mode()))
     return Invalid("options.orientation_mode", "unknown value " + std::to_string(o.orientation_mode()));
-  if (o.orientation_mode() == v1::ORIENTATION_MODE_FREE)
-    return grpc::Status(grpc::StatusCode::UNIMPLEMENTED,
-                        "options.orientation_mode: ORIENTATION_MODE_FREE is not supported yet");
   GRASP_RETURN_IF_ERROR(CheckNonNegative(o.max_orientation_change(), "options.max_orientation_change"));
+  if (o.max_orientation_change() > kMaxOrientationChange) {
+    std::ostringstream s;
+    s << "expected 0 to " << kMaxOrientationChange << " rad (the bound's parametrisation is singular at pi), got "
+      << o.max_orientation_change();
+    return Invalid("options.max_orientation_change", s.str());
+  }
   if (!v1::Solver_IsValid(o.solver()))
     return Invalid("options.solver", "unknown value " + std::to_string(o.solver()));
+  if (o.orientation_mode() == v1::ORIENTATION_MODE_FREE && o.solver() == v1::SOLVER_PENALTY)
+    return Invalid("options.orientation_mode",
+                   "ORIENTATION_MODE_FREE needs an NLP solver: SOLVER_PENALTY (the paper's baseline) optimises "
+                   "the palm position only");
   if (o.has_time_budget()) {
     const auto& d = o.time_budget();
     const bool valid = d.seconds() >= 0 && d.nanos() >= 0 && d.nanos() < 1000000000;

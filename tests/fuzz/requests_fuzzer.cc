@@ -11,7 +11,7 @@
 //
 // Invariants (API.md and the core's documented contracts; a broken one aborts):
 // - Only the statuses the API documents for one in-process call: OK, INVALID_ARGUMENT, NOT_FOUND
-//   (hand_id only), DEADLINE_EXCEEDED (PlanGrasp only), UNIMPLEMENTED (ORIENTATION_MODE_FREE only).
+//   (hand_id only), DEADLINE_EXCEEDED (PlanGrasp only).
 //   INTERNAL — or any exception other than std::invalid_argument escaping — is a bug.
 // - INVALID_ARGUMENT: a non-empty message starting with a field path of the request
 //   ("<field>[...]...: reason", the first field one of the request's own).
@@ -256,9 +256,6 @@ void FuzzPlan(const uint8_t* data, size_t size) {
       return;
     case grpc::StatusCode::DEADLINE_EXCEEDED:
       return;
-    case grpc::StatusCode::UNIMPLEMENTED:
-      FUZZ_CHECK(request.options().orientation_mode() == v1::ORIENTATION_MODE_FREE, Describe(status));
-      return;
     default:
       Fail("PlanGrasp: unexpected " + Describe(status));
   }
@@ -266,6 +263,11 @@ void FuzzPlan(const uint8_t* data, size_t size) {
   if (!CheckNumbers(request)) return;
   CheckAllFinite(response, "PlanGraspResponse");
   FUZZ_CHECK(response.status() != v1::PLAN_STATUS_UNSPECIFIED, "OK answer with PLAN_STATUS_UNSPECIFIED");
+  const bool free_orientation = request.options().orientation_mode() == v1::ORIENTATION_MODE_FREE;
+  FUZZ_CHECK(response.orientation_change() >= 0.0 &&
+                 response.orientation_change() <=
+                     (free_orientation ? request.options().max_orientation_change() + 1e-9 : 0.0),
+             "orientation_change " + std::to_string(response.orientation_change()) + " beyond the bound");
   FUZZ_CHECK(response.joints_size() == response.initial_joints_size(), "joints and initial_joints differ in size");
   const bool within = CheckJoints(response.joints(), "joints");
   (void)CheckJoints(response.initial_joints(), "initial_joints");

@@ -395,9 +395,28 @@ TEST_F(Service, EveryValidationRule) {
       // A subnormal bound once made the step rows infinite, and MUMPS corrupt the heap (fuzzing).
       {"max_joint_step tiny", [](auto& r) { r.mutable_options()->set_max_joint_step(1.4e-315); },
        StatusCode::INVALID_ARGUMENT, "options.max_joint_step: expected 0 (none) or at least 1e-06"},
-      {"free orientation not supported yet",
-       [](auto& r) { r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE); },
-       StatusCode::UNIMPLEMENTED, "options.orientation_mode:"},
+      {"free orientation bound negative",
+       [](auto& r) {
+         r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE);
+         r.mutable_options()->set_max_orientation_change(-0.1);
+       },
+       StatusCode::INVALID_ARGUMENT, "options.max_orientation_change: expected >= 0"},
+      {"free orientation bound beyond 3 rad",
+       [](auto& r) {
+         r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE);
+         r.mutable_options()->set_max_orientation_change(M_PI);
+       },
+       StatusCode::INVALID_ARGUMENT, "options.max_orientation_change: expected 0 to 3 rad"},
+      {"free orientation bound not finite",
+       [](auto& r) { r.mutable_options()->set_max_orientation_change(NAN); },
+       StatusCode::INVALID_ARGUMENT, "options.max_orientation_change: not finite"},
+      {"free orientation with the penalty baseline",
+       [](auto& r) {
+         r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE);
+         r.mutable_options()->set_max_orientation_change(0.2);
+         r.mutable_options()->set_solver(v1::SOLVER_PENALTY);
+       },
+       StatusCode::INVALID_ARGUMENT, "options.orientation_mode: ORIENTATION_MODE_FREE needs an NLP solver"},
   };
   for (const Rule& rule : rules) {
     v1::PlanGraspRequest request = PaperRequest();
@@ -514,6 +533,49 @@ TEST_F(Service, WarmStartFromThePreviousAnswer) {
     ExpectOnContacts(request, response);
     previous = response;
   }
+}
+
+// ORIENTATION_MODE_FREE over the wire: more dexterous than FIXED, turned within the bound (the
+// angle between the two answers' palm orientations is the reported orientation_change), and a
+// stream's frames warm-start from the previous answer's turned palm.
+TEST_F(Service, FreeOrientationPlanAndStream) {
+  v1::PlanGraspRequest request = PaperRequest();
+  v1::PlanGraspResponse fixed, free;
+  ASSERT_TRUE(client_->PlanGrasp(request, &fixed).ok());
+  request.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE);
+  request.mutable_options()->set_max_orientation_change(0.3);
+  ASSERT_TRUE(client_->PlanGrasp(request, &free).ok());
+  ASSERT_EQ(free.status(), v1::PLAN_STATUS_OPTIMAL) << free.message();
+  ExpectOnContacts(request, free);
+  EXPECT_EQ(fixed.orientation_change(), 0.0);
+  EXPECT_GT(free.dexterity(), fixed.dexterity() + 1e-3);
+  EXPECT_GT(free.orientation_change(), 0.0);
+  EXPECT_LE(free.orientation_change(), 0.3 + 1e-9);
+  const auto rotation = [](const v1::Pose& pose) {
+    const auto& q = pose.orientation();
+    return Eigen::Quaterniond(q.w(), q.x(), q.y(), q.z()).normalized();
+  };
+  EXPECT_NEAR(rotation(fixed.palm_pose()).angularDistance(rotation(free.palm_pose())), free.orientation_change(),
+              1e-9);
+
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  auto stream = client_->StreamPlanGrasp(&context);
+  for (int frame = 0; frame < 5; ++frame) {
+    for (v1::Contact& c : *request.mutable_contacts()) c.mutable_position()->set_x(c.position().x() + 0.001);
+    ASSERT_TRUE(stream->Write(request));
+    v1::PlanGraspResponse answer;
+    ASSERT_TRUE(stream->Read(&answer));
+    EXPECT_EQ(answer.status(), v1::PLAN_STATUS_OPTIMAL) << answer.message();
+    if (frame > 0) {
+      EXPECT_EQ(answer.stats().starts(), 1) << answer.message();
+    }
+    EXPECT_LE(answer.orientation_change(), 0.3 + 1e-9);
+    EXPECT_GT(answer.dexterity(), fixed.dexterity() + 1e-3);
+    ExpectOnContacts(request, answer);
+  }
+  stream->WritesDone();
+  EXPECT_TRUE(stream->Finish().ok());
 }
 
 // A stream answers every frame it plans, in order, with its index; a bad frame gets its error in
