@@ -114,6 +114,30 @@ grpc::Status CheckQualityOptions(const v1::QualityOptions& q, int contacts, cons
   return grpc::Status::OK;
 }
 
+// A length of a display shape: finite, positive, at most 1000 m (as the quality options' lengths).
+grpc::Status CheckLength(double value, const std::string& path) {
+  GRASP_RETURN_IF_ERROR(CheckFinite(value, path));
+  if (!(value > 0.0)) return Invalid(path, "expected > 0 m, got " + std::to_string(value));
+  if (value > 1e3) return Invalid(path, "expected at most 1000 m, got " + std::to_string(value));
+  return grpc::Status::OK;
+}
+
+grpc::Status CheckDisplayObject(const v1::DisplayObject& object, const std::string& path) {
+  switch (object.shape_case()) {
+    case v1::DisplayObject::kSphere:
+      GRASP_RETURN_IF_ERROR(CheckVector(object.sphere().center(), path + ".sphere.center"));
+      return CheckLength(object.sphere().radius(), path + ".sphere.radius");
+    case v1::DisplayObject::kBox:
+      GRASP_RETURN_IF_ERROR(CheckPose(object.box().pose(), path + ".box.pose"));
+      GRASP_RETURN_IF_ERROR(CheckLength(object.box().size().x(), path + ".box.size.x"));
+      GRASP_RETURN_IF_ERROR(CheckLength(object.box().size().y(), path + ".box.size.y"));
+      return CheckLength(object.box().size().z(), path + ".box.size.z");
+    case v1::DisplayObject::SHAPE_NOT_SET:
+      break;
+  }
+  return Invalid(path, "no shape: expected sphere or box");
+}
+
 }  // namespace
 
 grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits& limits) {
@@ -247,7 +271,10 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
   if (o.num_starts() < 0 || o.num_starts() > limits.max_starts)
     return Invalid("options.num_starts", "expected 0 (default) to " + std::to_string(limits.max_starts) +
                                              ", got " + std::to_string(o.num_starts()) + " (graspd --max-starts)");
-  return CheckQualityOptions(o.quality(), request.contacts_size(), "options.quality");
+  GRASP_RETURN_IF_ERROR(CheckQualityOptions(o.quality(), request.contacts_size(), "options.quality"));
+  if (request.has_display_object())
+    GRASP_RETURN_IF_ERROR(CheckDisplayObject(request.display_object(), "display_object"));
+  return grpc::Status::OK;
 }
 
 grpc::Status ValidateContactFingers(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,

@@ -395,6 +395,36 @@ TEST_F(Service, EveryValidationRule) {
       // A subnormal bound once made the step rows infinite, and MUMPS corrupt the heap (fuzzing).
       {"max_joint_step tiny", [](auto& r) { r.mutable_options()->set_max_joint_step(1.4e-315); },
        StatusCode::INVALID_ARGUMENT, "options.max_joint_step: expected 0 (none) or at least 1e-06"},
+      {"display sphere: zero radius",
+       [](auto& r) { r.mutable_display_object()->mutable_sphere()->set_radius(0.0); },
+       StatusCode::INVALID_ARGUMENT, "display_object.sphere.radius: expected > 0 m"},
+      {"display sphere: NaN centre",
+       [](auto& r) {
+         r.mutable_display_object()->mutable_sphere()->set_radius(0.04);
+         r.mutable_display_object()->mutable_sphere()->mutable_center()->set_y(NAN);
+       },
+       StatusCode::INVALID_ARGUMENT, "display_object.sphere.center.y: not finite"},
+      {"display box: huge edge",
+       [](auto& r) {
+         auto* size = r.mutable_display_object()->mutable_box()->mutable_size();
+         size->set_x(0.1), size->set_y(0.1), size->set_z(2e3);
+       },
+       StatusCode::INVALID_ARGUMENT, "display_object.box.size.z: expected at most 1000 m"},
+      {"display box: negative edge",
+       [](auto& r) {
+         auto* size = r.mutable_display_object()->mutable_box()->mutable_size();
+         size->set_x(-0.1), size->set_y(0.1), size->set_z(0.1);
+       },
+       StatusCode::INVALID_ARGUMENT, "display_object.box.size.x: expected > 0 m"},
+      {"display box: bad orientation",
+       [](auto& r) {
+         auto* box = r.mutable_display_object()->mutable_box();
+         box->mutable_pose()->mutable_orientation()->set_w(2.0);
+         box->mutable_size()->set_x(0.1), box->mutable_size()->set_y(0.1), box->mutable_size()->set_z(0.1);
+       },
+       StatusCode::INVALID_ARGUMENT, "display_object.box.pose.orientation: not a unit quaternion"},
+      {"display object without a shape", [](auto& r) { r.mutable_display_object()->clear_shape(); },
+       StatusCode::INVALID_ARGUMENT, "display_object: no shape"},
       {"free orientation not supported yet",
        [](auto& r) { r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE); },
        StatusCode::UNIMPLEMENTED, "options.orientation_mode:"},
