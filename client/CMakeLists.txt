@@ -5,8 +5,15 @@ target_include_directories(grasp_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(grasp_client PUBLIC grasp::proto gRPC::grpc++)
 grasp_target_warnings(grasp_client)
 
+# Pictures of an answer (graspctl render): the hand's forward kinematics from the core, its
+# resolution (built-in, manifests, inline) and the checks of joint lists from the server library.
+add_library(grasp_render STATIC render.cc)
+target_include_directories(grasp_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(grasp_render PUBLIC grasp::core grasp::proto PRIVATE grasp::server)
+grasp_target_warnings(grasp_render)
+
 add_executable(graspctl graspctl.cc)
-target_link_libraries(graspctl PRIVATE grasp::client CLI11::CLI11)
+target_link_libraries(graspctl PRIVATE grasp::client grasp_render CLI11::CLI11)
 grasp_target_warnings(graspctl)
 
 add_executable(graspbench graspbench.cc)

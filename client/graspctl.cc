@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "grasp_client.h"
+#include "render.h"
 
 namespace {
 
@@ -236,6 +237,54 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
   return kOk;
 }
 
+struct RenderArgs {
+  std::string response_file, request_file, out, hands_dir, png;
+};
+
+// Draws a PlanGraspResponse (local: no RPC): the SVG to --out (- for standard output), the PNG to
+// --png when a converter is found.
+int Render(const RenderArgs& a) {
+  if (a.response_file == "-" && a.request_file == "-") {
+    std::cerr << "graspctl: render: the response and the request cannot both be standard input\n";
+    return kUsage;
+  }
+  v1::PlanGraspResponse response;
+  v1::PlanGraspRequest request;
+  if (!ParseInput(a.response_file, &response) || !ParseInput(a.request_file, &request)) return kUsage;
+  std::string error;
+  grasp::HandModelPtr model;
+  if (!grasp::client::ResolveHand(request, a.hands_dir, &model, &error)) {
+    std::cerr << "graspctl: render: " << a.request_file << ": " << error << "\n";
+    return kUsage;
+  }
+  grasp::client::RenderScene scene;
+  if (!grasp::client::BuildScene(request, response, *model, &scene, &error)) {
+    std::cerr << "graspctl: render: " << a.response_file << ": " << error << "\n";
+    return kUsage;
+  }
+  const std::string svg = grasp::client::RenderSvg(scene);
+  if (a.out == "-") {
+    std::cout << svg;
+  } else {
+    std::ofstream out(a.out, std::ios::binary);
+    if (!(out << svg) || !out.flush()) {
+      std::cerr << "graspctl: render: cannot write " << a.out << "\n";
+      return kUsage;
+    }
+  }
+  if (!a.png.empty()) {
+    if (a.out == "-") {
+      std::cerr << "graspctl: render: --png needs --out to name a file\n";
+      return kUsage;
+    }
+    if (!grasp::client::ConvertSvgToPng(a.out, a.png, grasp::client::PictureSize(), &error)) {
+      std::cerr << "graspctl: render: " << error << "\n";
+      return kUsage;
+    }
+  }
+  return kOk;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -249,6 +298,7 @@ int main(int argc, char** argv) {
   app.footer(
       "Exit codes: 0 success; 2 usage or input error; 3 RPC error (code and message on stderr);\n"
       "4 plan answered but not PLAN_STATUS_OPTIMAL, or health not SERVING.\n"
+      "render reads files only (no server) and exits 0 or 2.\n"
       "stream prints one JSON line per answer on stdout and a summary line on stderr.");
   app.add_option("--server", server,
                  "graspd address: any gRPC target (HOST:PORT, ipv4:ADDR:PORT,ADDR:PORT,..., dns:///NAME:PORT)")
@@ -302,6 +352,19 @@ int main(int argc, char** argv) {
   stream->add_option("--repeat", stream_args.repeat, "replay the file this many times")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  RenderArgs render_args;
+  CLI::App* render = app.add_subcommand(
+      "render", "draw a PlanGraspResponse as an SVG picture: three orthographic views and an oblique one "
+                "(local: no RPC)");
+  render->add_option("RESPONSE", render_args.response_file, "a PlanGraspResponse in proto3 JSON, or -")->required();
+  render->add_option("--request", render_args.request_file,
+                     "the PlanGraspRequest it answers (hand, contacts, display_object), or -")
+      ->required();
+  render->add_option("--out", render_args.out, "the SVG file to write, or - for standard output")->required();
+  render->add_option("--hands-dir", render_args.hands_dir,
+                     "a directory of *.hand.json manifests (as graspd --hands-dir) for the request's hand_id");
+  render->add_option("--png", render_args.png,
+                     "also write a PNG (needs rsvg-convert or chromium on PATH; exit code 2 without)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -309,6 +372,7 @@ int main(int argc, char** argv) {
     return code == 0 ? kOk : kUsage;
   }
 
+  if (*render) return Render(render_args);
   std::string token;
   if ((!tls_ca.empty() && !ReadInput(tls_ca, &security.ca_pem)) ||
       (!tls_cert.empty() && !ReadInput(tls_cert, &security.cert_pem)) ||
