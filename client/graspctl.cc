@@ -254,7 +254,9 @@ int Render(const RenderArgs& a) {
   std::string error;
   grasp::HandModelPtr model;
   if (!grasp::client::ResolveHand(request, a.hands_dir, &model, &error)) {
-    std::cerr << "graspctl: render: " << a.request_file << ": " << error << "\n";
+    // A broken hands directory is no fault of the request.
+    const bool directory = error.rfind("--hands-dir", 0) == 0;
+    std::cerr << "graspctl: render: " << (directory ? "" : a.request_file + ": ") << error << "\n";
     return kUsage;
   }
   grasp::client::RenderScene scene;

@@ -13,6 +13,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
@@ -556,8 +557,9 @@ std::string RenderSvg(const RenderScene& s) {
   out << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
       << "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"" << kWidth << "\" height=\""
       << kHeight << "\" viewBox=\"0 0 " << kWidth << " " << kHeight << "\" data-hand=\"" << Escape(s.hand_id)
-      << "\" data-status=\"" << Escape(s.status) << "\" data-dexterity=\"" << s.dexterity
-      << "\" data-initial-dexterity=\"" << s.initial_dexterity << "\">\n";
+      << "\" data-status=\"" << Escape(s.status) << "\" data-dexterity=\"" << std::setprecision(17)
+      << s.dexterity << "\" data-initial-dexterity=\"" << s.initial_dexterity << std::setprecision(6)
+      << "\">\n";
   char dxt[96];
   std::snprintf(dxt, sizeof dxt, "DXT %.6g (initial DXT %.6g)", s.dexterity, s.initial_dexterity);
   out << "  <title>Grasp of hand " << Escape(s.hand_id) << ": " << Escape(s.status) << ", " << dxt
