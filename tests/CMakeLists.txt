@@ -68,6 +68,16 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
             $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl> ${GRASP_PYTHON_STUBS_DIR}
             ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json)
   set_tests_properties(python_client PROPERTIES TIMEOUT 300)
+
+  # graspctl render on a real answer (server/render_test.py): the paper scenario's picture, bad
+  # inputs, and the PNG (skipped without rsvg-convert or chromium, which are not dependencies).
+  foreach(mode paper bad png)
+    add_test(NAME render_${mode}
+      COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/render_test.py ${mode}
+              $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl>
+              ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json ${CMAKE_CURRENT_SOURCE_DIR}/data/hands)
+    set_tests_properties(render_${mode} PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
+  endforeach()
 endif()
 
 if(GRASP_BUILD_BENCHMARKS AND GRASP_BUILD_SERVICE)
