@@ -499,6 +499,7 @@ bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse
   s.status = v1::PlanStatus_Name(response.status());
   s.dexterity = response.dexterity();
   s.initial_dexterity = response.initial_dexterity();
+  s.orientation_change = response.orientation_change();
   s.optimum = Posture(model, server::FromProto(response.palm_pose()), response.joints());
   s.initial = Posture(model, server::FromProto(response.initial_palm_pose()), response.initial_joints());
   // The response's fingertips must be where its joints put this hand's: else it is another hand's.
@@ -569,8 +570,13 @@ std::string RenderSvg(const RenderScene& s) {
       << "\" fill=\"#ffffff\"/>\n";
   out << "  <text id=\"title\" x=\"" << kMargin << "\" y=\"26\">Hand " << Escape(s.hand_id) << " \u2014 "
       << Escape(s.status) << " \u2014 " << dxt << "</text>\n";
+  char turned[96] = "";
+  if (s.orientation_change > 0.0)
+    std::snprintf(turned, sizeof turned, " The palm turned %.3g rad from the human palm (free orientation).",
+                  s.orientation_change);
   out << "  <text id=\"subtitle\" x=\"" << kMargin << "\" y=\"46\">The optimum (solid) and the initial "
-      << "configuration (faded, dashed); world frame, orthographic, one scale for every view.</text>\n";
+      << "configuration (faded, dashed); world frame, orthographic, one scale for every view." << turned
+      << "</text>\n";
 
   for (size_t v = 0; v < views.size(); ++v) {
     const int col = static_cast<int>(v % 2), row = static_cast<int>(v / 2);

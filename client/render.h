@@ -42,6 +42,7 @@ struct RenderScene {
   std::string status;  ///< PlanStatus name
   double dexterity = 0.0;
   double initial_dexterity = 0.0;
+  double orientation_change = 0.0;  ///< rad the palm turned from the human's (ORIENTATION_MODE_FREE)
   HandPosture optimum, initial;
   std::vector<std::pair<std::string, Eigen::Vector3d>> contacts;  ///< finger, position in world
   struct Sphere {

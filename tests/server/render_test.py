@@ -164,6 +164,34 @@ try:
               and json.loads(plain.stdout)["joints"] == response["joints"],
               "the same plan without the display object")
 
+        # A free orientation's answer: the subtitle says how far the palm turned, and the optimum's
+        # fingertips are on the contacts in every view (the turned palm drawn as answered).
+        check("turned" not in next(e for e in root.iter() if e.get("id") == "subtitle").text,
+              "a fixed orientation's picture says nothing of turning")
+        free = dict(request)
+        free["options"] = dict(request["options"], orientation_mode="ORIENTATION_MODE_FREE", max_orientation_change=0.3)
+        free_file = os.path.join(workdir, "free.request.json")
+        json.dump(free, open(free_file, "w"))
+        free_plan = run(["--server", address, "plan", free_file])
+        check(free_plan.returncode == 0, "graspctl plan, free orientation (%s)" % free_plan.stderr.strip())
+        free_response = json.loads(free_plan.stdout)
+        check(0 < free_response["orientation_change"] <= 0.3 + 1e-9, "the free answer turned within 0.3 rad")
+        free_response_file = os.path.join(workdir, "free.response.json")
+        open(free_response_file, "w").write(free_plan.stdout)
+        out = run(["render", free_response_file, "--request", free_file, "--out", "-"])
+        check(out.returncode == 0, "render the free answer (%s)" % out.stderr.strip())
+        free_root = ET.fromstring(out.stdout)
+        subtitle = next(e for e in free_root.iter() if e.get("id") == "subtitle").text
+        check("turned %.3g rad" % free_response["orientation_change"] in subtitle,
+              "the subtitle '%s' gives the orientation change" % subtitle)
+        for view in (e for e in free_root.iter(SVG + "g") if "view" in classes(e)):
+            marks = {c.get("data-finger"): translate(c) for c in find(view, "contact")}
+            for tip in find(view, "fingertip", "optimum"):
+                finger = tip.get("data-finger")
+                distance = math.hypot(float(tip.get("cx")) - marks[finger][0], float(tip.get("cy")) - marks[finger][1])
+                check(distance / scale <= 1e-6, "%s: the free optimum's %s fingertip is on its contact"
+                      % (view.get("id"), finger))
+
         # A box instead of the sphere: its twelve edges in every view.
         boxed = dict(request)
         boxed["display_object"] = {"box": {"pose": {"position": {"z": 0.04}}, "size": {"x": 0.06, "y": 0.05, "z": 0.08}}}
