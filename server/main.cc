@@ -14,6 +14,7 @@
 #include <climits>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <thread>
 
 #include "grasp/urdf_loader.h"
@@ -285,8 +286,24 @@ int main(int argc, char** argv) {
         .Info();
     service.StartDraining();
     health->SetServingStatus(false);
-    server->Shutdown(std::chrono::system_clock::now() +
-                     std::chrono::milliseconds(static_cast<long long>(o.shutdown_grace_s * 1000)));
+    // The calls in progress finish and those already on their way are answered UNAVAILABLE (which
+    // clients retry elsewhere) before the server stops dispatching: its Shutdown resets the
+    // streams of calls not yet dispatched, which clients see as CANCELLED. So: wait, within the
+    // grace, for no call in progress and none started for kQuiet, but no longer than kMaxQuietWait
+    // after the calls in progress first all ended, so that a flow of new calls cannot hold it.
+    constexpr auto kQuiet = std::chrono::milliseconds(50);
+    constexpr auto kMaxQuietWait = std::chrono::seconds(1);
+    const auto grace = std::chrono::milliseconds(static_cast<long long>(o.shutdown_grace_s * 1000));
+    const auto steady_end = std::chrono::steady_clock::now() + grace;
+    const auto system_end = std::chrono::system_clock::now() + grace;
+    std::optional<std::chrono::steady_clock::time_point> idle_since;
+    for (auto now = std::chrono::steady_clock::now(); now < steady_end && !service.Idle(kQuiet);
+         now = std::chrono::steady_clock::now()) {
+      if (!idle_since && service.Idle(std::chrono::steady_clock::duration::zero())) idle_since = now;
+      if (idle_since && now - *idle_since >= kMaxQuietWait) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    server->Shutdown(system_end);
   });
   server->Wait();
   signal_thread.join();

@@ -88,8 +88,14 @@ class SolveSlot {
 // one log line.
 template <typename Body>
 grpc::Status Handle(const char* method, grpc::ServerContext* context, const std::atomic<bool>& draining,
-                    const std::vector<std::string>& tokens, Metrics& metrics, Body&& body) {
+                    CallActivity& activity, const std::vector<std::string>& tokens, Metrics& metrics, Body&& body) {
   const Clock::time_point start = Clock::now();
+  activity.last_start_ns.store(std::chrono::duration_cast<std::chrono::nanoseconds>(start.time_since_epoch()).count());
+  activity.in_progress.fetch_add(1);
+  struct Done {
+    CallActivity& activity;
+    ~Done() { activity.in_progress.fetch_sub(1); }
+  } done{activity};
   const std::string request_id = RequestId(context);
   LogLine line("rpc");
   line.Add("method", method).Add("request_id", request_id).Add("peer", context->peer());
@@ -149,7 +155,7 @@ GraspPlannerService::GraspPlannerService(HandRegistry& hands, ServiceConfig conf
 
 grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const v1::PlanGraspRequest* request,
                                             v1::PlanGraspResponse* response) {
-  return Handle("PlanGrasp", context, draining_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
+  return Handle("PlanGrasp", context, draining_, activity_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
     // Saturated: refused before validation and the hand, so that under overload a refusal costs
     // next to nothing (Solve takes the slot itself; this early look may let a few more reach it).
     if (solves_.load() >= config_.max_concurrent_solves) return Saturated();
@@ -259,7 +265,7 @@ grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, con
 grpc::Status GraspPlannerService::EvaluateDexterity(grpc::ServerContext* context,
                                                     const v1::EvaluateDexterityRequest* request,
                                                     v1::EvaluateDexterityResponse* response) {
-  return Handle("EvaluateDexterity", context, draining_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
+  return Handle("EvaluateDexterity", context, draining_, activity_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
     const grpc::Status status = Evaluate(*request, response);
     if (status.ok()) line.Add("dxt", response->dexterity());
     return status;
@@ -327,9 +333,15 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
   return grpc::Status::OK;
 }
 
+bool GraspPlannerService::Idle(std::chrono::steady_clock::duration quiet) const {
+  if (activity_.in_progress.load() > 0) return false;
+  const Clock::time_point last(std::chrono::nanoseconds(activity_.last_start_ns.load()));
+  return Clock::now() - last >= quiet;
+}
+
 grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const v1::ListHandsRequest*,
                                             v1::ListHandsResponse* response) {
-  return Handle("ListHands", context, draining_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
+  return Handle("ListHands", context, draining_, activity_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
     for (const HandRegistry::Entry& e : hands_.List())
       HandInfoToProto(*e.model, e.source, response->add_hands());
     line.Add("hands", response->hands_size());
@@ -344,7 +356,7 @@ grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const 
 grpc::Status GraspPlannerService::StreamPlanGrasp(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>* stream) {
-  return Handle("StreamPlanGrasp", context, draining_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
+  return Handle("StreamPlanGrasp", context, draining_, activity_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
     // Each open stream holds a server thread: bounded.
     const SolveSlot open(streams_, config_.max_streams);
     if (!open.acquired()) {

@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -39,6 +40,12 @@ struct CallControl {
   std::function<bool()> cancelled;  ///< true once the caller has gone; may be empty
 };
 
+/// The service's calls in progress and when the last one started (steady clock), for draining.
+struct CallActivity {
+  std::atomic<int> in_progress{0};
+  std::atomic<std::int64_t> last_start_ns{0};
+};
+
 class GraspPlannerService final : public v1::GraspPlanner::Service {
  public:
   GraspPlannerService(HandRegistry& hands, ServiceConfig config);
@@ -55,6 +62,11 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
 
   /// From now on every new call gets UNAVAILABLE; calls in progress finish.
   void StartDraining() { draining_.store(true); }
+  /// No call in progress and none started for `quiet`. After StartDraining: the calls that were
+  /// on their way have been answered (UNAVAILABLE, which clients retry elsewhere), so the server
+  /// can stop dispatching — gRPC's Shutdown resets the streams of calls it has not dispatched yet,
+  /// which their clients see as CANCELLED.
+  [[nodiscard]] bool Idle(std::chrono::steady_clock::duration quiet) const;
 
   /// The bodies of PlanGrasp and EvaluateDexterity without the transport (no authentication, no
   /// log line): validation, the hand, the solve, the answer. The RPC handlers call these; so do
@@ -78,6 +90,7 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
   std::atomic<int> solves_{0};
   std::atomic<int> streams_{0};
   std::atomic<bool> draining_{false};
+  CallActivity activity_;
 };
 
 }  // namespace grasp::server
