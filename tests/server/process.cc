@@ -90,8 +90,9 @@ std::string ReadText(const std::string& path) {
 
 void WriteText(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
 
-GraspdProcess::GraspdProcess(const std::vector<std::string>& extra_args) : dir_(MakeTempDir()) {
+GraspdProcess::GraspdProcess(const std::vector<std::string>& extra_args, bool metrics) : dir_(MakeTempDir()) {
   std::vector<std::string> argv = {GRASPD_PATH, "--listen", "127.0.0.1:0", "--port-file", dir_ + "/port"};
+  if (metrics) argv.insert(argv.end(), {"--metrics-listen", "127.0.0.1:0", "--metrics-port-file", dir_ + "/metrics-port"});
   argv.insert(argv.end(), extra_args.begin(), extra_args.end());
   pid_ = Spawn(argv, "", "", dir_ + "/stderr");
   const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(30);
@@ -99,6 +100,9 @@ GraspdProcess::GraspdProcess(const std::vector<std::string>& extra_args) : dir_(
     const std::string port = ReadText(dir_ + "/port");
     if (!port.empty()) {
       port_ = std::stoi(port);
+      // graspd writes the metrics port file before it serves.
+      const std::string metrics_port = metrics ? ReadText(dir_ + "/metrics-port") : std::string();
+      metrics_port_ = metrics_port.empty() ? 0 : std::stoi(metrics_port);
       return;
     }
     exit_code_ = WaitFor(pid_, std::chrono::milliseconds(0));

@@ -14,10 +14,11 @@
 namespace grasp::testing {
 
 /// A graspd child process listening on 127.0.0.1 with a port it picked itself (--listen
-/// 127.0.0.1:0 --port-file). The destructor kills it if it still runs.
+/// 127.0.0.1:0 --port-file); with `metrics`, its metrics endpoint too (--metrics-listen
+/// 127.0.0.1:0 --metrics-port-file). The destructor kills it if it still runs.
 class GraspdProcess {
  public:
-  explicit GraspdProcess(const std::vector<std::string>& extra_args = {});
+  explicit GraspdProcess(const std::vector<std::string>& extra_args = {}, bool metrics = false);
   ~GraspdProcess();
   GraspdProcess(const GraspdProcess&) = delete;
   GraspdProcess& operator=(const GraspdProcess&) = delete;
@@ -25,6 +26,8 @@ class GraspdProcess {
   /// False if it exited before it served (see exit_code() and log()).
   [[nodiscard]] bool serving() const { return port_ > 0; }
   [[nodiscard]] int port() const { return port_; }
+  /// The metrics endpoint's port (0 without `metrics`, or if graspd did not write it).
+  [[nodiscard]] int metrics_port() const { return metrics_port_; }
   /// Its process id while it runs (-1 once it has exited).
   [[nodiscard]] int pid() const { return pid_; }
   [[nodiscard]] std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
@@ -41,6 +44,7 @@ class GraspdProcess {
   std::string dir_;
   int pid_ = -1;
   int port_ = 0;
+  int metrics_port_ = 0;
   int exit_code_ = -1;
 };
 

@@ -36,27 +36,21 @@ constexpr int kCallers = 4;
 // tests are about.
 class Replica {
  public:
-  explicit Replica(std::vector<std::string> extra = {}, int solve_slots = kCallers) : dir_(MakeTempDir()) {
-    std::vector<std::string> args = {"--metrics-listen", "127.0.0.1:0", "--metrics-port-file",
-                                     dir_ + "/metrics-port", "--max-concurrent-solves",
-                                     std::to_string(solve_slots)};
+  explicit Replica(std::vector<std::string> extra = {}, int solve_slots = kCallers) {
+    std::vector<std::string> args = {"--max-concurrent-solves", std::to_string(solve_slots)};
     args.insert(args.end(), extra.begin(), extra.end());
-    process_ = std::make_unique<GraspdProcess>(args);
-    const std::string port = ReadText(dir_ + "/metrics-port");
-    metrics_port_ = port.empty() ? 0 : std::stoi(port);
+    process_ = std::make_unique<GraspdProcess>(args, /*metrics=*/true);
   }
   GraspdProcess& process() { return *process_; }
-  [[nodiscard]] bool serving() const { return process_->serving() && metrics_port_ > 0; }
+  [[nodiscard]] bool serving() const { return process_->serving() && metrics_port() > 0; }
   [[nodiscard]] std::string peer() const { return "ipv4:" + process_->address(); }
-  [[nodiscard]] int metrics_port() const { return metrics_port_; }
+  [[nodiscard]] int metrics_port() const { return process_->metrics_port(); }
   // The body of a scrape of /metrics.
-  [[nodiscard]] std::string Scrape() const { return ScrapeMetrics(metrics_port_); }
+  [[nodiscard]] std::string Scrape() const { return ScrapeMetrics(metrics_port()); }
   [[nodiscard]] double Metric(const std::string& series) const { return MetricValue(Scrape(), series); }
 
  private:
-  std::string dir_;
   std::unique_ptr<GraspdProcess> process_;
-  int metrics_port_ = 0;
 };
 
 std::string Target(const std::vector<Replica*>& replicas) {

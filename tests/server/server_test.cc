@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <mutex>
 #include <sstream>
 #include <thread>
 
@@ -751,7 +752,10 @@ TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
   const StreamRun run = RunStream(*server_, {"--max-joint-step", std::to_string(kStep)}, kSanitized ? 3.0 : 1.0);
   ASSERT_EQ(run.exit_code, 0) << run.summary;
   std::cout << "with --max-joint-step " << kStep << ": " << run.summary;
-  int pairs = 0;
+  int pairs = 0, optimal_pairs = 0;
+  const auto on_contacts = [](const v1::PlanGraspResponse& r) {
+    return r.status() == v1::PLAN_STATUS_OPTIMAL || r.status() == v1::PLAN_STATUS_LIMITS_VIOLATED;
+  };
   for (size_t i = 1; i < run.answers.size(); ++i) {
     const v1::PlanGraspResponse& a = run.answers[i - 1];
     const v1::PlanGraspResponse& b = run.answers[i];
@@ -761,11 +765,15 @@ TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
     for (int j = 0; j < a.joints_size(); ++j)
       EXPECT_LE(std::abs(b.joints(j).position() - a.joints(j).position()), kStep + 1e-6)
           << "frames " << a.frame() << " -> " << b.frame() << " " << b.joints(j).name();
-    pairs += a.status() == v1::PLAN_STATUS_OPTIMAL && b.status() == v1::PLAN_STATUS_OPTIMAL;
+    pairs += on_contacts(a) && on_contacts(b);
+    optimal_pairs += a.status() == v1::PLAN_STATUS_OPTIMAL && b.status() == v1::PLAN_STATUS_OPTIMAL;
   }
-  // (A sanity check that OPTIMAL answers were among those compared: ~180 pairs on the 2-core
-  // machine; a much slower build, e.g. under sanitizers, runs out of its frame budget more often.)
-  EXPECT_GE(pairs, 10);
+  // Not vacuous: among the pairs compared, many had every fingertip on its moving contact (so the
+  // joints had to move). ~180 pairs are also both OPTIMAL on an idle 2-core machine; when the
+  // solves run out of their 8 ms frame budget (a busy machine, a sanitizer build) a step-bounded
+  // stream can stay outside the limits (LIMITS_VIOLATED, still on the contacts) for the whole run.
+  std::cout << "pairs on the contacts: " << pairs << ", both OPTIMAL: " << optimal_pairs << "\n";
+  EXPECT_GE(pairs, 100);
 }
 
 // ---- graspctl ----
@@ -940,12 +948,13 @@ TEST(Graspd, CancelAndDeadlineStopTheSolve) {
 }
 
 TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
-  const std::string dir = MakeTempDir();
-  GraspdProcess server({"--max-concurrent-solves", "64", "--shutdown-grace", "30", "--metrics-listen",
-                        "127.0.0.1:0", "--metrics-port-file", dir + "/metrics-port"});
+  GraspdProcess server({"--max-concurrent-solves", "64", "--shutdown-grace", "30"}, /*metrics=*/true);
   ASSERT_TRUE(server.serving()) << server.log();
-  const int metrics_port = std::stoi(ReadText(dir + "/metrics-port"));
+  const int metrics_port = server.metrics_port();
+  ASSERT_GT(metrics_port, 0) << server.log();
   std::atomic<int> completed{0}, unavailable{0}, other{0}, started{0};
+  std::mutex mutex;
+  std::vector<std::string> others;  // what the other calls answered
   std::vector<std::thread> threads;
   for (int i = 0; i < 20; ++i) {
     threads.emplace_back([&] {
@@ -963,6 +972,8 @@ TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
         ++unavailable;
       } else {
         ++other;
+        const std::lock_guard<std::mutex> lock(mutex);
+        others.push_back(s.ok() ? "OK, " + response.message() : std::string(client::StatusCodeName(s.error_code())) + ": " + s.error_message());
       }
     });
   }
@@ -981,7 +992,7 @@ TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
   for (std::thread& t : threads) t.join();  // none hangs: each has returned
   EXPECT_EQ(code, 0) << server.log();
   EXPECT_EQ(completed.load() + unavailable.load(), 20);
-  EXPECT_EQ(other.load(), 0);
+  EXPECT_EQ(other.load(), 0) << ::testing::PrintToString(others) << "\n" << server.log();
   EXPECT_GE(completed.load(), 1);  // those in flight were finished, not dropped
   EXPECT_NE(server.log().find("draining"), std::string::npos);
 }
