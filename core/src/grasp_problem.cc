@@ -149,13 +149,17 @@ Eigen::Vector3d RotationParameter(const Eigen::Matrix3d& R_ref, const Eigen::Mat
   return q.w() >= 0.0 ? Eigen::Vector3d(q.vec()) : Eigen::Vector3d(-q.vec());
 }
 
+Eigen::Vector3d ClampRotationParameter(const Eigen::Vector3d& v, double bound) {
+  const double most = std::sin(0.5 * bound);
+  return v.norm() > most ? Eigen::Vector3d(v * (most / v.norm())) : v;
+}
+
 Eigen::Matrix3d GraspProblem::Orientation(const Eigen::Vector3d& v) const {
   return free_orientation() ? RotationFromParameter(R_ref_, v) : R_ref_;
 }
 
 Eigen::Vector3d GraspProblem::WithinBound(const Eigen::Vector3d& v) const {
-  if (!free_orientation()) return Eigen::Vector3d::Zero();
-  return v.norm() > max_v_ ? Eigen::Vector3d(v * (max_v_ / v.norm())) : v;
+  return free_orientation() ? ClampRotationParameter(v, orientation_bound_) : Eigen::Vector3d::Zero();
 }
 
 void GraspProblem::Pack(const PalmPoint& point, double* x) const {

@@ -33,6 +33,8 @@ namespace grasp {
 [[nodiscard]] Eigen::Matrix3d RotationFromParameter(const Eigen::Matrix3d& R_ref, const Eigen::Vector3d& v);
 /// The v with R = R_ref · Q(v), w ≥ 0 (the shorter way from R_ref).
 [[nodiscard]] Eigen::Vector3d RotationParameter(const Eigen::Matrix3d& R_ref, const Eigen::Matrix3d& R);
+/// v scaled back onto the bound angle(Q(v)) ≤ bound (|v| ≤ sin(bound/2)) when beyond it.
+[[nodiscard]] Eigen::Vector3d ClampRotationParameter(const Eigen::Vector3d& v, double bound);
 
 class GraspProblem {
  public:

@@ -119,7 +119,6 @@ struct Candidate {
   bool valid = false;
   Eigen::Vector3d p_WL = Eigen::Vector3d::Zero();
   Eigen::Matrix3d R_WL = Eigen::Matrix3d::Identity();
-  Eigen::Vector3d rotation = Eigen::Vector3d::Zero();  ///< its rotation parameter (free orientation)
   Eigen::VectorXd q;
   double max_residual = 0.0;
   double dexterity = 0.0;
@@ -296,9 +295,8 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   SearchOutcome out;
   const auto consider = [&](const SolveOutcome& outcome) {
     stats.iterations += outcome.iterations;
-    const Eigen::Vector3d rotation = problem.WithinBound(outcome.x.rotation);
-    Candidate c = Evaluate(model, problem.Orientation(rotation), targets, outcome, q_ref, options.max_joint_step);
-    c.rotation = rotation;
+    const Eigen::Matrix3d R_WL = problem.Orientation(problem.WithinBound(outcome.x.rotation));
+    Candidate c = Evaluate(model, R_WL, targets, outcome, q_ref, options.max_joint_step);
     c.solver = BackendName(backend);
     if (c.BetterThan(out.best)) out.best = c;
   };
@@ -545,11 +543,9 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     from_start.x.q = q_ref != nullptr ? *q_ref : start_ik.q;
     // ... at the warm start's orientation too, as near as the bound allows, when it is free.
     Eigen::Matrix3d R_start = R_WL;
-    if (q_ref != nullptr && free && options.warm_start->R_WL) {
-      const Eigen::Vector3d v = RotationParameter(R_WL, *options.warm_start->R_WL);
-      const double most = std::sin(0.5 * bound);
-      R_start = RotationFromParameter(R_WL, v.norm() > most ? Eigen::Vector3d(v * (most / v.norm())) : v);
-    }
+    if (q_ref != nullptr && free && options.warm_start->R_WL)
+      R_start = RotationFromParameter(
+          R_WL, ClampRotationParameter(RotationParameter(R_WL, *options.warm_start->R_WL), bound));
     best = Evaluate(model, R_start, targets, from_start, q_ref, options.max_joint_step);
     best.converged = false;
   }
