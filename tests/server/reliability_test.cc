@@ -239,18 +239,25 @@ TEST(Faults, CancelledCallsLeaveNothingBehind) {
   const v1::PlanGraspRequest slow = SlowRequest();
   auto round = [&] {
     for (const int delay_ms : {0, 1, 5, 30, 150}) {
-      grpc::ClientContext context;
-      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
-      std::thread canceller([&] {
-        std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
-        context.TryCancel();
-      });
-      v1::PlanGraspResponse response;
-      const grpc::Status s = stub->PlanGrasp(&context, slow, &response);
-      canceller.join();
+      // A few attempts: a call cancelled before it reached graspd may still arrive there after
+      // the probe, and hold the only slot until graspd sees it cancelled; the next call is then
+      // refused (RESOURCE_EXHAUSTED), which is right, and tried again once the slot is free.
+      grpc::Status s;
+      for (int attempt = 0; attempt < 5; ++attempt) {
+        grpc::ClientContext context;
+        context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+        std::thread canceller([&] {
+          std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+          context.TryCancel();
+        });
+        v1::PlanGraspResponse response;
+        s = stub->PlanGrasp(&context, slow, &response);
+        canceller.join();
+        EXPECT_TRUE(QuickPlanAdmittedWithin(probe, std::chrono::seconds(2 * kSlowdown)))
+            << "after " << delay_ms << " ms";
+        if (s.error_code() != StatusCode::RESOURCE_EXHAUSTED) break;
+      }
       EXPECT_EQ(s.error_code(), StatusCode::CANCELLED) << "cancelled after " << delay_ms << " ms";
-      EXPECT_TRUE(QuickPlanAdmittedWithin(probe, std::chrono::seconds(2 * kSlowdown)))
-          << "after " << delay_ms << " ms";
     }
   };
   round();
