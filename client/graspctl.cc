@@ -250,10 +250,19 @@ int Render(const RenderArgs& a) {
   }
   v1::PlanGraspResponse response;
   v1::PlanGraspRequest request;
-  if (!ParseInput(a.response_file, &response) || !ParseInput(a.request_file, &request)) return kUsage;
+  if (!ParseInput(a.response_file, &response)) return kUsage;
   std::string error;
   grasp::HandModelPtr model;
-  if (!grasp::client::ResolveHand(request, a.hands_dir, &model, &error)) {
+  if (a.request_file.empty()) {  // the hand from the response's joints; no contacts, no object
+    if (!grasp::client::FindHandOfResponse(response, a.hands_dir, &model, &error)) {
+      std::cerr << "graspctl: render: " << a.response_file << ": " << error << "\n";
+      return kUsage;
+    }
+    std::cerr << "graspctl: render: hand '" << model->id()
+              << "' (by its joints); without --request the contacts and the object are not drawn\n";
+  } else if (!ParseInput(a.request_file, &request)) {
+    return kUsage;
+  } else if (!grasp::client::ResolveHand(request, a.hands_dir, &model, &error)) {
     // A broken hands directory is no fault of the request.
     const bool directory = error.rfind("--hands-dir", 0) == 0;
     std::cerr << "graspctl: render: " << (directory ? "" : a.request_file + ": ") << error << "\n";
@@ -360,8 +369,8 @@ int main(int argc, char** argv) {
                 "(local: no RPC)");
   render->add_option("RESPONSE", render_args.response_file, "a PlanGraspResponse in proto3 JSON, or -")->required();
   render->add_option("--request", render_args.request_file,
-                     "the PlanGraspRequest it answers (hand, contacts, display_object), or -")
-      ->required();
+                     "the PlanGraspRequest it answers (hand, contacts, display_object), or -; without it the "
+                     "hand is the one whose joints the response has, and no contacts or object are drawn");
   render->add_option("--out", render_args.out, "the SVG file to write, or - for standard output")->required();
   render->add_option("--hands-dir", render_args.hands_dir,
                      "a directory of *.hand.json manifests (as graspd --hands-dir) for the request's hand_id");

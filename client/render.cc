@@ -445,6 +445,42 @@ constexpr const char* kStyle = R"(
 
 }  // namespace
 
+namespace {
+
+// The built-in hands and, with a directory, its manifests' (as graspd --hands-dir).
+bool LoadHands(const std::string& hands_dir, server::HandRegistry* registry, std::string* error) {
+  if (hands_dir.empty()) return true;
+  try {
+    registry->LoadDirectory(hands_dir, server::RequestLimits{}.max_urdf_bytes);
+  } catch (const std::exception& e) {
+    *error = std::string("--hands-dir: ") + e.what();
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+bool FindHandOfResponse(const v1::PlanGraspResponse& response, const std::string& hands_dir, HandModelPtr* model,
+                        std::string* error) {
+  server::HandRegistry registry(0);
+  if (!LoadHands(hands_dir, &registry, error)) return false;
+  std::vector<std::string> matches;
+  for (const server::HandRegistry::Entry& e : registry.List()) {
+    bool same = e.model->num_joints() == response.joints_size();
+    for (int i = 0; same && i < response.joints_size(); ++i) same = e.model->FindJoint(response.joints(i).name()) >= 0;
+    if (!same) continue;
+    matches.push_back(e.model->id());
+    *model = e.model;
+  }
+  if (matches.size() == 1) return true;
+  std::string ids;
+  for (const std::string& id : matches) ids += (ids.empty() ? "" : ", ") + id;
+  *error = matches.empty() ? "joints: no known hand has exactly these joints; give --request (or --hands-dir)"
+                           : "joints: the hands " + ids + " all have these joints; give --request";
+  return false;
+}
+
 bool ResolveHand(const v1::PlanGraspRequest& request, const std::string& hands_dir, HandModelPtr* model,
                  std::string* error) {
   const server::RequestLimits limits;
@@ -454,14 +490,7 @@ bool ResolveHand(const v1::PlanGraspRequest& request, const std::string& hands_d
     return false;
   }
   server::HandRegistry registry(0);
-  if (!hands_dir.empty()) {
-    try {
-      registry.LoadDirectory(hands_dir, limits.max_urdf_bytes);
-    } catch (const std::exception& e) {
-      *error = std::string("--hands-dir: ") + e.what();
-      return false;
-    }
-  }
+  if (!LoadHands(hands_dir, &registry, error)) return false;
   const grpc::Status resolved = registry.Resolve(request.hand(), model);
   if (!resolved.ok()) {
     *error = resolved.error_message();

@@ -64,7 +64,12 @@ struct RenderScene {
 bool ResolveHand(const v1::PlanGraspRequest& request, const std::string& hands_dir, HandModelPtr* model,
                  std::string* error);
 
-/// The scene of `response` for `request` on `model`: forward kinematics of both postures, checked
+/// Without the request: the one hand (built-in or in `hands_dir`) whose joints are exactly the
+/// response's. False with a message when none or several are.
+bool FindHandOfResponse(const v1::PlanGraspResponse& response, const std::string& hands_dir, HandModelPtr* model,
+                        std::string* error);
+
+/// The scene of `response` for `request` on `model` (an empty request: no contacts, no object): forward kinematics of both postures, checked
 /// against the response (every joint of the hand once, finite poses, fingertips where the response
 /// says). False with a message naming the offending field otherwise.
 bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse& response,

@@ -192,6 +192,20 @@ try:
                 check(distance / scale <= 1e-6, "%s: the free optimum's %s fingertip is on its contact"
                       % (view.get("id"), finger))
 
+        # Without --request (the issue's `graspctl render RESPONSE.json --out grasp.svg`): the hand
+        # is the one whose joints the response has; everything of the hand is drawn, no contacts
+        # and no object.
+        out = run(["render", response_file, "--out", "-"])
+        check(out.returncode == 0 and "hand 'bh3' (by its joints)" in out.stderr,
+              "render without --request (%d: %s)" % (out.returncode, out.stderr.strip()))
+        alone = ET.fromstring(out.stdout)
+        alone_views = [e for e in alone.iter(SVG + "g") if "view" in classes(e)]
+        check(len(alone_views) == 4, "without --request: four views")
+        for view in alone_views:
+            check(len(find(view, "link", "optimum")) == len(fingers) and len(find(view, "fingertip", "initial")) ==
+                  len(fingers) and not find(view, "contact") and not find(view, "object"),
+                  "%s without --request: the hand in both postures, no contact, no object" % view.get("id"))
+
         # A box instead of the sphere: its twelve edges in every view.
         boxed = dict(request)
         boxed["display_object"] = {"box": {"pose": {"position": {"z": 0.04}}, "size": {"x": 0.06, "y": 0.05, "z": 0.08}}}
@@ -234,6 +248,12 @@ try:
         moved = json.loads(json.dumps(response))
         moved["joints"][1]["position"] += 0.2
         expect_error([write("moved.json", moved)] + ok, "tip_position", "joints that put the fingertips elsewhere")
+        unknown = json.loads(json.dumps(response))
+        for j in unknown["joints"]:
+            j["name"] = "x_" + j["name"]
+        expect_error([write("unknown.json", unknown), "--out", svg_file],
+                     "joints: no known hand has exactly these joints; give --request",
+                     "no --request and joints of no known hand")
         # The response of another hand: the D'Claw's request from the hands directory.
         dclaw = dict(request, hand={"hand_id": "dclaw"})
         expect_error([response_file, "--request", write("dclaw.json", dclaw), "--out", svg_file, "--hands-dir",
