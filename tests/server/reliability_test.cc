@@ -386,10 +386,12 @@ TEST(Faults, SigtermDuringGraspbenchLoadDrains) {
   v1::PlanGraspRequest ipopt = PaperRequest();
   ipopt.mutable_options()->set_solver(v1::SOLVER_IPOPT);
   WriteText(dir + "/ipopt.json", ToJson(ipopt));
-  // Bounded: 8 s of load, at most 2,000 calls (after graspd is gone the calls fail at once).
+  // Bounded: 8 s of load, at most 2,000 calls (after graspd is gone the calls fail at once). Under
+  // a sanitizer 20 s: there the four Ipopt calls in flight at the SIGTERM took ~9 s to finish, and
+  // the load must outlast them for any call to meet the draining server (UNAVAILABLE).
   BackgroundCommand bench({GRASPBENCH_PATH, "--server", server.address(), "--request", dir + "/ipopt.json",
-                           "--concurrency", "4", "--duration", "8", "--max-requests", "2000", "--timeout",
-                           "60", "--json"});
+                           "--concurrency", "4", "--duration", kSanitized ? "20" : "8", "--max-requests",
+                           "2000", "--timeout", "60", "--json"});
   std::this_thread::sleep_for(std::chrono::seconds(2));
   ASSERT_TRUE(server.Alive()) << server.log();
   const Clock::time_point sigterm = Clock::now();
