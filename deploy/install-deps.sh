@@ -23,6 +23,7 @@ packages=(
   openssl                          # certificates made at test time for the TLS tests
   python3-yaml                     # the Kubernetes manifest test reads kubectl kustomize's output
   libssl-dev                       # SHA-256 of inline hand descriptions (libcrypto, already under gRPC)
+  librsvg2-bin                     # rsvg-convert: graspctl render --png (and the test of it)
 )
 
 recommends=(--no-install-recommends)
