@@ -289,21 +289,39 @@ int main(int argc, char** argv) {
     // The calls in progress finish and those already on their way are answered UNAVAILABLE (which
     // clients retry elsewhere) before the server stops dispatching: its Shutdown resets the
     // streams of calls not yet dispatched, which clients see as CANCELLED. So: wait, within the
-    // grace, for no call in progress and none started for kQuiet, but no longer than kMaxQuietWait
-    // after the calls in progress first all ended, so that a flow of new calls cannot hold it.
+    // grace, for no call in progress and none started for kQuiet. Callers that send again at once
+    // when refused never leave such a quiet: kHoldAfter after the calls in progress first all
+    // ended, refusals are held (each caller then has one call dispatched and waiting, and sends no
+    // other), and at most kMaxQuietWait after it the server stops dispatching regardless. The held
+    // refusals are answered kGoawayLead after Shutdown began, so that its GOAWAY reaches their
+    // clients first and their next calls go to a closed port (UNAVAILABLE) instead of into the
+    // shutdown.
     constexpr auto kQuiet = std::chrono::milliseconds(50);
+    constexpr auto kHoldAfter = std::chrono::milliseconds(200);
     constexpr auto kMaxQuietWait = std::chrono::seconds(1);
+    constexpr auto kGoawayLead = std::chrono::milliseconds(100);
     const auto grace = std::chrono::milliseconds(static_cast<long long>(o.shutdown_grace_s * 1000));
     const auto steady_end = std::chrono::steady_clock::now() + grace;
     const auto system_end = std::chrono::system_clock::now() + grace;
     std::optional<std::chrono::steady_clock::time_point> idle_since;
+    bool holding = false;
     for (auto now = std::chrono::steady_clock::now(); now < steady_end && !service.Idle(kQuiet);
          now = std::chrono::steady_clock::now()) {
       if (!idle_since && service.Idle(std::chrono::steady_clock::duration::zero())) idle_since = now;
+      if (idle_since && !holding && now - *idle_since >= kHoldAfter) {
+        service.HoldRefusals();
+        holding = true;
+      }
       if (idle_since && now - *idle_since >= kMaxQuietWait) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
+    LogLine("stopping").Add("held_refusals", holding ? "yes" : "no").Info();
+    std::thread release([&] {
+      std::this_thread::sleep_for(kGoawayLead);
+      service.ReleaseRefusals();
+    });
     server->Shutdown(system_end);
+    release.join();
   });
   server->Wait();
   signal_thread.join();

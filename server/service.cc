@@ -106,6 +106,7 @@ grpc::Status Handle(const char* method, grpc::ServerContext* context, const std:
                           "missing or unknown bearer token (authorization: Bearer <token>)");
   } else if (draining.load()) {
     metrics.Rejected(Metrics::Rejection::kDraining);
+    activity.HoldRefusal(*context);
     status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server draining");
   } else {
     try {
@@ -333,8 +334,34 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
   return grpc::Status::OK;
 }
 
+void CallActivity::HoldRefusal(grpc::ServerContext& context) {
+  std::unique_lock<std::mutex> lock(mutex);
+  if (!hold || released) return;
+  held.fetch_add(1);
+  auto until = Clock::now() + kMaxHold;
+  if (const auto deadline = SteadyDeadline(context)) until = std::min(until, *deadline);
+  // The caller's departure is polled: gRPC tells of it only by IsCancelled (or a notification
+  // registered before the call starts, which the synchronous API does not offer).
+  while (!released && Clock::now() < until && !context.IsCancelled())
+    changed.wait_until(lock, std::min(until, Clock::now() + std::chrono::milliseconds(10)));
+  held.fetch_sub(1);
+}
+
+void GraspPlannerService::HoldRefusals() {
+  const std::lock_guard<std::mutex> lock(activity_.mutex);
+  activity_.hold = true;
+}
+
+void GraspPlannerService::ReleaseRefusals() {
+  {
+    const std::lock_guard<std::mutex> lock(activity_.mutex);
+    activity_.released = true;
+  }
+  activity_.changed.notify_all();
+}
+
 bool GraspPlannerService::Idle(std::chrono::steady_clock::duration quiet) const {
-  if (activity_.in_progress.load() > 0) return false;
+  if (activity_.in_progress.load() > activity_.held.load()) return false;
   const Clock::time_point last(std::chrono::nanoseconds(activity_.last_start_ns.load()));
   return Clock::now() - last >= quiet;
 }

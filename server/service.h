@@ -6,9 +6,11 @@
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -40,10 +42,21 @@ struct CallControl {
   std::function<bool()> cancelled;  ///< true once the caller has gone; may be empty
 };
 
-/// The service's calls in progress and when the last one started (steady clock), for draining.
+/// The service's calls in progress and when the last one started (steady clock), for draining;
+/// and, in draining's last step, the refused calls held until the server has stopped dispatching.
 struct CallActivity {
-  std::atomic<int> in_progress{0};
+  std::atomic<int> in_progress{0};  ///< calls being served, held refusals included
+  std::atomic<int> held{0};         ///< refusals waiting in HoldRefusal
   std::atomic<std::int64_t> last_start_ns{0};
+  std::mutex mutex;
+  std::condition_variable changed;
+  bool hold = false;      ///< guarded by mutex
+  bool released = false;  ///< guarded by mutex
+
+  /// While holding (and not released): waits until released, for at most kMaxHold, and never past
+  /// the call's deadline or once its caller has gone. Returns at once otherwise.
+  void HoldRefusal(grpc::ServerContext& context);
+  static constexpr std::chrono::milliseconds kMaxHold{1000};
 };
 
 class GraspPlannerService final : public v1::GraspPlanner::Service {
@@ -62,11 +75,18 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
 
   /// From now on every new call gets UNAVAILABLE; calls in progress finish.
   void StartDraining() { draining_.store(true); }
-  /// No call in progress and none started for `quiet`. After StartDraining: the calls that were
-  /// on their way have been answered (UNAVAILABLE, which clients retry elsewhere), so the server
-  /// can stop dispatching — gRPC's Shutdown resets the streams of calls it has not dispatched yet,
-  /// which their clients see as CANCELLED.
+  /// No call in progress (but held refusals) and none started for `quiet`. After StartDraining:
+  /// the calls that were on their way have been answered (UNAVAILABLE, which clients retry
+  /// elsewhere), so the server can stop dispatching — gRPC's Shutdown resets the streams of calls
+  /// it has not dispatched yet, which their clients see as CANCELLED.
   [[nodiscard]] bool Idle(std::chrono::steady_clock::duration quiet) const;
+  /// Draining's last step, for callers that send again at once when refused (so no quiet comes):
+  /// from now on a refusal waits (up to CallActivity::kMaxHold) for ReleaseRefusals before it is
+  /// answered, so such a caller has its call held, dispatched, and sends no other; the server can
+  /// then stop dispatching with no call of theirs undispatched.
+  void HoldRefusals();
+  /// Answers the held refusals (UNAVAILABLE) and holds none from now on.
+  void ReleaseRefusals();
 
   /// The bodies of PlanGrasp and EvaluateDexterity without the transport (no authentication, no
   /// log line): validation, the hand, the solve, the answer. The RPC handlers call these; so do

@@ -386,12 +386,15 @@ TEST(Faults, SigtermDuringGraspbenchLoadDrains) {
   v1::PlanGraspRequest ipopt = PaperRequest();
   ipopt.mutable_options()->set_solver(v1::SOLVER_IPOPT);
   WriteText(dir + "/ipopt.json", ToJson(ipopt));
-  // Bounded: 8 s of load, at most 2,000 calls (after graspd is gone the calls fail at once). Under
-  // a sanitizer 20 s: there the four Ipopt calls in flight at the SIGTERM took ~9 s to finish, and
-  // the load must outlast them for any call to meet the draining server (UNAVAILABLE).
+  // Bounded: 8 s of load, at most 1,000,000 calls (refused ones take ~20 µs, and after graspd is
+  // gone the calls fail at once): enough that the callers go on sending, each again as soon as it
+  // is refused, until graspd has gone, so the drain's last step (refusals held while the server
+  // stops dispatching) is what keeps every call OK or UNAVAILABLE; without it some ended CANCELLED.
+  // Under a sanitizer 20 s: there the four Ipopt calls in flight at the SIGTERM took ~9 s to
+  // finish, and the load must outlast them.
   BackgroundCommand bench({GRASPBENCH_PATH, "--server", server.address(), "--request", dir + "/ipopt.json",
                            "--concurrency", "4", "--duration", kSanitized ? "20" : "8", "--max-requests",
-                           "2000", "--timeout", "60", "--json"});
+                           "1000000", "--timeout", "60", "--json"});
   std::this_thread::sleep_for(std::chrono::seconds(2));
   ASSERT_TRUE(server.Alive()) << server.log();
   const Clock::time_point sigterm = Clock::now();
@@ -428,6 +431,9 @@ TEST(Faults, SigtermDuringGraspbenchLoadDrains) {
   const size_t draining = log.find("draining");
   ASSERT_NE(draining, std::string::npos) << log;
   const std::string after = log.substr(draining);
+  const size_t stopping = log.find("stopping", draining);
+  ASSERT_NE(stopping, std::string::npos) << log;
+  std::printf("%s\n", log.substr(stopping, log.find('\n', stopping) - stopping).c_str());
   EXPECT_GE(Count(after, "method=PlanGrasp"), 1u) << after;
   EXPECT_GE(Count(after, "code=0 "), 1u) << "no call in flight was finished after SIGTERM:\n" << after;
   EXPECT_EQ(Count(log, "code="), Count(log, "code=0 ") + Count(log, "code=14 ")) << log;
