@@ -334,30 +334,30 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
   return grpc::Status::OK;
 }
 
+void CallActivity::HoldRefusals() {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  if (refusals_ == Refusals::kAnswered) refusals_ = Refusals::kHeld;
+}
+
+void CallActivity::ReleaseRefusals() {
+  {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    refusals_ = Refusals::kReleased;
+  }
+  released_.notify_all();
+}
+
 void CallActivity::HoldRefusal(grpc::ServerContext& context) {
-  std::unique_lock<std::mutex> lock(mutex);
-  if (!hold || released) return;
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (refusals_ != Refusals::kHeld) return;
   held.fetch_add(1);
   auto until = Clock::now() + kMaxHold;
   if (const auto deadline = SteadyDeadline(context)) until = std::min(until, *deadline);
   // The caller's departure is polled: gRPC tells of it only by IsCancelled (or a notification
   // registered before the call starts, which the synchronous API does not offer).
-  while (!released && Clock::now() < until && !context.IsCancelled())
-    changed.wait_until(lock, std::min(until, Clock::now() + std::chrono::milliseconds(10)));
+  while (refusals_ == Refusals::kHeld && Clock::now() < until && !context.IsCancelled())
+    released_.wait_until(lock, std::min(until, Clock::now() + std::chrono::milliseconds(10)));
   held.fetch_sub(1);
-}
-
-void GraspPlannerService::HoldRefusals() {
-  const std::lock_guard<std::mutex> lock(activity_.mutex);
-  activity_.hold = true;
-}
-
-void GraspPlannerService::ReleaseRefusals() {
-  {
-    const std::lock_guard<std::mutex> lock(activity_.mutex);
-    activity_.released = true;
-  }
-  activity_.changed.notify_all();
 }
 
 bool GraspPlannerService::Idle(std::chrono::steady_clock::duration quiet) const {

@@ -48,15 +48,21 @@ struct CallActivity {
   std::atomic<int> in_progress{0};  ///< calls being served, held refusals included
   std::atomic<int> held{0};         ///< refusals waiting in HoldRefusal
   std::atomic<std::int64_t> last_start_ns{0};
-  std::mutex mutex;
-  std::condition_variable changed;
-  bool hold = false;      ///< guarded by mutex
-  bool released = false;  ///< guarded by mutex
 
-  /// While holding (and not released): waits until released, for at most kMaxHold, and never past
-  /// the call's deadline or once its caller has gone. Returns at once otherwise.
+  /// From now on (unless released already) HoldRefusal waits for ReleaseRefusals.
+  void HoldRefusals();
+  /// Lets the held refusals be answered; none is held from now on.
+  void ReleaseRefusals();
+  /// While holding: waits until released, for at most kMaxHold, and never past the call's deadline
+  /// or once its caller has gone. Returns at once otherwise.
   void HoldRefusal(grpc::ServerContext& context);
   static constexpr std::chrono::milliseconds kMaxHold{1000};
+
+ private:
+  enum class Refusals { kAnswered, kHeld, kReleased };
+  std::mutex mutex_;
+  std::condition_variable released_;
+  Refusals refusals_ = Refusals::kAnswered;  ///< guarded by mutex_
 };
 
 class GraspPlannerService final : public v1::GraspPlanner::Service {
@@ -84,9 +90,9 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
   /// from now on a refusal waits (up to CallActivity::kMaxHold) for ReleaseRefusals before it is
   /// answered, so such a caller has its call held, dispatched, and sends no other; the server can
   /// then stop dispatching with no call of theirs undispatched.
-  void HoldRefusals();
+  void HoldRefusals() { activity_.HoldRefusals(); }
   /// Answers the held refusals (UNAVAILABLE) and holds none from now on.
-  void ReleaseRefusals();
+  void ReleaseRefusals() { activity_.ReleaseRefusals(); }
 
   /// The bodies of PlanGrasp and EvaluateDexterity without the transport (no authentication, no
   /// log line): validation, the hand, the solve, the answer. The RPC handlers call these; so do

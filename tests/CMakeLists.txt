@@ -46,9 +46,9 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300
                        TEST_FILTER "-Soak.*")
   # The overload soak test (server/reliability_test.cc) is not one of the discovered tests: it is
-  # skipped unless GRASP_SOAK=1 and runs only as the test below, with the label "soak" (ctest -L soak;
-  # -LE soak leaves it out); GRASP_SOAK_SECONDS sets its
-  # overload time (default 120 s; beyond ~25 min raise the timeout with ctest --timeout).
+  # skipped unless GRASP_SOAK=1 and runs only as the test below, with the label "soak" (ctest -L
+  # soak; -LE soak leaves it out); GRASP_SOAK_SECONDS sets its overload time (default 120 s; beyond
+  # ~25 min raise the timeout with ctest --timeout).
   add_test(NAME soak_overload COMMAND server_tests --gtest_filter=Soak.OverloadAtTwiceCapacity)
   set_tests_properties(soak_overload PROPERTIES LABELS soak TIMEOUT 1800 ENVIRONMENT GRASP_SOAK=1 RUN_SERIAL TRUE)
 
@@ -72,8 +72,8 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   set_tests_properties(python_client PROPERTIES TIMEOUT 300)
 
   # graspctl render on a real answer (server/render_test.py): the paper scenario's picture, bad
-  # inputs, and the PNG (rsvg-convert, from librsvg2-bin, which deploy/install-deps.sh installs; skipped without
-  # it or chromium).
+  # inputs, and the PNG (rsvg-convert, from librsvg2-bin, which deploy/install-deps.sh installs;
+  # skipped without it or chromium).
   foreach(mode paper bad png)
     add_test(NAME render_${mode}
       COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/render_test.py ${mode}
