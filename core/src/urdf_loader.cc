@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdint>
 #include <mutex>
 #include <string_view>
 #include <unordered_map>
@@ -185,11 +186,45 @@ class UrdfScanner {
   }
 
   // urdfdom 3.0.1 passes some error texts that quote attribute values to printf as the format
-  // ("%n" aborts, "%s" reads the stack). Text the parser keeps must have no '%'.
+  // ("%n" aborts, "%s" and "%p" read the stack). Text the parser keeps must have no '%', neither
+  // written out nor as a character reference, which TinyXML decodes after this scan ("&#37;",
+  // "&#x25;", "&#0037;", ...). Every numeric reference in kept text is therefore decoded here, as
+  // leniently as any parser might (decimal or hex, 'x' or 'X', leading zeros), and refused if it
+  // is '%', a control character, not well-formed, or out of Unicode's range. Named entities
+  // (&amp; ...) expand to one of & < > " ' and are not decoded again, so they cannot make a '%'.
   void CheckNoPercent(size_t begin, size_t end) const {
     const size_t at = s_.substr(0, end).find('%', begin);
     GRASP_CHECK_ARG(at == std::string_view::npos,
                     "urdf: rejected: '%' at byte " << at << "; it is accepted in comments only");
+    for (size_t ref = s_.substr(0, end).find("&#", begin); ref != std::string_view::npos;
+         ref = s_.substr(0, end).find("&#", ref + 2)) {
+      CheckCharacterReference(ref, end);
+    }
+  }
+
+  void CheckCharacterReference(size_t at, size_t end) const {
+    size_t k = at + 2;
+    const bool hex = k < end && (s_[k] == 'x' || s_[k] == 'X');
+    if (hex) ++k;
+    const size_t digits_begin = k;
+    std::uint32_t value = 0;
+    for (; k < end && k - digits_begin < 16; ++k) {
+      const auto c = static_cast<unsigned char>(s_[k]);
+      int digit = -1;
+      if (c >= '0' && c <= '9') digit = c - '0';
+      if (hex && c >= 'a' && c <= 'f') digit = c - 'a' + 10;
+      if (hex && c >= 'A' && c <= 'F') digit = c - 'A' + 10;
+      if (digit < 0) break;
+      value = std::min<std::uint32_t>(value * (hex ? 16 : 10) + static_cast<std::uint32_t>(digit), 0x7FFFFFFF);
+    }
+    const bool well_formed = k > digits_begin && k < end && s_[k] == ';';
+    GRASP_CHECK_ARG(well_formed, "urdf: rejected: a malformed character reference at byte " << at);
+    GRASP_CHECK_ARG(value != '%', "urdf: rejected: a character reference to '%' at byte "
+                                      << at << "; '%' is accepted in comments only");
+    GRASP_CHECK_ARG(value >= 0x20 || value == '\t' || value == '\n' || value == '\r',
+                    "urdf: rejected: a character reference to control character " << value << " at byte " << at);
+    GRASP_CHECK_ARG(value <= 0x10FFFF && value != 0x7F,
+                    "urdf: rejected: a character reference out of range at byte " << at);
   }
 
   // "<?xml ...?>" in a form TinyXML reads the same way (its declaration parser reads quoted

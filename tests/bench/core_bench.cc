@@ -194,6 +194,8 @@ BENCHMARK_CAPTURE(BM_GraspQuality, c3e8, 3, 8)->Name("GraspQuality/3contacts/8ed
 BENCHMARK_CAPTURE(BM_GraspQuality, c4e8, 4, 8)->Name("GraspQuality/4contacts/8edges")->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_GraspQuality, c5e8, 5, 8)->Name("GraspQuality/5contacts/8edges")->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_GraspQuality, c5e16, 5, 16)->Name("GraspQuality/5contacts/16edges")->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_GraspQuality, c3e32, 3, 32)->Name("GraspQuality/3contacts/32edges")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_GraspQuality, c4e32, 4, 32)->Name("GraspQuality/4contacts/32edges")->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_FingerKinematics, thumb, 0)->Name("FingerKinematics/bh3/thumb");
 BENCHMARK_CAPTURE(BM_FingerKinematics, index, 1)->Name("FingerKinematics/bh3/index");
 BENCHMARK_CAPTURE(BM_FingerKinematics, middle, 2)->Name("FingerKinematics/bh3/middle");

@@ -21,9 +21,12 @@ enum class ContactModel {
   kSoftFinger,         ///< also a moment about the normal, up to torsional_friction × normal force
 };
 
-/// The most primitive wrenches (contacts × cone edges, × 2 for soft fingers) one evaluation takes:
-/// the hull's cost grows steeply with them (6-D; ~0.1 s at 128, ~0.5 s at 256 here).
-inline constexpr int kMaxPrimitiveWrenches = 256;
+/// The most primitive wrenches (contacts × cone edges, × 2 for soft fingers) one evaluation takes.
+/// The hull's cost grows steeply with them (6-D) and qhull cannot be interrupted, so this bound is
+/// what keeps one evaluation short: on a 2-core machine (`graspplan_bench
+/// --benchmark_filter=GraspQuality`) 96 wrenches took ~0.11 s and 128 ~0.24 s; 192 (3 contacts × 64
+/// edges, measured once while choosing the bound) took ~1.6 s.
+inline constexpr int kMaxPrimitiveWrenches = 128;
 
 struct GraspQualityOptions {
   double friction = 0.5;  ///< Coulomb coefficient μ ≥ 0
