@@ -1,5 +1,6 @@
 #include "hand_registry.h"
 
+
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 #include <google/protobuf/util/json_util.h>
@@ -14,6 +15,7 @@
 #include "conversions.h"
 #include "grasp/builtin_hands.h"
 #include "grasp/urdf_loader.h"
+#include "request_log.h"
 
 namespace grasp::server {
 namespace fs = std::filesystem;
@@ -122,7 +124,7 @@ grpc::Status HandRegistry::Resolve(const v1::HandSource& source, HandModelPtr* m
       std::string ids;
       for (const Entry& e : List()) ids += (ids.empty() ? "" : ", ") + e.model->id();
       return grpc::Status(grpc::StatusCode::NOT_FOUND,
-                          "hand.hand_id: no hand '" + source.hand_id() + "' (known: " + ids + ")");
+                          "hand.hand_id: no hand '" + SafeText(source.hand_id(), 64) + "' (known: " + ids + ")");
     }
     return grpc::Status::OK;
   }

@@ -24,6 +24,7 @@ const char* RejectionName(Metrics::Rejection r) {
     case Metrics::Rejection::kTooManyStreams: return "too_many_streams";
     case Metrics::Rejection::kDraining: return "draining";
     case Metrics::Rejection::kUnauthenticated: return "unauthenticated";
+    case Metrics::Rejection::kTooManyConnections: return "too_many_connections";
   }
   return "other";
 }
@@ -52,7 +53,8 @@ Metrics::Metrics(int solve_slots)
       rejected_(prometheus::BuildCounter()
                     .Name("graspd_rejected_requests_total")
                     .Help("Calls refused before any work: saturated (--max-concurrent-solves), "
-                          "too_many_streams (--max-streams), draining, unauthenticated")
+                          "too_many_streams (--max-streams), draining, unauthenticated; and connections closed at "
+                          "once: too_many_connections (--max-connections)")
                     .Register(*registry_)),
       solve_seconds_(prometheus::BuildHistogram()
                          .Name("graspd_solve_duration_seconds")
@@ -87,7 +89,7 @@ Metrics::Metrics(int solve_slots)
   // The refusal reasons and frame outcomes exist from the start (at 0), so rates need no absent
   // series.
   for (Rejection r : {Rejection::kSaturated, Rejection::kTooManyStreams, Rejection::kDraining,
-                      Rejection::kUnauthenticated})
+                      Rejection::kUnauthenticated, Rejection::kTooManyConnections})
     rejected_.Add({{"reason", RejectionName(r)}});
   for (FrameOutcome o : {FrameOutcome::kPlanned, FrameOutcome::kError, FrameOutcome::kSkipped})
     frames_.Add({{"outcome", FrameOutcomeName(o)}});

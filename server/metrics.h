@@ -38,7 +38,7 @@ namespace grasp::server {
 
 class Metrics {
  public:
-  enum class Rejection { kSaturated, kTooManyStreams, kDraining, kUnauthenticated };
+  enum class Rejection { kSaturated, kTooManyStreams, kDraining, kUnauthenticated, kTooManyConnections };
   enum class FrameOutcome { kPlanned, kError, kSkipped };
 
   explicit Metrics(int solve_slots = 0);

@@ -12,44 +12,51 @@ namespace {
 
 LogFormat g_format = LogFormat::kText;
 
+// Values are SafeText already (printable ASCII only): JSON needs only its two escapes.
 std::string JsonEscape(const std::string& s) {
   std::string out;
   for (const char c : s) {
-    switch (c) {
-      case '"':
-        out += "\\\"";
-        break;
-      case '\\':
-        out += "\\\\";
-        break;
-      case '\n':
-        out += "\\n";
-        break;
-      case '\r':
-        out += "\\r";
-        break;
-      case '\t':
-        out += "\\t";
-        break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20) {
-          char buf[8];
-          std::snprintf(buf, sizeof buf, "\\u%04x", c);
-          out += buf;
-        } else {
-          out += c;
-        }
-    }
+    if (c == '"' || c == '\\') out += '\\';
+    out += c;
   }
   return out;
 }
 
 std::string TextValue(const std::string& v) {
-  const bool plain = !v.empty() && v.find_first_of(" \"=\n\t") == std::string::npos;
+  const bool plain = !v.empty() && v.find_first_of(" \"=\\") == std::string::npos;
   return plain ? v : "\"" + JsonEscape(v) + "\"";
 }
 
 }  // namespace
+
+std::string SafeText(std::string_view text, std::size_t max_bytes) {
+  std::string out;
+  const std::string_view shown = text.substr(0, max_bytes);
+  out.reserve(shown.size());
+  for (const char c : shown) {
+    const auto u = static_cast<unsigned char>(c);
+    if (u >= 0x20 && u < 0x7f) {
+      out += c;
+    } else {
+      static constexpr char kHex[] = "0123456789abcdef";
+      out += "\\x";
+      out += kHex[u >> 4];
+      out += kHex[u & 0xf];
+    }
+  }
+  if (text.size() > max_bytes) out += "...(" + std::to_string(text.size()) + " bytes)";
+  return out;
+}
+
+bool ValidRequestId(std::string_view id) {
+  if (id.empty() || id.size() > kMaxRequestIdBytes) return false;
+  for (const char c : id) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    std::string_view("-_.:/+=@").find(c) != std::string_view::npos;
+    if (!ok) return false;
+  }
+  return true;
+}
 
 void ConfigureLogging(const std::string& level, LogFormat format) {
   const spdlog::level::level_enum l = spdlog::level::from_str(level);
@@ -72,7 +79,7 @@ void ConfigureLogging(const std::string& level, LogFormat format) {
 LogLine::LogLine(std::string event) : event_(std::move(event)) {}
 
 LogLine& LogLine::Add(const std::string& key, const std::string& value) {
-  fields_.push_back({key, value, true});
+  fields_.push_back({key, SafeText(value, kMaxLogValueBytes), true});
   return *this;
 }
 

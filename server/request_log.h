@@ -2,14 +2,31 @@
 
 // One log line per RPC, as text (key=value) or JSON, through spdlog's default logger.
 
+#include <cstddef>
 #include <initializer_list>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
 namespace grasp::server {
 
 enum class LogFormat { kText, kJson };
+
+/// Client text made safe to show in a log line or a status message: every byte that is not
+/// printable ASCII (control characters, DEL, any byte of a UTF-8 sequence) becomes `\xNN`, and the
+/// text is cut after `max_bytes` of input with `...(N bytes)` saying how long it was.
+[[nodiscard]] std::string SafeText(std::string_view text, std::size_t max_bytes);
+
+/// A client's x-request-id is kept (logged, and echoed in the response's metadata) when it is 1 to
+/// kMaxRequestIdBytes bytes of letters, digits and "-_.:/+=@" (what tracing systems and UUIDs use);
+/// graspd replaces any other value by a fresh id. gRPC accepts only printable ASCII in metadata it
+/// sends (and aborts otherwise), so a client's raw value is never echoed.
+inline constexpr std::size_t kMaxRequestIdBytes = 128;
+[[nodiscard]] bool ValidRequestId(std::string_view id);
+
+/// The longest value a log field shows (of its input bytes); longer ones are cut by SafeText.
+inline constexpr std::size_t kMaxLogValueBytes = 1024;
 
 /// Installs the process logger: stderr, the given level ("trace" ... "off") and format.
 /// Throws std::invalid_argument for an unknown level.

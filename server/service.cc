@@ -1,6 +1,8 @@
 #include "service.h"
 
+#include <grpc/support/time.h>
 #include <grpcpp/server_context.h>
+#include <grpcpp/support/server_interceptor.h>
 
 #include <chrono>
 #include <condition_variable>
@@ -8,6 +10,7 @@
 #include <optional>
 #include <random>
 #include <stdexcept>
+#include <string_view>
 #include <thread>
 
 #include "conversions.h"
@@ -23,14 +26,29 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// The longest status message graspd sends (of the text it would have sent; SafeText cuts it).
+constexpr size_t kMaxMessageBytes = 1024;
+
+// How long a stream that ends with an error waits for its reader to see the client's next frame.
+constexpr std::chrono::milliseconds kReaderWait{250};
+
 const std::string kInlineHandLabel = "inline";
 
 // The client's x-request-id, or a fresh one; echoed in the response's initial metadata.
-std::string RequestId(grpc::ServerContext* context) {
+// `replaced` tells whether the client sent one that was not kept.
+std::string RequestId(grpc::ServerContext* context, bool* replaced) {
   const auto& md = context->client_metadata();
   const auto it = md.find("x-request-id");
   std::string id;
-  if (it != md.end()) id.assign(it->second.data(), std::min<size_t>(it->second.size(), 128));
+  *replaced = false;
+  if (it != md.end()) {
+    const std::string_view sent(it->second.data(), it->second.size());
+    if (ValidRequestId(sent)) {
+      id.assign(sent);
+    } else {
+      *replaced = true;
+    }
+  }
   if (id.empty()) {
     thread_local std::mt19937_64 rng(std::random_device{}());
     char buf[17];
@@ -96,9 +114,11 @@ grpc::Status Handle(const char* method, grpc::ServerContext* context, const std:
     CallActivity& activity;
     ~Done() { activity.in_progress.fetch_sub(1); }
   } done{activity};
-  const std::string request_id = RequestId(context);
+  bool id_replaced = false;
+  const std::string request_id = RequestId(context, &id_replaced);
   LogLine line("rpc");
   line.Add("method", method).Add("request_id", request_id).Add("peer", context->peer());
+  if (id_replaced) line.Add("client_request_id", "replaced (not 1-128 bytes of [A-Za-z0-9-_.:/+=@])");
   grpc::Status status;
   if (!Authorized(*context, tokens)) {
     metrics.Rejected(Metrics::Rejection::kUnauthenticated);
@@ -118,6 +138,8 @@ grpc::Status Handle(const char* method, grpc::ServerContext* context, const std:
       status = grpc::Status(grpc::StatusCode::INTERNAL, "internal error (request id " + request_id + ")");
     }
   }
+  // A message quotes client text (names, URDF errors): cut and escaped before it is sent or logged.
+  if (!status.ok()) status = grpc::Status(status.error_code(), SafeText(status.error_message(), kMaxMessageBytes));
   line.Add("code", static_cast<int>(status.error_code()));
   if (!status.ok()) line.Add("error", status.error_message());
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
@@ -131,23 +153,102 @@ grpc::Status Handle(const char* method, grpc::ServerContext* context, const std:
   return status;
 }
 
-// The RPC's deadline on the steady clock, if it has one.
+// The RPC's deadline on the steady clock, if it has a practical one. Worked out on gRPC's own
+// timespec: a grpc-timeout such as 2562047H is near the largest number of nanoseconds an int64
+// holds, and ServerContext::deadline()'s conversion to a system_clock time point overflows into the
+// past. A deadline further away than kNoPracticalDeadline is none.
+constexpr std::int64_t kNoPracticalDeadlineSeconds = 10LL * 365 * 24 * 3600;
+
 std::optional<Clock::time_point> SteadyDeadline(const grpc::ServerContext& context) {
-  const auto rpc_deadline = context.deadline();
-  if (rpc_deadline == std::chrono::system_clock::time_point::max()) return std::nullopt;
-  const auto remaining = rpc_deadline - std::chrono::system_clock::now();
-  return Clock::now() + std::chrono::duration_cast<Clock::duration>(remaining);
+  const gpr_timespec raw = context.raw_deadline();
+  if (gpr_time_cmp(raw, gpr_inf_future(raw.clock_type)) == 0) return std::nullopt;
+  const gpr_timespec remaining =
+      gpr_time_sub(gpr_convert_clock_type(raw, GPR_CLOCK_MONOTONIC), gpr_now(GPR_CLOCK_MONOTONIC));
+  if (remaining.tv_sec >= kNoPracticalDeadlineSeconds) return std::nullopt;
+  const auto left = std::chrono::seconds(remaining.tv_sec) + std::chrono::nanoseconds(remaining.tv_nsec);
+  return Clock::now() + std::chrono::duration_cast<Clock::duration>(left);
 }
 
 CallControl ControlOf(grpc::ServerContext* context, const StopToken& stop) {
   return {SteadyDeadline(*context), &stop, [context] { return context->IsCancelled(); }};
 }
 
+// DEADLINE_EXCEEDED or CANCELLED when the call's deadline has passed or its caller has gone.
+grpc::Status CallEnded(const CallControl& call) {
+  if (call.deadline && *call.deadline <= Clock::now())
+    return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "deadline exceeded during the evaluation");
+  if (call.cancelled && call.cancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
+  return grpc::Status::OK;
+}
+
+std::string FormatSeconds(std::chrono::duration<double> d) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g s", d.count());
+  return buf;
+}
+
 bool AllFinite(const PlanResult& r) {
   return r.X_WL.matrix().allFinite() && r.theta.allFinite() && std::isfinite(r.dexterity);
 }
 
+// Answers a request body that does not parse INVALID_ARGUMENT with a message and a log line. gRPC
+// parses the body before the handler runs and answers a failure INTERNAL with an empty message (the
+// proto3 parser's InitializationErrorString); none of graspd's own INTERNAL answers is empty.
+class BodyParseInterceptor final : public grpc::experimental::Interceptor {
+ public:
+  BodyParseInterceptor(grpc::experimental::ServerRpcInfo* info, Metrics* metrics)
+      : info_(info), metrics_(metrics), start_(Clock::now()) {}
+
+  void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
+    if (methods->QueryInterceptionHookPoint(grpc::experimental::InterceptionHookPoints::PRE_SEND_STATUS)) {
+      const grpc::Status status = methods->GetSendStatus();
+      if (status.error_code() == grpc::StatusCode::INTERNAL && status.error_message().empty()) {
+        const std::string method = info_->method() != nullptr ? info_->method() : "";
+        const grpc::Status invalid(grpc::StatusCode::INVALID_ARGUMENT,
+                                   "request body: not readable as the request message of " + method +
+                                       " (malformed protobuf, or a grpc-encoding other than identity)");
+        methods->ModifySendStatus(invalid);
+        const auto& md = info_->server_context()->client_metadata();
+        const auto it = md.find("x-request-id");
+        const std::string_view sent = it == md.end() ? std::string_view() : std::string_view(it->second.data(), it->second.size());
+        const std::string short_name = method.substr(method.rfind('/') + 1);
+        const double seconds = std::chrono::duration<double>(Clock::now() - start_).count();
+        LogLine line("rpc");
+        line.Add("method", short_name)
+            .Add("request_id", ValidRequestId(sent) ? std::string(sent) : std::string("-"))
+            .Add("peer", info_->server_context()->peer())
+            .Add("code", static_cast<int>(invalid.error_code()))
+            .Add("error", invalid.error_message())
+            .Add("ms", 1e3 * seconds)
+            .Info();
+        if (metrics_ != nullptr) metrics_->Rpc(short_name, invalid.error_code(), seconds);
+      }
+    }
+    methods->Proceed();
+  }
+
+ private:
+  grpc::experimental::ServerRpcInfo* info_;
+  Metrics* metrics_;
+  Clock::time_point start_;
+};
+
+class BodyParseInterceptorFactory final : public grpc::experimental::ServerInterceptorFactoryInterface {
+ public:
+  explicit BodyParseInterceptorFactory(std::shared_ptr<Metrics> metrics) : metrics_(std::move(metrics)) {}
+  grpc::experimental::Interceptor* CreateServerInterceptor(grpc::experimental::ServerRpcInfo* info) override {
+    return new BodyParseInterceptor(info, metrics_.get());
+  }
+
+ private:
+  std::shared_ptr<Metrics> metrics_;
+};
+
 }  // namespace
+
+std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface> GraspPlannerService::BodyParseGuard() const {
+  return std::make_unique<BodyParseInterceptorFactory>(metrics_);
+}
 
 GraspPlannerService::GraspPlannerService(HandRegistry& hands, ServiceConfig config)
     : hands_(hands),
@@ -201,6 +302,9 @@ grpc::Status GraspPlannerService::Plan(const v1::PlanGraspRequest& request, v1::
                                        const CallControl& call) {
   grpc::Status status = ValidatePlanRequest(request, config_.limits);
   if (!status.ok()) return status;
+  // Admission before the hand: an inline URDF is parsed only for a call that will be solved.
+  const SolveSlot slot(solves_, config_.max_concurrent_solves);
+  if (!slot.acquired()) return Saturated();
   HandModelPtr model;
   status = ResolveHand(request.hand(), &model);
   if (!status.ok()) return status;
@@ -231,9 +335,17 @@ grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, con
     plan.options.deadline = deadline;
   }
   plan.options.stop = call.stop;
+  // graspd's cap on a solve whose caller set no time budget (a deadline further away than the cap
+  // does not lift it): every solve ends.
+  bool capped = false;
+  if (!plan.options.time_budget) {
+    const auto cap = std::chrono::duration_cast<std::chrono::nanoseconds>(config_.max_solve_time);
+    if (!deadline || Clock::now() + cap < *deadline) {
+      plan.options.time_budget = cap;
+      capped = true;
+    }
+  }
 
-  const SolveSlot slot(solves_, config_.max_concurrent_solves);
-  if (!slot.acquired()) return Saturated();
   const Clock::time_point solve_start = Clock::now();
   const PlanResult result = [&] {
     const Metrics::InFlight in_flight = metrics_->SolveInProgress();
@@ -251,6 +363,11 @@ grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, con
     return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   if (!AllFinite(result)) throw std::logic_error("solver returned a non-finite answer: " + result.message);
   ToProto(hand, result, response);
+  if (capped && result.termination == Termination::kTimeBudget) {
+    response->set_message(response->message() + " (graspd --max-solve-time " +
+                          FormatSeconds(config_.max_solve_time) +
+                          ": the cap on a solve without options.time_budget)");
+  }
   std::vector<bool> reached;
   for (const v1::FingerResult& f : response->fingers()) reached.push_back(f.reached());
   v1::GraspQuality quality;
@@ -267,16 +384,20 @@ grpc::Status GraspPlannerService::EvaluateDexterity(grpc::ServerContext* context
                                                     const v1::EvaluateDexterityRequest* request,
                                                     v1::EvaluateDexterityResponse* response) {
   return Handle("EvaluateDexterity", context, draining_, activity_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
-    const grpc::Status status = Evaluate(*request, response);
+    const CallStopToken stop(context);
+    const grpc::Status status = Evaluate(*request, response, ControlOf(context, stop));
     if (status.ok()) line.Add("dxt", response->dexterity());
     return status;
   });
 }
 
 grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& request,
-                                           v1::EvaluateDexterityResponse* response) {
+                                           v1::EvaluateDexterityResponse* response, const CallControl& call) {
   grpc::Status status = ValidateEvaluateRequest(request, config_.limits);
   if (!status.ok()) return status;
+  // An evaluation holds a slot like a solve: its IK and grasp-quality hull are work too.
+  const SolveSlot slot(solves_, config_.max_concurrent_solves);
+  if (!slot.acquired()) return Saturated();
   HandModelPtr model;
   status = ResolveHand(request.hand(), &model);
   if (!status.ok()) return status;
@@ -325,6 +446,9 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
     out->set_inverse_condition_number(report.fingers[f].inverse_condition_number);
   }
   if (by_pose) {
+    // The hull cannot be interrupted (its size is bounded: kMaxPrimitiveWrenches); it is not
+    // started for a caller who has gone or whose deadline has passed.
+    if (const grpc::Status gone = CallEnded(call); !gone.ok()) return gone;
     std::vector<bool> reached;
     for (const double r : residual) reached.push_back(r <= kContactTolerance);
     v1::GraspQuality quality;
@@ -398,11 +522,13 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
     std::optional<v1::PlanGraspRequest> pending;
     std::uint64_t received = 0, pending_index = 0;
     std::uint32_t skipped = 0, total_skipped = 0;
-    bool closed = false;
+    bool closed = false;        // the reader has returned (the client half-closed, or left)
+    bool stop_reading = false;  // the stream is ending: the reader returns after its current Read
     std::thread reader([&] {
       v1::PlanGraspRequest frame;
       while (stream->Read(&frame)) {
         const std::lock_guard<std::mutex> lock(mutex);
+        if (stop_reading) break;
         if (pending) ++skipped;
         pending = std::move(frame);
         pending_index = received++;
@@ -410,7 +536,7 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
       }
       const std::lock_guard<std::mutex> lock(mutex);
       closed = true;
-      arrived.notify_one();
+      arrived.notify_all();
     });
 
     const CallStopToken stop(context);
@@ -427,11 +553,13 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
         std::unique_lock<std::mutex> lock(mutex);
         while (!pending && !closed && !draining_.load() && !context->IsCancelled())
           arrived.wait_for(lock, std::chrono::milliseconds(50));
-        if (!pending && closed) break;
+        // Draining ends the stream between frames, whether or not more are waiting: UNAVAILABLE,
+        // which the client retries on another replica.
         if (draining_.load()) {
           status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server draining");
           break;
         }
+        if (!pending && closed) break;
         if (context->IsCancelled()) {
           status = grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
           break;
@@ -471,7 +599,7 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
       } else {
         answer.Clear();
         answer.mutable_error()->set_code(static_cast<int>(frame_status.error_code()));
-        answer.mutable_error()->set_message(frame_status.error_message());
+        answer.mutable_error()->set_message(SafeText(frame_status.error_message(), kMaxMessageBytes));
       }
       metrics_->Frames(frame_status.ok() ? Metrics::FrameOutcome::kPlanned : Metrics::FrameOutcome::kError);
       answer.set_frame(index);
@@ -482,7 +610,14 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
       }
       ++answered;
     }
-    if (!status.ok()) context->TryCancel();  // unblocks the reader
+    if (!status.ok()) {
+      // The handler may not return while the reader is in Read. A client that goes on sending
+      // (a live stream does) lets the reader return within a frame, and the stream ends with
+      // `status`; a silent one is cancelled after kReaderWait (its client sees CANCELLED).
+      std::unique_lock<std::mutex> lock(mutex);
+      stop_reading = true;
+      if (!arrived.wait_for(lock, kReaderWait, [&] { return closed; })) context->TryCancel();
+    }
     reader.join();
     line.Add("frames", static_cast<long long>(received))
         .Add("answered", static_cast<long long>(answered))

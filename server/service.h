@@ -15,6 +15,8 @@
 #include <string>
 #include <vector>
 
+#include <grpcpp/support/server_interceptor.h>
+
 #include "grasp/stop_token.h"
 
 #include "graspplan/v1/grasp_planner.grpc.pb.h"
@@ -28,6 +30,9 @@ struct ServiceConfig {
   int max_concurrent_solves = 4;  ///< more solves in progress at once → RESOURCE_EXHAUSTED (graspd: one per core)
   RequestLimits limits;
   int max_streams = 16;  ///< StreamPlanGrasp calls open at once; more → RESOURCE_EXHAUSTED
+  /// The longest a solve runs when its request sets no options.time_budget (graspd --max-solve-time):
+  /// a call without limits, or with a deadline further away, cannot hold a solve slot for longer.
+  std::chrono::duration<double> max_solve_time{5.0};
   /// Bearer tokens (--auth-tokens); empty = no authentication. Health checks need none.
   std::vector<std::string> auth_tokens;
   /// Where the service counts and times its calls (graspd exposes it with --metrics-listen);
@@ -94,12 +99,17 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
   /// Answers the held refusals (UNAVAILABLE) and holds none from now on.
   void ReleaseRefusals() { activity_.ReleaseRefusals(); }
 
+  /// For the server builder: answers request bodies that do not parse INVALID_ARGUMENT (gRPC's own
+  /// answer is INTERNAL with no message) and logs them like any call.
+  [[nodiscard]] std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface> BodyParseGuard() const;
+
   /// The bodies of PlanGrasp and EvaluateDexterity without the transport (no authentication, no
   /// log line): validation, the hand, the solve, the answer. The RPC handlers call these; so do
   /// in-process callers such as the fuzz targets.
   grpc::Status Plan(const v1::PlanGraspRequest& request, v1::PlanGraspResponse* response,
                     const CallControl& call);
-  grpc::Status Evaluate(const v1::EvaluateDexterityRequest& request, v1::EvaluateDexterityResponse* response);
+  grpc::Status Evaluate(const v1::EvaluateDexterityRequest& request, v1::EvaluateDexterityResponse* response,
+                        const CallControl& call = {});
 
  private:
   // RESOURCE_EXHAUSTED naming --max-concurrent-solves.

@@ -5,6 +5,7 @@
 #include <unordered_set>
 
 #include "conversions.h"
+#include "request_log.h"
 #include "grasp/grasp_quality.h"
 #include "grasp/landmarks.h"
 #include "grasp/planner.h"
@@ -17,6 +18,9 @@ grpc::Status Invalid(const std::string& path, const std::string& reason) {
 }
 
 std::string Index(const std::string& path, int i) { return path + "[" + std::to_string(i) + "]"; }
+
+// A name from the request (or an inline hand) quoted in a message: escaped and cut.
+std::string Quote(const std::string& name) { return "'" + SafeText(name, 64) + "'"; }
 
 // Expands to an early return of the first failed check.
 #define GRASP_RETURN_IF_ERROR(expr)      \
@@ -36,10 +40,23 @@ grpc::Status CheckNonNegative(double value, const std::string& path) {
   return grpc::Status::OK;
 }
 
+// A coordinate of a position or direction: finite and at most kMaxCoordinate in magnitude (positions
+// in metres; a hand 1000 km away is a client's mistake, and larger numbers overflow the geometry's
+// products to infinity, which would then be reported against a field derived from this one).
+grpc::Status CheckCoordinate(double value, const std::string& path) {
+  GRASP_RETURN_IF_ERROR(CheckFinite(value, path));
+  if (std::abs(value) > kMaxCoordinate) {
+    std::ostringstream s;
+    s << "expected at most " << kMaxCoordinate << " in magnitude, got " << value;
+    return Invalid(path, s.str());
+  }
+  return grpc::Status::OK;
+}
+
 grpc::Status CheckVector(const v1::Vector3& v, const std::string& path) {
-  GRASP_RETURN_IF_ERROR(CheckFinite(v.x(), path + ".x"));
-  GRASP_RETURN_IF_ERROR(CheckFinite(v.y(), path + ".y"));
-  return CheckFinite(v.z(), path + ".z");
+  GRASP_RETURN_IF_ERROR(CheckCoordinate(v.x(), path + ".x"));
+  GRASP_RETURN_IF_ERROR(CheckCoordinate(v.y(), path + ".y"));
+  return CheckCoordinate(v.z(), path + ".z");
 }
 
 grpc::Status CheckQuaternion(const v1::Quaternion& q, const std::string& path) {
@@ -217,12 +234,12 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
     return Invalid("human.finger_map", "at most " + std::to_string(limits.max_fingers) + " entries, got " +
                                            std::to_string(human.finger_map_size()) + " (graspd --max-fingers)");
   for (const auto& [robot, person] : human.finger_map()) {
-    const std::string path = "human.finger_map[\"" + robot.substr(0, 64) + "\"]";
+    const std::string path = "human.finger_map[\"" + SafeText(robot, 64) + "\"]";
     if (!landmarks) return Invalid("human.finger_map", "given without human.landmarks");
     if (robot.empty()) return Invalid("human.finger_map", "empty robot finger name");
     if (!HumanFingerFromName(person))
-      return Invalid(path, "unknown human finger '" + person.substr(0, 64) +
-                               "' (expected thumb, index, middle, ring or pinky)");
+      return Invalid(path, "unknown human finger " + Quote(person) +
+                               " (expected thumb, index, middle, ring or pinky)");
   }
   if (!landmarks || human.has_palm_pose()) {
     if (!human.has_palm_pose()) return Invalid("human.palm_pose", "missing");
@@ -291,12 +308,12 @@ grpc::Status ValidateContactFingers(const google::protobuf::RepeatedPtrField<v1:
     const std::string& finger = contacts[i].finger();
     if (model.FindFinger(finger) < 0) {
       std::string names;
-      for (const Finger& f : model.fingers()) names += (names.empty() ? "" : ", ") + f.name;
+      for (const Finger& f : model.fingers()) names += (names.empty() ? "" : ", ") + SafeText(f.name, 64);
       return Invalid(Index("contacts", i) + ".finger",
-                     "unknown finger '" + finger + "' (hand '" + model.id() + "' has " + names + ")");
+                     "unknown finger " + Quote(finger) + " (hand " + Quote(model.id()) + " has " + names + ")");
     }
     if (!seen.insert(finger).second)
-      return Invalid(Index("contacts", i) + ".finger", "finger '" + finger + "' has two contacts");
+      return Invalid(Index("contacts", i) + ".finger", "finger " + Quote(finger) + " has two contacts");
   }
   return grpc::Status::OK;
 }
@@ -333,14 +350,14 @@ grpc::Status ValidateJointStates(const google::protobuf::RepeatedPtrField<v1::Jo
     const int j = model.FindJoint(joints[i].name());
     if (j < 0)
       return Invalid(Index(path, i) + ".name",
-                     "unknown joint '" + joints[i].name() + "' of hand '" + model.id() + "'");
-    if (given[j]) return Invalid(Index(path, i) + ".name", "joint '" + joints[i].name() + "' given twice");
+                     "unknown joint " + Quote(joints[i].name()) + " of hand " + Quote(model.id()));
+    if (given[j]) return Invalid(Index(path, i) + ".name", "joint " + Quote(joints[i].name()) + " given twice");
     GRASP_RETURN_IF_ERROR(CheckFinite(joints[i].position(), Index(path, i) + ".position"));
     given[j] = true;
   }
   for (int j = 0; j < model.num_joints(); ++j)
     if (!given[j])
-      return Invalid(path, "missing joint '" + model.joints()[j].name + "' (every joint must be given)");
+      return Invalid(path, "missing joint " + Quote(model.joints()[j].name) + " (every joint must be given)");
   return grpc::Status::OK;
 }
 

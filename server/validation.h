@@ -16,6 +16,10 @@ namespace grasp::server {
 
 namespace v1 = ::graspplan::v1;
 
+/// The largest magnitude of any coordinate a request carries (positions in metres, directions):
+/// larger ones are INVALID_ARGUMENT naming the field.
+inline constexpr double kMaxCoordinate = 1e6;
+
 /// What one request may carry: graspd's limit flags (named in every message that applies one).
 struct RequestLimits {
   int max_contacts = 32;  ///< --max-contacts: contacts of a request

@@ -284,7 +284,7 @@ TEST_F(Service, EveryValidationRule) {
        },
        StatusCode::INVALID_ARGUMENT,
        "options.quality.friction_cone_edges: 3 contacts x 64 edges x 2 (soft finger) = 384 primitive wrenches, "
-       "over the limit of 256"},
+       "over the limit of 128"},
       {"NaN characteristic length",
        [](auto& r) { r.mutable_options()->mutable_quality()->set_characteristic_length(NAN); },
        StatusCode::INVALID_ARGUMENT, "options.quality.characteristic_length: not finite"},
