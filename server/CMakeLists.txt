@@ -1,5 +1,6 @@
 # The service library (handlers, validation, conversions, hands) and the graspd executable.
 add_library(grasp_server STATIC
+  connection_gate.cc
   conversions.cc
   hand_registry.cc
   landmark_inputs.cc

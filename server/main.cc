@@ -3,6 +3,9 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/impl/server_builder_option.h>
+#include <grpcpp/impl/server_builder_plugin.h>
+#include <malloc.h>
 #include <signal.h>
 
 #include <prometheus/exposer.h>
@@ -12,11 +15,14 @@
 #include <algorithm>
 #include <chrono>
 #include <climits>
+#include <condition_variable>
+#include <mutex>
 #include <fstream>
 #include <iostream>
 #include <optional>
 #include <thread>
 
+#include "connection_gate.h"
 #include "grasp/urdf_loader.h"
 #include "hand_registry.h"
 #include "metrics.h"
@@ -40,6 +46,12 @@ struct Options {
   std::string metrics_port_file;
   int max_message_bytes = 4 << 20;
   int max_threads = 256;
+  double max_solve_time_s = 5.0;
+  // Memory (see server/README.md, "Reliability"): gRPC's buffers are held to a quota, each
+  // connection to a number of concurrent streams.
+  int max_memory_mib = 128;
+  int max_streams_per_connection = 32;
+  int max_connections = 512;
   std::size_t inline_hand_cache = grasp::server::HandRegistry::kDefaultInlineCacheSize;
   grasp::server::RequestLimits limits;
   // Connection management (seconds; 0 turns a timer off).
@@ -53,6 +65,47 @@ struct Options {
 };
 
 int Milliseconds(double seconds) { return static_cast<int>(seconds * 1000.0 + 0.5); }
+
+constexpr auto kTrimPeriod = std::chrono::seconds(5);
+
+// A server builder option that takes gRPC's reflection plugin out (it registers itself when linked).
+class WithoutReflection final : public grpc::ServerBuilderOption {
+ public:
+  void UpdateArguments(grpc::ChannelArguments*) override {}
+  void UpdatePlugins(std::vector<std::unique_ptr<grpc::ServerBuilderPlugin>>* plugins) override {
+    plugins->erase(std::remove_if(plugins->begin(), plugins->end(),
+                                  [](const auto& p) { return p->name() == "proto_server_reflection"; }),
+                   plugins->end());
+  }
+};
+
+// Returns the heap's free memory to the system every kTrimPeriod until stopped.
+class HeapTrimmer {
+ public:
+  HeapTrimmer()
+      : thread_([this] {
+          std::unique_lock<std::mutex> lock(mutex_);
+          while (!stop_) {
+            if (!wake_.wait_for(lock, kTrimPeriod, [this] { return stop_; })) malloc_trim(0);
+          }
+        }) {}
+  ~HeapTrimmer() {
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_all();
+    thread_.join();
+  }
+  HeapTrimmer(const HeapTrimmer&) = delete;
+  HeapTrimmer& operator=(const HeapTrimmer&) = delete;
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  bool stop_ = false;
+  std::thread thread_;
+};
 
 // Written whole, then renamed: a reader never sees half a number.
 void WritePortFile(const std::string& path, int port) {
@@ -94,6 +147,24 @@ int main(int argc, char** argv) {
   app.add_option("--max-message-bytes", o.max_message_bytes,
                  "largest request accepted (bytes); larger ones get RESOURCE_EXHAUSTED")
       ->check(CLI::Range(1024, 1 << 30))
+      ->capture_default_str();
+  app.add_option("--max-solve-time", o.max_solve_time_s,
+                 "longest a solve runs when its request sets no options.time_budget (seconds; also with "
+                 "a deadline further away): every solve ends")
+      ->check(CLI::Range(0.001, 3600.0))
+      ->capture_default_str();
+  app.add_option("--max-memory", o.max_memory_mib,
+                 "gRPC's memory quota (MiB): request buffers of every connection together; beyond it "
+                 "windows shrink, idle connections close and the largest calls are cancelled")
+      ->check(CLI::Range(16, 65536))
+      ->capture_default_str();
+  app.add_option("--max-streams-per-connection", o.max_streams_per_connection,
+                 "HTTP/2 SETTINGS_MAX_CONCURRENT_STREAMS: calls in progress on one connection")
+      ->check(CLI::Range(1, 4096))
+      ->capture_default_str();
+  app.add_option("--max-connections", o.max_connections,
+                 "client connections open at once; one more is closed as soon as it is accepted")
+      ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
   app.add_option("--max-threads", o.max_threads,
                  "server threads at most (one per call in progress); calls beyond get RESOURCE_EXHAUSTED")
@@ -181,6 +252,10 @@ int main(int argc, char** argv) {
     return 2;
   }
 
+  // Memory freed after a burst goes back to the system: few malloc arenas (graspd's threads are
+  // mostly idle), and a trim every kTrimPeriod.
+  mallopt(M_ARENA_MAX, 2);
+
   // SIGTERM and SIGINT are taken by one thread with sigwait; block them everywhere else first.
   sigset_t signals;
   sigemptyset(&signals);
@@ -194,6 +269,7 @@ int main(int argc, char** argv) {
   config.metrics = std::make_shared<grasp::server::Metrics>(o.max_concurrent_solves);
   config.max_streams = o.max_streams;
   config.limits = o.limits;
+  config.max_solve_time = std::chrono::duration<double>(o.max_solve_time_s);
   std::shared_ptr<grpc::ServerCredentials> credentials;
   try {
     credentials = grasp::server::MakeServerCredentials(o.security);
@@ -232,12 +308,47 @@ int main(int argc, char** argv) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
+  // gRPC's reflection service cannot ask for graspd's bearer token: with --auth-tokens it is not
+  // served (UNIMPLEMENTED; the proto ships with graspplan, so an authenticated client builds its
+  // stubs from it).
+  if (!config.auth_tokens.empty()) builder.SetOption(std::make_unique<WithoutReflection>());
   int port = 0;
-  builder.AddListeningPort(o.listen, credentials, &port);
+  // TCP addresses go through graspd's connection gate (a bound on connections, and a listener that
+  // survives running out of descriptors); unix: and other gRPC URIs are gRPC's own.
+  std::unique_ptr<grasp::server::ConnectionGate> gate;
+  std::unique_ptr<grpc::experimental::ExternalConnectionAcceptor> acceptor;
+  if (o.listen.find("://") == std::string::npos && o.listen.rfind("unix:", 0) != 0) {
+    try {
+      gate = std::make_unique<grasp::server::ConnectionGate>(
+          o.listen, static_cast<std::size_t>(o.max_connections),
+          [metrics = config.metrics] { metrics->Rejected(grasp::server::Metrics::Rejection::kTooManyConnections); });
+    } catch (const std::exception& e) {
+      LogLine("startup_failed").Add("reason", e.what()).Error();
+      std::cerr << "graspd: " << e.what() << "\n";
+      return 1;
+    }
+    acceptor = builder.experimental().AddExternalConnectionAcceptor(
+        grpc::ServerBuilder::experimental_type::ExternalConnectionType::FROM_FD, credentials);
+    port = gate->port();
+  } else {
+    builder.AddListeningPort(o.listen, credentials, &port);
+  }
   builder.SetMaxReceiveMessageSize(o.max_message_bytes);
   grpc::ResourceQuota quota("graspd");
   quota.SetMaxThreads(o.max_threads);
+  quota.Resize(static_cast<size_t>(o.max_memory_mib) << 20);
   builder.SetResourceQuota(quota);
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONCURRENT_STREAMS, o.max_streams_per_connection);
+  // Compressed requests are refused (UNIMPLEMENTED): gRPC inflates a message whole before any
+  // size check, so a 200 KiB gzip body could take 200 MiB. Requests are small; answers go
+  // uncompressed too.
+  builder.SetCompressionAlgorithmSupportStatus(GRPC_COMPRESS_DEFLATE, false);
+  builder.SetCompressionAlgorithmSupportStatus(GRPC_COMPRESS_GZIP, false);
+  // Small metadata only (HTTP/2 header lists; gRPC's default is 8 KiB too, said here on purpose).
+  builder.AddChannelArgument(GRPC_ARG_MAX_METADATA_SIZE, 8 * 1024);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(service.BodyParseGuard());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   if (o.keepalive_time_s > 0.0) {
     builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, Milliseconds(o.keepalive_time_s));
     builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, Milliseconds(o.keepalive_timeout_s));
@@ -258,11 +369,13 @@ int main(int argc, char** argv) {
   }
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (server != nullptr && gate) gate->Start(std::move(acceptor));
   if (server == nullptr || port == 0) {
     LogLine("startup_failed").Add("reason", "cannot listen on " + o.listen).Error();
     std::cerr << "graspd: cannot listen on " << o.listen << "\n";
     return 1;
   }
+  const HeapTrimmer trimmer;
   grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
   health->SetServingStatus(true);
   health->SetServingStatus("graspplan.v1.GraspPlanner", true);
@@ -320,6 +433,7 @@ int main(int argc, char** argv) {
       std::this_thread::sleep_for(kGoawayLead);
       service.ReleaseRefusals();
     });
+    if (gate) gate->Stop();  // new connections are refused from here (clients retry elsewhere)
     server->Shutdown(system_end);
     release.join();
   });
