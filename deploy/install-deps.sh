@@ -20,6 +20,7 @@ packages=(
   libcli11-dev           # command lines of graspd and graspctl
   prometheus-cpp-dev     # graspd's metrics and their /metrics endpoint
   python3-grpcio python3-protobuf  # the independent Python client of the integration tests
+  python3-h2                       # HTTP/2 frames (hyperframe, hpack) written by hand: the hostile-client suite
   openssl                          # certificates made at test time for the TLS tests
   python3-yaml                     # the Kubernetes manifest test reads kubectl kustomize's output
   libssl-dev                       # SHA-256 of inline hand descriptions (libcrypto, already under gRPC)

@@ -71,6 +71,20 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
             ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json)
   set_tests_properties(python_client PROPERTIES TIMEOUT 300)
 
+  # graspd against hostile clients (server/hostile_test.py): raw HTTP/2 frames and gRPC messages
+  # written by hand (Debian's python3-h2 family), then checks that graspd lives, answers and gives its
+  # memory back. Under a sanitizer its memory figures mean nothing (shadow memory, quarantine): they
+  # are printed, not checked; everything else is.
+  add_test(NAME hostile_clients
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/hostile_test.py
+            $<TARGET_FILE:graspd> ${GRASP_PYTHON_STUBS_DIR}
+            ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json
+            ${PROJECT_SOURCE_DIR}/deploy/k8s/hands/tri3.urdf)
+  set_tests_properties(hostile_clients PROPERTIES TIMEOUT 1500 RUN_SERIAL TRUE)
+  if(GRASP_SANITIZE)
+    set_tests_properties(hostile_clients PROPERTIES ENVIRONMENT GRASP_HOSTILE_NO_MEMORY_CHECKS=1)
+  endif()
+
   # graspctl render on a real answer (server/render_test.py): the paper scenario's picture, bad
   # inputs, and the PNG (rsvg-convert, from librsvg2-bin, which deploy/install-deps.sh installs;
   # skipped without it or chromium).
