@@ -1,6 +1,7 @@
 # Fuzz targets (tests/fuzz/README.md):
 #   requests_fuzzer  bytes → PlanGraspRequest / EvaluateDexterityRequest → GraspPlannerService
 #   urdf_fuzzer      bytes → manifest line + URDF text → grasp::LoadHand
+#   metadata_fuzzer  bytes → an x-request-id and logged client text → request_log.h
 # With GRASP_BUILD_FUZZERS (Clang): libFuzzer binaries and a ~20 s smoke run of each on a copy of
 # the committed corpus (fuzz_smoke_*). Otherwise: the same targets linked with replay_main.cc run
 # every committed corpus file once (fuzz_replay_*).
@@ -19,8 +20,9 @@ grasp_target_warnings(fuzz_make_corpus)
 
 set(requests_libs grasp::server grasp::core)
 set(urdf_libs grasp::core)
+set(metadata_libs grasp::server)
 
-foreach(name requests urdf)
+foreach(name requests urdf metadata)
   if(GRASP_BUILD_FUZZERS)
     set(exe ${name}_fuzzer)
     add_executable(${exe} ${name}_fuzzer.cc)

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# Long fuzz runs of both libFuzzer targets, one after the other (tests/fuzz/README.md).
+# Long fuzz runs of the three libFuzzer targets, one after the other (tests/fuzz/README.md).
 #
 #   tests/fuzz/run-fuzzers.sh [SECONDS] [BUILD_DIR]
 #
 # SECONDS per target (default 600); BUILD_DIR defaults to build-fuzz/ in the repository (ignored by
-# git). Configures a Clang 14 build with libFuzzer, ASan and UBSan (RelWithDebInfo), builds the two
+# git). Configures a Clang 14 build with libFuzzer, ASan and UBSan (RelWithDebInfo), builds the three
 # fuzzers (JOBS parallel jobs, default 2), runs each on a fresh working copy of its committed corpus
 # (BUILD_DIR/fuzz-run/<target>/corpus; the source tree is never written) and prints per target:
 # executions, exec/s, cov, ft, corpus units, crashes/leaks/timeouts/ooms. Exits non-zero on any.
@@ -29,14 +29,14 @@ command -v ninja >/dev/null && [ ! -f "$build/Makefile" ] && generator=(-G Ninja
 cmake -S "$src" -B "$build" "${generator[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_COMPILER="$cxx" -DGRASP_BUILD_FUZZERS=ON -DGRASP_SANITIZE="address;undefined" \
   -DGRASP_BUILD_TESTS=ON -DGRASP_BUILD_SERVICE=ON -DGRASP_BUILD_BENCHMARKS=OFF >/dev/null
-cmake --build "$build" -j "$jobs" --target requests_fuzzer urdf_fuzzer
+cmake --build "$build" -j "$jobs" --target requests_fuzzer urdf_fuzzer metadata_fuzzer
 
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1}
 
 failed=0
 summary=()
-for name in requests urdf; do
+for name in requests urdf metadata; do
   exe=$(find "$build/tests/fuzz" -maxdepth 1 -name "${name}_fuzzer" -type f | head -n 1)
   [ -n "$exe" ] || { echo "no ${name}_fuzzer in $build/tests/fuzz" >&2; exit 1; }
   work="$build/fuzz-run/$name"

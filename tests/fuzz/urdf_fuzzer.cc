@@ -15,6 +15,7 @@
 // loads, forward kinematics, Jacobians and dexterity at mid-range are finite and its documented
 // lengths are finite (the characteristic length positive).
 
+#include <cctype>
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
@@ -118,6 +119,16 @@ void CheckModel(const grasp::HandModel& model, const grasp::HandDescription& d) 
                "finger measures not finite at mid-range");
 }
 
+// "0x" and at least 8 hex digits, as printf's %p prints a pointer.
+bool ShowsPointer(const std::string& text) {
+  for (size_t at = text.find("0x"); at != std::string::npos; at = text.find("0x", at + 2)) {
+    size_t k = at + 2;
+    while (k < text.size() && std::isxdigit(static_cast<unsigned char>(text[k]))) ++k;
+    if (k - at - 2 >= 8) return true;
+  }
+  return false;
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
@@ -125,8 +136,16 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   grasp::HandModelPtr model;
   try {
     model = grasp::LoadHand(d);
-  } catch (const std::invalid_argument&) {
-    return 0;  // the documented answer to bad input
+  } catch (const std::invalid_argument& e) {
+    // The documented answer to bad input. Its message reaches clients: it must never show memory
+    // (urdfdom once passed attribute text to printf as the format: "&#37;p" printed pointers).
+    const std::string message = e.what();
+    const std::string input(reinterpret_cast<const char*>(data), size);
+    FUZZ_CHECK(message.find("(nil)") == std::string::npos || input.find("(nil)") != std::string::npos,
+               "an error message shows a null pointer: " + message);
+    FUZZ_CHECK(!ShowsPointer(message) || input.find("0x") != std::string::npos,
+               "an error message shows a pointer: " + message);
+    return 0;
   }
   FUZZ_CHECK(model != nullptr, "LoadHand returned null");
   CheckModel(*model, d);
