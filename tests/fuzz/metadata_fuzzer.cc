@@ -71,7 +71,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string json = line.Render(LogFormat::kJson);
   for (const std::string* rendered : {&plain, &json}) {
     FUZZ_CHECK(PrintableAscii(*rendered), "a log line with a byte that is not printable ASCII");
-    FUZZ_CHECK(rendered->size() <= 2 * (4 * kMaxLogValueBytes + 40) + 64, "a log line not bounded");
+    // Each value: SafeText's at most 4 bytes per input byte (+ the cut's note), then its
+    // backslashes escaped once more for the line: at most 5 per input byte.
+    FUZZ_CHECK(rendered->size() <= 2 * (5 * kMaxLogValueBytes + 64) + 64, "a log line not bounded");
   }
   // The structure's own quotes: "event":"rpc", two quoted fields (key and value) and the key "code".
   FUZZ_CHECK(BareQuotes(json) == 14, "a JSON log value that ends its string early");
