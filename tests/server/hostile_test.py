@@ -475,8 +475,7 @@ def probe_entity_urdf(server, checker):
         check(False, "a '%%' in a comment: %s %s" % (e.code(), e.details()))
 
 
-def send_raw_call(port, path, prefix_and_body, extra=(), timeout=20.0, keep_flow_control=True,
-                  stop_after_bytes=None, time_limit=15.0):
+def send_raw_call(port, path, prefix_and_body, extra=(), timeout=20.0, time_limit=15.0):
     """Sends one call's DATA within the flow-control windows graspd grants (as a compliant client
     would), for at most time_limit seconds; returns the result."""
     h2 = RawH2(port)
@@ -486,7 +485,7 @@ def send_raw_call(port, path, prefix_and_body, extra=(), timeout=20.0, keep_flow
     end = time.monotonic() + time_limit
     result = None
     while sent < total and time.monotonic() < end:
-        room = min(h2.window, h2.stream_windows.get(sid, 0), total - sent) if keep_flow_control else total - sent
+        room = min(h2.window, h2.stream_windows.get(sid, 0), total - sent)
         if room > 0:
             chunk = prefix_and_body[sent:sent + min(room, 1 << 20)]
             try:
@@ -839,9 +838,17 @@ def probe_sigterm_stream(server, checker):
         except grpc.RpcError as e:
             outcome.append(e.code())
 
-    t = threading.Thread(target=run)
-    t.start()
-    t.join(timeout=90)
+    # After the floods graspd may still be refusing calls for a moment (gRPC's thread quota, busy
+    # with the flood's leftover calls, more so on a loaded machine): a stream refused before its
+    # first answer is opened again, a bounded number of times.
+    for _ in range(50):
+        outcome.clear()
+        t = threading.Thread(target=run)
+        t.start()
+        t.join(timeout=90)
+        if frames or outcome != [grpc.StatusCode.RESOURCE_EXHAUSTED]:
+            break
+        time.sleep(0.2)
     check(outcome == [grpc.StatusCode.UNAVAILABLE],
           "SIGTERM during an open stream: the stream ends UNAVAILABLE (%s, after %d answers)" % (outcome, len(frames)))
     try:
