@@ -14,7 +14,6 @@
 #include <cstring>
 #include <stdexcept>
 
-#include "request_log.h"
 
 namespace grasp::server {
 namespace {
@@ -127,20 +126,11 @@ void ConnectionGate::Stop() {
   }
 }
 
-ConnectionGate::Stats ConnectionGate::stats() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  Stats s;
-  for (const Handed& h : handed_) {
-    unsigned long long device = 0, inode = 0;
-    if (Identify(h.fd, &device, &inode) && device == h.device && inode == h.inode) ++s.open;
-  }
-  s.accepted = accepted_;
-  s.refused = refused_;
-  return s;
+void ConnectionGate::Refuse() {
+  if (refused_cb_) refused_cb_();
 }
 
 std::size_t ConnectionGate::Prune() {
-  const std::lock_guard<std::mutex> lock(mutex_);
   std::vector<Handed> still;
   still.reserve(handed_.size());
   for (const Handed& h : handed_) {
@@ -177,11 +167,7 @@ void ConnectionGate::Run() {
           if (taken >= 0) close(taken);
           spare_ = open("/dev/null", O_RDONLY | O_CLOEXEC);
         }
-        {
-          const std::lock_guard<std::mutex> lock(mutex_);
-          ++refused_;
-        }
-        if (refused_cb_) refused_cb_();
+        Refuse();
         poll(nullptr, 0, 10);  // descriptors free as connections close: do not spin
       }
       break;  // EAGAIN (nothing more waiting), or an error on this connection only
@@ -192,11 +178,7 @@ void ConnectionGate::Run() {
 void ConnectionGate::Accept(int fd) {
   if (Prune() >= max_connections_) {
     close(fd);
-    {
-      const std::lock_guard<std::mutex> lock(mutex_);
-      ++refused_;
-    }
-    if (refused_cb_) refused_cb_();
+    Refuse();
     return;
   }
   const int one = 1;
@@ -206,11 +188,7 @@ void ConnectionGate::Accept(int fd) {
     close(fd);
     return;
   }
-  {
-    const std::lock_guard<std::mutex> lock(mutex_);
-    handed_.push_back(h);
-    ++accepted_;
-  }
+  handed_.push_back(h);
   grpc::experimental::ExternalConnectionAcceptor::NewConnectionParameters p;
   p.listener_fd = listener_;
   p.fd = fd;

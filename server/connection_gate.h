@@ -14,7 +14,6 @@
 #include <cstddef>
 #include <functional>
 #include <memory>
-#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -23,12 +22,6 @@ namespace grasp::server {
 
 class ConnectionGate {
  public:
-  struct Stats {
-    std::size_t open = 0;      ///< connections handed to gRPC that are still open
-    std::size_t accepted = 0;  ///< handed to gRPC since start
-    std::size_t refused = 0;   ///< closed at once: over max_connections, or out of descriptors
-  };
-
   /// Binds `address` ("HOST:PORT", "[V6]:PORT"; port 0 picks one). Throws std::runtime_error
   /// when it cannot. `refused` is called (from the gate's thread) for each connection closed at once.
   ConnectionGate(const std::string& address, std::size_t max_connections, std::function<void()> refused = {});
@@ -42,11 +35,11 @@ class ConnectionGate {
   void Start(std::unique_ptr<grpc::experimental::ExternalConnectionAcceptor> acceptor);
   /// Stops accepting and closes the listener (connections already handed over stay gRPC's).
   void Stop();
-  [[nodiscard]] Stats stats() const;
 
  private:
   void Run();
   void Accept(int fd);
+  void Refuse();        // counts a connection closed at once
   std::size_t Prune();  // forgets connections gRPC has closed; returns how many are open
 
   const std::size_t max_connections_;
@@ -63,9 +56,7 @@ class ConnectionGate {
     int fd;
     unsigned long long device, inode;  // of the socket, to tell a reused descriptor number from it
   };
-  mutable std::mutex mutex_;
-  std::vector<Handed> handed_;  // guarded by mutex_
-  std::size_t accepted_ = 0, refused_ = 0;
+  std::vector<Handed> handed_;  // the gate thread's only
 };
 
 }  // namespace grasp::server

@@ -16,9 +16,9 @@
 #include <chrono>
 #include <climits>
 #include <condition_variable>
-#include <mutex>
 #include <fstream>
 #include <iostream>
+#include <mutex>
 #include <optional>
 #include <thread>
 
@@ -47,7 +47,7 @@ struct Options {
   int max_message_bytes = 4 << 20;
   int max_threads = 256;
   double max_solve_time_s = 5.0;
-  // Memory (see server/README.md, "Reliability"): gRPC's buffers are held to a quota, each
+  // Memory (README.md, "Reliability"): gRPC's buffers are held to a quota, each
   // connection to a number of concurrent streams.
   int max_memory_mib = 128;
   int max_streams_per_connection = 32;

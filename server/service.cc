@@ -34,29 +34,45 @@ constexpr std::chrono::milliseconds kReaderWait{250};
 
 const std::string kInlineHandLabel = "inline";
 
+// The client's x-request-id when graspd keeps it (ValidRequestId); `sent` tells whether there was one.
+std::optional<std::string> KeptRequestId(const grpc::ServerContextBase& context, bool* sent) {
+  const auto& md = context.client_metadata();
+  const auto it = md.find("x-request-id");
+  *sent = it != md.end();
+  if (!*sent) return std::nullopt;
+  const std::string_view id(it->second.data(), it->second.size());
+  if (!ValidRequestId(id)) return std::nullopt;
+  return std::string(id);
+}
+
 // The client's x-request-id, or a fresh one; echoed in the response's initial metadata.
 // `replaced` tells whether the client sent one that was not kept.
 std::string RequestId(grpc::ServerContext* context, bool* replaced) {
-  const auto& md = context->client_metadata();
-  const auto it = md.find("x-request-id");
-  std::string id;
-  *replaced = false;
-  if (it != md.end()) {
-    const std::string_view sent(it->second.data(), it->second.size());
-    if (ValidRequestId(sent)) {
-      id.assign(sent);
-    } else {
-      *replaced = true;
-    }
-  }
-  if (id.empty()) {
+  bool sent = false;
+  std::optional<std::string> id = KeptRequestId(*context, &sent);
+  *replaced = sent && !id;
+  if (!id) {
     thread_local std::mt19937_64 rng(std::random_device{}());
     char buf[17];
     std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(rng()));
     id = buf;
   }
-  context->AddInitialMetadata("x-request-id", id);
-  return id;
+  context->AddInitialMetadata("x-request-id", *id);
+  return *id;
+}
+
+// The end of a call's log line and its metrics: its code, error and time; INTERNAL logged as an error.
+void FinishCall(LogLine& line, const std::string& method, const grpc::Status& status, double seconds,
+                Metrics& metrics) {
+  line.Add("code", static_cast<int>(status.error_code()));
+  if (!status.ok()) line.Add("error", status.error_message());
+  metrics.Rpc(method, status.error_code(), seconds);
+  line.Add("ms", 1e3 * seconds);
+  if (status.error_code() == grpc::StatusCode::INTERNAL) {
+    line.Error();
+  } else {
+    line.Info();
+  }
 }
 
 // Polled by the solver (every iteration, from the one thread that solves the call): set by the
@@ -140,23 +156,14 @@ grpc::Status Handle(const char* method, grpc::ServerContext* context, const std:
   }
   // A message quotes client text (names, URDF errors): cut and escaped before it is sent or logged.
   if (!status.ok()) status = grpc::Status(status.error_code(), SafeText(status.error_message(), kMaxMessageBytes));
-  line.Add("code", static_cast<int>(status.error_code()));
-  if (!status.ok()) line.Add("error", status.error_message());
-  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  metrics.Rpc(method, status.error_code(), seconds);
-  line.Add("ms", 1e3 * seconds);
-  if (status.error_code() == grpc::StatusCode::INTERNAL) {
-    line.Error();
-  } else {
-    line.Info();
-  }
+  FinishCall(line, method, status, std::chrono::duration<double>(Clock::now() - start).count(), metrics);
   return status;
 }
 
 // The RPC's deadline on the steady clock, if it has a practical one. Worked out on gRPC's own
 // timespec: a grpc-timeout such as 2562047H is near the largest number of nanoseconds an int64
 // holds, and ServerContext::deadline()'s conversion to a system_clock time point overflows into the
-// past. A deadline further away than kNoPracticalDeadline is none.
+// past. A deadline further away than kNoPracticalDeadlineSeconds is none.
 constexpr std::int64_t kNoPracticalDeadlineSeconds = 10LL * 365 * 24 * 3600;
 
 std::optional<Clock::time_point> SteadyDeadline(const grpc::ServerContext& context) {
@@ -196,7 +203,7 @@ bool AllFinite(const PlanResult& r) {
 // proto3 parser's InitializationErrorString); none of graspd's own INTERNAL answers is empty.
 class BodyParseInterceptor final : public grpc::experimental::Interceptor {
  public:
-  BodyParseInterceptor(grpc::experimental::ServerRpcInfo* info, Metrics* metrics)
+  BodyParseInterceptor(grpc::experimental::ServerRpcInfo* info, Metrics& metrics)
       : info_(info), metrics_(metrics), start_(Clock::now()) {}
 
   void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
@@ -208,20 +215,12 @@ class BodyParseInterceptor final : public grpc::experimental::Interceptor {
                                    "request body: not readable as the request message of " + method +
                                        " (malformed protobuf, or a grpc-encoding other than identity)");
         methods->ModifySendStatus(invalid);
-        const auto& md = info_->server_context()->client_metadata();
-        const auto it = md.find("x-request-id");
-        const std::string_view sent = it == md.end() ? std::string_view() : std::string_view(it->second.data(), it->second.size());
+        bool sent = false;
+        const std::optional<std::string> id = KeptRequestId(*info_->server_context(), &sent);
         const std::string short_name = method.substr(method.rfind('/') + 1);
-        const double seconds = std::chrono::duration<double>(Clock::now() - start_).count();
         LogLine line("rpc");
-        line.Add("method", short_name)
-            .Add("request_id", ValidRequestId(sent) ? std::string(sent) : std::string("-"))
-            .Add("peer", info_->server_context()->peer())
-            .Add("code", static_cast<int>(invalid.error_code()))
-            .Add("error", invalid.error_message())
-            .Add("ms", 1e3 * seconds)
-            .Info();
-        if (metrics_ != nullptr) metrics_->Rpc(short_name, invalid.error_code(), seconds);
+        line.Add("method", short_name).Add("request_id", id.value_or("-")).Add("peer", info_->server_context()->peer());
+        FinishCall(line, short_name, invalid, std::chrono::duration<double>(Clock::now() - start_).count(), metrics_);
       }
     }
     methods->Proceed();
@@ -229,7 +228,7 @@ class BodyParseInterceptor final : public grpc::experimental::Interceptor {
 
  private:
   grpc::experimental::ServerRpcInfo* info_;
-  Metrics* metrics_;
+  Metrics& metrics_;
   Clock::time_point start_;
 };
 
@@ -237,7 +236,7 @@ class BodyParseInterceptorFactory final : public grpc::experimental::ServerInter
  public:
   explicit BodyParseInterceptorFactory(std::shared_ptr<Metrics> metrics) : metrics_(std::move(metrics)) {}
   grpc::experimental::Interceptor* CreateServerInterceptor(grpc::experimental::ServerRpcInfo* info) override {
-    return new BodyParseInterceptor(info, metrics_.get());
+    return new BodyParseInterceptor(info, *metrics_);
   }
 
  private:

@@ -5,10 +5,10 @@
 #include <unordered_set>
 
 #include "conversions.h"
-#include "request_log.h"
 #include "grasp/grasp_quality.h"
 #include "grasp/landmarks.h"
 #include "grasp/planner.h"
+#include "request_log.h"
 
 namespace grasp::server {
 namespace {
