@@ -1,30 +1,57 @@
 #pragma once
 
-// graspd's own TCP listener in front of gRPC. gRPC 1.51 (Debian 12) has no bound on connections,
-// and its listener closes for good on the first accept() that fails with EMFILE, so a client that
-// opens connections until the process runs out of descriptors would take graspd off the network.
-// The gate accepts instead: at most `max_connections` connections are handed to gRPC (through its
-// external-connection acceptor, so TLS, HTTP/2 and everything after the accept stay gRPC's); a
-// connection beyond that is closed at once (the client sees it reset and may retry elsewhere), and
-// running out of descriptors closes the connection that could not be taken, never the listener.
+// graspd's own TCP listener in front of gRPC, and a relay that watches HTTP/2 frames.
+//
+// gRPC 1.51 (Debian 12) has no bound on connections, and its listener closes for good on the first
+// accept() that fails with EMFILE, so a client that opens connections until the process runs out of
+// descriptors would take graspd off the network. It also applies SETTINGS_MAX_CONCURRENT_STREAMS
+// only once the client has acknowledged it, and has no defence against "rapid reset" (HEADERS then
+// RST_STREAM, thousands a second): a client that never acknowledges SETTINGS opens streams without
+// bound, and either flood grows graspd by hundreds of MiB.
+//
+// So the gate accepts every TCP connection itself: at most `max_connections` at once (one beyond
+// is closed at once: the client sees it reset and may retry elsewhere; running out of descriptors
+// closes the connection that could not be taken, never the listener). Each connection is relayed
+// to gRPC through a socket pair (gRPC's external-connection acceptor: TLS, HTTP/2 and everything
+// after stay gRPC's). On plaintext connections the relay reads the 9-byte frame headers going both
+// ways (never a payload): it counts the streams the client opened that gRPC has not ended, and the
+// client's resets of such streams; a connection with more than `max_open_streams` such streams, or
+// resetting faster than `resets_per_second` (after a burst of `reset_burst`), is closed. TLS
+// connections are relayed without that check (the frames are encrypted); their bound is the
+// connection cap and gRPC's own.
 
 #include <grpcpp/server_builder.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstddef>
 #include <functional>
+#include <future>
 #include <memory>
 #include <string>
 #include <thread>
+#include <unordered_map>
 #include <vector>
 
 namespace grasp::server {
 
 class ConnectionGate {
  public:
+  struct Limits {
+    std::size_t max_connections = 512;
+    bool inspect_frames = true;  // false for TLS
+    std::size_t max_open_streams = 128;
+    double reset_burst = 1000;
+    double resets_per_second = 200;
+  };
+  /// Why a connection was closed by the gate: "too_many_connections", "stream_flood", "rapid_reset".
+  /// Called from the gate's thread with the client's address ("ipv4:1.2.3.4:5678").
+  using Closed = std::function<void(const char* reason, const std::string& peer)>;
+
   /// Binds `address` ("HOST:PORT", "[V6]:PORT"; port 0 picks one). Throws std::runtime_error
-  /// when it cannot. `refused` is called (from the gate's thread) for each connection closed at once.
-  ConnectionGate(const std::string& address, std::size_t max_connections, std::function<void()> refused = {});
+  /// when it cannot.
+  ConnectionGate(const std::string& address, Limits limits, Closed closed = {});
+  /// Stops relaying: every connection still open is closed.
   ~ConnectionGate();
   ConnectionGate(const ConnectionGate&) = delete;
   ConnectionGate& operator=(const ConnectionGate&) = delete;
@@ -33,30 +60,47 @@ class ConnectionGate {
   [[nodiscard]] int port() const { return port_; }
   /// Starts accepting into `acceptor` (from ServerBuilder::experimental().AddExternalConnectionAcceptor).
   void Start(std::unique_ptr<grpc::experimental::ExternalConnectionAcceptor> acceptor);
-  /// Stops accepting and closes the listener (connections already handed over stay gRPC's).
-  void Stop();
+  /// Closes the listener (new connections are refused from here); connections open stay relayed.
+  void StopAccepting();
+
+  /// The client's address for gRPC's name of a relayed connection (ServerContext::peer());
+  /// any other name is returned as it is.
+  static std::string ClientPeer(const std::string& grpc_peer);
+
+  struct Relay;
 
  private:
   void Run();
-  void Accept(int fd);
-  void Refuse();        // counts a connection closed at once
-  std::size_t Prune();  // forgets connections gRPC has closed; returns how many are open
+  void Wake();
+  void AcceptWaiting();
+  void Accept(int fd, const std::string& peer);
+  // Each returns false when the relay was dropped.
+  bool Pump(Relay& r, bool from_outer);  // reads one end
+  bool Flush(Relay& r, bool to_inner);   // writes what waits for one end
+  bool InnerClosed(Relay& r);            // gRPC closed its end
+  void Scan(Relay& r, bool from_client, const char* bytes, std::size_t n);
+  void Watch(Relay& r);                     // the events wanted, from what waits
+  void Drop(Relay& r, const char* reason);  // closes both ends
+  void Sweep(std::chrono::steady_clock::time_point now);
 
-  const std::size_t max_connections_;
-  const std::function<void()> refused_cb_;
+  const Limits limits_;
+  const Closed closed_;
   int listener_ = -1;
+  int epoll_ = -1;
   int wake_[2] = {-1, -1};
   int spare_ = -1;  // a descriptor kept in reserve, given up to take (and close) a connection on EMFILE
   int port_ = 0;
+  std::string nonce_;
+  unsigned long long serial_ = 0;
   std::unique_ptr<grpc::experimental::ExternalConnectionAcceptor> acceptor_;
   std::thread thread_;
   std::atomic<bool> stopping_{false};
-
-  struct Handed {
-    int fd;
-    unsigned long long device, inode;  // of the socket, to tell a reused descriptor number from it
-  };
-  std::vector<Handed> handed_;  // the gate thread's only
+  std::atomic<bool> stop_accepting_{false};
+  std::atomic<bool> running_{false};  // the gate's thread
+  std::promise<void> listener_closed_;
+  // The gate thread's only: the relays open, and those dropped while their events are handled.
+  std::unordered_map<Relay*, std::unique_ptr<Relay>> relays_;
+  std::vector<std::unique_ptr<Relay>> dropped_;
 };
 
 }  // namespace grasp::server

@@ -6,6 +6,7 @@
 #include <grpcpp/impl/server_builder_option.h>
 #include <grpcpp/impl/server_builder_plugin.h>
 #include <malloc.h>
+#include <sys/resource.h>
 #include <signal.h>
 
 #include <prometheus/exposer.h>
@@ -18,6 +19,7 @@
 #include <condition_variable>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -77,6 +79,31 @@ class WithoutReflection final : public grpc::ServerBuilderOption {
                                   [](const auto& p) { return p->name() == "proto_server_reflection"; }),
                    plugins->end());
   }
+};
+
+// Logs the connections the gate closed: the first of each reason at once, then at most one line a
+// second with how many were closed since (a flood must not flood the log too). Called from the
+// gate's thread only.
+class GateLog {
+ public:
+  void operator()(const std::string& reason, const std::string& peer) {
+    const auto now = std::chrono::steady_clock::now();
+    Entry& e = entries_[reason];
+    ++e.unlogged;
+    if (e.logged && now - e.last < std::chrono::seconds(1)) return;
+    grasp::server::LogLine("connection_closed").Add("reason", reason).Add("peer", peer).Add("closed", e.unlogged).Warn();
+    e.logged = true;
+    e.last = now;
+    e.unlogged = 0;
+  }
+
+ private:
+  struct Entry {
+    bool logged = false;
+    std::chrono::steady_clock::time_point last;
+    long long unlogged = 0;
+  };
+  std::map<std::string, Entry> entries_;
 };
 
 // Returns the heap's free memory to the system every kTrimPeriod until stopped.
@@ -159,7 +186,9 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(16, 65536))
       ->capture_default_str();
   app.add_option("--max-streams-per-connection", o.max_streams_per_connection,
-                 "HTTP/2 SETTINGS_MAX_CONCURRENT_STREAMS: calls in progress on one connection")
+                 "HTTP/2 SETTINGS_MAX_CONCURRENT_STREAMS: calls in progress on one connection (a TCP "
+                 "client with more than 4 x this many streams open, not having taken the setting, is "
+                 "closed)")
       ->check(CLI::Range(1, 4096))
       ->capture_default_str();
   app.add_option("--max-connections", o.max_connections,
@@ -256,6 +285,20 @@ int main(int argc, char** argv) {
   // mostly idle), and a trim every kTrimPeriod.
   mallopt(M_ARENA_MAX, 2);
 
+  // Each TCP connection takes three descriptors (the client's socket and the two ends of its relay
+  // to gRPC): the soft limit on descriptors goes up to the hard one (often 1024 and far more).
+  rlimit files{};
+  if (getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur < files.rlim_max) {
+    files.rlim_cur = files.rlim_max;
+    setrlimit(RLIMIT_NOFILE, &files);
+  }
+  if (getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur < 3 * static_cast<rlim_t>(o.max_connections) + 64)
+    LogLine("descriptor_limit")
+        .Add("limit", static_cast<long long>(files.rlim_cur))
+        .Add("needed", 3LL * o.max_connections + 64)
+        .Add("effect", "connections beyond the limit are closed as they arrive")
+        .Warn();
+
   // SIGTERM and SIGINT are taken by one thread with sigwait; block them everywhere else first.
   sigset_t signals;
   sigemptyset(&signals);
@@ -319,9 +362,19 @@ int main(int argc, char** argv) {
   std::unique_ptr<grpc::experimental::ExternalConnectionAcceptor> acceptor;
   if (o.listen.find("://") == std::string::npos && o.listen.rfind("unix:", 0) != 0) {
     try {
+      grasp::server::ConnectionGate::Limits gate_limits;
+      gate_limits.max_connections = static_cast<std::size_t>(o.max_connections);
+      gate_limits.inspect_frames = o.security.tls_cert_file.empty();
+      gate_limits.max_open_streams = 4 * static_cast<std::size_t>(o.max_streams_per_connection);
       gate = std::make_unique<grasp::server::ConnectionGate>(
-          o.listen, static_cast<std::size_t>(o.max_connections),
-          [metrics = config.metrics] { metrics->Rejected(grasp::server::Metrics::Rejection::kTooManyConnections); });
+          o.listen, gate_limits, [metrics = config.metrics, log = GateLog()](const char* reason, const std::string& peer) mutable {
+            using R = grasp::server::Metrics::Rejection;
+            const std::string why = reason;
+            metrics->Rejected(why == "stream_flood"  ? R::kStreamFlood
+                              : why == "rapid_reset" ? R::kRapidReset
+                                                     : R::kTooManyConnections);
+            log(why, peer);
+          });
     } catch (const std::exception& e) {
       LogLine("startup_failed").Add("reason", e.what()).Error();
       std::cerr << "graspd: " << e.what() << "\n";
@@ -433,7 +486,7 @@ int main(int argc, char** argv) {
       std::this_thread::sleep_for(kGoawayLead);
       service.ReleaseRefusals();
     });
-    if (gate) gate->Stop();  // new connections are refused from here (clients retry elsewhere)
+    if (gate) gate->StopAccepting();  // new connections are refused from here (clients retry elsewhere)
     server->Shutdown(system_end);
     release.join();
   });

@@ -25,6 +25,8 @@ const char* RejectionName(Metrics::Rejection r) {
     case Metrics::Rejection::kDraining: return "draining";
     case Metrics::Rejection::kUnauthenticated: return "unauthenticated";
     case Metrics::Rejection::kTooManyConnections: return "too_many_connections";
+    case Metrics::Rejection::kStreamFlood: return "stream_flood";
+    case Metrics::Rejection::kRapidReset: return "rapid_reset";
   }
   return "other";
 }
@@ -53,8 +55,9 @@ Metrics::Metrics(int solve_slots)
       rejected_(prometheus::BuildCounter()
                     .Name("graspd_rejected_requests_total")
                     .Help("Calls refused before any work: saturated (--max-concurrent-solves), "
-                          "too_many_streams (--max-streams), draining, unauthenticated; and connections closed at "
-                          "once: too_many_connections (--max-connections)")
+                          "too_many_streams (--max-streams), draining, unauthenticated; and connections closed by "
+                          "graspd: too_many_connections (--max-connections), stream_flood (more open streams than "
+                          "4 x --max-streams-per-connection), rapid_reset (client stream resets too fast)")
                     .Register(*registry_)),
       solve_seconds_(prometheus::BuildHistogram()
                          .Name("graspd_solve_duration_seconds")
@@ -89,7 +92,8 @@ Metrics::Metrics(int solve_slots)
   // The refusal reasons and frame outcomes exist from the start (at 0), so rates need no absent
   // series.
   for (Rejection r : {Rejection::kSaturated, Rejection::kTooManyStreams, Rejection::kDraining,
-                      Rejection::kUnauthenticated, Rejection::kTooManyConnections})
+                      Rejection::kUnauthenticated, Rejection::kTooManyConnections,
+                      Rejection::kStreamFlood, Rejection::kRapidReset})
     rejected_.Add({{"reason", RejectionName(r)}});
   for (FrameOutcome o : {FrameOutcome::kPlanned, FrameOutcome::kError, FrameOutcome::kSkipped})
     frames_.Add({{"outcome", FrameOutcomeName(o)}});

@@ -6,7 +6,9 @@
 //   graspd_rpcs_total{method,code}                   RPCs answered, by method and status code
 //   graspd_rpc_duration_seconds{method}              their latency (histogram)
 //   graspd_rejected_requests_total{reason}           calls refused before any work: saturated,
-//                                                    too_many_streams, draining, unauthenticated
+//                                                    too_many_streams, draining, unauthenticated;
+//                                                    connections closed by the gate:
+//                                                    too_many_connections, stream_flood, rapid_reset
 //   graspd_solves_in_flight                          solves in progress now
 //   graspd_solve_slots                               --max-concurrent-solves
 //   graspd_solve_duration_seconds{hand,solver}       time in the planner per solve (histogram)
@@ -38,7 +40,15 @@ namespace grasp::server {
 
 class Metrics {
  public:
-  enum class Rejection { kSaturated, kTooManyStreams, kDraining, kUnauthenticated, kTooManyConnections };
+  enum class Rejection {
+    kSaturated,
+    kTooManyStreams,
+    kDraining,
+    kUnauthenticated,
+    kTooManyConnections,
+    kStreamFlood,
+    kRapidReset
+  };
   enum class FrameOutcome { kPlanned, kError, kSkipped };
 
   explicit Metrics(int solve_slots = 0);

@@ -13,6 +13,7 @@
 #include <string_view>
 #include <thread>
 
+#include "connection_gate.h"
 #include "conversions.h"
 #include "grasp/dexterity.h"
 #include "grasp/inverse_kinematics.h"
@@ -133,7 +134,7 @@ grpc::Status Handle(const char* method, grpc::ServerContext* context, const std:
   bool id_replaced = false;
   const std::string request_id = RequestId(context, &id_replaced);
   LogLine line("rpc");
-  line.Add("method", method).Add("request_id", request_id).Add("peer", context->peer());
+  line.Add("method", method).Add("request_id", request_id).Add("peer", ConnectionGate::ClientPeer(context->peer()));
   if (id_replaced) line.Add("client_request_id", "replaced (not 1-128 bytes of [A-Za-z0-9-_.:/+=@])");
   grpc::Status status;
   if (!Authorized(*context, tokens)) {
@@ -219,7 +220,7 @@ class BodyParseInterceptor final : public grpc::experimental::Interceptor {
         const std::optional<std::string> id = KeptRequestId(*info_->server_context(), &sent);
         const std::string short_name = method.substr(method.rfind('/') + 1);
         LogLine line("rpc");
-        line.Add("method", short_name).Add("request_id", id.value_or("-")).Add("peer", info_->server_context()->peer());
+        line.Add("method", short_name).Add("request_id", id.value_or("-")).Add("peer", ConnectionGate::ClientPeer(info_->server_context()->peer()));
         FinishCall(line, short_name, invalid, std::chrono::duration<double>(Clock::now() - start_).count(), metrics_);
       }
     }

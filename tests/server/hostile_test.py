@@ -40,7 +40,7 @@ from graspplan.v1 import grasp_planner_pb2 as pb  # noqa: E402
 from graspplan.v1 import grasp_planner_pb2_grpc as pb_grpc  # noqa: E402
 
 MiB = 1 << 20
-# graspd's stated memory ceiling (server/README.md, "Reliability"): peak RSS under any client.
+# graspd's stated memory ceiling (README.md, "Reliability"): peak RSS under any client.
 RSS_CEILING = 256 * MiB
 # After a probe, once graspd is idle again: RSS within this of where the suite started, and threads
 # and descriptors within these of their idle counts.
@@ -333,9 +333,9 @@ class Checker:
         with open("/proc/%d/clear_refs" % self.server.proc.pid, "w") as f:
             f.write("5")
 
-    def settle(self, what, idle, ceiling=True):
-        """graspd alive, answering the paper scenario, and back within the bounds of `idle`; with
-        `ceiling`, its peak RSS during the probe under RSS_CEILING."""
+    def settle(self, what, idle):
+        """graspd alive, answering the paper scenario, its peak RSS during the probe under
+        RSS_CEILING, and back within the bounds of `idle`."""
         if not check(self.server.alive(), "%s: graspd is alive" % what):
             return False
         self.valid_plan(what)
@@ -346,8 +346,7 @@ class Checker:
                                           s["fds"] > idle["fds"] + FDS_SETTLE):
             time.sleep(0.25)
             s = self.server.status()
-        if ceiling:
-            self.peak = max(self.peak, s["hwm"])
+        self.peak = max(self.peak, s["hwm"])
         print("     %s: rss %.1f MiB (idle %.1f), peak so far %.1f MiB, threads %d (%d), fds %d (%d)" % (
             what, s["rss"] / MiB, idle["rss"] / MiB, s["hwm"] / MiB, s["threads"], idle["threads"], s["fds"],
             idle["fds"]), flush=True)
@@ -356,23 +355,13 @@ class Checker:
             check(s["threads"] <= idle["threads"] + THREADS_SETTLE, "%s: threads back near idle" % what)
             check(s["fds"] <= idle["fds"] + FDS_SETTLE, "%s: descriptors back near idle" % what)
             return True
-        if ceiling:
-            check(s["hwm"] <= RSS_CEILING, "%s: peak RSS %.1f MiB within the ceiling of %d MiB" % (
-                what, s["hwm"] / MiB, RSS_CEILING // MiB))
-        else:
-            print("     %s: peak RSS %.1f MiB (not held to the ceiling: see KNOWN_EXPOSURE)" % (what, s["hwm"] / MiB))
+        check(s["hwm"] <= RSS_CEILING, "%s: peak RSS %.1f MiB within the ceiling of %d MiB" % (
+            what, s["hwm"] / MiB, RSS_CEILING // MiB))
         check(s["rss"] <= idle["rss"] + RSS_SETTLE, "%s: RSS back within %d MiB of idle" % (what, RSS_SETTLE // MiB))
         check(s["threads"] <= idle["threads"] + THREADS_SETTLE, "%s: threads back near idle" % what)
         check(s["fds"] <= idle["fds"] + FDS_SETTLE, "%s: descriptors back near idle" % what)
         return True
 
-
-# HTTP/2 floods that gRPC 1.51 (Debian 12's) does not bound and graspd cannot see (they never reach a
-# handler): streams opened before the client acknowledges SETTINGS are not held to
-# SETTINGS_MAX_CONCURRENT_STREAMS, and reset streams are not counted. graspd must survive them,
-# keep serving, and give the memory back afterwards; their peak is printed, not held to the ceiling
-# (server/README.md, "Reliability", says what bounds it and what does not).
-KNOWN_EXPOSURE = {"stream flood", "rapid reset"}
 
 PLAN = "/graspplan.v1.GraspPlanner/PlanGrasp"
 LIST = "/graspplan.v1.GraspPlanner/ListHands"
@@ -406,6 +395,10 @@ def probe_request_ids(server, checker):
                 value[:24], path.rsplit("/", 1)[1], r["status"], (echoed or "")[:40]))
     log = server.log_bytes()
     check(not UNSAFE_LOG.search(log), "the log holds printable ASCII only (%s)" % UNSAFE_LOG.findall(log)[:5])
+    # The connections come through graspd's relay, and the log still names the client.
+    peers = set(re.findall(rb" peer=(\S+)", log))
+    check("HOSTILE_LISTEN" in os.environ or peers and all(p.startswith(b"ipv4:127.0.0.1:") for p in peers),
+          "the log's peers are the clients' addresses (%s)" % sorted(peers)[:3])
 
 
 def probe_request_ids_tls(tls_server, token):
@@ -552,34 +545,61 @@ def probe_length_lie(server, checker):
           "(status %s, %d MiB accepted)" % (r["status"], r["sent"] // MiB))
 
 
-def probe_stream_flood(server, checker):
-    """One connection opening 20,000 streams with HEADERS only, ignoring SETTINGS_MAX_CONCURRENT_STREAMS."""
-    h2 = RawH2(server.port)
-    frames = []
-    for _ in range(20000):
-        frames.append(h2.headers_frame(PLAN)[1])
+def send_until_closed(h2, frames, batch):
+    """Sends `frames` `batch` at a time until graspd closes the connection; returns how many were
+    sent and the seconds it took."""
+    start = time.monotonic()
+    sent = 0
     try:
-        for at in range(0, len(frames), 500):
-            h2.send(*frames[at:at + 500])
+        for at in range(0, len(frames), batch):
+            h2.send(*frames[at:at + batch])
+            sent = min(len(frames), at + batch)
     except (ConnectionError, OSError):
         pass
-    resets = 0
-    end = time.monotonic() + 5
+    return sent, time.monotonic() - start
+
+
+def closed_by_graspd(h2, seconds=10):
+    """Reads until graspd closes the connection (True) or stays quiet with it open (False)."""
+    end = time.monotonic() + seconds
     while time.monotonic() < end:
         try:
-            f = h2.read_frame(0.5)
-        except (socket.timeout, ConnectionError, OSError):
-            break
+            f = h2.read_frame(1)
+        except socket.timeout:
+            return False
+        except (ConnectionError, OSError):
+            return True
         if f is None:
-            break
-        if isinstance(f, RstStreamFrame):
-            resets += 1
-        if isinstance(f, GoAwayFrame):
-            break
+            return True
+    return False
+
+
+def gate_closed(server, reason):
+    """How many connection_closed lines the log has for `reason`, and the connections they count."""
+    lines = [l for l in server.log_bytes().decode(errors="replace").splitlines()
+             if "connection_closed" in l and ("reason=%s " % reason) in l]
+    return len(lines), sum(int(l.rsplit("closed=", 1)[1].split()[0]) for l in lines)
+
+
+def probe_stream_flood(server, checker):
+    """One connection opening 20,000 streams with HEADERS only, never acknowledging graspd's
+    SETTINGS (so gRPC's SETTINGS_MAX_CONCURRENT_STREAMS does not hold it): the gate closes it past
+    4 x --max-streams-per-connection open streams. A burst within that bound keeps its connection."""
+    h2 = RawH2(server.port)
+    frames = [h2.headers_frame(PLAN)[1] for _ in range(20000)]
+    sent, _ = send_until_closed(h2, frames, 500)
+    closed = closed_by_graspd(h2)
     s = server.status()
-    print("     stream flood: %d streams reset by graspd, goaway %s, rss %.1f MiB" % (resets, h2.goaway, s["rss"] / MiB))
-    check(server.alive(), "stream flood: graspd alive (%d streams reset, goaway %s)" % (resets, h2.goaway))
-    checker.valid_plan("during the stream flood (its connection open)")
+    print("     stream flood: %d of 20000 HEADERS sent before the close, rss %.1f MiB" % (sent, s["rss"] / MiB))
+    check(server.alive(), "stream flood: graspd alive")
+    check(closed, "stream flood: graspd closed the connection (%d HEADERS sent)" % sent)
+    check(gate_closed(server, "stream_flood")[0] >= 1, "stream flood: graspd logged connection_closed reason=stream_flood")
+    checker.valid_plan("after the stream flood")
+    h2.close()
+    # 100 open streams (within 4 x 32) without acknowledging SETTINGS: the connection stays.
+    h2 = RawH2(server.port)
+    h2.send(*[h2.headers_frame(PLAN)[1] for _ in range(100)])
+    check(not closed_by_graspd(h2, 2), "100 streams open, SETTINGS not acknowledged: the connection is kept")
     h2.close()
     # A client that acknowledges SETTINGS is held to SETTINGS_MAX_CONCURRENT_STREAMS.
     h2 = RawH2(server.port)
@@ -610,23 +630,39 @@ def probe_stream_flood(server, checker):
     h2.close()
 
 
+RESET_BURST, RESETS_PER_SECOND = 1000, 200  # graspd's connection gate
+
+
 def probe_rapid_reset(server, checker):
-    """HTTP/2 rapid reset: 20,000 HEADERS + RST_STREAM pairs, as fast as the socket takes them, then a
-    valid call on a fresh connection while the flood connection stays open."""
+    """HTTP/2 rapid reset: 20,000 HEADERS + RST_STREAM pairs, as fast as the socket takes them: the
+    gate closes the connection once the client's resets outrun RESETS_PER_SECOND after a burst of
+    RESET_BURST. 500 pairs (within the burst) keep their connection, however fast they come."""
     h2 = RawH2(server.port)
     batch = []
     for _ in range(20000):
         sid, frame = h2.headers_frame(PLAN)
         batch.append(frame)
         batch.append(RstStreamFrame(sid, error_code=8))
-    try:
-        for at in range(0, len(batch), 1000):
-            h2.send(*batch[at:at + 1000])
-    except (ConnectionError, OSError):
-        pass
-    peak = server.status()["hwm"]
-    check(server.alive(), "rapid reset: graspd alive (peak %.1f MiB)" % (peak / MiB))
-    checker.valid_plan("during rapid reset's aftermath")
+    sent, seconds = send_until_closed(h2, batch, 1000)
+    closed = closed_by_graspd(h2)
+    allowed = RESET_BURST + RESETS_PER_SECOND * seconds
+    print("     rapid reset: %d of 20000 pairs sent in %.2f s before the close (%d allowed at that pace)" % (
+        sent // 2, seconds, allowed))
+    check(server.alive(), "rapid reset: graspd alive")
+    # Closed unless the client was slow enough to stay within the rate (a count, not a clock: the
+    # gate's allowance for the time the sending took).
+    check(closed or 20000 <= allowed, "rapid reset: graspd closed the connection (%d pairs sent)" % (sent // 2))
+    if closed:
+        check(gate_closed(server, "rapid_reset")[0] >= 1, "rapid reset: graspd logged connection_closed reason=rapid_reset")
+    checker.valid_plan("after rapid reset")
+    h2.close()
+    h2 = RawH2(server.port)
+    batch = []
+    for _ in range(500):
+        sid, frame = h2.headers_frame(PLAN)
+        batch += [frame, RstStreamFrame(sid, error_code=8)]
+    h2.send(*batch)
+    check(not closed_by_graspd(h2, 2), "500 HEADERS + RST_STREAM pairs (within the burst): the connection is kept")
     h2.close()
 
 
@@ -641,24 +677,33 @@ def probe_connection_flood(server, checker, count, max_connections):
             socks.append(s)
         except OSError:
             refused += 1
-    time.sleep(0.5)
+    # graspd closes each connection over the limit as it accepts it: read until those closes have
+    # all arrived (a bound on the wait, not a measure of it).
     closed = 0
-    for s in socks:
-        s.settimeout(0.0)
-        try:
-            while True:
+    waiting = list(socks)
+    end = time.monotonic() + 60
+    while waiting and closed < len(socks) - max_connections and time.monotonic() < end:
+        still = []
+        for s in waiting:
+            s.settimeout(0.0)
+            try:
                 chunk = s.recv(1 << 16)
                 if not chunk:
                     closed += 1
-                    break
-        except BlockingIOError:
-            pass
-        except OSError:  # reset: closed at once by graspd
-            closed += 1
+                    continue
+            except BlockingIOError:
+                pass
+            except OSError:  # reset: closed at once by graspd
+                closed += 1
+                continue
+            still.append(s)
+        waiting = still
+        time.sleep(0.1)
     s = server.status()
     print("     connection flood: %d opened, %d refused, %d closed by graspd; graspd fds %d, rss %.1f MiB" % (
         len(socks), refused, closed, s["fds"], s["rss"] / MiB))
-    check(s["fds"] <= max_connections + 32, "connection flood: graspd holds at most --max-connections %d "
+    # Three descriptors a connection: the client's socket and the two ends of its relay to gRPC.
+    check(s["fds"] <= 3 * max_connections + 32, "connection flood: graspd holds at most --max-connections %d "
           "connections (fds %d)" % (max_connections, s["fds"]))
     check(closed >= len(socks) - max_connections - 8, "connection flood: the connections over the limit are "
           "closed at once (%d of %d)" % (closed, len(socks)))
@@ -896,7 +941,7 @@ def main():
                 probe(server, checker)
             except Exception as e:  # a probe that breaks is a failure, not a crash of the suite
                 check(False, "%s: the probe raised %r" % (name, e))
-            if not checker.settle(name, idle, ceiling=name not in KNOWN_EXPOSURE):
+            if not checker.settle(name, idle):
                 # graspd died: a failure; restart it for the next probes
                 server.stop()
                 server = Graspd(*server_args)
