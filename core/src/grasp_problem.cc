@@ -9,6 +9,9 @@
 namespace grasp {
 namespace {
 
+// A start's rotation parameter is kept within this fraction of the bound (Pack).
+constexpr double kStartInside = 0.99;
+
 // Q(v)·b and its derivatives in v, with w = √(1 − vᵀv) (grasp_problem.h):
 //   Q(v)·b = (1 − 2vᵀv)·b + 2v·(vᵀb) + 2w·(v × b).
 Eigen::Vector3d RotationDerivative(const Eigen::Vector3d& v, double w, int i, const Eigen::Vector3d& b) {
@@ -165,7 +168,11 @@ Eigen::Vector3d GraspProblem::WithinBound(const Eigen::Vector3d& v) const {
 void GraspProblem::Pack(const PalmPoint& point, double* x) const {
   for (int a = 0; a < 3; ++a) x[a] = point.p_WL[a];
   if (free_orientation()) {
-    const Eigen::Vector3d v = WithinBound(point.rotation);
+    // Strictly inside the bound: on it the slack u is 0, where the angle row's derivative in u
+    // vanishes, and a solve started there stays on the bound. A start beyond (or on) the bound is
+    // moved to kStartInside of it.
+    Eigen::Vector3d v = WithinBound(point.rotation);
+    if (v.norm() > kStartInside * max_v_) v *= kStartInside * max_v_ / v.norm();
     for (int a = 0; a < 3; ++a) x[3 + a] = v[a];
     x[6] = std::sqrt(std::max(0.0, max_v_ * max_v_ - v.squaredNorm()));
   }

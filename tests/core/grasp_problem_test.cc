@@ -155,9 +155,14 @@ TEST(GraspProblem, RotationParameterIsAMinimalParametrisationAboutTheReference) 
   problem.Pack(start, x.data());
   problem.Constraints(x.data(), g.data());
   EXPECT_NEAR(g[3], 0.0, 1e-12) << "angle row";
+  // Brought strictly inside the bound, not onto it: there the slack u would be 0, where the angle
+  // row's derivative in u (2u / sin²(b/2)) vanishes and a solve started there stays on the bound.
+  EXPECT_GT(x[6], 0.1 * std::sin(0.5 * bound)) << "slack u";
   PalmPoint back;
   problem.Unpack(x.data(), back);
-  EXPECT_NEAR(2.0 * std::asin(back.rotation.norm()), bound, 1e-12);
+  const double angle = 2.0 * std::asin(back.rotation.norm());
+  EXPECT_LT(angle, bound);
+  EXPECT_GT(angle, 0.95 * bound);
   EXPECT_NEAR(back.rotation.x(), back.rotation.y(), 1e-15);
 }
 

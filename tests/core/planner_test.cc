@@ -612,6 +612,31 @@ TEST(Planner, FreeOrientationWarmStartKeepsTheAnswersOrientation) {
   EXPECT_LT(AngleBetween(warm.X_WL.linear(), first.X_WL.linear()), 1e-5);
 }
 
+// A warm start turned beyond the bound (twice the bound, about each axis): the answer is within the
+// bound and as good as the cold one. (GraspProblem.RotationParameterIsAMinimalParametrisationAboutTheReference checks that such a start is
+// packed strictly inside the bound.)
+TEST(Planner, FreeOrientationWarmStartBeyondTheBoundStillFindsTheOptimum) {
+  const HandModelPtr hand = MakeBh3Hand();
+  for (const double bound : {0.3, 0.6}) {
+    const PlanRequest request = Free(testing::PaperScenario(), bound);
+    const PlanResult cold = PlanGrasp(*hand, request);
+    ASSERT_EQ(cold.status, PlanStatus::kOptimal) << cold.message;
+    for (int a = 0; a < 3; ++a) {
+      const Eigen::Vector3d axis = Eigen::Vector3d::Unit(a);
+      PlanRequest warm = request;
+      const Eigen::Matrix3d R_far =
+          cold.X_WL_initial.linear() * Eigen::AngleAxisd(2.0 * bound, axis).toRotationMatrix();
+      warm.options.warm_start = WarmStart{cold.X_WL.translation(), cold.q, R_far};
+      const PlanResult r = PlanGrasp(*hand, warm);
+      EXPECT_EQ(r.status, PlanStatus::kOptimal) << r.message;
+      EXPECT_LE(r.orientation_change, bound + 1e-9);
+      EXPECT_GE(r.dexterity, cold.dexterity - 1e-6)
+          << "bound " << bound << ", warm start turned 2 x bound about " << axis.transpose() << ": "
+          << r.message << " (cold: " << cold.message << ")";
+    }
+  }
+}
+
 TEST(Planner, FreeOrientationRejectsABadBoundAndThePenaltyBaseline) {
   const HandModelPtr hand = MakeBh3Hand();
   const auto message = [&](const PlanRequest& r) {
