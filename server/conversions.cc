@@ -118,8 +118,26 @@ v1::PlanStatus ToProto(PlanStatus status) {
       return v1::PLAN_STATUS_UNREACHABLE;
     case PlanStatus::kLimitsViolated:
       return v1::PLAN_STATUS_LIMITS_VIOLATED;
+    case PlanStatus::kIncomplete:
+      return v1::PLAN_STATUS_INCOMPLETE;
   }
   return v1::PLAN_STATUS_UNSPECIFIED;
+}
+
+v1::Termination ToProto(Termination termination) {
+  switch (termination) {
+    case Termination::kConverged:
+      return v1::TERMINATION_CONVERGED;
+    case Termination::kTimeBudget:
+      return v1::TERMINATION_TIME_BUDGET;
+    case Termination::kCancelled:
+      return v1::TERMINATION_CANCELLED;
+    case Termination::kIterationLimit:
+      return v1::TERMINATION_ITERATION_LIMIT;
+    case Termination::kSolverFailure:
+      return v1::TERMINATION_SOLVER_FAILURE;
+  }
+  return v1::TERMINATION_UNSPECIFIED;
 }
 
 void JointStatesToProto(const HandModel& model, const Eigen::VectorXd& theta,
@@ -161,6 +179,7 @@ void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse*
   stats->set_solver(r.stats.solver);
   stats->set_iterations(r.stats.iterations);
   stats->set_starts(r.stats.starts);
+  stats->set_termination(ToProto(r.termination));
   *stats->mutable_solve_time() =
       google::protobuf::util::TimeUtil::NanosecondsToDuration(r.stats.solve_time.count());
   stats->set_scale(r.stats.scale);

@@ -30,6 +30,7 @@ namespace v1 = ::graspplan::v1;
 [[nodiscard]] PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& model);
 
 [[nodiscard]] v1::PlanStatus ToProto(PlanStatus status);
+[[nodiscard]] v1::Termination ToProto(Termination termination);
 void ToProto(const HandModel& model, const PlanResult& result, v1::PlanGraspResponse* response);
 /// Joint states of every joint at θ.
 void JointStatesToProto(const HandModel& model, const Eigen::VectorXd& theta,

@@ -25,6 +25,7 @@
 #include <thread>
 
 #include "connection_gate.h"
+#include "grasp/planner.h"
 #include "grasp/urdf_loader.h"
 #include "hand_registry.h"
 #include "metrics.h"
@@ -215,8 +216,8 @@ int main(int argc, char** argv) {
                      "loader's own cap is the maximum)")
       ->check(CLI::Range(std::size_t{1024}, grasp::kMaxUrdfBytes))
       ->capture_default_str();
-  limits->add_option("--max-starts", o.limits.max_starts, "options.num_starts")
-      ->check(CLI::Range(1, 100000))
+  limits->add_option("--max-starts", o.limits.max_starts, "options.num_starts (at most the planner's own limit)")
+      ->check(CLI::Range(1, grasp::kMaxStarts))
       ->capture_default_str();
   limits->add_option("--max-time-budget", o.limits.max_time_budget_s, "options.time_budget (seconds)")
       ->check(CLI::Range(0.001, 3600.0))

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "grasp/hand_model.h"
+#include "grasp/planner.h"
 #include "graspplan/v1/grasp_planner.pb.h"
 
 namespace grasp::server {
@@ -27,7 +28,7 @@ struct RequestLimits {
   /// --max-joints: joints of an inline hand, its couplings and joint_limits entries, joint lists
   int max_joints = 128;
   std::size_t max_urdf_bytes = 1 << 20;  ///< --max-urdf-bytes: an inline hand's URDF text
-  int max_starts = 1000;                 ///< --max-starts: options.num_starts
+  int max_starts = kMaxStarts;           ///< --max-starts: options.num_starts (≤ grasp::kMaxStarts)
   double max_time_budget_s = 60.0;       ///< --max-time-budget: options.time_budget
 };
 

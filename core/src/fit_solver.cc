@@ -59,8 +59,13 @@ SolveOutcome SolveByContactFit(GraspProblem& problem, const PalmPoint& start, co
   }
   problem.Unpack(x.data(), out.x);
   out.x.t = HandDexterity(problem.model(), problem.model().JointPositions(out.x.q));
-  // The fit has no optimality of its own: it converged when the contacts are met.
+  // The fit has no optimality of its own: it converged when the contacts are met. Otherwise it
+  // ran out of iterations, or found no step that lowers the residual (a least-squares minimum off
+  // the contacts: the planner then answers UNREACHABLE, the search having run to its end).
   out.converged = out.termination == Termination::kConverged && std::sqrt(cost) <= 1e-9;
+  if (!out.converged && out.termination == Termination::kConverged)
+    out.termination =
+        out.iterations >= limits.max_iterations ? Termination::kIterationLimit : Termination::kSolverFailure;
   return out;
 }
 

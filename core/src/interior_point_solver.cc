@@ -149,7 +149,10 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
   DenseProblem dp(problem);
   const int n = dp.n, me = dp.me, mi = dp.mi, nz = n - me;
   const int t_index = n - 1;
-  if (nz < 1) return out;  // no freedom: the contact fit's case (planner.cc)
+  if (nz < 1) {  // no freedom: the contact fit's case (planner.cc)
+    out.termination = Termination::kSolverFailure;
+    return out;
+  }
 
   Eigen::VectorXd x(n), c(me), s(mi), z(mi), lambda = Eigen::VectorXd::Zero(me);
   Eigen::MatrixXd J(me, n), A(mi, n), W(n, n), H(n, n), Q(n, n), M(nz, nz), M_shifted(nz, nz), HZ(n, nz);
@@ -178,7 +181,8 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
       if (rows.tc[i] != 0.0) {
         min_dexterity_slack = std::min(min_dexterity_slack, s[i]);
       } else if (!(s[i] > 0.0)) {
-        return out;  // outside a step row: not a start this method can take
+        out.termination = Termination::kSolverFailure;  // outside a step row: not a start it can take
+        return out;
       }
     }
     const double shift = min_dexterity_slack - options.initial_slack;
@@ -201,7 +205,10 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
     qr.compute(J.transpose());
     const auto R = qr.matrixQR().topLeftCorner(me, me);
     const double r_max = R.diagonal().cwiseAbs().maxCoeff();
-    if (!(R.diagonal().cwiseAbs().minCoeff() > 1e-12 * std::max(1.0, r_max))) break;  // J rank deficient
+    if (!(R.diagonal().cwiseAbs().minCoeff() > 1e-12 * std::max(1.0, r_max))) {  // J rank deficient
+      out.termination = Termination::kSolverFailure;
+      break;
+    }
     Q.setIdentity();
     Q.applyOnTheLeft(qr.householderQ());
     const auto Y = Q.leftCols(me);
@@ -275,7 +282,10 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
       delta = delta == 0.0 ? 1e-4 : 8.0 * delta;
       if (delta > 1e30) break;
     }
-    if (llt.info() != Eigen::Success) break;
+    if (llt.info() != Eigen::Success) {
+      out.termination = Termination::kSolverFailure;
+      break;
+    }
     delta_last = delta;
     dx.noalias() += Z * llt.solve(rhs);
     tmp.noalias() = g_b + H * dx + delta * dx;
@@ -326,7 +336,10 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
       }
       alpha *= 0.5;
     }
-    if (!accepted) break;
+    if (!accepted) {  // no step the merit function accepts
+      out.termination = Termination::kSolverFailure;
+      break;
+    }
     x = x_trial;
     c = c_trial;
     s = s_trial;

@@ -115,8 +115,12 @@ class GraspTnlp final : public Ipopt::TNLP {
       case Ipopt::MAXITER_EXCEEDED:
         outcome_.termination = Termination::kIterationLimit;
         break;
-      default:
+      case Ipopt::SUCCESS:
+      case Ipopt::STOP_AT_ACCEPTABLE_POINT:
         outcome_.termination = Termination::kConverged;
+        break;
+      default:  // restoration or step failures, local infeasibility, diverging iterates, errors
+        outcome_.termination = Termination::kSolverFailure;
         break;
     }
     finalized_ = true;
@@ -189,7 +193,7 @@ SolveOutcome SolveWithIpopt(GraspProblem& problem, const PalmPoint& start, const
     if (finalized) outcome = tnlp->outcome();
   }
   if (!finalized) {  // Ipopt gave up before it had a point (e.g. evaluation error)
-    none.termination = Termination::kConverged;
+    none.termination = Termination::kSolverFailure;
     return none;
   }
   return outcome;

@@ -80,8 +80,8 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
                   "human.palm_pose.position: more than " << kMaxCoordinate << " m from the origin");
   GRASP_CHECK_ARG(IsRotation(request.human.X_WH.linear()), "human.palm_pose.orientation: not a rotation");
   const PlanOptions& o = request.options;
-  GRASP_CHECK_ARG(o.num_starts >= 0 && o.num_starts <= 1000,
-                  "options.num_starts: expected 0 (default) to 1000, got " << o.num_starts);
+  GRASP_CHECK_ARG(o.num_starts >= 0 && o.num_starts <= kMaxStarts,
+                  "options.num_starts: expected 0 (default) to " << kMaxStarts << ", got " << o.num_starts);
   GRASP_CHECK_ARG(o.max_iterations >= 1 && o.max_iterations <= 100000,
                   "options.max_iterations: expected 1 to 100000, got " << o.max_iterations);
   if (o.warm_start) {
@@ -259,9 +259,9 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   const Backend backend = fit ? Backend::kContactFit : requested;
 
   // Start s (called in order, s = 0, 1, ...). Start 0: the mapping's palm with IK from mid-range
-  // (or `first`). Then seeded perturbations: odd starts move the palm (and turn it, uniformly
-  // within the bound, when its orientation is free), even starts try another IK branch from a
-  // random posture.
+  // (or `first`). Every later start is a seeded perturbation: IK from a random posture of the
+  // contacting fingers (another IK branch), and on odd starts at a moved palm too (turned as well,
+  // uniformly within the bound, when its orientation is free).
   IkOptions start_ik;  // a start need not be polished: a few iterations put it near enough
   start_ik.max_iterations = kStartIkIterations;
   const auto make_start = [&](int s) {
@@ -548,6 +548,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
           R_WL, ClampRotationParameter(RotationParameter(R_WL, *options.warm_start->R_WL), bound));
     best = Evaluate(model, R_start, targets, from_start, q_ref, options.max_joint_step);
     best.converged = false;
+    best.termination = Termination::kSolverFailure;  // unless the search was cut short (below)
   }
 
   result.stats.solver = best.solver[0] != '\0' ? best.solver : BackendName(primary);
@@ -576,15 +577,21 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     all_reached = all_reached && f.reached;
     result.fingers.push_back(f);
   }
+  // The search's own stop (time budget, cancelled) first; else how the best start's solve ended.
   result.termination = stopped != Termination::kConverged ? stopped
                        : best.converged                   ? Termination::kConverged
                                                           : best.termination;
-  if (!all_reached) {
+  const bool cut_short =
+      result.termination == Termination::kTimeBudget || result.termination == Termination::kCancelled;
+  if (cut_short) {  // no statement about the problem: the search did not end
+    result.status = all_reached && within_limits ? PlanStatus::kFeasible : PlanStatus::kIncomplete;
+  } else if (!all_reached) {
     result.status = PlanStatus::kUnreachable;
   } else if (!within_limits) {
     result.status = PlanStatus::kLimitsViolated;
   } else {
-    result.status = best.converged ? PlanStatus::kOptimal : PlanStatus::kFeasible;
+    result.status = best.converged && result.termination == Termination::kConverged ? PlanStatus::kOptimal
+                                                                                    : PlanStatus::kFeasible;
   }
   result.stats.solve_time = std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - started);
 
@@ -611,7 +618,11 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   }
   if (free) msg << "; palm turned " << result.orientation_change << " rad from the human palm";
   msg << "; " << result.stats.starts << " start(s), " << result.stats.iterations << " iterations";
-  if (result.termination != Termination::kConverged) msg << ", stopped: " << ToString(result.termination);
+  if (result.termination == Termination::kSolverFailure) {
+    msg << ", the best start's solver failed";
+  } else if (result.termination != Termination::kConverged) {
+    msg << ", stopped: " << ToString(result.termination);
+  }
   result.message = msg.str();
   return result;
 }

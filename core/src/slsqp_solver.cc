@@ -121,7 +121,8 @@ SolveOutcome SolveWithSlsqp(GraspProblem& problem, const PalmPoint& start, const
                   result == nlopt::XTOL_REACHED || result == nlopt::STOPVAL_REACHED;
   out.termination = result == nlopt::FORCED_STOP       ? evaluator.stopped_by
                     : result == nlopt::MAXEVAL_REACHED ? Termination::kIterationLimit
-                                                       : Termination::kConverged;
+                    : out.converged                    ? Termination::kConverged
+                                                       : Termination::kSolverFailure;  // roundoff, failure
   return out;
 }
 

@@ -37,6 +37,8 @@ struct SolveOutcome {
   PalmPoint x;
   int iterations = 0;
   bool converged = false;  ///< the solver reached its own optimality test
+  /// kConverged exactly when `converged`, except a solve stopped on purpose before the end (the
+  /// fast path's coarse phase: kConverged with converged false, to be resumed).
   Termination termination = Termination::kConverged;
 };
 

@@ -14,6 +14,8 @@ std::string_view ToString(PlanStatus status) {
       return "unreachable";
     case PlanStatus::kLimitsViolated:
       return "limits violated";
+    case PlanStatus::kIncomplete:
+      return "incomplete";
   }
   return "unknown";
 }
@@ -28,6 +30,8 @@ std::string_view ToString(Termination termination) {
       return "time budget";
     case Termination::kCancelled:
       return "cancelled";
+    case Termination::kSolverFailure:
+      return "solver failure";
   }
   return "unknown";
 }

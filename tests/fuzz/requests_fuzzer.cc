@@ -283,18 +283,29 @@ void FuzzPlan(const uint8_t* data, size_t size) {
     FUZZ_CHECK(f.manipulability() >= 0.0, "negative manipulability of finger '" + f.name() + "'");
     all_reached = all_reached && f.reached();
   }
-  const std::string what = "PlanStatus " + v1::PlanStatus_Name(response.status()) + ": " + response.message();
+  const v1::Termination termination = response.stats().termination();
+  const std::string what = "PlanStatus " + v1::PlanStatus_Name(response.status()) + ", termination " +
+                           v1::Termination_Name(termination) + ": " + response.message();
+  const bool cut_short = termination == v1::TERMINATION_TIME_BUDGET || termination == v1::TERMINATION_CANCELLED;
+  FUZZ_CHECK(termination != v1::TERMINATION_UNSPECIFIED, what);
   switch (response.status()) {
     case v1::PLAN_STATUS_OPTIMAL:
+      FUZZ_CHECK(termination == v1::TERMINATION_CONVERGED, what);
+      FUZZ_CHECK(all_reached && within, what);
+      FUZZ_CHECK(response.dexterity() >= 0.0, what);
+      break;
     case v1::PLAN_STATUS_FEASIBLE:
       FUZZ_CHECK(all_reached && within, what);
       FUZZ_CHECK(response.dexterity() >= 0.0, what);
       break;
-    case v1::PLAN_STATUS_LIMITS_VIOLATED:
-      FUZZ_CHECK(all_reached && !within, what);
+    case v1::PLAN_STATUS_LIMITS_VIOLATED:  // statements about the problem: the search ran to its end
+      FUZZ_CHECK(all_reached && !within && !cut_short, what);
       break;
     case v1::PLAN_STATUS_UNREACHABLE:
-      FUZZ_CHECK(!all_reached, what);
+      FUZZ_CHECK(!all_reached && !cut_short, what);
+      break;
+    case v1::PLAN_STATUS_INCOMPLETE:
+      FUZZ_CHECK(cut_short && !(all_reached && within), what);
       break;
     default:
       Fail("unknown " + what);

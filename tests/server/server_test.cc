@@ -13,6 +13,7 @@
 
 #include "grasp/builtin_hands.h"
 #include "grasp/kinematics.h"
+#include "grasp/planner.h"
 #include "grasp_client.h"
 #include "process.h"
 #include "sanitized.h"
@@ -710,7 +711,7 @@ TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
   std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz: " << run.summary;  // quoted in the README
   ASSERT_FALSE(run.answers.empty());
   uint64_t accounted = 0;
-  int optimal = 0, unreachable = 0;
+  int optimal = 0, unreachable = 0, cut_short = 0;
   for (size_t i = 0; i < run.answers.size(); ++i) {
     const v1::PlanGraspResponse& a = run.answers[i];
     if (i > 0) {
@@ -718,7 +719,19 @@ TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
     }
     accounted += 1 + a.skipped_frames();
     EXPECT_FALSE(a.has_error()) << a.error().message();
+    // A frame its budget cut short says so: FEASIBLE or INCOMPLETE, never a statement about the
+    // problem (UNREACHABLE, LIMITS_VIOLATED) nor OPTIMAL.
+    const v1::Termination t = a.stats().termination();
+    EXPECT_NE(t, v1::TERMINATION_UNSPECIFIED) << "frame " << a.frame();
+    if (t == v1::TERMINATION_TIME_BUDGET || t == v1::TERMINATION_CANCELLED) {
+      ++cut_short;
+      EXPECT_TRUE(a.status() == v1::PLAN_STATUS_FEASIBLE || a.status() == v1::PLAN_STATUS_INCOMPLETE)
+          << "frame " << a.frame() << ": " << a.message();
+    } else {
+      EXPECT_NE(a.status(), v1::PLAN_STATUS_INCOMPLETE) << "frame " << a.frame() << ": " << a.message();
+    }
     if (a.status() == v1::PLAN_STATUS_OPTIMAL) {
+      EXPECT_EQ(t, v1::TERMINATION_CONVERGED) << "frame " << a.frame();
       ++optimal;
       ASSERT_EQ(a.fingers_size(), 3);
       for (const v1::FingerResult& f : a.fingers()) {
@@ -741,7 +754,7 @@ TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
   EXPECT_GE(run.answers.size(), 290u);  // at 100 Hz with an 8 ms budget per frame nearly all are answered
   EXPECT_GE(optimal, 150);
   std::cout << "  answered " << run.answers.size() << ", OPTIMAL " << optimal << ", UNREACHABLE " << unreachable
-            << "\n";
+            << ", cut short by the frame budget " << cut_short << "\n";
 }
 
 TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
@@ -754,7 +767,10 @@ TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
   std::cout << "with --max-joint-step " << kStep << ": " << run.summary;
   int pairs = 0, optimal_pairs = 0;
   const auto on_contacts = [](const v1::PlanGraspResponse& r) {
-    return r.status() == v1::PLAN_STATUS_OPTIMAL || r.status() == v1::PLAN_STATUS_LIMITS_VIOLATED;
+    if (r.fingers().empty()) return false;
+    for (const v1::FingerResult& f : r.fingers())
+      if (!f.reached()) return false;
+    return true;
   };
   for (size_t i = 1; i < run.answers.size(); ++i) {
     const v1::PlanGraspResponse& a = run.answers[i - 1];
@@ -771,7 +787,7 @@ TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
   // Not vacuous: among the pairs compared, many had every fingertip on its moving contact (so the
   // joints had to move). ~180 pairs are also both OPTIMAL on an idle 2-core machine; when the
   // solves run out of their 8 ms frame budget (a busy machine, a sanitizer build) a step-bounded
-  // stream can stay outside the limits (LIMITS_VIOLATED, still on the contacts) for the whole run.
+  // stream can stay outside the limits (on the contacts, LIMITS_VIOLATED or INCOMPLETE) for the whole run.
   std::cout << "pairs on the contacts: " << pairs << ", both OPTIMAL: " << optimal_pairs << "\n";
   EXPECT_GE(pairs, 100);
 }
@@ -1263,6 +1279,12 @@ TEST(Graspd, RequestLimitsAreFlagsNamedInTheirErrors) {
   const CommandResult threads = RunCommand({GRASPD_PATH, "--listen", "127.0.0.1:0", "--max-threads", "8"});
   EXPECT_EQ(threads.exit_code, 2);
   EXPECT_NE(threads.err.find("--max-threads 8 is too few"), std::string::npos) << threads.err;
+  // One owner per rule: --max-starts may lower the planner's own limit on options.num_starts, not
+  // raise it past what the planner would then refuse.
+  const CommandResult starts_over = RunCommand(
+      {GRASPD_PATH, "--listen", "127.0.0.1:0", "--max-starts", std::to_string(grasp::kMaxStarts + 1)});
+  EXPECT_NE(starts_over.exit_code, 0) << starts_over.err;  // CLI11's range check
+  EXPECT_NE(starts_over.err.find("--max-starts"), std::string::npos) << starts_over.err;
 }
 
 // Waits up to `within` for the channel to leave READY; returns its last state.

@@ -61,6 +61,8 @@ enum class Orientation {
 /// about the human orientation is singular at π.
 inline constexpr double kMaxOrientationChange = 3.0;
 
+/// The most PlanOptions::num_starts accepted (graspd's --max-starts may only lower it).
+inline constexpr int kMaxStarts = 1000;
 /// The smallest PlanOptions::max_joint_step accepted (rad or m): finer than any joint encoder.
 inline constexpr double kMinJointStep = 1e-6;
 

@@ -7,19 +7,26 @@
 namespace grasp {
 
 /// What the planner found (API.md PlanStatus).
+/// UNREACHABLE and LIMITS_VIOLATED are statements about the problem: the search ran to its end.
+/// A search the time budget or a cancellation cut short answers FEASIBLE when its best posture is
+/// on every contact and within limits, INCOMPLETE otherwise.
 enum class PlanStatus {
-  kOptimal,         ///< converged; every fingertip on its contact, every joint within limits
-  kFeasible,        ///< stopped early (time or iteration limit) at a feasible answer
-  kUnreachable,     ///< some contact was not reached from any palm position tried
-  kLimitsViolated,  ///< every contact reached, but not with all joints within limits
+  kOptimal,         ///< the search ran to its end, converged; on every contact, within limits
+  kFeasible,        ///< on every contact and within limits, but not converged or cut short
+  kUnreachable,     ///< the search ran to its end: some contact was not reached from any palm tried
+  kLimitsViolated,  ///< the search ran to its end: every contact reached, not within limits
+  kIncomplete,      ///< cut short before a posture on every contact within limits was found
 };
 
 /// Why the solver stopped.
+/// Why a solve (and a plan: its best start's solve, or the search's stop) ended. One set for every
+/// back end; a failed solve never counts as converged.
 enum class Termination {
-  kConverged,       ///< every start ran to its solver's own end
-  kIterationLimit,  ///< the best start hit the iteration limit
+  kConverged,       ///< the solver's own optimality test was met (a KKT point)
+  kIterationLimit,  ///< the iteration limit was hit
   kTimeBudget,      ///< the time budget or deadline ran out
   kCancelled,       ///< the stop token was set
+  kSolverFailure,   ///< the solver gave up: no acceptable step, a singular system, a restoration failure
 };
 
 [[nodiscard]] std::string_view ToString(PlanStatus status);
