@@ -848,9 +848,14 @@ TEST_F(Service, GraspctlExitCodes) {
   // A plan that is answered but not OPTIMAL: the response is printed, the exit code says so.
   v1::PlanGraspRequest far = PaperRequest();
   far.mutable_contacts(0)->mutable_position()->set_y(-1.0);
+  // A budget of its own, so that graspd's --max-solve-time cap (5 s) does not cut the search short
+  // where the machine is slow (a sanitizer build): cut short, the answer would be INCOMPLETE.
+  far.mutable_options()->mutable_time_budget()->set_seconds(60);
   const CommandResult unreachable = Graspctl(*server_, {"--timeout", "120", "plan", "-"}, ToJson(far));
   EXPECT_EQ(unreachable.exit_code, 4) << unreachable.err;
-  EXPECT_EQ(ParseJson<v1::PlanGraspResponse>(unreachable.out).status(), v1::PLAN_STATUS_UNREACHABLE);
+  const auto answer = ParseJson<v1::PlanGraspResponse>(unreachable.out);
+  EXPECT_EQ(answer.status(), v1::PLAN_STATUS_UNREACHABLE) << answer.message();
+  EXPECT_NE(answer.stats().termination(), v1::TERMINATION_TIME_BUDGET) << answer.message();
 }
 
 // The load generator runs against a real server and reports what it saw (figures come from the
