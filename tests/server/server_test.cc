@@ -985,6 +985,9 @@ TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
       v1::PlanGraspResponse response;
       v1::PlanGraspRequest request = PaperRequest();
       request.mutable_options()->set_solver(v1::SOLVER_IPOPT);  // ~0.1 s each, one at a time: in flight
+      // A budget of its own: Ipopt's solves wait for each other, and under TSan the last ones would
+      // otherwise reach graspd's 5 s --max-solve-time cap, cut short (FEASIBLE, not OPTIMAL).
+      request.mutable_options()->mutable_time_budget()->set_seconds(30);
       ++started;
       const grpc::Status s = c.PlanGrasp(request, &response, options);
       if (s.ok() && response.status() == v1::PLAN_STATUS_OPTIMAL) {
