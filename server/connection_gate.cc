@@ -182,7 +182,7 @@ struct ConnectionGate::Relay {
   std::uint32_t highest_stream = 0;
   double reset_tokens = 0;
   std::chrono::steady_clock::time_point refilled;
-  const char* offence = nullptr;
+  std::optional<ConnectionGate::Reason> offence;
   bool inner_closed = false;  // gRPC closed its end: what it sent goes to the client, then the relay ends
   std::chrono::steady_clock::time_point linger_until;
   bool dropped = false;
@@ -247,6 +247,18 @@ void ConnectionGate::StopAccepting() {
   }
 }
 
+const char* ConnectionGate::Name(Reason reason) {
+  switch (reason) {
+    case Reason::kTooManyConnections:
+      return "too_many_connections";
+    case Reason::kStreamFlood:
+      return "stream_flood";
+    case Reason::kRapidReset:
+      return "rapid_reset";
+  }
+  return "other";
+}
+
 std::string ConnectionGate::ClientPeer(const std::string& grpc_peer) {
   // gRPC names the socket pair's end "unix-abstract:" + the name bound in Accept, percent-encoding
   // what a URI path may not hold.
@@ -297,7 +309,7 @@ void ConnectionGate::Run() {
       if (r.dropped) continue;
       if (side->outer) {
         if ((e.events & (EPOLLERR | EPOLLHUP)) != 0) {  // the client is gone: nothing left to give it
-          Drop(r, nullptr);
+          Drop(r);
           continue;
         }
         if ((e.events & EPOLLOUT) != 0 && !Flush(r, false)) continue;
@@ -341,7 +353,7 @@ void ConnectionGate::AcceptWaiting() {
         if (taken >= 0) close(taken);
         spare_ = open("/dev/null", O_RDONLY | O_CLOEXEC);
       }
-      if (closed_) closed_("too_many_connections", "unknown");
+      if (closed_) closed_(Reason::kTooManyConnections, "unknown");
       return;  // descriptors free as connections close; the next wake-up tries again
     }
     return;  // EAGAIN (nothing more waiting), or an error on this connection only
@@ -352,7 +364,7 @@ void ConnectionGate::Accept(int fd, const std::string& peer) {
   int pair[2] = {-1, -1};
   if (relays_.size() >= limits_.max_connections ||
       socketpair(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0, pair) != 0) {
-    if (closed_) closed_("too_many_connections", peer);  // before the client can see the close
+    if (closed_) closed_(Reason::kTooManyConnections, peer);  // before the client can see the close
     close(fd);
     return;
   }
@@ -382,7 +394,7 @@ void ConnectionGate::Accept(int fd, const std::string& peer) {
   e.events = r.inner_events = EPOLLIN;
   e.data.ptr = &r.inner_side;
   if (!watched || epoll_ctl(epoll_, EPOLL_CTL_ADD, r.inner, &e) != 0) {
-    if (closed_) closed_("too_many_connections", peer);
+    if (closed_) closed_(Reason::kTooManyConnections, peer);
     for (int x : {fd, pair[0], pair[1]}) close(x);
     return;
   }
@@ -403,11 +415,11 @@ bool ConnectionGate::Pump(Relay& r, bool from_outer) {
   if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) return true;
   if (n <= 0) {
     if (!from_outer) return InnerClosed(r);
-    Drop(r, nullptr);  // the client closed: gRPC sees its end close too
+    Drop(r);  // the client closed: gRPC sees its end close too
     return false;
   }
   Scan(r, from_outer, pipe.bytes.data(), pipe.bytes.size());
-  if (r.offence != nullptr) {
+  if (r.offence) {
     Drop(r, r.offence);
     return false;
   }
@@ -421,7 +433,7 @@ void ConnectionGate::Scan(Relay& r, bool from_client, const char* bytes, std::si
       if (type == kHeaders && stream % 2 == 1 && stream > r.highest_stream) {  // a new stream
         r.highest_stream = stream;
         r.open_streams.insert(stream);
-        if (r.open_streams.size() > limits_.max_open_streams) r.offence = "stream_flood";
+        if (r.open_streams.size() > limits_.max_open_streams) r.offence = Reason::kStreamFlood;
       } else if (type == kRstStream &&
                  r.open_streams.erase(stream) > 0) {  // the client ends one gRPC has not
         const auto now = std::chrono::steady_clock::now();
@@ -430,7 +442,7 @@ void ConnectionGate::Scan(Relay& r, bool from_client, const char* bytes, std::si
                                                        limits_.resets_per_second);
         r.refilled = now;
         r.reset_tokens -= 1.0;
-        if (r.reset_tokens < 0.0) r.offence = "rapid_reset";
+        if (r.reset_tokens < 0.0) r.offence = Reason::kRapidReset;
       }
     });
   } else {
@@ -453,11 +465,11 @@ bool ConnectionGate::Flush(Relay& r, bool to_inner) {
     if (n < 0 && errno == EINTR) continue;
     if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) return true;
     if (to_inner) return InnerClosed(r);
-    Drop(r, nullptr);
+    Drop(r);
     return false;
   }
   if (!to_inner && r.inner_closed) {  // the last of what gRPC sent has gone
-    Drop(r, nullptr);
+    Drop(r);
     return false;
   }
   return true;
@@ -500,8 +512,8 @@ void ConnectionGate::Watch(Relay& r) {
   }
 }
 
-void ConnectionGate::Drop(Relay& r, const char* reason) {
-  if (reason != nullptr && closed_) closed_(reason, r.peer);
+void ConnectionGate::Drop(Relay& r, std::optional<Reason> reason) {
+  if (reason && closed_) closed_(*reason, r.peer);
   for (int* fd : {&r.outer, &r.inner}) {
     if (*fd >= 0) close(*fd);
     *fd = -1;
@@ -518,7 +530,7 @@ void ConnectionGate::Sweep(std::chrono::steady_clock::time_point now) {
     if (relay->inner_closed && now >= relay->linger_until)
       expired.push_back(raw);  // a client that stopped reading
   }
-  for (Relay* r : expired) Drop(*r, nullptr);
+  for (Relay* r : expired) Drop(*r);
 }
 
 }  // namespace grasp::server

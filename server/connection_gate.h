@@ -28,6 +28,7 @@
 #include <functional>
 #include <future>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 #include <unordered_map>
@@ -44,9 +45,12 @@ class ConnectionGate {
     double reset_burst = 1000;
     double resets_per_second = 200;
   };
-  /// Why a connection was closed by the gate: "too_many_connections", "stream_flood", "rapid_reset".
+  /// Why the gate closed a connection.
+  enum class Reason { kTooManyConnections, kStreamFlood, kRapidReset };
+  /// "too_many_connections", "stream_flood", "rapid_reset".
+  [[nodiscard]] static const char* Name(Reason reason);
   /// Called from the gate's thread with the client's address ("ipv4:1.2.3.4:5678").
-  using Closed = std::function<void(const char* reason, const std::string& peer)>;
+  using Closed = std::function<void(Reason reason, const std::string& peer)>;
 
   /// Binds `address` ("HOST:PORT", "[V6]:PORT"; port 0 picks one). Throws std::runtime_error
   /// when it cannot.
@@ -80,7 +84,7 @@ class ConnectionGate {
   bool InnerClosed(Relay& r);            // gRPC closed its end
   void Scan(Relay& r, bool from_client, const char* bytes, std::size_t n);
   void Watch(Relay& r);                     // the events wanted, from what waits
-  void Drop(Relay& r, const char* reason);  // closes both ends
+  void Drop(Relay& r, std::optional<Reason> reason = std::nullopt);  // closes both ends
   void Sweep(std::chrono::steady_clock::time_point now);
 
   const Limits limits_;

@@ -368,13 +368,14 @@ int main(int argc, char** argv) {
       gate_limits.inspect_frames = o.security.tls_cert_file.empty();
       gate_limits.max_open_streams = 4 * static_cast<std::size_t>(o.max_streams_per_connection);
       gate = std::make_unique<grasp::server::ConnectionGate>(
-          o.listen, gate_limits, [metrics = config.metrics, log = GateLog()](const char* reason, const std::string& peer) mutable {
+          o.listen, gate_limits, [metrics = config.metrics, log = GateLog()](grasp::server::ConnectionGate::Reason reason,
+                                                       const std::string& peer) mutable {
+            using Gate = grasp::server::ConnectionGate;
             using R = grasp::server::Metrics::Rejection;
-            const std::string why = reason;
-            metrics->Rejected(why == "stream_flood"  ? R::kStreamFlood
-                              : why == "rapid_reset" ? R::kRapidReset
-                                                     : R::kTooManyConnections);
-            log(why, peer);
+            metrics->Rejected(reason == Gate::Reason::kStreamFlood  ? R::kStreamFlood
+                              : reason == Gate::Reason::kRapidReset ? R::kRapidReset
+                                                                    : R::kTooManyConnections);
+            log(Gate::Name(reason), peer);
           });
     } catch (const std::exception& e) {
       LogLine("startup_failed").Add("reason", e.what()).Error();

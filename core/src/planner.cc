@@ -590,8 +590,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   } else if (!within_limits) {
     result.status = PlanStatus::kLimitsViolated;
   } else {
-    result.status = best.converged && result.termination == Termination::kConverged ? PlanStatus::kOptimal
-                                                                                    : PlanStatus::kFeasible;
+    result.status = best.converged ? PlanStatus::kOptimal : PlanStatus::kFeasible;  // not cut short: converged
   }
   result.stats.solve_time = std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - started);
 

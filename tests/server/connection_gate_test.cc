@@ -69,9 +69,9 @@ struct GatedServer {
   explicit GatedServer(const std::string& listen, std::size_t max_connections = 512) {
     ConnectionGate::Limits limits;
     limits.max_connections = max_connections;
-    gate = std::make_unique<ConnectionGate>(listen, limits, [this](const char* reason, const std::string&) {
+    gate = std::make_unique<ConnectionGate>(listen, limits, [this](ConnectionGate::Reason reason, const std::string&) {
       const std::lock_guard<std::mutex> lock(mutex);
-      closed.emplace_back(reason);
+      closed.emplace_back(ConnectionGate::Name(reason));
     });
     grpc::ServerBuilder builder;
     builder.RegisterService(&serving);
