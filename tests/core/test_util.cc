@@ -73,4 +73,87 @@ RandomCase MakeRandomCase(const HandModel& model, std::mt19937_64& rng, double p
   return c;
 }
 
+HandDescription GeneratedHand(const GeneratedHandSpec& spec) {
+  // Every number is drawn in a fixed order (never two draws in one argument list, whose order of
+  // evaluation C++ leaves open): the same hand from every compiler.
+  std::mt19937_64 rng(spec.seed);
+  const auto uniform = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
+  const auto vec = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    Eigen::Vector3d v;
+    for (int k = 0; k < 3; ++k) v[k] = uniform(a[k], b[k]);
+    return v;
+  };
+  const Eigen::Vector3d twist(0.1, 0.1, 0.1);  // small rpy twists of every joint, ±
+  HandDescription d;
+  d.id = "generated-" + std::to_string(spec.seed);
+  d.palm_link = "palm";
+  std::ostringstream u;
+  u.precision(17);
+  u << "<robot name='" << d.id << "'>\n<link name='palm'/>\n";
+  struct Revolute {
+    std::string name, parent, child;
+    Eigen::Vector3d xyz, rpy;
+    const char* axis;
+    double lower, upper;
+    std::string mimic;
+    double multiplier = 1.0, offset = 0.0;
+  };
+  const auto write = [&](const Revolute& j) {
+    u << "<link name='" << j.child << "'/>\n<joint name='" << j.name << "' type='revolute'><parent link='"
+      << j.parent << "'/><child link='" << j.child << "'/><origin xyz='" << j.xyz.x() << " " << j.xyz.y() << " "
+      << j.xyz.z() << "' rpy='" << j.rpy.x() << " " << j.rpy.y() << " " << j.rpy.z() << "'/><axis xyz='"
+      << j.axis << "'/><limit lower='" << j.lower << "' upper='" << j.upper << "' effort='1' velocity='1'/>";
+    if (!j.mimic.empty())
+      u << "<mimic joint='" << j.mimic << "' multiplier='" << j.multiplier << "' offset='" << j.offset << "'/>";
+    u << "</joint>\n";
+  };
+  for (int f = 0; f < spec.fingers; ++f) {
+    const std::string n = "f" + std::to_string(f);
+    // Fingers along palm +z, roots across x; the thumb's lower and turned across the palm.
+    Revolute root;
+    root.name = n + "_j0";
+    root.parent = "palm";
+    root.child = n + "_l0";
+    if (f == 0) {
+      root.xyz = vec({0.02, 0.01, 0.0}, {0.04, 0.03, 0.03});
+      root.rpy = vec({-0.3, 0.6, -0.3}, {0.3, 1.2, 0.3});
+    } else {
+      const double x = -0.03 + 0.022 * (f - 1);
+      root.xyz = vec({x - 0.004, -0.005, 0.07}, {x + 0.004, 0.005, 0.10});
+      root.rpy = vec(-twist, twist);
+    }
+    root.axis = "0 1 0";  // abduction
+    root.lower = uniform(-0.6, -0.2);
+    root.upper = uniform(0.2, 0.6);
+    write(root);
+    std::string parent = root.child;
+    const int flexion = spec.joints_per_finger - 1;
+    Eigen::Vector3d at = vec({-0.003, -0.003, 0.0}, {0.003, 0.003, 0.01});  // the first flexion axis's offset
+    for (int k = 1; k <= flexion; ++k) {
+      Revolute j;
+      j.name = n + "_j" + std::to_string(k);
+      j.parent = parent;
+      j.child = n + "_l" + std::to_string(k);
+      j.xyz = at;
+      j.rpy = vec(-twist, twist);
+      j.axis = "1 0 0";  // flexion
+      j.lower = uniform(-0.35, 0.0);
+      j.upper = uniform(1.2, 1.7);
+      j.multiplier = uniform(0.6, 1.0);
+      j.offset = uniform(-0.1, 0.1);
+      if (spec.coupled && flexion >= 3 && k == flexion) j.mimic = n + "_j" + std::to_string(k - 1);
+      write(j);
+      at = vec({-0.002, -0.002, 0.02}, {0.002, 0.002, 0.06});  // the next link: 20–60 mm
+      parent = j.child;
+    }
+    u << "<link name='" << n << "_tip'/>\n<joint name='" << n << "_tip_joint' type='fixed'><parent link='"
+      << parent << "'/><child link='" << n << "_tip'/><origin xyz='" << at.x() << " " << at.y() << " " << at.z()
+      << "'/></joint>\n";
+    d.fingers.push_back({n, n + "_tip", Eigen::Vector3d::Zero()});
+  }
+  u << "</robot>\n";
+  d.urdf = u.str();
+  return d;
+}
+
 }  // namespace grasp::testing

@@ -9,6 +9,7 @@
 
 #include "grasp/hand_model.h"
 #include "grasp/planner.h"
+#include "grasp/urdf_loader.h"
 
 namespace grasp::testing {
 
@@ -38,5 +39,18 @@ Eigen::Matrix3d RandomRotation(std::mt19937_64& rng);
 
 /// Uniform admissible variables q (every coupled joint within its limits).
 Eigen::VectorXd RandomVariables(const HandModel& model, std::mt19937_64& rng);
+
+/// A hand of our own, generated from a seed (not one of the shared hands, nor tuned on): an inline
+/// URDF with 3 to 5 fingers of 3 or 4 joints (an abduction joint and two or three flexion joints,
+/// the last coupled to the one before by a <mimic> with multiplier and offset when `coupled`),
+/// unequal link lengths of 20–60 mm, finger roots spread over the palm with a thumb turned
+/// across it, small joint-origin offsets and twists, and asymmetric limits.
+struct GeneratedHandSpec {
+  std::uint64_t seed = 1;
+  int fingers = 4;
+  int joints_per_finger = 4;  ///< 3 or 4
+  bool coupled = true;        ///< the last flexion joint mimics the one before (4-joint fingers)
+};
+HandDescription GeneratedHand(const GeneratedHandSpec& spec);
 
 }  // namespace grasp::testing

@@ -1,0 +1,22 @@
+#pragma once
+
+// The six real robot hands of the shared folder, loaded once from the project's manifests
+// (tests/data/hands/*.hand.json) exactly as graspd --hands-dir loads them. Needs
+// GRASP_TEST_DATA_DIR (tests/data) and the server library.
+
+#include <string>
+
+#include "hand_registry.h"
+
+namespace grasp::testing {
+
+inline const server::HandRegistry& ManifestHands() {
+  static const server::HandRegistry* registry = [] {
+    auto* r = new server::HandRegistry();
+    r->LoadDirectory(std::string(GRASP_TEST_DATA_DIR) + "/hands", 1 << 22);
+    return r;
+  }();
+  return *registry;
+}
+
+}  // namespace grasp::testing
