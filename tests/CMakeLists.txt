@@ -66,6 +66,13 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   grasp_target_warnings(hands_tests)
   gtest_discover_tests(hands_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 
+  # The default search against an independent reference (64 SLSQP starts) on eleven hands.
+  add_executable(basin_tests hands/best_basin_test.cc)
+  target_link_libraries(basin_tests PRIVATE grasp::server grasp_test_support GTest::gtest_main)
+  target_compile_definitions(basin_tests PRIVATE GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  grasp_target_warnings(basin_tests)
+  gtest_discover_tests(basin_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+
   add_test(NAME python_client
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/python_client_test.py
             $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl> ${GRASP_PYTHON_STUBS_DIR}

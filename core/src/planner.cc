@@ -23,8 +23,13 @@ using Clock = std::chrono::steady_clock;
 
 // Starts per subset when finding which contacts cannot be reached.
 constexpr int kDiagnosisStarts = 2;
-// The interior-point fast path's coarse-to-fine search (MultiStart).
-constexpr double kCoarseMu = 1e-2;
+// The interior-point fast path's coarse-to-fine search (MultiStart): every start is solved until
+// the barrier parameter is down to kCoarseMu, the starts are ranked by t there, and the best
+// kRefined go on to the end. At 1e-3 the coarse solves stop at μ ≈ 1.5e-4; at 1e-2 they stopped
+// at μ ≈ 2.8e-3, where t sat below the converged DXT by a barrier gap that differs
+// between basins, and the default missed the best basin ~2× as often (tests/hands/best_basin_test.cc,
+// README) for ~20 % fewer iterations.
+constexpr double kCoarseMu = 1e-3;
 constexpr int kRefined = 2;
 // Levenberg–Marquardt iterations (per phase) of the IK that makes each start.
 constexpr int kStartIkIterations = 30;
@@ -338,8 +343,8 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   }
 
   // The interior-point fast path, coarse to fine: every start is solved only until the barrier
-  // parameter is down to kCoarseMu (about half the iterations of a full solve), which already
-  // tells its basin's dexterity to within ~kCoarseMu; only the best kRefined go on to the end.
+  // parameter is down to kCoarseMu (most of a full solve's iterations), where t ranks
+  // the starts' basins; only the best kRefined go on to the end.
   if (warm) {  // a previous answer: near the end of the central path, one full solve
     InteriorPointOptions o;
     o.initial_mu = 1e-3;

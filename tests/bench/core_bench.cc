@@ -17,7 +17,7 @@
 #include "grasp/grasp_quality.h"
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
-#include "hand_registry.h"
+#include "hands/manifest_hands.h"
 #include "test_util.h"
 
 namespace grasp {
@@ -131,14 +131,7 @@ void BM_PlanRandom(benchmark::State& state, Solver solver) {
 // The six real hands from the project's manifests: one plan per iteration over the hand's own 200
 // seeded random reachable cases (40 per repetition), the shape of TRAC-IK's table: success rate and
 // median time per hand.
-const server::HandRegistry& RealHands() {
-  static const server::HandRegistry* registry = [] {
-    auto* r = new server::HandRegistry();
-    r->LoadDirectory(std::string(GRASP_TEST_DATA_DIR) + "/hands", 1 << 22);
-    return r;
-  }();
-  return *registry;
-}
+const server::HandRegistry& RealHands() { return testing::ManifestHands(); }
 
 void BM_PlanRealHand(benchmark::State& state, const char* id, Solver solver) {
   const HandModelPtr hand = RealHands().Find(id);
