@@ -42,7 +42,10 @@ PlanRequest PaperScenario() {
 
 Eigen::Matrix3d RandomRotation(std::mt19937_64& rng) {
   std::normal_distribution<double> n(0.0, 1.0);
-  Eigen::Quaterniond q(n(rng), n(rng), n(rng), n(rng));
+  // Drawn one by one, last component first: the order GCC gives the four arguments of one call,
+  // which C++ leaves open (Clang goes first to last); so the cases are the same from every compiler.
+  const double z = n(rng), y = n(rng), x = n(rng), w = n(rng);
+  Eigen::Quaterniond q(w, x, y, z);
   return q.normalized().toRotationMatrix();
 }
 
@@ -68,7 +71,8 @@ RandomCase MakeRandomCase(const HandModel& model, std::mt19937_64& rng, double p
   std::normal_distribution<double> n(0.0, perturbation);
   const Eigen::Isometry3d X_WF = c.X_WL * model.X_LF();
   c.request.human.X_WH = X_WF;
-  c.request.human.X_WH.translation() += Eigen::Vector3d(n(rng), n(rng), n(rng));
+  const double dz = n(rng), dy = n(rng), dx = n(rng);  // in this order (see RandomRotation)
+  c.request.human.X_WH.translation() += Eigen::Vector3d(dx, dy, dz);
   c.request.options.scale = 1.0;  // r_R⁰ = r_H
   return c;
 }

@@ -65,7 +65,7 @@ TEST_P(RealHand, InvariantOnTwoHundredRandomCases) {
   // The planner is a multi-start local method: which basin a start falls into depends on the last
   // bits of the arithmetic. In the Release build (GCC) one LEAP case (16: DXT 0.0068 against the
   // generating posture's 0.0286) ends in a lower basin, a miss of the kind best_basin_test counts;
-  // the sanitizer stage's Clang build lands one D'Claw case in a lower basin.
+  // the sanitizer stage's Clang build (the same cases, other rounding) may land another case lower.
   EXPECT_LE(short_of_start, 1) << GetParam();
 }
 
