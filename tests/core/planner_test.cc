@@ -585,10 +585,11 @@ TEST(Planner, FreeOrientationWarmStartKeepsTheAnswersOrientation) {
   ExpectSound(*hand, next, warm);
   EXPECT_EQ(warm.stats.starts, 1);
   EXPECT_NEAR(warm.dexterity, first.dexterity, 1e-6);  // a translation of the whole grasp
-  // The same orientation (not the human palm's, 0.01 rad or more away) to within what the two solves'
-  // tolerances fix: 2.5e-5 rad apart measured (1e-9 on the KKT error fixes DXT far more tightly than
-  // the orientation of its optimum).
-  EXPECT_LT(AngleBetween(warm.X_WL.linear(), first.X_WL.linear()), 1e-4);
+  // The previous answer's orientation, not the human palm's: far nearer the first than the first is
+  // to the human palm. Not to the last digit: the optimum fixes DXT far more tightly than the
+  // orientation that attains it (the two answers were 2.5e-5 rad apart in the GCC build, 5.7e-4 rad
+  // in the Clang build, with DXT equal to 1e-6).
+  EXPECT_LT(AngleBetween(warm.X_WL.linear(), first.X_WL.linear()), 0.1 * first.orientation_change);
 }
 
 // A warm start turned beyond the bound (twice the bound, about each axis): the answer is within the
