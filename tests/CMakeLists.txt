@@ -21,6 +21,7 @@ if(GRASP_BUILD_TESTS)
     core/landmarks_test.cc
     core/mapping_test.cc
     core/outcome_test.cc
+    core/paper_fit_test.cc
     core/planner_test.cc
     core/urdf_hostile_test.cc
     core/urdf_loader_test.cc)
