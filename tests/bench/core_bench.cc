@@ -131,10 +131,8 @@ void BM_PlanRandom(benchmark::State& state, Solver solver) {
 // The six real hands from the project's manifests: one plan per iteration over the hand's own 200
 // seeded random reachable cases (40 per repetition), the shape of TRAC-IK's table: success rate and
 // median time per hand.
-const server::HandRegistry& RealHands() { return testing::ManifestHands(); }
-
 void BM_PlanRealHand(benchmark::State& state, const char* id, Solver solver) {
-  const HandModelPtr hand = RealHands().Find(id);
+  const HandModelPtr hand = testing::ManifestHands().Find(id);
   static std::map<std::string, std::vector<PlanRequest>> cases;
   static std::map<std::string, size_t> cursor;
   std::vector<PlanRequest>& requests = cases[id];
@@ -156,7 +154,7 @@ void BM_PlanRealHand(benchmark::State& state, const char* id, Solver solver) {
 
 // Warm sequences on a real hand, from its first random case.
 void BM_PlanRealHandWarm(benchmark::State& state, const char* id, Solver solver) {
-  const HandModelPtr hand = RealHands().Find(id);
+  const HandModelPtr hand = testing::ManifestHands().Find(id);
   std::mt19937_64 rng(7000);
   RunWarm(state, *hand, testing::MakeRandomCase(*hand, rng).request, solver);
 }

@@ -1,10 +1,12 @@
 // Does the default search find the best basin? The default (SOLVER_AUTO: the interior-point fast
 // path's 16 starts, ranked at a tight barrier, the best two solved to the end) against a reference
-// that shares neither its ranking nor its starts: NLopt's SLSQP from 64 starts of another seed,
-// every one solved to its end, the best kept, or the generating posture where it is better. On 200 seeded random reachable cases (contacts at the
-// fingertips of a random posture, ARCHITECTURE.md §8) of each of the six real hands, bh3 and four
-// generated hands of our own (tests/core/test_util.h: 3 to 5 fingers of 3 or 4 joints, couplings,
-// joint offsets, unequal lengths), none of which the search was tuned on.
+// that shares neither its ranking nor its start points (the same start generator, another seed):
+// NLopt's SLSQP from 64 starts, every one solved to its end, the best kept, or the generating
+// posture where it is better. On 200 seeded random reachable cases (contacts at the fingertips of a
+// random posture, ARCHITECTURE.md §8) of each of the six real hands, bh3 and four generated hands of
+// our own (tests/core/test_util.h: 3 to 5 fingers of 3 or 4 joints, couplings, joint offsets,
+// unequal lengths). The ranking was chosen on the first seven; the four generated hands were made
+// after it, so it was never tuned on them.
 //
 // A case is missed when the default's DXT is more than 1e-3 below the reference's (a default above
 // the reference is not a miss). The miss counts are printed (README's table); the test holds each
@@ -30,8 +32,6 @@
 namespace grasp {
 namespace {
 
-const server::HandRegistry& Hands() { return testing::ManifestHands(); }
-
 struct HandCase {
   const char* name;
   int allowed_misses;  ///< of 200: the count measured at the last ranking change
@@ -49,7 +49,7 @@ HandModelPtr Hand(const std::string& name) {
       {"gen-4x4", {904, 4, 4, true}},
   };
   if (const auto g = generated.find(name); g != generated.end()) return LoadHand(testing::GeneratedHand(g->second));
-  return Hands().Find(name);
+  return testing::ManifestHands().Find(name);
 }
 
 // The answer's DXT if it is one (on every contact, within limits), else −∞.

@@ -16,12 +16,10 @@
 namespace grasp {
 namespace {
 
-const server::HandRegistry& Hands() { return testing::ManifestHands(); }
-
 class RealHand : public ::testing::TestWithParam<const char*> {
  protected:
   HandModelPtr hand() const {
-    HandModelPtr h = Hands().Find(GetParam());
+    HandModelPtr h = testing::ManifestHands().Find(GetParam());
     EXPECT_NE(h, nullptr) << GetParam();
     return h;
   }
@@ -167,7 +165,7 @@ INSTANTIATE_TEST_SUITE_P(SixHands, RealHand,
 
 TEST(RealHands, ManifestsModelWhatTheyClaim) {
   // Barrett: fingers 1 and 2 share one spread motor, every distal joint follows its middle joint.
-  const HandModelPtr barrett = Hands().Find("barrett");
+  const HandModelPtr barrett = testing::ManifestHands().Find("barrett");
   ASSERT_NE(barrett, nullptr);
   EXPECT_EQ(barrett->num_joints(), 8);
   EXPECT_EQ(barrett->num_variables(), 4);
@@ -176,24 +174,24 @@ TEST(RealHands, ManifestsModelWhatTheyClaim) {
   EXPECT_DOUBLE_EQ(spread2.multiplier, -1.0);
   EXPECT_NEAR(barrett->joints()[barrett->FindJoint("finger_3_dist_joint")].multiplier, 0.3443, 1e-4);
   // Shadow: J1 follows J2 on the four fingers; the thumb and LFJ5 stay independent.
-  const HandModelPtr shadow = Hands().Find("shadow");
+  const HandModelPtr shadow = testing::ManifestHands().Find("shadow");
   ASSERT_NE(shadow, nullptr);
   EXPECT_EQ(shadow->num_joints(), 22);
   EXPECT_EQ(shadow->num_variables(), 18);
   // Robotiq: the xacro limits, not the checked-in placeholders.
-  const HandModelPtr robotiq = Hands().Find("robotiq3f");
+  const HandModelPtr robotiq = testing::ManifestHands().Find("robotiq3f");
   ASSERT_NE(robotiq, nullptr);
   const Joint& j3 = robotiq->joints()[robotiq->FindJoint("finger_middle_joint_3")];
   EXPECT_DOUBLE_EQ(j3.lower, -1.2217);
   EXPECT_DOUBLE_EQ(j3.upper, -0.0523);
   // LEAP: joints named by motor id, chains in kinematic order ("1" before "0").
-  const HandModelPtr leap = Hands().Find("leap");
+  const HandModelPtr leap = testing::ManifestHands().Find("leap");
   ASSERT_NE(leap, nullptr);
   const Finger& index = leap->fingers()[leap->FindFinger("index")];
   EXPECT_EQ(leap->joints()[index.chain[0]].name, "1");
   EXPECT_EQ(leap->joints()[index.chain[1]].name, "0");
   // Allegro: the dex-urdf tip frames, 38.7 mm beyond the last joint (FK_TIPS.md at q = 0).
-  const HandModelPtr allegro = Hands().Find("allegro");
+  const HandModelPtr allegro = testing::ManifestHands().Find("allegro");
   ASSERT_NE(allegro, nullptr);
   EXPECT_LT((FingertipPosition(*allegro, allegro->FindFinger("middle"), Eigen::VectorXd::Zero(16)) -
              Eigen::Vector3d(0, 0, 0.1482))
