@@ -259,7 +259,7 @@ int Render(const RenderArgs& a) {
       return kUsage;
     }
     std::cerr << "graspctl: render: hand '" << model->id()
-              << "' (by its joints); without --request the contacts and the object are not drawn\n";
+              << "' (by the response's hand_id and joints); without --request the contacts and the object are not drawn\n";
   } else if (!ParseInput(a.request_file, &request)) {
     return kUsage;
   } else if (!grasp::client::ResolveHand(request, a.hands_dir, &model, &error)) {

@@ -467,6 +467,8 @@ bool FindHandOfResponse(const v1::PlanGraspResponse& response, const std::string
   if (!LoadHands(hands_dir, &registry, error)) return false;
   std::vector<std::string> matches;
   for (const server::HandRegistry::Entry& e : registry.List()) {
+    // The response names its hand (graspd fills hand_id); answers without one match by joints alone.
+    if (!response.hand_id().empty() && e.model->id() != response.hand_id()) continue;
     bool same = e.model->num_joints() == response.joints_size();
     for (int i = 0; same && i < response.joints_size(); ++i) same = e.model->FindJoint(response.joints(i).name()) >= 0;
     if (!same) continue;

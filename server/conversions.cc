@@ -160,6 +160,7 @@ void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse*
   *response->mutable_initial_palm_pose() = ToProto(r.X_WL_initial);
   response->set_dexterity(r.dexterity);
   response->set_initial_dexterity(r.initial_dexterity);
+  response->set_hand_id(model.id());
   response->set_orientation_change(r.orientation_change);
   JointStatesToProto(model, r.theta, response->mutable_joints());
   JointStatesToProto(model, r.theta_initial, response->mutable_initial_joints());

@@ -21,6 +21,7 @@ namespace fs = std::filesystem;
 
 HandRegistry::HandRegistry(std::size_t inline_cache_size) : inline_cache_size_(inline_cache_size) {
   Add(MakeBh3Hand(), "built-in", hands_);
+  Add(MakeBh3PaperHand(), "built-in", hands_);
 }
 
 std::string HandRegistry::ContentHash(const v1::HandDescription& description) {

@@ -37,6 +37,8 @@ void ValidateJoint(const Joint& j, int index, int num_joints) {
                   where << ": expected finite limits, got [" << j.lower << ", " << j.upper << "]");
   GRASP_CHECK_ARG(j.lower < j.upper,
                   where << ": expected lower < upper, got [" << j.lower << ", " << j.upper << "]");
+  GRASP_CHECK_ARG(!j.rest || (*j.rest >= j.lower && *j.rest <= j.upper),
+                  where << ": expected a rest position within the limits, got " << j.rest.value_or(0.0));
   GRASP_CHECK_ARG(std::abs(j.lower) <= kMaxJointValue && std::abs(j.upper) <= kMaxJointValue,
                   where << ": limits beyond " << kMaxJointValue << ", got [" << j.lower << ", " << j.upper << "]");
   GRASP_CHECK_ARG(Bounded(j.X_AJ.translation()),
@@ -200,6 +202,15 @@ Eigen::VectorXd HandModel::JointPositions(const Eigen::VectorXd& q) const {
 Eigen::VectorXd HandModel::MidRangeVariables() const {
   Eigen::VectorXd q(num_variables());
   for (int v = 0; v < num_variables(); ++v) q[v] = joints_[variable_joint_[v]].mid();
+  return q;
+}
+
+Eigen::VectorXd HandModel::RestVariables() const {
+  Eigen::VectorXd q(num_variables());
+  for (int v = 0; v < num_variables(); ++v) {
+    const Joint& j = joints_[variable_joint_[v]];
+    q[v] = j.rest.value_or(j.mid());
+  }
   return q;
 }
 

@@ -250,6 +250,7 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   const bool penalty = requested == Backend::kPenalty;
   const Eigen::Matrix3d R_ref = X_WL_start.linear();
   const Eigen::VectorXd q_mid = model.MidRangeVariables();
+  const Eigen::VectorXd q_rest = model.RestVariables();
   Eigen::VectorXd lo, hi;
   model.VariableBounds(lo, hi);
   Random random(options.seed);
@@ -263,7 +264,7 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
   const double sigma = 0.25 * model.characteristic_length();
   const Backend backend = fit ? Backend::kContactFit : requested;
 
-  // Start s (called in order, s = 0, 1, ...). Start 0: the mapping's palm with IK from mid-range
+  // Start s (called in order, s = 0, 1, ...). Start 0: the mapping's palm with IK from the rest posture
   // (or `first`). Every later start is a seeded perturbation: IK from a random posture of the
   // contacting fingers (another IK branch), and on odd starts at a moved palm too (turned as well,
   // uniformly within the bound, when its orientation is free).
@@ -276,7 +277,7 @@ SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_s
       start.rotation = problem.WithinBound(start.rotation);
     } else {
       Eigen::Isometry3d X_WL = X_WL_start;
-      Eigen::VectorXd seed = q_mid;
+      Eigen::VectorXd seed = q_rest;
       if (s > 0) {
         if (s % 2 == 1) {
           X_WL.translation() += sigma * Eigen::Vector3d(random.Normal(), random.Normal(), random.Normal());
@@ -422,8 +423,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   PlanResult result;
   result.X_WL_initial = mapping.X_WL;
   result.stats.scale = mapping.scale;
-  const Eigen::VectorXd q_mid = model.MidRangeVariables();
-  const IkResult start_ik = SolveFingerIk(model, mapping.X_WL, targets, q_mid);
+  const IkResult start_ik = SolveFingerIk(model, mapping.X_WL, targets, model.RestVariables());
   result.theta_initial = model.JointPositions(start_ik.q);
   result.initial_dexterity = HandDexterity(model, result.theta_initial);
   result.initial_joint_dexterity.resize(model.num_joints());
@@ -482,7 +482,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
       search.stopped = fallback.stopped;
     }
   };
-  // Start 0 of a cold search is the mapping's palm with IK from mid-range: start_ik, computed above.
+  // Start 0 of a cold search is the mapping's palm with IK from the rest posture: start_ik, above.
   PalmPoint mapped;
   mapped.p_WL = mapping.X_WL.translation();
   mapped.q = start_ik.q;

@@ -71,7 +71,29 @@ TEST(HandModel, CouplingChainsResolveToTheirIndependentJoint) {
   EXPECT_EQ(hand->fingers()[0].variables, std::vector<int>{0});
 }
 
+TEST(HandModel, RestPostureIsWhereGivenAndMidRangeElsewhere) {
+  HandModelSpec s = ThreeJointSpec();
+  s.joints[1].lower = -0.2;  // mid-range 0.4
+  s.joints[2].rest = -0.5;
+  const HandModelPtr hand = HandModel::Create(s);
+  const Eigen::VectorXd rest = hand->RestVariables();
+  EXPECT_DOUBLE_EQ(rest[0], 0.0);
+  EXPECT_DOUBLE_EQ(rest[1], 0.4);
+  EXPECT_DOUBLE_EQ(rest[2], -0.5);
+  EXPECT_DOUBLE_EQ(hand->MidRangeVariables()[2], 0.0);
+  // Without rests the rest posture is the mid-range posture, as for every URDF hand.
+  EXPECT_EQ(MakeBh3Hand()->RestVariables(), MakeBh3Hand()->MidRangeVariables());
+}
+
 TEST(HandModel, RejectsMalformedSpecs) {
+  {
+    HandModelSpec s = ThreeJointSpec();
+    s.joints[2].rest = 1.5;
+    ExpectRejected(s, "joint 'j2'");
+    ExpectRejected(s, "expected a rest position within the limits, got 1.5");
+    s.joints[2].rest = std::nan("");
+    ExpectRejected(s, "expected a rest position within the limits");
+  }
   {
     HandModelSpec s = ThreeJointSpec();
     s.joints[1].name = "j0";

@@ -24,7 +24,13 @@
 #include <array>
 #include <cmath>
 #include <iostream>
+#include <iomanip>
 #include <random>
+
+#include "grasp/builtin_hands.h"
+#include "grasp/dexterity.h"
+#include "grasp/inverse_kinematics.h"
+#include "grasp/kinematics.h"
 
 namespace grasp {
 namespace {
@@ -130,7 +136,7 @@ TEST(PaperGeometry, PrintedAnglesFixOneExactGeometry) {
   const Params& p = exact.front();
   const Eigen::JacobiSVD<Eigen::Matrix<double, 10, 10>> svd(NumericJacobian(p));
   const double condition = svd.singularValues()(0) / svd.singularValues()(9);
-  std::cout << "paper BH-3 geometry (mm): sphere centre (47.5, " << 1e3 * p[0] << ", 40); index root ("
+  std::cout << std::setprecision(9) << "paper BH-3 geometry (mm): sphere centre (47.5, " << 1e3 * p[0] << ", 40); index root ("
             << 1e3 * p[1] << ", 0, " << 1e3 * p[2] << "), middle root (" << -1e3 * p[1] << ", 0, " << 1e3 * p[2]
             << "), thumb root (0, 0, " << -2e3 * p[2] << "); links index/middle " << 1e3 * p[3] << " + "
             << 1e3 * p[4] << ", thumb " << 1e3 * p[5] << " + " << 1e3 * p[6] << "; lateral zero offset "
@@ -149,6 +155,102 @@ TEST(PaperGeometry, PrintedAnglesFixOneExactGeometry) {
   EXPECT_NEAR(dxt(29.93, 120.0), 0.75062, 1e-4);
   EXPECT_LT(dxt(-112.62, 80.0), 0.0);
   EXPECT_GE(dxt(-3.79, 15.2), 0.75062 - 1e-4);
+}
+
+TEST(PaperGeometry, BuiltInHandIsTheFittedGeometry) {
+  // The built-in "bh3-paper" carries the fitted numbers: roots, links and lateral offsets agree with
+  // a fit from a plausible start to well below the printed digits' precision.
+  Params p;
+  p << 0.06, -0.04, -0.03, 0.07, 0.08, 0.07, 0.08, 0.0, 0.03, -0.1;
+  ASSERT_LT(Fit(p), 1e-12);
+  const HandModelPtr hand = MakeBh3PaperHand();
+  ASSERT_EQ(hand->id(), "bh3-paper");
+  const auto root = [&](const char* finger) {
+    return hand->joints()[hand->FindJoint(std::string(finger) + "_lateral")].X_AJ.translation();
+  };
+  const auto proximal = [&](const char* finger) {
+    return hand->joints()[hand->FindJoint(std::string(finger) + "_flex2")].X_AJ.translation().norm();
+  };
+  const auto distal = [&](const char* finger) { return hand->fingers()[hand->FindFinger(finger)].p_ET.norm(); };
+  const auto offset = [&](const char* finger) {
+    const Eigen::Matrix3d R = hand->joints()[hand->FindJoint(std::string(finger) + "_lateral")].X_AJ.linear();
+    return std::atan2(R(1, 0), R(0, 0));
+  };
+  constexpr double kLength = 1e-7, kAngle = 1e-6 * kDeg;
+  EXPECT_LT((root("index") - Eigen::Vector3d(p[1], 0.0, p[2])).norm(), kLength);
+  EXPECT_LT((root("middle") - Eigen::Vector3d(-p[1], 0.0, p[2])).norm(), kLength);
+  EXPECT_LT((root("thumb") - Eigen::Vector3d(0.0, 0.0, -2.0 * p[2])).norm(), kLength);
+  for (const char* f : {"index", "middle"}) {
+    EXPECT_NEAR(proximal(f), p[3], kLength) << f;
+    EXPECT_NEAR(distal(f), p[4], kLength) << f;
+  }
+  EXPECT_NEAR(proximal("thumb"), p[5], kLength);
+  EXPECT_NEAR(distal("thumb"), p[6], kLength);
+  EXPECT_NEAR(offset("index"), p[7], kAngle);
+  EXPECT_NEAR(offset("middle"), -p[7], kAngle);
+  EXPECT_NEAR(offset("thumb"), 0.0, kAngle);
+  for (const Joint& j : hand->joints()) {
+    const bool lateral = j.name.find("_lateral") != std::string::npos;
+    EXPECT_NEAR(j.half_range(), (lateral ? 20.0 : 120.0) * kDeg, 1e-12) << j.name;
+    EXPECT_NEAR(j.mid(), 0.0, 1e-12) << j.name;
+  }
+}
+
+// The built-in hand at the two printed postures, with the world frame of the paper's request: every
+// fingertip on its contact (so the hand's axes and signs are the fit's), the printed DXTs, and the
+// printed optimum not a maximum: within 0.1 mm of its palm there are palm positions, every fingertip
+// still on its contact, with a higher DXT.
+TEST(PaperGeometry, PrintedOptimumIsNotAMaximumOfTheFittedHand) {
+  Params p;
+  p << 0.06, -0.04, -0.03, 0.07, 0.08, 0.07, 0.08, 0.0, 0.03, -0.1;
+  ASSERT_LT(Fit(p), 1e-12);
+  const HandModelPtr hand = MakeBh3PaperHand();
+  const Eigen::Vector3d centre(kStartPalm.x(), p[0], 0.040);
+  std::vector<FingerTarget> targets;
+  for (const auto& [finger, deg] : {std::pair{"thumb", -90.0}, std::pair{"index", 150.0}, std::pair{"middle", 30.0}})
+    targets.push_back({hand->FindFinger(finger),
+                       centre + kRadius * Eigen::Vector3d(std::cos(deg * kDeg), std::sin(deg * kDeg), 0.0)});
+  const auto theta_of = [&](const Posture& posture) {
+    Eigen::VectorXd theta(9);
+    const std::array<double, 3>& t = posture.thumb;
+    const std::array<double, 3>& i = posture.index;
+    theta << t[0], t[1], t[2], i[0], i[1], i[2], -i[0], i[1], i[2];
+    return Eigen::VectorXd(theta * kDeg);
+  };
+  Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+  X_WL.linear() << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+  X_WL.translation() = kStartPalm;
+  const Eigen::VectorXd start = theta_of(kPrintedStart), optimum = theta_of(kPrintedOptimum);
+  for (const FingerTarget& t : targets)
+    EXPECT_LT((X_WL * FingertipPosition(*hand, t.finger, start) - t.p_WC).norm(), 1e-7) << t.finger;
+  EXPECT_NEAR(HandDexterity(*hand, start), 0.06142, 1e-3);
+  X_WL.translation() = Eigen::Vector3d(kStartPalm.x(), p[8], p[9]);
+  for (const FingerTarget& t : targets)
+    EXPECT_LT((X_WL * FingertipPosition(*hand, t.finger, optimum) - t.p_WC).norm(), 1e-7) << t.finger;
+  const double printed = HandDexterity(*hand, optimum);
+  EXPECT_NEAR(printed, 0.75062, 1e-4);
+  EXPECT_NEAR(optimum[2], 0.0, 1e-12);  // the thumb straight: its fingertip at full reach
+
+  // Palm positions 0.1 mm away in 200 seeded directions, the fingers solved onto their contacts from
+  // the printed optimum: count those on every contact and the best DXT among them.
+  std::mt19937_64 rng(75062);
+  std::normal_distribution<double> normal;
+  int on_contacts = 0;
+  double best = -1.0;
+  for (int k = 0; k < 200; ++k) {
+    Eigen::Vector3d d;
+    for (int c = 0; c < 3; ++c) d[c] = normal(rng);
+    Eigen::Isometry3d X = X_WL;
+    X.translation() += 1e-4 * d.normalized();
+    const IkResult ik = SolveFingerIk(*hand, X, targets, optimum);  // θ = q: no couplings
+    if (!ik.reached) continue;
+    ++on_contacts;
+    best = std::max(best, HandDexterity(*hand, hand->JointPositions(ik.q)));
+  }
+  std::cout << "printed optimum: DXT " << printed << "; " << on_contacts
+            << "/200 palm positions 0.1 mm away keep every contact, the best DXT among them " << best << "\n";
+  EXPECT_GT(on_contacts, 0);
+  EXPECT_GT(best, printed + 1e-5);
 }
 
 }  // namespace

@@ -193,10 +193,11 @@ try:
                       % (view.get("id"), finger))
 
         # Without --request (the issue's `graspctl render RESPONSE.json --out grasp.svg`): the hand
-        # is the one whose joints the response has; everything of the hand is drawn, no contacts
-        # and no object.
+        # is the one the response's hand_id names, with the response's joints; everything of the
+        # hand is drawn, no contacts and no object.
+        check(response.get("hand_id") == "bh3", "the response names its hand: %s" % response.get("hand_id"))
         out = run(["render", response_file, "--out", "-"])
-        check(out.returncode == 0 and "hand 'bh3' (by its joints)" in out.stderr,
+        check(out.returncode == 0 and "hand 'bh3' (by the response's hand_id and joints)" in out.stderr,
               "render without --request (%d: %s)" % (out.returncode, out.stderr.strip()))
         alone = ET.fromstring(out.stdout)
         alone_views = [e for e in alone.iter(SVG + "g") if "view" in classes(e)]
@@ -205,6 +206,16 @@ try:
             check(len(find(view, "link", "optimum")) == len(fingers) and len(find(view, "fingertip", "initial")) ==
                   len(fingers) and not find(view, "contact") and not find(view, "object"),
                   "%s without --request: the hand in both postures, no contact, no object" % view.get("id"))
+
+        # An answer without hand_id matches by joints alone: bh3 and bh3-paper share their joint
+        # names, so it is ambiguous and says which hands it could be.
+        anonymous = dict(response)
+        anonymous.pop("hand_id", None)
+        anonymous_file = os.path.join(workdir, "anonymous.response.json")
+        json.dump(anonymous, open(anonymous_file, "w"))
+        out = run(["render", anonymous_file, "--out", "-"])
+        check(out.returncode == 2 and "the hands bh3, bh3-paper all have these joints; give --request" in out.stderr,
+              "an answer without hand_id whose joints two hands share (%d: %s)" % (out.returncode, out.stderr.strip()))
 
         # A box instead of the sphere: its twelve edges in every view.
         boxed = dict(request)

@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <map>
 #include <mutex>
 #include <sstream>
 #include <thread>
@@ -49,8 +50,8 @@ void ExpectHealthy(client::GraspClient& client) {
 }
 
 // Fingertips of the answer, recomputed with the core's own kinematics from the returned joints.
-void ExpectOnContacts(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse& response) {
-  const HandModelPtr hand = MakeBh3Hand();
+void ExpectOnContacts(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse& response,
+                      const HandModelPtr& hand = MakeBh3Hand()) {
   ASSERT_EQ(response.joints_size(), hand->num_joints());
   Eigen::VectorXd theta(hand->num_joints());
   for (const v1::JointState& j : response.joints()) {
@@ -157,16 +158,19 @@ TEST_F(Service, ListHandsAndHealth) {
   EXPECT_EQ(serving, ::grpc::health::v1::HealthCheckResponse::SERVING);
   v1::ListHandsResponse hands;
   ASSERT_TRUE(client_->ListHands(&hands).ok());
-  ASSERT_EQ(hands.hands_size(), 2);
+  ASSERT_EQ(hands.hands_size(), 3);
   EXPECT_EQ(hands.hands(0).id(), "bh3");
   EXPECT_EQ(hands.hands(0).source(), "built-in");
   EXPECT_EQ(hands.hands(0).fingers_size(), 3);
   EXPECT_EQ(hands.hands(0).joints_size(), 9);
   EXPECT_EQ(hands.hands(0).fingers(1).name(), "index");
   EXPECT_EQ(hands.hands(0).fingers(1).joints(2), "index_flex2");
-  EXPECT_EQ(hands.hands(1).id(), "dclaw");
+  EXPECT_EQ(hands.hands(1).id(), "bh3-paper");
+  EXPECT_EQ(hands.hands(1).source(), "built-in");
   EXPECT_EQ(hands.hands(1).joints_size(), 9);
-  EXPECT_NE(hands.hands(1).source().find("dclaw.hand.json"), std::string::npos);
+  EXPECT_EQ(hands.hands(2).id(), "dclaw");
+  EXPECT_EQ(hands.hands(2).joints_size(), 9);
+  EXPECT_NE(hands.hands(2).source().find("dclaw.hand.json"), std::string::npos);
 }
 
 TEST_F(Service, RequestIdIsEchoed) {
@@ -825,6 +829,40 @@ TEST_F(Service, GraspctlPlanEvaluateHandsHealth) {
   EXPECT_NE(health.out.find("SERVING"), std::string::npos);
 }
 
+// The paper's experiment on the BH-3 its printed numbers fix (built-in "bh3-paper"), from the
+// shipped request file: the start angles and DXT₀ the paper prints, and a DXT* at least as high.
+TEST_F(Service, PaperBh3RequestReproducesThePapersStart) {
+  const std::string file = std::string(GRASP_TEST_DATA_DIR) + "/paper_bh3.request.json";
+  const CommandResult plan = Graspctl(*server_, {"plan", file});
+  ASSERT_EQ(plan.exit_code, 0) << plan.err;
+  const auto answer = ParseJson<v1::PlanGraspResponse>(plan.out);
+  v1::PlanGraspRequest request;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(ReadText(file), &request).ok());
+  EXPECT_EQ(answer.status(), v1::PLAN_STATUS_OPTIMAL) << answer.message();
+  ExpectOnContacts(request, answer, MakeBh3PaperHand());
+  // Eq. (6) puts the palm at the printed O_R⁰ = (47.5, −28, −16.04) mm.
+  const auto& start = answer.initial_palm_pose().position();
+  EXPECT_NEAR(start.x(), 0.0475, 1e-9);
+  EXPECT_NEAR(start.y(), -0.028, 1e-9);
+  EXPECT_NEAR(start.z(), -0.01604, 1e-9);
+  const std::map<std::string, double> printed_start = {
+      {"thumb_lateral", 0.0},     {"thumb_flex1", -18.15},  {"thumb_flex2", -81.92},
+      {"index_lateral", -7.26},   {"index_flex1", -112.62}, {"index_flex2", 104.01},
+      {"middle_lateral", 7.26},   {"middle_flex1", -112.62}, {"middle_flex2", 104.01}};
+  ASSERT_EQ(answer.initial_joints_size(), 9);
+  for (const v1::JointState& j : answer.initial_joints()) {
+    ASSERT_EQ(printed_start.count(j.name()), 1u) << j.name();
+    EXPECT_NEAR(j.position() * 180.0 / M_PI, printed_start.at(j.name()), 0.05) << j.name();
+  }
+  EXPECT_NEAR(answer.initial_dexterity(), 0.06142, 1e-3);
+  EXPECT_GE(answer.dexterity(), 0.75062);
+  for (const v1::JointState& j : answer.joints()) {  // DXT > 1/3: every flexion within the physical ±80°
+    if (j.name().find("flex") != std::string::npos) {
+      EXPECT_LT(std::abs(j.position()), 80.0 * M_PI / 180.0) << j.name();
+    }
+  }
+}
+
 TEST_F(Service, GraspctlExitCodes) {
   EXPECT_EQ(Graspctl(*server_, {}).exit_code, 2);        // no subcommand
   EXPECT_EQ(Graspctl(*server_, {"plan"}).exit_code, 2);  // no file
@@ -1057,7 +1095,7 @@ TEST(Graspd, InlineHandEqualsHandsDirectoryHand) {
   const auto listed = ParseJson<v1::ListHandsResponse>(hands.out);
   for (const v1::HandInfo& h : listed.hands()) ids.push_back(h.id());
   EXPECT_EQ(ids,
-            (std::vector<std::string>{"allegro", "barrett", "bh3", "dclaw", "leap", "robotiq3f", "shadow"}));
+            (std::vector<std::string>{"allegro", "barrett", "bh3", "bh3-paper", "dclaw", "leap", "robotiq3f", "shadow"}));
 
   v1::PlanGraspRequest by_id;
   by_id.mutable_hand()->set_hand_id("allegro");

@@ -17,6 +17,7 @@
 
 #include <Eigen/Geometry>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -40,6 +41,9 @@ struct Joint {
   int variable = -1;        ///< index into q of the variable that drives this joint
   double multiplier = 1.0;  ///< θ = multiplier · q[variable] + offset
   double offset = 0.0;
+  /// The hand's rest posture for this joint: where the start IK begins (within the limits;
+  /// ignored on a coupled joint, which follows its source). Mid-range when not given.
+  std::optional<double> rest;
 
   [[nodiscard]] double mid() const { return 0.5 * (upper + lower); }
   [[nodiscard]] double half_range() const { return 0.5 * (upper - lower); }
@@ -114,6 +118,9 @@ class HandModel {
   [[nodiscard]] Eigen::VectorXd JointPositions(const Eigen::VectorXd& q) const;
   /// q at which every independent joint sits at the middle of its range.
   [[nodiscard]] Eigen::VectorXd MidRangeVariables() const;
+  /// q of the hand's rest posture: each independent joint's `rest`, or its mid-range. The IK that
+  /// puts the fingertips on the contacts at the mapped palm (the initial posture) starts here.
+  [[nodiscard]] Eigen::VectorXd RestVariables() const;
   /// Lower and upper bounds on q implied by every joint driven by each variable (intersection).
   /// A variable whose coupled joints cannot all be within limits gets lower > upper.
   void VariableBounds(Eigen::VectorXd& lower, Eigen::VectorXd& upper) const;
