@@ -33,6 +33,23 @@ double HandDexterity(const HandModel& model, const Eigen::VectorXd& theta, int* 
   return best;
 }
 
+Eigen::VectorXd JointDexterities(const HandModel& model, const Eigen::VectorXd& theta) {
+  Eigen::VectorXd d(model.num_joints());
+  for (int i = 0; i < model.num_joints(); ++i) {
+    const Joint& j = model.joints()[i];
+    d[i] = JointDexterity(theta[i], j.lower, j.upper);
+  }
+  return d;
+}
+
+bool WithinLimits(const HandModel& model, const Eigen::VectorXd& theta) {
+  for (int i = 0; i < model.num_joints(); ++i) {
+    const Joint& j = model.joints()[i];
+    if (!(theta[i] >= j.lower && theta[i] <= j.upper)) return false;
+  }
+  return true;
+}
+
 DexterityReport EvaluateDexterity(const HandModel& model, const Eigen::VectorXd& theta) {
   GRASP_CHECK_ARG(theta.size() == model.num_joints(),
                   "joint positions: expected " << model.num_joints() << " values, got " << theta.size());
@@ -40,13 +57,8 @@ DexterityReport EvaluateDexterity(const HandModel& model, const Eigen::VectorXd&
     GRASP_CHECK_ARG(std::isfinite(theta[i]),
                     "joint '" << model.joints()[i].name << "': position is not finite");
   DexterityReport r;
-  r.joint_dexterity.resize(model.num_joints());
-  r.within_limits = true;
-  for (int i = 0; i < model.num_joints(); ++i) {
-    const Joint& j = model.joints()[i];
-    r.joint_dexterity[i] = JointDexterity(theta[i], j.lower, j.upper);
-    r.within_limits = r.within_limits && theta[i] >= j.lower && theta[i] <= j.upper;
-  }
+  r.joint_dexterity = JointDexterities(model, theta);
+  r.within_limits = WithinLimits(model, theta);
   r.dexterity = HandDexterity(model, theta, &r.limiting_joint);
 
   FingerKinematics fk(model);

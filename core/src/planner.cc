@@ -3,6 +3,7 @@
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <sstream>
 #include <unordered_set>
 
@@ -119,6 +120,25 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
       "options.time_budget: expected a positive duration, got " << o.time_budget->count() << " ns");
 }
 
+// The back end that found an answer (stats.solver): the one name table of the planner.
+enum class Backend { kInteriorPoint, kSlsqp, kIpopt, kPenalty, kContactFit };
+
+const char* BackendName(Backend b) {
+  switch (b) {
+    case Backend::kInteriorPoint:
+      return "interior-point";
+    case Backend::kSlsqp:
+      return "slsqp";
+    case Backend::kIpopt:
+      return "ipopt";
+    case Backend::kPenalty:
+      return "penalty";
+    case Backend::kContactFit:
+      return "contact-fit";
+  }
+  return "";
+}
+
 // One evaluated answer.
 struct Candidate {
   bool valid = false;
@@ -129,7 +149,7 @@ struct Candidate {
   double dexterity = 0.0;
   bool converged = false;
   Termination termination = Termination::kConverged;
-  const char* solver = "";  ///< the back end that found it
+  std::optional<Backend> backend;  ///< the back end that found it
 
   [[nodiscard]] bool reached() const { return max_residual <= kContactTolerance; }
   [[nodiscard]] bool BetterThan(const Candidate& o) const {
@@ -222,370 +242,440 @@ struct SearchOutcome {
   Termination stopped = Termination::kConverged;
 };
 
-enum class Backend { kInteriorPoint, kSlsqp, kIpopt, kPenalty, kContactFit };
+// What one multi-start search runs. `first`, when given, replaces start 0 (a warm start, or the
+// mapping's start already solved). orientation_bound > 0: the orientation is free within that
+// angle of X_WL_start's (the NLP back ends; where the contacts fix even the free palm, the contact
+// fit keeps it fixed). `warm`: `first` is a previous answer, solved alone.
+struct SearchSpec {
+  const HandModel& model;
+  const Eigen::Isometry3d& X_WL_start;
+  const std::vector<FingerTarget>& targets;
+  const PlanOptions& options;
+  const SolveLimits& limits;
+  int num_starts = 1;
+  Backend backend = Backend::kInteriorPoint;
+  double orientation_bound = 0.0;
+  const PalmPoint* first = nullptr;
+  bool warm = false;
+};
 
-const char* BackendName(Backend b) {
-  switch (b) {
-    case Backend::kInteriorPoint:
-      return "interior-point";
-    case Backend::kSlsqp:
-      return "slsqp";
-    case Backend::kIpopt:
-      return "ipopt";
-    case Backend::kPenalty:
-      return "penalty";
-    case Backend::kContactFit:
-      return "contact-fit";
+class MultiStartSearch {
+ public:
+  MultiStartSearch(const SearchSpec& spec, SolveStats& stats)
+      : spec_(spec),
+        model_(spec.model),
+        stats_(stats),
+        penalty_(spec.backend == Backend::kPenalty),
+        q_rest_(model_.RestVariables()),
+        random_(spec.options.seed),
+        q_ref_(StepReference(spec.options)),
+        fit_(!penalty_ && FixesPosture(model_, spec.targets, !penalty_ && spec.orientation_bound > 0.0)),
+        problem_(model_, spec.X_WL_start.linear(), spec.targets, model_.MidRangeVariables(), q_ref_,
+                 q_ref_ != nullptr ? spec.options.max_joint_step : 0.0,
+                 !penalty_ && spec.orientation_bound > 0.0 && !fit_ ? spec.orientation_bound : 0.0),
+        used_(UsedVariables(model_, spec.targets)),
+        sigma_(0.25 * model_.characteristic_length()),
+        backend_(fit_ ? Backend::kContactFit : spec.backend),
+        // An answer outside the limits (or off a contact) may be a local optimum: then keep trying,
+        // up to kExtraStartFactor times as many starts, until one is within limits.
+        max_starts_(penalty_ ? spec.num_starts : spec.num_starts * PlanOptions::kExtraStartFactor) {
+    model_.VariableBounds(lo_, hi_);
+    start_ik_.max_iterations = kStartIkIterations;  // a start need not be polished: near enough
   }
-  return "";
-}
 
-// `first`, when given, replaces start 0 (a warm start, or the mapping's start already solved).
-// orientation_bound > 0: the orientation is free within that angle of X_WL_start's (the NLP back
-// ends; where the contacts fix even the free palm, the contact fit keeps it fixed).
-SearchOutcome MultiStart(const HandModel& model, const Eigen::Isometry3d& X_WL_start,
-                         const std::vector<FingerTarget>& targets, const PlanOptions& options,
-                         const SolveLimits& limits, int num_starts, Backend requested, SolveStats& stats,
-                         double orientation_bound, const PalmPoint* first = nullptr, bool warm = false) {
-  const bool penalty = requested == Backend::kPenalty;
-  const Eigen::Matrix3d R_ref = X_WL_start.linear();
-  const Eigen::VectorXd q_mid = model.MidRangeVariables();
-  const Eigen::VectorXd q_rest = model.RestVariables();
-  Eigen::VectorXd lo, hi;
-  model.VariableBounds(lo, hi);
-  Random random(options.seed);
-  // A step bound about the warm start (streams): the problem's step rows, and starts inside them.
-  const Eigen::VectorXd* q_ref = StepReference(options);
-  const bool free = !penalty && orientation_bound > 0.0;
-  const bool fit = !penalty && FixesPosture(model, targets, free);
-  GraspProblem problem(model, R_ref, targets, q_mid, q_ref, q_ref != nullptr ? options.max_joint_step : 0.0,
-                       free && !fit ? orientation_bound : 0.0);
-  const std::vector<bool> used = UsedVariables(model, targets);
-  const double sigma = 0.25 * model.characteristic_length();
-  const Backend backend = fit ? Backend::kContactFit : requested;
-
-  // Start s (called in order, s = 0, 1, ...). Start 0: the mapping's palm with IK from the rest posture
-  // (or `first`). Every later start is a seeded perturbation: IK from a random posture of the
-  // contacting fingers (another IK branch), and on odd starts at a moved palm too (turned as well,
-  // uniformly within the bound, when its orientation is free).
-  IkOptions start_ik;  // a start need not be polished: a few iterations put it near enough
-  start_ik.max_iterations = kStartIkIterations;
-  const auto make_start = [&](int s) {
-    PalmPoint start;
-    if (s == 0 && first != nullptr) {
-      start = *first;
-      start.rotation = problem.WithinBound(start.rotation);
+  SearchOutcome Run() {
+    if (backend_ != Backend::kInteriorPoint) {
+      SolveEachStart();
+    } else if (spec_.warm) {
+      SolveWarm();
     } else {
-      Eigen::Isometry3d X_WL = X_WL_start;
-      Eigen::VectorXd seed = q_rest;
+      SolveCoarseToFine();
+    }
+    return out_;
+  }
+
+ private:
+  // Start s (called in order, s = 0, 1, ...). Start 0: the mapping's palm with IK from the rest
+  // posture (or `first`). Every later start is a seeded perturbation: IK from a random posture of
+  // the contacting fingers (another IK branch), and on odd starts at a moved palm too (turned as
+  // well, uniformly within the bound, when its orientation is free).
+  PalmPoint MakeStart(int s) {
+    PalmPoint start;
+    if (s == 0 && spec_.first != nullptr) {
+      start = *spec_.first;
+      start.rotation = problem_.WithinBound(start.rotation);
+    } else {
+      Eigen::Isometry3d X_WL = spec_.X_WL_start;
+      Eigen::VectorXd seed = q_rest_;
       if (s > 0) {
-        if (s % 2 == 1) {
-          X_WL.translation() += sigma * Eigen::Vector3d(random.Normal(), random.Normal(), random.Normal());
-          if (problem.free_orientation()) {  // an angle uniform in [0, b] about a random axis
-            const Eigen::Vector3d axis =
-                Eigen::Vector3d(random.Normal(), random.Normal(), random.Normal()).normalized();
-            start.rotation = std::sin(0.5 * orientation_bound * random.Uniform()) * axis;
-            X_WL.linear() = problem.Orientation(start.rotation);
-          }
-        }
-        for (int v = 0; v < model.num_variables(); ++v)
-          if (used[v] && lo[v] <= hi[v]) seed[v] = lo[v] + (hi[v] - lo[v]) * random.Uniform();
+        if (s % 2 == 1) MovePalm(X_WL, start);
+        for (int v = 0; v < model_.num_variables(); ++v)
+          if (used_[v] && lo_[v] <= hi_[v]) seed[v] = lo_[v] + (hi_[v] - lo_[v]) * random_.Uniform();
       }
       start.p_WL = X_WL.translation();
-      start.q = SolveFingerIk(model, X_WL, targets, seed, start_ik).q;
+      start.q = SolveFingerIk(model_, X_WL, spec_.targets, seed, start_ik_).q;
     }
-    if (q_ref != nullptr) ClampToStep(start.q, *q_ref, 0.9 * options.max_joint_step, &used);
-    start.t = HandDexterity(model, model.JointPositions(start.q));
+    if (q_ref_ != nullptr) ClampToStep(start.q, *q_ref_, 0.9 * spec_.options.max_joint_step, &used_);
+    start.t = HandDexterity(model_, model_.JointPositions(start.q));
     return start;
-  };
-  SearchOutcome out;
-  const auto consider = [&](const SolveOutcome& outcome) {
-    stats.iterations += outcome.iterations;
-    const Eigen::Matrix3d R_WL = problem.Orientation(problem.WithinBound(outcome.x.rotation));
-    Candidate c = Evaluate(model, R_WL, targets, outcome, q_ref, options.max_joint_step);
-    c.solver = BackendName(backend);
-    if (c.BetterThan(out.best)) out.best = c;
-  };
-  // An answer outside the limits (or off a contact) may be a local optimum: then keep trying, up
-  // to kExtraStartFactor times as many starts, until one is within limits. (Extra starts only for
-  // answers that reach every contact outside the limits: an unreachable contact is diagnosed by
-  // the caller instead.)
-  const int max_starts = penalty ? num_starts : num_starts * PlanOptions::kExtraStartFactor;
-  const auto want_more = [&] {
-    const Candidate& best = out.best;
-    return best.valid && best.reached() && best.dexterity < 0.0;
-  };
+  }
 
-  if (backend != Backend::kInteriorPoint) {
-    for (int s = 0; s < max_starts; ++s) {
-      if (s >= num_starts && !want_more()) break;
-      out.stopped = limits.Check();
-      if (out.stopped != Termination::kConverged) break;
-      const PalmPoint start = make_start(s);
-      ++stats.starts;
-      switch (backend) {
+  // A perturbed palm: moved by a normal step of sigma_ per axis and, when the orientation is free,
+  // turned by an angle uniform in [0, bound] about a random axis.
+  void MovePalm(Eigen::Isometry3d& X_WL, PalmPoint& start) {
+    X_WL.translation() += sigma_ * Eigen::Vector3d(random_.Normal(), random_.Normal(), random_.Normal());
+    if (!problem_.free_orientation()) return;
+    const Eigen::Vector3d axis = Eigen::Vector3d(random_.Normal(), random_.Normal(), random_.Normal()).normalized();
+    start.rotation = std::sin(0.5 * spec_.orientation_bound * random_.Uniform()) * axis;
+    X_WL.linear() = problem_.Orientation(start.rotation);
+  }
+
+  void Consider(const SolveOutcome& outcome) {
+    stats_.iterations += outcome.iterations;
+    const Eigen::Matrix3d R_WL = problem_.Orientation(problem_.WithinBound(outcome.x.rotation));
+    Candidate c = Evaluate(model_, R_WL, spec_.targets, outcome, q_ref_, spec_.options.max_joint_step);
+    c.backend = backend_;
+    if (c.BetterThan(out_.best)) out_.best = c;
+  }
+
+  // Extra starts only for answers that reach every contact outside the limits: an unreachable
+  // contact is diagnosed by the caller instead.
+  [[nodiscard]] bool WantMore() const {
+    return out_.best.valid && out_.best.reached() && out_.best.dexterity < 0.0;
+  }
+
+  // SLSQP, Ipopt, the penalty baseline and the contact fit: every start solved to its end.
+  void SolveEachStart() {
+    for (int s = 0; s < max_starts_; ++s) {
+      if (s >= spec_.num_starts && !WantMore()) break;
+      out_.stopped = spec_.limits.Check();
+      if (out_.stopped != Termination::kConverged) break;
+      const PalmPoint start = MakeStart(s);
+      ++stats_.starts;
+      switch (backend_) {
         case Backend::kSlsqp:
-          consider(SolveWithSlsqp(problem, start, limits));
+          Consider(SolveWithSlsqp(problem_, start, spec_.limits));
           break;
         case Backend::kIpopt:
-          consider(SolveWithIpopt(problem, start, limits));
+          Consider(SolveWithIpopt(problem_, start, spec_.limits));
           break;
         case Backend::kPenalty:
-          consider(SolveWithPenalty(model, R_ref, targets, start, limits));
+          Consider(SolveWithPenalty(model_, spec_.X_WL_start.linear(), spec_.targets, start, spec_.limits));
           break;
         case Backend::kContactFit:
-          consider(SolveByContactFit(problem, start, limits));
+          Consider(SolveByContactFit(problem_, start, spec_.limits));
           break;
         case Backend::kInteriorPoint:
           break;
       }
     }
-    return out;
   }
 
-  // The interior-point fast path, coarse to fine: every start is solved only until the barrier
-  // parameter is down to kCoarseMu (most of a full solve's iterations), where t ranks
-  // the starts' basins; only the best kRefined go on to the end.
-  if (warm) {  // a previous answer: near the end of the central path, one full solve
+  // A previous answer: near the end of the central path, one full interior-point solve.
+  void SolveWarm() {
     InteriorPointOptions o;
     o.initial_mu = 1e-3;
     o.initial_slack = 1e-2;
-    ++stats.starts;
-    out.stopped = limits.Check();
-    if (out.stopped == Termination::kConverged) consider(SolveWithInteriorPoint(problem, make_start(0), limits, o));
-    return out;
+    ++stats_.starts;
+    out_.stopped = spec_.limits.Check();
+    if (out_.stopped == Termination::kConverged) Consider(SolveWithInteriorPoint(problem_, MakeStart(0), spec_.limits, o));
   }
-  InteriorPointOptions coarse;
-  coarse.stop_mu = kCoarseMu;
+
+  // The interior-point fast path, coarse to fine: every start is solved only until the barrier
+  // parameter is down to kCoarseMu (most of a full solve's iterations), where t ranks the starts'
+  // basins; only the best kRefined go on to the end. Rounds of num_starts while WantMore().
+  void SolveCoarseToFine() {
+    for (int s = 0; s < max_starts_; s += spec_.num_starts) {
+      if (s > 0 && !WantMore()) break;
+      std::vector<Coarse> ranked;
+      if (!SolveCoarse(s, ranked)) {
+        // Out of time (or cancelled) among the coarse solves: their points are the answers there are.
+        for (const Coarse& c : ranked) Consider(c.outcome);
+        return;
+      }
+      std::stable_sort(ranked.begin(), ranked.end(), [](const Coarse& a, const Coarse& b) { return a.score > b.score; });
+      for (size_t k = 0; k < ranked.size() && k < static_cast<size_t>(kRefined); ++k) {
+        out_.stopped = spec_.limits.Check();
+        if (out_.stopped != Termination::kConverged) return;
+        if (ranked[k].outcome.converged) {
+          Consider(ranked[k].outcome);
+          continue;
+        }
+        Consider(SolveWithInteriorPoint(problem_, ranked[k].outcome.x, spec_.limits, InteriorPointOptions{},
+                                        &ranked[k].state));
+      }
+    }
+  }
+
   struct Coarse {
     double score;
     SolveOutcome outcome;
     InteriorPointState state;
   };
-  std::vector<Coarse> ranked;
-  for (int s = 0; s < max_starts; s += num_starts) {
-    if (s > 0 && !want_more()) break;
-    ranked.clear();
-    for (int k = s; k < s + num_starts; ++k) {
-      out.stopped = limits.Check();
-      if (out.stopped != Termination::kConverged) {
-        // Out of time (or cancelled) among the coarse solves: their points are the answers there are.
-        for (const Coarse& c : ranked) consider(c.outcome);
-        return out;
-      }
+
+  // Starts s .. s + num_starts − 1 solved to kCoarseMu into `ranked`; false when the limits stopped it.
+  bool SolveCoarse(int s, std::vector<Coarse>& ranked) {
+    InteriorPointOptions coarse;
+    coarse.stop_mu = kCoarseMu;
+    for (int k = s; k < s + spec_.num_starts; ++k) {
+      out_.stopped = spec_.limits.Check();
+      if (out_.stopped != Termination::kConverged) return false;
       Coarse c;
-      c.outcome = SolveWithInteriorPoint(problem, make_start(k), limits, coarse, nullptr, &c.state);
-      ++stats.starts;
-      stats.iterations += c.outcome.iterations;
+      c.outcome = SolveWithInteriorPoint(problem_, MakeStart(k), spec_.limits, coarse, nullptr, &c.state);
+      ++stats_.starts;
+      stats_.iterations += c.outcome.iterations;
       c.outcome.iterations = 0;
       // A start that failed before kCoarseMu ranks below every one that got there.
       c.score = c.outcome.x.t - (c.state.valid || c.outcome.converged ? 0.0 : 1e6);
       ranked.push_back(std::move(c));
     }
-    std::stable_sort(ranked.begin(), ranked.end(),
-                     [](const Coarse& a, const Coarse& b) { return a.score > b.score; });
-    for (size_t k = 0; k < ranked.size() && k < static_cast<size_t>(kRefined); ++k) {
-      out.stopped = limits.Check();
-      if (out.stopped != Termination::kConverged) return out;
-      if (ranked[k].outcome.converged) {
-        consider(ranked[k].outcome);
-        continue;
-      }
-      consider(SolveWithInteriorPoint(problem, ranked[k].outcome.x, limits, InteriorPointOptions{},
-                                      &ranked[k].state));
-    }
+    return true;
   }
-  return out;
+
+  const SearchSpec& spec_;
+  const HandModel& model_;
+  SolveStats& stats_;
+  const bool penalty_;
+  const Eigen::VectorXd q_rest_;
+  Eigen::VectorXd lo_, hi_;
+  Random random_;
+  const Eigen::VectorXd* q_ref_;  // the step bound's reference (streams), or null
+  const bool fit_;
+  GraspProblem problem_;
+  const std::vector<bool> used_;
+  const double sigma_;
+  const Backend backend_;
+  const int max_starts_;
+  IkOptions start_ik_;
+  SearchOutcome out_;
+};
+
+SearchOutcome MultiStart(const SearchSpec& spec, SolveStats& stats) { return MultiStartSearch(spec, stats).Run(); }
+
+// Everything the phases of one PlanGrasp share.
+struct PlanContext {
+  const HandModel& model;
+  const PlanRequest& request;
+  const PlanOptions& options;
+  SolveLimits limits;
+  std::vector<FingerTarget> targets;
+  MappingResult mapping;
+  IkResult start_ik;  // the mapping's palm with IK from the rest posture: start 0 of a cold search
+  Backend primary = Backend::kInteriorPoint;
+  int num_starts = 1;
+  bool free = false;   // Orientation::kFree with a positive bound
+  double bound = 0.0;  // the orientation bound when free, else 0
+
+  [[nodiscard]] SearchSpec Spec(const std::vector<FingerTarget>& of, int starts, Backend backend,
+                                double orientation_bound, const PalmPoint* first = nullptr,
+                                bool warm = false) const {
+    return {model, mapping.X_WL, of, options, limits, starts, backend, orientation_bound, first, warm};
+  }
+};
+
+Backend PrimaryBackend(Solver solver) {
+  switch (solver) {
+    case Solver::kPenalty:
+      return Backend::kPenalty;
+    case Solver::kIpopt:
+      return Backend::kIpopt;
+    case Solver::kSlsqp:
+      return Backend::kSlsqp;
+    case Solver::kAuto:
+    case Solver::kInteriorPoint:
+      break;
+  }
+  return Backend::kInteriorPoint;
 }
 
-}  // namespace
+// The paper's method starts once, from the mapping; the NLP gets several starts by default.
+int StartsFor(const PlanOptions& options, Backend primary) {
+  if (options.num_starts > 0) return options.num_starts;
+  switch (primary) {
+    case Backend::kPenalty:
+      return 1;
+    case Backend::kIpopt:
+      return PlanOptions::kDefaultStarts;
+    case Backend::kSlsqp:
+      return PlanOptions::kDefaultSlsqpStarts;
+    default:
+      return PlanOptions::kDefaultFastStarts;
+  }
+}
 
-PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
-  const Clock::time_point started = Clock::now();
-  ValidateRequest(model, request);
+PlanContext MakeContext(const HandModel& model, const PlanRequest& request, Clock::time_point started) {
   const PlanOptions& options = request.options;
-
-  SolveLimits limits;
-  limits.stop = options.stop;
-  limits.max_iterations = options.max_iterations;
-  if (options.deadline) limits.deadline = *options.deadline;
-  if (options.time_budget) limits.deadline = std::min(limits.deadline, started + *options.time_budget);
-
-  std::vector<FingerTarget> targets;
+  PlanContext p{model, request, options, {}, {}, {}, {}};
+  p.limits.stop = options.stop;
+  p.limits.max_iterations = options.max_iterations;
+  if (options.deadline) p.limits.deadline = *options.deadline;
+  if (options.time_budget) p.limits.deadline = std::min(p.limits.deadline, started + *options.time_budget);
   std::vector<Eigen::Vector3d> points;
   for (const ContactPoint& c : request.contacts) {
-    targets.push_back({model.FindFinger(c.finger), c.p_WC});
+    p.targets.push_back({model.FindFinger(c.finger), c.p_WC});
     points.push_back(c.p_WC);
   }
-  const MappingResult mapping = MapHumanToRobot(model, points, request.human, options.scale);
-  const Eigen::Matrix3d R_WL = mapping.X_WL.linear();
+  p.mapping = MapHumanToRobot(model, points, request.human, options.scale);
+  p.start_ik = SolveFingerIk(model, p.mapping.X_WL, p.targets, model.RestVariables());
+  p.primary = PrimaryBackend(options.solver);
+  p.num_starts = StartsFor(options, p.primary);
+  p.free = options.orientation == Orientation::kFree && options.max_orientation_change > 0.0;
+  p.bound = p.free ? options.max_orientation_change : 0.0;
+  return p;
+}
 
-  PlanResult result;
-  result.X_WL_initial = mapping.X_WL;
-  result.stats.scale = mapping.scale;
-  const IkResult start_ik = SolveFingerIk(model, mapping.X_WL, targets, model.RestVariables());
-  result.theta_initial = model.JointPositions(start_ik.q);
-  result.initial_dexterity = HandDexterity(model, result.theta_initial);
-  result.initial_joint_dexterity.resize(model.num_joints());
-  for (int i = 0; i < model.num_joints(); ++i) {
-    const Joint& j = model.joints()[i];
-    result.initial_joint_dexterity[i] = JointDexterity(result.theta_initial[i], j.lower, j.upper);
-  }
+bool AllReached(const PlanResult& result) {
+  return std::all_of(result.fingers.begin(), result.fingers.end(), [](const FingerOutcome& f) { return f.reached; });
+}
 
-  const bool penalty = options.solver == Solver::kPenalty;
-  const Backend primary = penalty                            ? Backend::kPenalty
-                          : options.solver == Solver::kIpopt ? Backend::kIpopt
-                          : options.solver == Solver::kSlsqp ? Backend::kSlsqp
-                                                             : Backend::kInteriorPoint;
-  // The paper's method starts once, from the mapping; the NLP gets several starts by default.
-  const int num_starts = options.num_starts > 0       ? options.num_starts
-                         : penalty                    ? 1
-                         : primary == Backend::kIpopt ? PlanOptions::kDefaultStarts
-                         : primary == Backend::kSlsqp ? PlanOptions::kDefaultSlsqpStarts
-                                                      : PlanOptions::kDefaultFastStarts;
-  // A warm start (a previous answer, e.g. the last frame of a stream) is tried alone first; when
-  // it ends converged, on every contact and within limits, that is the answer.
-  const auto good = [](const Candidate& c) {
-    return c.valid && c.reached() && c.dexterity >= 0.0 && c.converged;
-  };
-  // Orientation::kFree: the free search starts from the fixed answer and the better answer wins,
-  // so a free orientation is never worse than the fixed one on the same request.
-  const bool free = options.orientation == Orientation::kFree && options.max_orientation_change > 0.0;
-  const double bound = free ? options.max_orientation_change : 0.0;
+// Converged, on every contact and within limits.
+bool Good(const Candidate& c) { return c.valid && c.reached() && c.dexterity >= 0.0 && c.converged; }
+
+// The cold multi-start from `first` (with the orientation free within orientation_bound, or fixed).
+// SOLVER_AUTO: where the fast path does not end converged, on every contact and within limits,
+// Ipopt searches too and the better answer wins. A free search's answer replaces a good fixed one
+// only if it is good too (a more dexterous answer from a solve stopped by its iteration limit
+// would turn OPTIMAL into FEASIBLE).
+void SearchCold(const PlanContext& p, double orientation_bound, const PalmPoint& first, SearchOutcome& search,
+                SolveStats& stats) {
+  const SearchOutcome cold = MultiStart(p.Spec(p.targets, p.num_starts, p.primary, orientation_bound, &first), stats);
+  const bool keep_good = orientation_bound > 0.0 && Good(search.best) && !Good(cold.best);
+  if (!keep_good && (cold.best.BetterThan(search.best) || !search.best.valid)) search.best = cold.best;
+  search.stopped = cold.stopped;
+  if (p.options.solver != Solver::kAuto || Good(search.best) || search.stopped != Termination::kConverged ||
+      search.best.backend == Backend::kContactFit)
+    return;
+  const int ipopt_starts = p.options.num_starts > 0 ? p.options.num_starts : PlanOptions::kDefaultStarts;
+  const SearchOutcome fallback = MultiStart(p.Spec(p.targets, ipopt_starts, Backend::kIpopt, orientation_bound, &first), stats);
+  if (fallback.best.BetterThan(search.best) || (Good(fallback.best) && !Good(search.best))) search.best = fallback.best;
+  search.stopped = fallback.stopped;
+}
+
+// A warm start (a previous answer, e.g. the last frame of a stream) is tried alone first; when it
+// ends good, that is the answer. Else the cold search, fixed and then (Orientation::kFree) free
+// from the fixed answer, so a free orientation is never worse than the fixed one.
+SearchOutcome Search(const PlanContext& p, SolveStats& stats) {
   SearchOutcome search;
-  if (options.warm_start) {
+  if (p.options.warm_start) {
     PalmPoint first;
-    first.p_WL = options.warm_start->p_WL;
-    first.q = options.warm_start->q;
-    if (free && options.warm_start->R_WL) first.rotation = RotationParameter(R_WL, *options.warm_start->R_WL);
-    search =
-        MultiStart(model, mapping.X_WL, targets, options, limits, 1, primary, result.stats, bound, &first, true);
+    first.p_WL = p.options.warm_start->p_WL;
+    first.q = p.options.warm_start->q;
+    if (p.free && p.options.warm_start->R_WL)
+      first.rotation = RotationParameter(p.mapping.X_WL.linear(), *p.options.warm_start->R_WL);
+    search = MultiStart(p.Spec(p.targets, 1, p.primary, p.bound, &first, true), stats);
+    if (Good(search.best) || search.stopped != Termination::kConverged) return search;
   }
-  // The cold multi-start from `first` (with the orientation free within orientation_bound, or fixed).
-  // SOLVER_AUTO: where the fast path does not end converged, on every contact and within limits,
-  // Ipopt searches too and the better answer wins. A free search's answer replaces a good fixed
-  // one only if it is good too (a more dexterous answer from a solve stopped by its iteration
-  // limit would turn OPTIMAL into FEASIBLE).
-  const auto search_cold = [&](double orientation_bound, const PalmPoint& first) {
-    SearchOutcome cold = MultiStart(model, mapping.X_WL, targets, options, limits, num_starts, primary,
-                                    result.stats, orientation_bound, &first);
-    const bool keep_good = orientation_bound > 0.0 && good(search.best) && !good(cold.best);
-    if (!keep_good && (cold.best.BetterThan(search.best) || !search.best.valid)) search.best = cold.best;
-    search.stopped = cold.stopped;
-    if (options.solver == Solver::kAuto && !good(search.best) && search.stopped == Termination::kConverged &&
-        search.best.solver != std::string_view("contact-fit")) {
-      const int ipopt_starts = options.num_starts > 0 ? options.num_starts : PlanOptions::kDefaultStarts;
-      SearchOutcome fallback = MultiStart(model, mapping.X_WL, targets, options, limits, ipopt_starts,
-                                          Backend::kIpopt, result.stats, orientation_bound, &first);
-      if (fallback.best.BetterThan(search.best) || (good(fallback.best) && !good(search.best)))
-        search.best = fallback.best;
-      search.stopped = fallback.stopped;
-    }
-  };
-  // Start 0 of a cold search is the mapping's palm with IK from the rest posture: start_ik, above.
   PalmPoint mapped;
-  mapped.p_WL = mapping.X_WL.translation();
-  mapped.q = start_ik.q;
-  if (!options.warm_start || (!good(search.best) && search.stopped == Termination::kConverged)) {
-    search_cold(0.0, mapped);
-    if (free && search.stopped == Termination::kConverged) {
-      PalmPoint fixed = mapped;
-      if (search.best.valid) {
-        fixed.p_WL = search.best.p_WL;
-        fixed.q = search.best.q;
-      }
-      search_cold(bound, fixed);
+  mapped.p_WL = p.mapping.X_WL.translation();
+  mapped.q = p.start_ik.q;
+  SearchCold(p, 0.0, mapped, search, stats);
+  if (p.free && search.stopped == Termination::kConverged) {
+    PalmPoint fixed = mapped;
+    if (search.best.valid) {
+      fixed.p_WL = search.best.p_WL;
+      fixed.q = search.best.q;
     }
+    SearchCold(p, p.bound, fixed, search, stats);
   }
-  Candidate best = search.best;
-  Termination stopped = search.stopped;
+  return search;
+}
 
-  // Unreachable: find which contacts are at fault. Drop, one at a time, the contact whose removal
-  // helps most (all the rest reached first, then the best DXT), until the rest are reached; the
-  // answer is then the grasp of the reachable contacts, and each dropped finger reports how far
-  // its closest fingertip point is from its contact at that palm pose.
-  std::vector<bool> dropped(targets.size(), false);
-  if (best.valid && !best.reached() && targets.size() > 1 && stopped == Termination::kConverged) {
-    std::vector<size_t> kept(targets.size());
-    for (size_t k = 0; k < kept.size(); ++k) kept[k] = k;
-    while (kept.size() > 1) {
-      Candidate best_subset;
-      size_t best_drop = 0;
-      for (size_t d = 0; d < kept.size(); ++d) {
-        std::vector<FingerTarget> subset;
-        for (size_t k : kept)
-          if (k != kept[d]) subset.push_back(targets[k]);
-        const SearchOutcome o = MultiStart(model, mapping.X_WL, subset, options, limits,
-                                           std::min(num_starts, kDiagnosisStarts), primary, result.stats, 0.0);
-        if (o.stopped != Termination::kConverged) stopped = o.stopped;
-        if (o.best.BetterThan(best_subset)) {
-          best_subset = o.best;
-          best_drop = d;
-        }
+// Unreachable: find which contacts are at fault. Drop, one at a time, the contact whose removal
+// helps most (all the rest reached first, then the best DXT), until the rest are reached; the
+// answer is then the grasp of the reachable contacts, and each dropped finger reaches as close as
+// it can at that palm pose.
+void DiagnoseUnreachable(const PlanContext& p, Candidate& best, Termination& stopped, SolveStats& stats) {
+  std::vector<bool> dropped(p.targets.size(), false);
+  std::vector<size_t> kept(p.targets.size());
+  for (size_t k = 0; k < kept.size(); ++k) kept[k] = k;
+  while (kept.size() > 1) {
+    Candidate best_subset;
+    size_t best_drop = 0;
+    for (size_t d = 0; d < kept.size(); ++d) {
+      std::vector<FingerTarget> subset;
+      for (size_t k : kept)
+        if (k != kept[d]) subset.push_back(p.targets[k]);
+      const SearchOutcome o =
+          MultiStart(p.Spec(subset, std::min(p.num_starts, kDiagnosisStarts), p.primary, 0.0), stats);
+      if (o.stopped != Termination::kConverged) stopped = o.stopped;
+      if (o.best.BetterThan(best_subset)) {
+        best_subset = o.best;
+        best_drop = d;
       }
-      if (!best_subset.valid) break;
-      dropped[kept[best_drop]] = true;
-      kept.erase(kept.begin() + static_cast<std::ptrdiff_t>(best_drop));
-      best = best_subset;
-      if (best.reached() || stopped != Termination::kConverged) break;
     }
-    // The dropped fingers reach as close as they can at the palm pose found.
-    std::vector<FingerTarget> far;
-    for (size_t k = 0; k < targets.size(); ++k)
-      if (dropped[k]) far.push_back(targets[k]);
-    Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
-    X_WL.linear() = best.R_WL;
-    X_WL.translation() = best.p_WL;
-    best.q = SolveFingerIk(model, X_WL, far, best.q).q;
-    if (const Eigen::VectorXd* q_ref = StepReference(options))  // as close as the step bound allows
-      ClampToStep(best.q, *q_ref, options.max_joint_step);
-    best.converged = false;
+    if (!best_subset.valid) break;
+    dropped[kept[best_drop]] = true;
+    kept.erase(kept.begin() + static_cast<std::ptrdiff_t>(best_drop));
+    best = best_subset;
+    if (best.reached() || stopped != Termination::kConverged) break;
   }
-  if (!best.valid) {  // nothing solved (time up before the first start, or solver failures)
-    SolveOutcome from_start;
-    const Eigen::VectorXd* q_ref = StepReference(options);  // a step bound: stay where it was
-    from_start.x.p_WL = q_ref != nullptr ? options.warm_start->p_WL : mapping.X_WL.translation();
-    from_start.x.q = q_ref != nullptr ? *q_ref : start_ik.q;
-    // ... at the warm start's orientation too, as near as the bound allows, when it is free.
-    Eigen::Matrix3d R_start = R_WL;
-    if (q_ref != nullptr && free && options.warm_start->R_WL)
-      R_start = RotationFromParameter(
-          R_WL, ClampRotationParameter(RotationParameter(R_WL, *options.warm_start->R_WL), bound));
-    best = Evaluate(model, R_start, targets, from_start, q_ref, options.max_joint_step);
-    best.converged = false;
-    best.termination = Termination::kSolverFailure;  // unless the search was cut short (below)
-  }
+  std::vector<FingerTarget> far;
+  for (size_t k = 0; k < p.targets.size(); ++k)
+    if (dropped[k]) far.push_back(p.targets[k]);
+  Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+  X_WL.linear() = best.R_WL;
+  X_WL.translation() = best.p_WL;
+  best.q = SolveFingerIk(p.model, X_WL, far, best.q).q;
+  if (const Eigen::VectorXd* q_ref = StepReference(p.options))  // as close as the step bound allows
+    ClampToStep(best.q, *q_ref, p.options.max_joint_step);
+  best.converged = false;
+}
 
-  result.stats.solver = best.solver[0] != '\0' ? best.solver : BackendName(primary);
+// Nothing solved (time up before the first start, or solver failures): the start itself.
+Candidate StayAtStart(const PlanContext& p) {
+  SolveOutcome from_start;
+  const Eigen::VectorXd* q_ref = StepReference(p.options);  // a step bound: stay where it was
+  from_start.x.p_WL = q_ref != nullptr ? p.options.warm_start->p_WL : p.mapping.X_WL.translation();
+  from_start.x.q = q_ref != nullptr ? *q_ref : p.start_ik.q;
+  // ... at the warm start's orientation too, as near as the bound allows, when it is free.
+  const Eigen::Matrix3d R_WL = p.mapping.X_WL.linear();
+  Eigen::Matrix3d R_start = R_WL;
+  if (q_ref != nullptr && p.free && p.options.warm_start->R_WL)
+    R_start = RotationFromParameter(
+        R_WL, ClampRotationParameter(RotationParameter(R_WL, *p.options.warm_start->R_WL), p.bound));
+  Candidate best = Evaluate(p.model, R_start, p.targets, from_start, q_ref, p.options.max_joint_step);
+  best.converged = false;
+  best.termination = Termination::kSolverFailure;  // unless the search was cut short
+  return best;
+}
+
+// The mapping's start: its posture and dexterity.
+void AssembleStart(const PlanContext& p, PlanResult& result) {
+  result.X_WL_initial = p.mapping.X_WL;
+  result.stats.scale = p.mapping.scale;
+  result.theta_initial = p.model.JointPositions(p.start_ik.q);
+  result.initial_dexterity = HandDexterity(p.model, result.theta_initial);
+  result.initial_joint_dexterity = JointDexterities(p.model, result.theta_initial);
+}
+
+// The answer `best`: pose, posture, dexterity, fingers, termination and status.
+void AssembleAnswer(const PlanContext& p, const Candidate& best, Termination stopped, PlanResult& result) {
+  const HandModel& model = p.model;
+  result.stats.solver = BackendName(best.backend.value_or(p.primary));
   result.X_WL.linear() = best.R_WL;
   result.X_WL.translation() = best.p_WL;
-  result.orientation_change = Eigen::AngleAxisd(Eigen::Matrix3d(R_WL.transpose() * best.R_WL)).angle();
+  result.orientation_change =
+      Eigen::AngleAxisd(Eigen::Matrix3d(p.mapping.X_WL.linear().transpose() * best.R_WL)).angle();
   result.q = best.q;
   result.theta = model.JointPositions(best.q);
   result.dexterity = HandDexterity(model, result.theta, &result.limiting_joint);
-  result.joint_dexterity.resize(model.num_joints());
-  bool within_limits = true;
-  for (int i = 0; i < model.num_joints(); ++i) {
-    const Joint& j = model.joints()[i];
-    result.joint_dexterity[i] = JointDexterity(result.theta[i], j.lower, j.upper);
-    within_limits = within_limits && result.theta[i] >= j.lower && result.theta[i] <= j.upper;
-  }
-  bool all_reached = true;
-  for (size_t k = 0; k < targets.size(); ++k) {
+  result.joint_dexterity = JointDexterities(model, result.theta);
+  for (size_t k = 0; k < p.targets.size(); ++k) {
     FingerOutcome f;
-    f.name = request.contacts[k].finger;
-    f.p_WT = result.X_WL * FingertipPosition(model, targets[k].finger, result.theta);
-    const Eigen::Vector3d d = f.p_WT - targets[k].p_WC;
+    f.name = p.request.contacts[k].finger;
+    f.p_WT = result.X_WL * FingertipPosition(model, p.targets[k].finger, result.theta);
+    const Eigen::Vector3d d = f.p_WT - p.targets[k].p_WC;
     f.residual = d.norm();
     if (std::isinf(f.residual)) f.residual = d.stableNorm();  // norm() overflows beyond ~1e154 m
     f.reached = f.residual <= kContactTolerance;
-    all_reached = all_reached && f.reached;
     result.fingers.push_back(f);
   }
   // The search's own stop (time budget, cancelled) first; else how the best start's solve ended.
   result.termination = stopped != Termination::kConverged ? stopped
                        : best.converged                   ? Termination::kConverged
                                                           : best.termination;
+  const bool all_reached = AllReached(result);
+  const bool within_limits = WithinLimits(model, result.theta);
   const bool cut_short =
       result.termination == Termination::kTimeBudget || result.termination == Termination::kCancelled;
   if (cut_short) {  // no statement about the problem: the search did not end
@@ -597,13 +687,15 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   } else {
     result.status = best.converged ? PlanStatus::kOptimal : PlanStatus::kFeasible;  // not cut short: converged
   }
-  result.stats.solve_time = std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - started);
+}
 
+std::string Message(const PlanContext& p, const PlanResult& result) {
+  const HandModel& model = p.model;
   std::ostringstream msg;
   msg << ToString(result.status) << ": DXT " << result.dexterity << " (limiting joint '"
       << (result.limiting_joint >= 0 ? model.joints()[result.limiting_joint].name : std::string("none"))
       << "'), start DXT " << result.initial_dexterity;
-  if (!all_reached) {
+  if (!AllReached(result)) {
     msg << "; not reached:";
     for (const FingerOutcome& f : result.fingers) {
       if (f.reached) continue;
@@ -611,7 +703,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
           << ");";
     }
   }
-  if (!within_limits) {
+  if (!WithinLimits(model, result.theta)) {
     msg << "; outside limits:";
     for (int i = 0; i < model.num_joints(); ++i) {
       const Joint& j = model.joints()[i];
@@ -620,14 +712,33 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
         msg << " " << j.name << " by " << excess << (j.type == JointType::kRevolute ? " rad;" : " m;");
     }
   }
-  if (free) msg << "; palm turned " << result.orientation_change << " rad from the human palm";
+  if (p.free) msg << "; palm turned " << result.orientation_change << " rad from the human palm";
   msg << "; " << result.stats.starts << " start(s), " << result.stats.iterations << " iterations";
   if (result.termination == Termination::kSolverFailure) {
     msg << ", the best start's solver failed";
   } else if (result.termination != Termination::kConverged) {
     msg << ", stopped: " << ToString(result.termination);
   }
-  result.message = msg.str();
+  return msg.str();
+}
+
+}  // namespace
+
+PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
+  const Clock::time_point started = Clock::now();
+  ValidateRequest(model, request);
+  const PlanContext p = MakeContext(model, request, started);
+  PlanResult result;
+  AssembleStart(p, result);
+  const SearchOutcome search = Search(p, result.stats);
+  Candidate best = search.best;
+  Termination stopped = search.stopped;
+  if (best.valid && !best.reached() && p.targets.size() > 1 && stopped == Termination::kConverged)
+    DiagnoseUnreachable(p, best, stopped, result.stats);
+  if (!best.valid) best = StayAtStart(p);
+  AssembleAnswer(p, best, stopped, result);
+  result.stats.solve_time = std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - started);
+  result.message = Message(p, result);
   return result;
 }
 

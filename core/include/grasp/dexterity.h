@@ -39,6 +39,12 @@ struct DexterityReport {
 /// Throws std::invalid_argument if θ has the wrong size or a non-finite entry.
 [[nodiscard]] DexterityReport EvaluateDexterity(const HandModel& model, const Eigen::VectorXd& theta);
 
+/// dxt of every joint at θ (size num_joints).
+[[nodiscard]] Eigen::VectorXd JointDexterities(const HandModel& model, const Eigen::VectorXd& theta);
+
+/// Every joint within [lower, upper] at θ.
+[[nodiscard]] bool WithinLimits(const HandModel& model, const Eigen::VectorXd& theta);
+
 /// DXT and its limiting joint only (no allocation): returns DXT, writes the joint index.
 [[nodiscard]] double HandDexterity(const HandModel& model, const Eigen::VectorXd& theta,
                                    int* limiting_joint = nullptr);
