@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <vector>
 
 namespace grasp {
@@ -135,6 +136,279 @@ double FractionToBoundary(const Eigen::VectorXd& v, const Eigen::VectorXd& dv, d
   return alpha;
 }
 
+// One interior-point solve (see SolveWithInteriorPoint), its iterate and every buffer sized once.
+// Each iteration: Factorize (J and its QR), Finished (the KKT test, the limits, the barrier
+// update), NewtonStep (the null-space Newton step), LineSearch (ℓ1 merit with a second-order
+// correction), Accept.
+class InteriorPointSolve {
+ public:
+  InteriorPointSolve(GraspProblem& problem, const SolveLimits& limits, const InteriorPointOptions& options)
+      : problem_(problem),
+        limits_(limits),
+        options_(options),
+        dp_(problem),
+        n_(dp_.n),
+        me_(dp_.me),
+        mi_(dp_.mi),
+        nz_(n_ - me_),
+        t_(n_ - 1) {}
+
+  SolveOutcome Run(const PalmPoint& start, const InteriorPointState* resume, InteriorPointState* state) {
+    SolveOutcome out;
+    out.x = start;
+    if (nz_ < 1) {  // no freedom: the contact fit's case (planner.cc)
+      out.termination = Termination::kSolverFailure;
+      return out;
+    }
+    Allocate();
+    if (!Begin(start, resume)) {
+      out.termination = Termination::kSolverFailure;
+      return out;
+    }
+    for (;;) {
+      out.termination = limits_.Check();
+      if (out.termination != Termination::kConverged) break;
+      if (!Factorize()) {
+        out.termination = Termination::kSolverFailure;
+        break;
+      }
+      if (Finished(out, state)) break;
+      ++out.iterations;
+      if (!NewtonStep() || !LineSearch()) {
+        out.termination = Termination::kSolverFailure;
+        break;
+      }
+      Accept();
+    }
+    problem_.Unpack(x_.data(), out.x);
+    return out;
+  }
+
+ private:
+  void Allocate() {
+    x_.resize(n_);
+    c_.resize(me_);
+    s_.resize(mi_);
+    z_.resize(mi_);
+    lambda_ = Eigen::VectorXd::Zero(me_);
+    J_.resize(me_, n_);
+    A_.resize(mi_, n_);
+    W_.resize(n_, n_);
+    H_.resize(n_, n_);
+    Q_.resize(n_, n_);
+    M_.resize(nz_, nz_);
+    M_shifted_.resize(nz_, nz_);
+    HZ_.resize(n_, nz_);
+    qr_ = Eigen::HouseholderQR<Eigen::MatrixXd>(n_, me_);
+    llt_ = Eigen::LLT<Eigen::MatrixXd>(nz_);
+    grad_f_ = Eigen::VectorXd::Zero(n_);
+    grad_f_[t_] = -1.0;
+    for (Eigen::VectorXd* v : {&g_b_, &dx_, &grad_L_, &x_trial_, &tmp_, &dx_soc_}) v->resize(n_);
+    for (Eigen::VectorXd* v : {&dy_, &lambda_plus_, &dy_soc_, &c_trial_}) v->resize(me_);
+    for (Eigen::VectorXd* v : {&dz_, &Ad_, &Ad_soc_, &sigma_, &mu_over_s_, &s_trial_}) v->resize(mi_);
+    rhs_.resize(nz_);
+  }
+
+  // The start point, its slacks and multipliers: resumed from a coarse solve, or strictly inside
+  // the dexterity rows (each has +1 on t, so lowering t raises its slack; the step rows do not
+  // involve t: the caller starts inside them). False: a start outside a step row.
+  bool Begin(const PalmPoint& start, const InteriorPointState* resume) {
+    problem_.Pack(start, x_.data());
+    dp_.Jacobians(x_, J_, &A_);
+    rows_.emplace(A_, t_);
+    dp_.Values(x_, c_, s_);
+    mu_ = options_.initial_mu;
+    if (resume != nullptr && resume->valid && (s_.array() > 0.0).all()) {
+      mu_ = resume->mu;
+      z_ = resume->z;
+      lambda_ = resume->lambda;
+      have_lambda_ = true;
+      return true;
+    }
+    double min_dexterity_slack = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < mi_; ++i) {
+      if (rows_->tc[i] != 0.0) {
+        min_dexterity_slack = std::min(min_dexterity_slack, s_[i]);
+      } else if (!(s_[i] > 0.0)) {
+        return false;
+      }
+    }
+    const double shift = min_dexterity_slack - options_.initial_slack;
+    x_[t_] += shift;
+    for (int i = 0; i < mi_; ++i) s_[i] -= rows_->tc[i] * shift;
+    z_ = mu_ * s_.cwiseInverse();
+    return true;
+  }
+
+  // J at x and the QR of Jᵀ (Y, Z: range and null space); false when J is rank deficient. The
+  // first time without multipliers, their least-squares values.
+  bool Factorize() {
+    dp_.Jacobians(x_, J_);
+    qr_.compute(J_.transpose());
+    const auto R = qr_.matrixQR().topLeftCorner(me_, me_);
+    const double r_max = R.diagonal().cwiseAbs().maxCoeff();
+    if (!(R.diagonal().cwiseAbs().minCoeff() > 1e-12 * std::max(1.0, r_max))) return false;
+    Q_.setIdentity();
+    Q_.applyOnTheLeft(qr_.householderQ());
+    if (!have_lambda_) {
+      tmp_ = grad_f_;
+      rows_->AddTransposed(z_, tmp_);
+      lambda_.noalias() = -(Q_.leftCols(me_).transpose() * tmp_);
+      R.triangularView<Eigen::Upper>().solveInPlace(lambda_);
+      have_lambda_ = true;
+    }
+    return true;
+  }
+
+  // True when the solve ends here: converged (the KKT error, scaled as Ipopt scales it), at the
+  // iteration limit, or down to stop_mu (a coarse solve: its state recorded). Else lowers μ while
+  // the barrier problem is solved well enough.
+  bool Finished(SolveOutcome& out, InteriorPointState* state) {
+    grad_L_ = grad_f_;
+    grad_L_.noalias() += J_.transpose() * lambda_;
+    rows_->AddTransposed(z_, grad_L_);
+    const double s_d = std::max(100.0, (lambda_.lpNorm<1>() + z_.lpNorm<1>()) / (me_ + mi_)) / 100.0;
+    const double s_c = std::max(100.0, z_.lpNorm<1>() / mi_) / 100.0;
+    const double dual = grad_L_.lpNorm<Eigen::Infinity>() / s_d;
+    const double primal = c_.lpNorm<Eigen::Infinity>();
+    const auto kkt_error = [&](double m) {
+      return std::max(dual, ((s_.array() * z_.array()) - m).abs().maxCoeff() / s_c);
+    };
+    if (kkt_error(0.0) <= options_.tolerance && primal <= kContactTol) {
+      out.converged = true;
+      return true;
+    }
+    if (out.iterations >= limits_.max_iterations) {
+      out.termination = Termination::kIterationLimit;
+      return true;
+    }
+    while (mu_ > options_.tolerance / 10.0 && kkt_error(mu_) <= kBarrierTolFactor * mu_ &&
+           primal <= std::max(kContactTol, kBarrierTolFactor * mu_ * 1e-3)) {
+      mu_ = std::max(options_.tolerance / 10.0, std::min(kMuDecrease * mu_, std::pow(mu_, kMuSuperlinear)));
+    }
+    if (mu_ > options_.stop_mu) return false;
+    if (state != nullptr) {
+      state->z = z_;
+      state->lambda = lambda_;
+      state->mu = mu_;
+      state->valid = true;
+    }
+    return true;
+  }
+
+  // Newton step in the null space of J: dx = Y·dy + Z·dz_n, the reduced Hessian shifted until it
+  // is positive definite (the problem is not convex); the new multipliers and dz. False when no
+  // shift makes it so.
+  bool NewtonStep() {
+    const auto R = qr_.matrixQR().topLeftCorner(me_, me_);
+    const auto Y = Q_.leftCols(me_);
+    const auto Z = Q_.rightCols(nz_);
+    dp_.Hessian(x_, lambda_, W_);
+    sigma_ = z_.cwiseQuotient(s_);
+    mu_over_s_ = mu_ * s_.cwiseInverse();
+    H_ = W_;
+    rows_->AddGram(sigma_, H_);
+    g_b_ = grad_f_;
+    rows_->AddTransposed(mu_over_s_, g_b_);
+    dy_ = -c_;
+    R.transpose().triangularView<Eigen::Lower>().solveInPlace(dy_);
+    dx_.noalias() = Y * dy_;
+    tmp_.noalias() = g_b_ + H_ * dx_;
+    rhs_.noalias() = -(Z.transpose() * tmp_);
+    HZ_.noalias() = H_.lazyProduct(Z);
+    M_.noalias() = Z.transpose().lazyProduct(HZ_);
+    double delta = delta_last_ > 0.0 ? std::max(1e-20, delta_last_ / 3.0) : 0.0;
+    for (;;) {
+      M_shifted_ = M_;
+      M_shifted_.diagonal().array() += delta;
+      llt_.compute(M_shifted_);
+      if (llt_.info() == Eigen::Success) break;
+      delta = delta == 0.0 ? 1e-4 : 8.0 * delta;
+      if (delta > 1e30) break;
+    }
+    if (llt_.info() != Eigen::Success) return false;
+    delta_last_ = delta;
+    dx_.noalias() += Z * llt_.solve(rhs_);
+    tmp_.noalias() = g_b_ + H_ * dx_ + delta * dx_;
+    lambda_plus_.noalias() = -(Y.transpose() * tmp_);
+    R.triangularView<Eigen::Upper>().solveInPlace(lambda_plus_);
+    rows_->Apply(dx_, Ad_);
+    dz_ = mu_over_s_ - z_ + sigma_.cwiseProduct(Ad_);
+    tau_ = std::max(kTauMin, 1.0 - mu_);
+    alpha_z_ = FractionToBoundary(z_, dz_, tau_);
+    return true;
+  }
+
+  [[nodiscard]] double Merit(const Eigen::VectorXd& x, const Eigen::VectorXd& c, const Eigen::VectorXd& s) const {
+    return -x[t_] - mu_ * s.array().log().sum() + nu_ * c.lpNorm<1>();
+  }
+
+  // Backtracking on the ℓ1 merit function from the fraction-to-boundary step, with a second-order
+  // correction of the full step; x_trial_ (c_trial_, s_trial_) and alpha_ hold the step taken.
+  // False when no step is accepted.
+  bool LineSearch() {
+    // ν large enough that dx descends (Nocedal & Wright (18.36)), recomputed every iteration (not
+    // only raised): one bad start point must not leave a huge ν that then allows only tiny steps.
+    const double c1 = c_.lpNorm<1>();
+    const double gdx = g_b_.dot(dx_);
+    const double curvature = dx_.dot(H_ * dx_);
+    if (c1 > 0.0) nu_ = std::max(1.0, (gdx + std::max(0.0, 0.5 * curvature)) / (0.9 * c1));
+    const double phi = Merit(x_, c_, s_);
+    const double slope = gdx - nu_ * c1;
+    alpha_ = FractionToBoundary(s_, Ad_, tau_, -1.0);
+    for (int k = 0; k < kMaxBacktracks; ++k) {
+      x_trial_ = x_ + alpha_ * dx_;
+      dp_.Values(x_trial_, c_trial_, s_trial_);
+      if ((s_trial_.array() > 0.0).all() &&
+          Merit(x_trial_, c_trial_, s_trial_) <= phi + kArmijo * alpha_ * std::min(slope, 0.0))
+        return true;
+      if (k == 0 && alpha_ == 1.0 && SecondOrderCorrection(phi, slope)) return true;
+      alpha_ *= 0.5;
+    }
+    return false;
+  }
+
+  // Pulls the contact residual of the full step back (Maratos); true when the corrected step is
+  // accepted (in x_trial_).
+  bool SecondOrderCorrection(double phi, double slope) {
+    const auto R = qr_.matrixQR().topLeftCorner(me_, me_);
+    dy_soc_ = -c_trial_;
+    R.transpose().triangularView<Eigen::Lower>().solveInPlace(dy_soc_);
+    dx_soc_.noalias() = dx_ + Q_.leftCols(me_) * dy_soc_;
+    rows_->Apply(dx_soc_, Ad_soc_);
+    if (FractionToBoundary(s_, Ad_soc_, tau_, -1.0) != 1.0) return false;
+    x_trial_ = x_ + dx_soc_;
+    dp_.Values(x_trial_, c_trial_, s_trial_);
+    return (s_trial_.array() > 0.0).all() && Merit(x_trial_, c_trial_, s_trial_) <= phi + kArmijo * slope;
+  }
+
+  void Accept() {
+    x_ = x_trial_;
+    c_ = c_trial_;
+    s_ = s_trial_;
+    lambda_ += alpha_ * (lambda_plus_ - lambda_);
+    z_ += alpha_z_ * dz_;
+    // Keep z within a factor of the barrier's own multipliers μ/s (Ipopt's κ_Σ safeguard).
+    for (int i = 0; i < mi_; ++i) z_[i] = std::clamp(z_[i], mu_ / (1e10 * s_[i]), 1e10 * mu_ / s_[i]);
+  }
+
+  GraspProblem& problem_;
+  const SolveLimits& limits_;
+  const InteriorPointOptions& options_;
+  DenseProblem dp_;
+  const int n_, me_, mi_, nz_, t_;  // sizes; t_ the index of t in x
+  std::optional<LinearRows> rows_;
+  Eigen::VectorXd x_, c_, s_, z_, lambda_;
+  double mu_ = 0.0, nu_ = 1.0;  // barrier parameter; ℓ1 penalty on the contact residual in the merit
+  double delta_last_ = 0.0, tau_ = 0.0, alpha_ = 0.0, alpha_z_ = 0.0;
+  bool have_lambda_ = false;
+  Eigen::MatrixXd J_, A_, W_, H_, Q_, M_, M_shifted_, HZ_;
+  Eigen::HouseholderQR<Eigen::MatrixXd> qr_;
+  Eigen::LLT<Eigen::MatrixXd> llt_;
+  Eigen::VectorXd grad_f_, g_b_, dx_, dy_, lambda_plus_, dz_, Ad_, Ad_soc_, sigma_, mu_over_s_, dy_soc_, grad_L_,
+      x_trial_, c_trial_, s_trial_, rhs_, tmp_, dx_soc_;
+};
+
 }  // namespace
 
 SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& start, const SolveLimits& limits,
@@ -145,211 +419,7 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
   out.x = start;
   out.termination = limits.Check();
   if (out.termination != Termination::kConverged) return out;
-
-  DenseProblem dp(problem);
-  const int n = dp.n, me = dp.me, mi = dp.mi, nz = n - me;
-  const int t_index = n - 1;
-  if (nz < 1) {  // no freedom: the contact fit's case (planner.cc)
-    out.termination = Termination::kSolverFailure;
-    return out;
-  }
-
-  Eigen::VectorXd x(n), c(me), s(mi), z(mi), lambda = Eigen::VectorXd::Zero(me);
-  Eigen::MatrixXd J(me, n), A(mi, n), W(n, n), H(n, n), Q(n, n), M(nz, nz), M_shifted(nz, nz), HZ(n, nz);
-  Eigen::HouseholderQR<Eigen::MatrixXd> qr(n, me);
-  Eigen::LLT<Eigen::MatrixXd> llt(nz);
-  Eigen::VectorXd grad_f = Eigen::VectorXd::Zero(n), g_b(n), dx(n), dy(me), lambda_plus(me), dz(mi), Ad(mi), Ad_soc(mi), sigma(mi), mu_over_s(mi), dy_soc(me),
-      grad_L(n), x_trial(n), c_trial(me), s_trial(mi), rhs(nz), tmp(n), dx_soc(n);
-  grad_f[t_index] = -1.0;
-
-  problem.Pack(start, x.data());
-  dp.Jacobians(x, J, &A);
-  const LinearRows rows(A, t_index);
-  dp.Values(x, c, s);
-  double mu = options.initial_mu;
-  bool have_lambda = false;
-  if (resume != nullptr && resume->valid && (s.array() > 0.0).all()) {
-    mu = resume->mu;
-    z = resume->z;
-    lambda = resume->lambda;
-    have_lambda = true;
-  } else {
-    // Strictly inside the dexterity rows: each has +1 on t, so lowering t raises its slack. (The
-    // step rows do not involve t: the caller starts inside them.)
-    double min_dexterity_slack = std::numeric_limits<double>::infinity();
-    for (int i = 0; i < mi; ++i) {
-      if (rows.tc[i] != 0.0) {
-        min_dexterity_slack = std::min(min_dexterity_slack, s[i]);
-      } else if (!(s[i] > 0.0)) {
-        out.termination = Termination::kSolverFailure;  // outside a step row: not a start it can take
-        return out;
-      }
-    }
-    const double shift = min_dexterity_slack - options.initial_slack;
-    x[t_index] += shift;
-    for (int i = 0; i < mi; ++i) s[i] -= rows.tc[i] * shift;
-    z = mu * s.cwiseInverse();
-  }
-
-  double delta_last = 0.0;
-  double nu = 1.0;  // ℓ1 penalty on the contact residual in the merit function
-
-  const auto merit = [&](const Eigen::VectorXd& xv, const Eigen::VectorXd& cv, const Eigen::VectorXd& sv) {
-    return -xv[t_index] - mu * sv.array().log().sum() + nu * cv.lpNorm<1>();
-  };
-
-  for (;;) {
-    out.termination = limits.Check();
-    if (out.termination != Termination::kConverged) break;
-    dp.Jacobians(x, J);
-    qr.compute(J.transpose());
-    const auto R = qr.matrixQR().topLeftCorner(me, me);
-    const double r_max = R.diagonal().cwiseAbs().maxCoeff();
-    if (!(R.diagonal().cwiseAbs().minCoeff() > 1e-12 * std::max(1.0, r_max))) {  // J rank deficient
-      out.termination = Termination::kSolverFailure;
-      break;
-    }
-    Q.setIdentity();
-    Q.applyOnTheLeft(qr.householderQ());
-    const auto Y = Q.leftCols(me);
-    const auto Z = Q.rightCols(nz);
-    const auto Rt = R.transpose().triangularView<Eigen::Lower>();
-    const auto Ru = R.triangularView<Eigen::Upper>();
-    if (!have_lambda) {  // least-squares multipliers at the start
-      tmp = grad_f;
-      rows.AddTransposed(z, tmp);
-      lambda.noalias() = -(Y.transpose() * tmp);
-      Ru.solveInPlace(lambda);
-      have_lambda = true;
-    }
-
-    // KKT error, scaled as Ipopt scales it.
-    grad_L = grad_f;
-    grad_L.noalias() += J.transpose() * lambda;
-    rows.AddTransposed(z, grad_L);
-    const double s_d = std::max(100.0, (lambda.lpNorm<1>() + z.lpNorm<1>()) / (me + mi)) / 100.0;
-    const double s_c = std::max(100.0, z.lpNorm<1>() / mi) / 100.0;
-    const double dual = grad_L.lpNorm<Eigen::Infinity>() / s_d;
-    const double primal = c.lpNorm<Eigen::Infinity>();
-    const auto kkt_error = [&](double m) {
-      return std::max(dual, ((s.array() * z.array()) - m).abs().maxCoeff() / s_c);
-    };
-    if (kkt_error(0.0) <= options.tolerance && primal <= kContactTol) {
-      out.converged = true;
-      break;
-    }
-    if (out.iterations >= limits.max_iterations) {
-      out.termination = Termination::kIterationLimit;
-      break;
-    }
-    while (mu > options.tolerance / 10.0 && kkt_error(mu) <= kBarrierTolFactor * mu &&
-           primal <= std::max(kContactTol, kBarrierTolFactor * mu * 1e-3)) {
-      mu = std::max(options.tolerance / 10.0, std::min(kMuDecrease * mu, std::pow(mu, kMuSuperlinear)));
-    }
-    if (mu <= options.stop_mu) {
-      if (state != nullptr) {
-        state->z = z;
-        state->lambda = lambda;
-        state->mu = mu;
-        state->valid = true;
-      }
-      break;
-    }
-    ++out.iterations;
-
-    // Newton step in the null space of J: dx = Y·dy + Z·dz_n.
-    dp.Hessian(x, lambda, W);
-    sigma = z.cwiseQuotient(s);
-    mu_over_s = mu * s.cwiseInverse();
-    H = W;
-    rows.AddGram(sigma, H);
-    g_b = grad_f;
-    rows.AddTransposed(mu_over_s, g_b);
-    dy = -c;
-    Rt.solveInPlace(dy);
-    dx.noalias() = Y * dy;
-    tmp.noalias() = g_b + H * dx;
-    rhs.noalias() = -(Z.transpose() * tmp);
-    HZ.noalias() = H.lazyProduct(Z);
-    M.noalias() = Z.transpose().lazyProduct(HZ);
-    // Shift until the reduced Hessian is positive definite (the problem is not convex).
-    double delta = delta_last > 0.0 ? std::max(1e-20, delta_last / 3.0) : 0.0;
-    for (;;) {
-      M_shifted = M;
-      M_shifted.diagonal().array() += delta;
-      llt.compute(M_shifted);
-      if (llt.info() == Eigen::Success) break;
-      delta = delta == 0.0 ? 1e-4 : 8.0 * delta;
-      if (delta > 1e30) break;
-    }
-    if (llt.info() != Eigen::Success) {
-      out.termination = Termination::kSolverFailure;
-      break;
-    }
-    delta_last = delta;
-    dx.noalias() += Z * llt.solve(rhs);
-    tmp.noalias() = g_b + H * dx + delta * dx;
-    lambda_plus.noalias() = -(Y.transpose() * tmp);
-    Ru.solveInPlace(lambda_plus);
-    rows.Apply(dx, Ad);
-    dz = mu_over_s - z + sigma.cwiseProduct(Ad);
-
-    const double tau = std::max(kTauMin, 1.0 - mu);
-    const double alpha_max = FractionToBoundary(s, Ad, tau, -1.0);
-    const double alpha_z = FractionToBoundary(z, dz, tau);
-
-    // ℓ1 merit: ν large enough that dx descends (Nocedal & Wright (18.36)).
-    const double c1 = c.lpNorm<1>();
-    const double gdx = g_b.dot(dx);
-    const double curvature = dx.dot(H * dx);
-    // Recomputed every iteration (not only raised): one bad start point must not leave a huge ν
-    // that then allows only tiny steps.
-    if (c1 > 0.0) nu = std::max(1.0, (gdx + std::max(0.0, 0.5 * curvature)) / (0.9 * c1));
-    const double phi = merit(x, c, s);
-    const double slope = gdx - nu * c1;
-
-    double alpha = alpha_max;
-    bool accepted = false;
-    for (int k = 0; k < kMaxBacktracks && !accepted; ++k) {
-      x_trial = x + alpha * dx;
-      dp.Values(x_trial, c_trial, s_trial);
-      if ((s_trial.array() > 0.0).all() &&
-          merit(x_trial, c_trial, s_trial) <= phi + kArmijo * alpha * std::min(slope, 0.0)) {
-        accepted = true;
-        break;
-      }
-      if (k == 0 && alpha == 1.0) {
-        // Second-order correction: pull the contact residual of the full step back (Maratos).
-        dy_soc = -c_trial;
-        Rt.solveInPlace(dy_soc);
-        dx_soc.noalias() = dx + Y * dy_soc;
-        rows.Apply(dx_soc, Ad_soc);
-        const double alpha_soc = FractionToBoundary(s, Ad_soc, tau, -1.0);
-        if (alpha_soc == 1.0) {
-          x_trial = x + dx_soc;
-          dp.Values(x_trial, c_trial, s_trial);
-          if ((s_trial.array() > 0.0).all() && merit(x_trial, c_trial, s_trial) <= phi + kArmijo * slope) {
-            accepted = true;
-            break;
-          }
-        }
-      }
-      alpha *= 0.5;
-    }
-    if (!accepted) {  // no step the merit function accepts
-      out.termination = Termination::kSolverFailure;
-      break;
-    }
-    x = x_trial;
-    c = c_trial;
-    s = s_trial;
-    lambda += alpha * (lambda_plus - lambda);
-    z += alpha_z * dz;
-    // Keep z within a factor of the barrier's own multipliers μ/s (Ipopt's κ_Σ safeguard).
-    for (int i = 0; i < mi; ++i) z[i] = std::clamp(z[i], mu / (1e10 * s[i]), 1e10 * mu / s[i]);
-  }
-  problem.Unpack(x.data(), out.x);
-  return out;
+  return InteriorPointSolve(problem, limits, options).Run(start, resume, state);
 }
 
 }  // namespace grasp
