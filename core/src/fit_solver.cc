@@ -33,8 +33,7 @@ SolveOutcome SolveByContactFit(GraspProblem& problem, const PalmPoint& start, co
     ++out.iterations;
     problem.JacobianValues(x.data(), values.data());
     J.setZero();
-    for (size_t e = 0; e < rows.size(); ++e)
-      if (rows[e] < m && cols[e] < n) J(rows[e], cols[e]) += values[e];
+    AddTriplets(rows, cols, values.data(), 0, J);
     const Eigen::VectorXd gradient = J.transpose() * r;
     const Eigen::MatrixXd A = J.transpose() * J;
     bool improved = false;

@@ -52,13 +52,10 @@ class DenseProblem {
   void Jacobians(const Eigen::VectorXd& x, Eigen::MatrixXd& J, Eigen::MatrixXd* A = nullptr) {
     p_.JacobianValues(x.data(), jac_values_.data());
     J.setZero();
-    if (A != nullptr) A->setZero();
-    for (size_t e = 0; e < jac_rows_.size(); ++e) {
-      if (jac_rows_[e] < me)
-        J(jac_rows_[e], jac_cols_[e]) += jac_values_[e];
-      else if (A != nullptr)
-        (*A)(jac_rows_[e] - me, jac_cols_[e]) += jac_values_[e];
-    }
+    AddTriplets(jac_rows_, jac_cols_, jac_values_.data(), 0, J);
+    if (A == nullptr) return;
+    A->setZero();
+    AddTriplets(jac_rows_, jac_cols_, jac_values_.data(), me, *A);
   }
 
   // W = Σ λ_r ∇²c_r (the objective and the dexterity rows are linear).
@@ -66,10 +63,7 @@ class DenseProblem {
     for (int r = 0; r < me; ++r) lambda_[r] = lambda[r];
     p_.HessianValues(x.data(), lambda_.data(), hess_values_.data());
     W.setZero();
-    for (size_t e = 0; e < hess_rows_.size(); ++e) {
-      W(hess_rows_[e], hess_cols_[e]) += hess_values_[e];
-      if (hess_rows_[e] != hess_cols_[e]) W(hess_cols_[e], hess_rows_[e]) += hess_values_[e];
-    }
+    AddTriplets(hess_rows_, hess_cols_, hess_values_.data(), 0, W, true);
   }
 
  private:

@@ -34,8 +34,9 @@ class Evaluator {
     if (with_jacobian && !have_jacobian_) {
       problem_.JacobianValues(x, values_.data());
       std::fill(J_.begin(), J_.end(), 0.0);
-      for (size_t e = 0; e < rows_.size(); ++e)
-        J_[static_cast<size_t>(rows_[e]) * n_ + cols_[e]] += values_[e];
+      AddTriplets(rows_, cols_, values_.data(), 0,
+                  Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+                      J_.data(), static_cast<Eigen::Index>(g_.size()), n_));
       have_jacobian_ = true;
     }
   }

@@ -4,11 +4,27 @@
 
 #include <Eigen/Core>
 #include <chrono>
+#include <vector>
 
 #include "grasp/status.h"
 #include "grasp/stop_token.h"
 
 namespace grasp {
+
+/// The one sparse-to-dense assembly of the back ends: adds each triplet (rows[e], cols[e],
+/// values[e]) whose row lies in [first_row, first_row + out.rows()) and whose column is below
+/// out.cols() to out(row − first_row, col), and with `mirror` (a lower-triangle Hessian) its
+/// off-diagonal entries to out(col, row) too. `out` is not cleared: the caller zeroes it.
+template <class Dense>
+void AddTriplets(const std::vector<int>& rows, const std::vector<int>& cols, const double* values, int first_row,
+                 Dense&& out, bool mirror = false) {
+  for (size_t e = 0; e < rows.size(); ++e) {
+    const int r = rows[e] - first_row;
+    if (r < 0 || r >= out.rows() || cols[e] >= out.cols()) continue;
+    out(r, cols[e]) += values[e];
+    if (mirror && r != cols[e]) out(cols[e], r) += values[e];
+  }
+}
 
 /// The stop conditions of one solve.
 struct SolveLimits {
