@@ -63,6 +63,14 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
     max_v_ = std::sin(0.5 * orientation_bound);
     q0_ = 7;
   }
+  AssignVariables();
+  BuildJacobianStructure();
+  BuildHessianStructure();
+}
+
+// x slots of the variables that move a targeted finger (in variable order, from q0_), and the
+// joints they drive (the dexterity rows).
+void GraspProblem::AssignVariables() {
   for (const FingerTarget& t : targets_)
     for (int v : model_.fingers()[t.finger].variables) x_of_var_[v] = 0;
   for (int v = 0; v < model_.num_variables(); ++v) {
@@ -73,9 +81,11 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
   }
   for (int i = 0; i < model_.num_joints(); ++i)
     if (x_of_var_[model_.joints()[i].variable] >= 0) dex_joints_.push_back(i);
-  const int t_index = num_x() - 1;
+}
 
-  // Jacobian structure: contact rows, the angle row, dexterity rows, step rows.
+// Jacobian structure: contact rows, the angle row, dexterity rows, step rows.
+void GraspProblem::BuildJacobianStructure() {
+  const int t_index = num_x() - 1;
   for (int k = 0; k < num_targets(); ++k) {
     for (int a = 0; a < 3; ++a) {
       jac_rows_.push_back(3 * k + a);
@@ -114,9 +124,11 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
     jac_rows_.push_back(first_step_row() + r);
     jac_cols_.push_back(q0_ + r / 2);
   }
+}
 
-  // Hessian structure: pairs of active variables that move the same targeted finger; with a free
-  // orientation also the rotation parameters among themselves and with those variables, and u.
+// Hessian structure: pairs of active variables that move the same targeted finger; with a free
+// orientation also the rotation parameters among themselves and with those variables, and u.
+void GraspProblem::BuildHessianStructure() {
   hess_index_ = Eigen::MatrixXi::Constant(num_x(), num_x(), -1);
   x_last_.resize(num_x() - 4);
   const auto add = [&](int a, int b) {

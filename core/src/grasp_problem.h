@@ -82,6 +82,9 @@ class GraspProblem {
   /// Σ multiplier · ∂p_LT/∂θ over target k's chain joints driven by `variable` (after Update).
   [[nodiscard]] Eigen::Vector3d VariableColumn(int k, int variable) const;
   int first_dexterity_row() const { return num_equalities(); }
+  void AssignVariables();
+  void BuildJacobianStructure();
+  void BuildHessianStructure();
   int first_step_row() const { return num_equalities() + 2 * static_cast<int>(dex_joints_.size()); }
 
   const HandModel& model_;

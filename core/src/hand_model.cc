@@ -49,6 +49,131 @@ void ValidateJoint(const Joint& j, int index, int num_joints) {
                         << "]");
 }
 
+// Validates every joint, normalises its axis; returns the index of each joint name.
+std::unordered_map<std::string, int> ValidateJoints(std::vector<Joint>& joints) {
+  const int n = static_cast<int>(joints.size());
+  std::unordered_map<std::string, int> joint_index;
+  for (int i = 0; i < n; ++i) {
+    Joint& j = joints[i];
+    ValidateJoint(j, i, n);
+    GRASP_CHECK_ARG(joint_index.emplace(j.name, i).second, "joint '" << j.name << "': duplicate name");
+    j.axis_J.normalize();
+  }
+  return joint_index;
+}
+
+// The direct couplings θ_j = mult_j · θ_source_j + off_j (source −1: independent), at most one per joint.
+struct DirectCouplings {
+  std::vector<int> source;
+  std::vector<double> mult, off;
+};
+
+DirectCouplings ReadCouplings(const std::vector<JointCoupling>& couplings,
+                              const std::unordered_map<std::string, int>& joint_index, int n) {
+  DirectCouplings d{std::vector<int>(n, -1), std::vector<double>(n, 1.0), std::vector<double>(n, 0.0)};
+  for (const JointCoupling& c : couplings) {
+    const std::string where = "coupling of joint '" + c.joint + "'";
+    const auto jt = joint_index.find(c.joint);
+    GRASP_CHECK_ARG(jt != joint_index.end(), where << ": no movable joint of that name in a finger");
+    const auto st = joint_index.find(c.source_joint);
+    GRASP_CHECK_ARG(st != joint_index.end(),
+                    where << ": source joint '" << c.source_joint << "' is not a movable finger joint");
+    GRASP_CHECK_ARG(jt->second != st->second, where << ": a joint cannot follow itself");
+    GRASP_CHECK_ARG(std::isfinite(c.multiplier) && c.multiplier != 0.0,
+                    where << ": expected a finite non-zero multiplier, got " << c.multiplier);
+    GRASP_CHECK_ARG(std::isfinite(c.offset), where << ": expected a finite offset, got " << c.offset);
+    GRASP_CHECK_ARG(d.source[jt->second] < 0, where << ": the joint is coupled twice");
+    d.source[jt->second] = st->second;
+    d.mult[jt->second] = c.multiplier;
+    d.off[jt->second] = c.offset;
+  }
+  return d;
+}
+
+// Resolves chains of couplings to their independent root: sets each joint's multiplier, offset
+// and variable; returns the independent joint of each variable.
+std::vector<int> ResolveCouplings(std::vector<Joint>& joints, const DirectCouplings& d) {
+  const int n = static_cast<int>(joints.size());
+  std::vector<int> root(n, -1);
+  for (int i = 0; i < n; ++i) {
+    double a = 1.0, b = 0.0;
+    int k = i, steps = 0;
+    while (d.source[k] >= 0) {
+      GRASP_CHECK_ARG(++steps <= n, "coupling of joint '" << joints[i].name << "': the couplings form a cycle");
+      b = a * d.off[k] + b;  // θ_k = m_k θ_s + o_k; θ_i = a θ_k + b
+      a = a * d.mult[k];
+      k = d.source[k];
+    }
+    // The composed coupling over the source's whole range must stay finite (multipliers multiply).
+    const double from = a * joints[k].lower + b, to = a * joints[k].upper + b;
+    GRASP_CHECK_ARG(std::abs(from) <= kMaxJointValue && std::abs(to) <= kMaxJointValue,
+                    "coupling of joint '" << joints[i].name << "': theta = " << a << " * theta('" << joints[k].name
+                                          << "') + " << b << " leaves +-" << kMaxJointValue
+                                          << " over the source's range");
+    root[i] = k;
+    joints[i].multiplier = a;
+    joints[i].offset = b;
+  }
+  std::vector<int> variable_joint, variable_of_root(n, -1);
+  for (int i = 0; i < n; ++i) {
+    if (root[i] == i) {
+      variable_of_root[i] = static_cast<int>(variable_joint.size());
+      variable_joint.push_back(i);
+    }
+  }
+  for (int i = 0; i < n; ++i) joints[i].variable = variable_of_root[root[i]];
+  return variable_joint;
+}
+
+// Validates the fingers and fills in each chain (palm first) and its variables; returns the
+// longest chain.
+int BuildFingers(std::vector<Finger>& fingers, const std::vector<Joint>& joints) {
+  const int n = static_cast<int>(joints.size());
+  int longest = 0;
+  std::unordered_map<std::string, int> finger_names;
+  for (Finger& f : fingers) {
+    GRASP_CHECK_ARG(!f.name.empty(), "finger: expected a name, got an empty one");
+    GRASP_CHECK_ARG(finger_names.emplace(f.name, 0).second, "finger '" << f.name << "': duplicate name");
+    GRASP_CHECK_ARG(f.chain.size() == 1 && f.chain[0] >= 0 && f.chain[0] < n,
+                    "finger '" << f.name << "': expected the index of its last movable joint");
+    GRASP_CHECK_ARG(f.p_ET.allFinite(), "finger '" << f.name << "': tip offset has a non-finite number");
+    GRASP_CHECK_ARG(Bounded(f.p_ET), "finger '" << f.name << "': tip offset more than " << kMaxLength
+                                                << " m away, got (" << f.p_ET.transpose() << ")");
+    std::vector<int> chain;
+    for (int j = f.chain[0]; j >= 0; j = joints[j].parent) chain.push_back(j);
+    std::reverse(chain.begin(), chain.end());
+    f.chain = chain;
+    f.variables.clear();
+    for (int j : chain) f.variables.push_back(joints[j].variable);
+    std::sort(f.variables.begin(), f.variables.end());
+    f.variables.erase(std::unique(f.variables.begin(), f.variables.end()), f.variables.end());
+    longest = std::max(longest, static_cast<int>(chain.size()));
+  }
+  return longest;
+}
+
+// The mean straight finger length L_R (the polyline through the joint origins to the tip at θ = 0)
+// and the longest reach (straight length plus prismatic travel).
+std::pair<double, double> FingerLengths(const std::vector<Finger>& fingers, const std::vector<Joint>& joints) {
+  double total = 0.0, longest = 0.0;
+  for (const Finger& f : fingers) {
+    Eigen::Isometry3d X_LE = Eigen::Isometry3d::Identity();
+    Eigen::Vector3d previous = Eigen::Vector3d::Zero();
+    double length = 0.0;
+    for (size_t c = 0; c < f.chain.size(); ++c) {
+      X_LE = X_LE * joints[f.chain[c]].X_AJ;
+      if (c > 0) length += (X_LE.translation() - previous).norm();
+      previous = X_LE.translation();
+    }
+    length += (X_LE * f.p_ET - previous).norm();
+    total += length;
+    for (int j : f.chain)
+      if (joints[j].type == JointType::kPrismatic) length += joints[j].upper - joints[j].lower;
+    longest = std::max(longest, length);
+  }
+  return {total / static_cast<double>(fingers.size()), longest};
+}
+
 }  // namespace
 
 std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
@@ -60,112 +185,19 @@ std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
                   "hand '" << spec.id << "': palm_frame is not a finite rigid transform");
   GRASP_CHECK_ARG(Bounded(spec.X_LF.translation()),
                   "hand '" << spec.id << "': palm_frame origin more than " << kMaxLength << " m away");
-
-  const int n = static_cast<int>(spec.joints.size());
-  std::unordered_map<std::string, int> joint_index;
-  for (int i = 0; i < n; ++i) {
-    Joint& j = spec.joints[i];
-    ValidateJoint(j, i, n);
-    GRASP_CHECK_ARG(joint_index.emplace(j.name, i).second, "joint '" << j.name << "': duplicate name");
-    j.axis_J.normalize();
-  }
-
-  // Couplings: at most one per joint; resolve chains of couplings to their independent root.
-  std::vector<int> source(n, -1);
-  std::vector<double> mult(n, 1.0), off(n, 0.0);
-  for (const JointCoupling& c : spec.couplings) {
-    const std::string where = "coupling of joint '" + c.joint + "'";
-    const auto jt = joint_index.find(c.joint);
-    GRASP_CHECK_ARG(jt != joint_index.end(), where << ": no movable joint of that name in a finger");
-    const auto st = joint_index.find(c.source_joint);
-    GRASP_CHECK_ARG(st != joint_index.end(),
-                    where << ": source joint '" << c.source_joint << "' is not a movable finger joint");
-    GRASP_CHECK_ARG(jt->second != st->second, where << ": a joint cannot follow itself");
-    GRASP_CHECK_ARG(std::isfinite(c.multiplier) && c.multiplier != 0.0,
-                    where << ": expected a finite non-zero multiplier, got " << c.multiplier);
-    GRASP_CHECK_ARG(std::isfinite(c.offset), where << ": expected a finite offset, got " << c.offset);
-    GRASP_CHECK_ARG(source[jt->second] < 0, where << ": the joint is coupled twice");
-    source[jt->second] = st->second;
-    mult[jt->second] = c.multiplier;
-    off[jt->second] = c.offset;
-  }
-
+  const std::unordered_map<std::string, int> joint_index = ValidateJoints(spec.joints);
+  const DirectCouplings couplings =
+      ReadCouplings(spec.couplings, joint_index, static_cast<int>(spec.joints.size()));
   auto model = std::shared_ptr<HandModel>(new HandModel());
-  std::vector<int> root(n, -1);
-  for (int i = 0; i < n; ++i) {
-    double a = 1.0, b = 0.0;
-    int k = i, steps = 0;
-    while (source[k] >= 0) {
-      GRASP_CHECK_ARG(++steps <= n,
-                      "coupling of joint '" << spec.joints[i].name << "': the couplings form a cycle");
-      b = a * off[k] + b;  // θ_k = m_k θ_s + o_k; θ_i = a θ_k + b
-      a = a * mult[k];
-      k = source[k];
-    }
-    // The composed coupling over the source's whole range must stay finite (multipliers multiply).
-    const double from = a * spec.joints[k].lower + b, to = a * spec.joints[k].upper + b;
-    GRASP_CHECK_ARG(std::abs(from) <= kMaxJointValue && std::abs(to) <= kMaxJointValue,
-                    "coupling of joint '" << spec.joints[i].name << "': theta = " << a << " * theta('"
-                                          << spec.joints[k].name << "') + " << b << " leaves +-" << kMaxJointValue
-                                          << " over the source's range");
-    root[i] = k;
-    spec.joints[i].multiplier = a;
-    spec.joints[i].offset = b;
-  }
-  std::vector<int> variable_of_root(n, -1);
-  for (int i = 0; i < n; ++i) {
-    if (root[i] == i) {
-      variable_of_root[i] = static_cast<int>(model->variable_joint_.size());
-      model->variable_joint_.push_back(i);
-    }
-  }
-  for (int i = 0; i < n; ++i) spec.joints[i].variable = variable_of_root[root[i]];
-
-  // Fingers.
-  std::unordered_map<std::string, int> finger_names;
-  for (Finger& f : spec.fingers) {
-    GRASP_CHECK_ARG(!f.name.empty(), "finger: expected a name, got an empty one");
-    GRASP_CHECK_ARG(finger_names.emplace(f.name, 0).second, "finger '" << f.name << "': duplicate name");
-    GRASP_CHECK_ARG(f.chain.size() == 1 && f.chain[0] >= 0 && f.chain[0] < n,
-                    "finger '" << f.name << "': expected the index of its last movable joint");
-    GRASP_CHECK_ARG(f.p_ET.allFinite(), "finger '" << f.name << "': tip offset has a non-finite number");
-    GRASP_CHECK_ARG(Bounded(f.p_ET), "finger '" << f.name << "': tip offset more than " << kMaxLength
-                                                << " m away, got (" << f.p_ET.transpose() << ")");
-    std::vector<int> chain;
-    for (int j = f.chain[0]; j >= 0; j = spec.joints[j].parent) chain.push_back(j);
-    std::reverse(chain.begin(), chain.end());
-    f.chain = chain;
-    f.variables.clear();
-    for (int j : chain) f.variables.push_back(spec.joints[j].variable);
-    std::sort(f.variables.begin(), f.variables.end());
-    f.variables.erase(std::unique(f.variables.begin(), f.variables.end()), f.variables.end());
-    model->max_chain_length_ = std::max(model->max_chain_length_, static_cast<int>(chain.size()));
-  }
-
-  // Straight finger length L_R: polyline through the joint origins to the tip at θ = 0.
-  double total = 0.0, longest = 0.0;
-  for (const Finger& f : spec.fingers) {
-    Eigen::Isometry3d X_LE = Eigen::Isometry3d::Identity();
-    Eigen::Vector3d previous = Eigen::Vector3d::Zero();
-    double length = 0.0;
-    for (size_t c = 0; c < f.chain.size(); ++c) {
-      X_LE = X_LE * spec.joints[f.chain[c]].X_AJ;
-      if (c > 0) length += (X_LE.translation() - previous).norm();
-      previous = X_LE.translation();
-    }
-    length += (X_LE * f.p_ET - previous).norm();
-    total += length;
-    for (int j : f.chain)
-      if (spec.joints[j].type == JointType::kPrismatic) length += spec.joints[j].upper - spec.joints[j].lower;
-    longest = std::max(longest, length);
-  }
-
+  model->variable_joint_ = ResolveCouplings(spec.joints, couplings);
+  model->max_chain_length_ = BuildFingers(spec.fingers, spec.joints);
+  const auto [straight, longest] = FingerLengths(spec.fingers, spec.joints);
   model->id_ = std::move(spec.id);
   model->palm_link_ = std::move(spec.palm_link);
   model->joints_ = std::move(spec.joints);
   model->fingers_ = std::move(spec.fingers);
   model->X_LF_ = spec.X_LF;
-  model->straight_finger_length_ = total / static_cast<double>(model->fingers_.size());
+  model->straight_finger_length_ = straight;
   model->characteristic_length_ = longest;
   GRASP_CHECK_ARG(longest > 0.0, "hand '" << model->id_ << "': fingers have zero length and no travel");
   return model;

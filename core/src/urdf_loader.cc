@@ -499,41 +499,49 @@ const char* JointTypeName(int type) {
 
 }  // namespace
 
-HandModelPtr LoadHand(const HandDescription& d) {
-  GRASP_CHECK_ARG(!d.id.empty(), "id: expected a hand id, got an empty one");
-  GRASP_CHECK_ARG(!d.urdf.empty(), "urdf: expected URDF XML text, got an empty string");
-  GRASP_CHECK_ARG(!d.fingers.empty(), "fingers: expected at least one finger, got none");
-  const urdf::ModelInterfaceSharedPtr urdf = ParseUrdf(d.urdf);
-  GRASP_CHECK_ARG(urdf->getLink(d.palm_link) != nullptr,
-                  "palm_link: no link '" << d.palm_link << "' in robot '" << urdf->getName() << "'");
+namespace {
 
-  HandModelSpec spec;
-  spec.id = d.id;
-  spec.palm_link = d.palm_link;
-  spec.X_LF = d.palm_frame;
-  std::unordered_map<std::string, int> joint_index;
-  std::vector<std::pair<std::string, urdf::JointMimicSharedPtr>> mimics;
+// The HandModelSpec of a HandDescription, built finger by finger from its parsed URDF.
+class SpecFromUrdf {
+ public:
+  SpecFromUrdf(const HandDescription& d, const urdf::ModelInterface& urdf) : d_(d), urdf_(urdf) {
+    spec_.id = d.id;
+    spec_.palm_link = d.palm_link;
+    spec_.X_LF = d.palm_frame;
+  }
 
-  for (size_t fi = 0; fi < d.fingers.size(); ++fi) {
-    const FingerDescription& fd = d.fingers[fi];
-    const std::string where = "fingers[" + std::to_string(fi) + "] ('" + fd.name + "')";
-    GRASP_CHECK_ARG(urdf->getLink(fd.tip_link) != nullptr,
-                    where << ".tip_link: no link '" << fd.tip_link << "' in the URDF");
-    // Walk from the tip up to the palm link.
+  HandModelSpec Build() {
+    for (size_t fi = 0; fi < d_.fingers.size(); ++fi) AddFinger(fi);
+    ApplyLimitOverrides();
+    AddCouplings();
+    return std::move(spec_);
+  }
+
+ private:
+  // The joints from the palm link down to finger fi's tip link, palm first.
+  std::vector<urdf::JointSharedPtr> PathFromPalm(const FingerDescription& fd, const std::string& where) const {
+    GRASP_CHECK_ARG(urdf_.getLink(fd.tip_link) != nullptr, where << ".tip_link: no link '" << fd.tip_link << "' in the URDF");
     // (CheckTree made the links a tree; the bound on the steps keeps the walk finite regardless.)
     std::vector<urdf::JointSharedPtr> path;
-    for (urdf::LinkConstSharedPtr link = urdf->getLink(fd.tip_link); link->name != d.palm_link;
+    for (urdf::LinkConstSharedPtr link = urdf_.getLink(fd.tip_link); link->name != d_.palm_link;
          link = link->getParent()) {
       GRASP_CHECK_ARG(
-          link->parent_joint != nullptr && link->getParent() != nullptr && path.size() < urdf->links_.size(),
-          where << ".tip_link: link '" << fd.tip_link << "' is not below palm link '" << d.palm_link << "'");
+          link->parent_joint != nullptr && link->getParent() != nullptr && path.size() < urdf_.links_.size(),
+          where << ".tip_link: link '" << fd.tip_link << "' is not below palm link '" << d_.palm_link << "'");
       path.push_back(link->parent_joint);
     }
     std::reverse(path.begin(), path.end());
+    return path;
+  }
 
+  // Finger fi: its movable joints (fixed joints folded into the next one's origin, joints shared
+  // with an earlier finger reused) and its fingertip.
+  void AddFinger(size_t fi) {
+    const FingerDescription& fd = d_.fingers[fi];
+    const std::string where = "fingers[" + std::to_string(fi) + "] ('" + fd.name + "')";
     int parent = -1;
     Eigen::Isometry3d X_fixed = Eigen::Isometry3d::Identity();  // since the last movable joint
-    for (const urdf::JointSharedPtr& uj : path) {
+    for (const urdf::JointSharedPtr& uj : PathFromPalm(fd, where)) {
       CheckNumbers(*uj);
       const Eigen::Isometry3d X = ToIsometry(uj->parent_to_joint_origin_transform);
       GRASP_CHECK_ARG(X.matrix().allFinite(), "joint '" << uj->name << "': origin is not a finite pose");
@@ -546,78 +554,105 @@ HandModelPtr LoadHand(const HandDescription& d) {
           "joint '" << uj->name << "' on " << where << ": expected a revolute or prismatic joint, got "
                     << JointTypeName(uj->type)
                     << (uj->type == urdf::Joint::CONTINUOUS ? " (no limits, so no dexterity)" : ""));
-      GRASP_CHECK_ARG(uj->limits != nullptr,
-                      "joint '" << uj->name << "': expected <limit lower upper>, got none");
-      const auto found = joint_index.find(uj->name);
-      if (found != joint_index.end()) {  // a joint shared with an earlier finger
+      GRASP_CHECK_ARG(uj->limits != nullptr, "joint '" << uj->name << "': expected <limit lower upper>, got none");
+      const auto found = joint_index_.find(uj->name);
+      if (found != joint_index_.end()) {  // a joint shared with an earlier finger
         parent = found->second;
         X_fixed = Eigen::Isometry3d::Identity();
         continue;
       }
-      Joint j;
-      j.name = uj->name;
-      j.type = uj->type == urdf::Joint::REVOLUTE ? JointType::kRevolute : JointType::kPrismatic;
-      j.parent = parent;
-      j.X_AJ = X_fixed * X;
-      j.axis_J << uj->axis.x, uj->axis.y, uj->axis.z;
-      j.lower = uj->limits->lower;
-      j.upper = uj->limits->upper;
-      parent = static_cast<int>(spec.joints.size());
-      joint_index.emplace(j.name, parent);
-      spec.joints.push_back(j);
-      if (uj->mimic != nullptr) mimics.emplace_back(uj->name, uj->mimic);
+      parent = AddJoint(*uj, parent, X_fixed * X);
       X_fixed = Eigen::Isometry3d::Identity();
     }
-    GRASP_CHECK_ARG(parent >= 0, where << ": no revolute or prismatic joint between palm link '"
-                                       << d.palm_link << "' and tip link '" << fd.tip_link << "'");
+    GRASP_CHECK_ARG(parent >= 0, where << ": no revolute or prismatic joint between palm link '" << d_.palm_link
+                                       << "' and tip link '" << fd.tip_link << "'");
     GRASP_CHECK_ARG(fd.tip_offset.allFinite(), where << ".tip_offset: not finite");
     Finger f;
     f.name = fd.name;
     f.chain = {parent};
     f.p_ET = X_fixed * fd.tip_offset;
-    spec.fingers.push_back(f);
+    spec_.fingers.push_back(f);
   }
 
-  for (size_t i = 0; i < d.joint_limits.size(); ++i) {
-    const JointLimitOverride& o = d.joint_limits[i];
-    const auto it = joint_index.find(o.joint);
-    GRASP_CHECK_ARG(it != joint_index.end(), "joint_limits[" << i << "].joint: '" << o.joint
-                                                             << "' is not a movable joint of any finger");
-    GRASP_CHECK_ARG(std::isfinite(o.lower) && std::isfinite(o.upper) && o.lower < o.upper,
-                    "joint_limits[" << i << "]: expected finite lower < upper, got [" << o.lower << ", "
-                                    << o.upper << "]");
-    spec.joints[it->second].lower = o.lower;
-    spec.joints[it->second].upper = o.upper;
-  }
-  for (const Joint& j : spec.joints) {
-    const bool overridden = std::any_of(d.joint_limits.begin(), d.joint_limits.end(),
-                                        [&](const JointLimitOverride& o) { return o.joint == j.name; });
-    GRASP_CHECK_ARG(overridden || j.lower < j.upper,
-                    "joint '" << j.name << "': expected <limit lower> below upper, got lower=" << j.lower
-                              << " upper=" << j.upper);
+  // A movable joint (revolute or prismatic, with limits) below `parent`; returns its index.
+  int AddJoint(const urdf::Joint& uj, int parent, const Eigen::Isometry3d& X_AJ) {
+    Joint j;
+    j.name = uj.name;
+    j.type = uj.type == urdf::Joint::REVOLUTE ? JointType::kRevolute : JointType::kPrismatic;
+    j.parent = parent;
+    j.X_AJ = X_AJ;
+    j.axis_J << uj.axis.x, uj.axis.y, uj.axis.z;
+    j.lower = uj.limits->lower;
+    j.upper = uj.limits->upper;
+    const int index = static_cast<int>(spec_.joints.size());
+    joint_index_.emplace(j.name, index);
+    spec_.joints.push_back(j);
+    if (uj.mimic != nullptr) mimics_.emplace_back(uj.name, uj.mimic);
+    return index;
   }
 
-  for (size_t i = 0; i < d.couplings.size(); ++i) {
-    GRASP_CHECK_ARG(joint_index.count(d.couplings[i].joint) > 0,
-                    "couplings[" << i << "].joint: '" << d.couplings[i].joint
-                                 << "' is not a movable joint of any finger");
-    GRASP_CHECK_ARG(joint_index.count(d.couplings[i].source_joint) > 0,
-                    "couplings[" << i << "].source_joint: '" << d.couplings[i].source_joint
-                                 << "' is not a movable joint of any finger");
-    spec.couplings.push_back(d.couplings[i]);
+  // joint_limits replace the URDF's; a URDF limit pair not replaced must be ordered.
+  void ApplyLimitOverrides() {
+    for (size_t i = 0; i < d_.joint_limits.size(); ++i) {
+      const JointLimitOverride& o = d_.joint_limits[i];
+      const auto it = joint_index_.find(o.joint);
+      GRASP_CHECK_ARG(it != joint_index_.end(),
+                      "joint_limits[" << i << "].joint: '" << o.joint << "' is not a movable joint of any finger");
+      GRASP_CHECK_ARG(std::isfinite(o.lower) && std::isfinite(o.upper) && o.lower < o.upper,
+                      "joint_limits[" << i << "]: expected finite lower < upper, got [" << o.lower << ", " << o.upper
+                                      << "]");
+      spec_.joints[it->second].lower = o.lower;
+      spec_.joints[it->second].upper = o.upper;
+    }
+    for (const Joint& j : spec_.joints) {
+      const bool overridden = std::any_of(d_.joint_limits.begin(), d_.joint_limits.end(),
+                                          [&](const JointLimitOverride& o) { return o.joint == j.name; });
+      GRASP_CHECK_ARG(overridden || j.lower < j.upper, "joint '" << j.name << "': expected <limit lower> below upper, got lower="
+                                                                 << j.lower << " upper=" << j.upper);
+    }
   }
-  for (const auto& entry : mimics) {
-    const std::string& name = entry.first;  // no structured binding: Clang 14 cannot capture one
-    const auto& mimic = entry.second;
-    const bool overridden = std::any_of(d.couplings.begin(), d.couplings.end(),
-                                        [&](const JointCoupling& c) { return c.joint == name; });
-    if (overridden) continue;
-    GRASP_CHECK_ARG(joint_index.count(mimic->joint_name) > 0,
-                    "joint '" << name << "': <mimic joint='" << mimic->joint_name
-                              << "'> names no movable joint of any finger");
-    spec.couplings.push_back({name, mimic->joint_name, mimic->multiplier, mimic->offset});
+
+  // The description's couplings, then the URDF's <mimic> of every joint they do not name.
+  void AddCouplings() {
+    for (size_t i = 0; i < d_.couplings.size(); ++i) {
+      GRASP_CHECK_ARG(joint_index_.count(d_.couplings[i].joint) > 0,
+                      "couplings[" << i << "].joint: '" << d_.couplings[i].joint
+                                   << "' is not a movable joint of any finger");
+      GRASP_CHECK_ARG(joint_index_.count(d_.couplings[i].source_joint) > 0,
+                      "couplings[" << i << "].source_joint: '" << d_.couplings[i].source_joint
+                                   << "' is not a movable joint of any finger");
+      spec_.couplings.push_back(d_.couplings[i]);
+    }
+    for (const auto& entry : mimics_) {
+      const std::string& name = entry.first;  // no structured binding: Clang 14 cannot capture one
+      const auto& mimic = entry.second;
+      const bool overridden = std::any_of(d_.couplings.begin(), d_.couplings.end(),
+                                          [&](const JointCoupling& c) { return c.joint == name; });
+      if (overridden) continue;
+      GRASP_CHECK_ARG(joint_index_.count(mimic->joint_name) > 0,
+                      "joint '" << name << "': <mimic joint='" << mimic->joint_name
+                                << "'> names no movable joint of any finger");
+      spec_.couplings.push_back({name, mimic->joint_name, mimic->multiplier, mimic->offset});
+    }
   }
-  return HandModel::Create(std::move(spec));
+
+  const HandDescription& d_;
+  const urdf::ModelInterface& urdf_;
+  HandModelSpec spec_;
+  std::unordered_map<std::string, int> joint_index_;
+  std::vector<std::pair<std::string, urdf::JointMimicSharedPtr>> mimics_;
+};
+
+}  // namespace
+
+HandModelPtr LoadHand(const HandDescription& d) {
+  GRASP_CHECK_ARG(!d.id.empty(), "id: expected a hand id, got an empty one");
+  GRASP_CHECK_ARG(!d.urdf.empty(), "urdf: expected URDF XML text, got an empty string");
+  GRASP_CHECK_ARG(!d.fingers.empty(), "fingers: expected at least one finger, got none");
+  const urdf::ModelInterfaceSharedPtr urdf = ParseUrdf(d.urdf);
+  GRASP_CHECK_ARG(urdf->getLink(d.palm_link) != nullptr,
+                  "palm_link: no link '" << d.palm_link << "' in robot '" << urdf->getName() << "'");
+  return HandModel::Create(SpecFromUrdf(d, *urdf).Build());
 }
 
 }  // namespace grasp
