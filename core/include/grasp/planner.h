@@ -116,7 +116,7 @@ struct FingerOutcome {
 struct SolveStats {
   std::string solver;  ///< "interior-point", "ipopt", "slsqp", "penalty" or "contact-fit"
   int iterations = 0;  ///< summed over starts
-  int starts = 0;      ///< starts run
+  int starts = 0;      ///< every start run (may exceed num_starts: see SolveStats.starts in the proto)
   std::chrono::nanoseconds solve_time{0};
   double scale = 0.0;  ///< k used
 };
