@@ -422,7 +422,7 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
       contact_of_finger[f] = i;
       targets.push_back({f, FromProto(request.contacts(i).position())});
     }
-    const IkResult ik = SolveFingerIk(hand, X_WL, targets, hand.RestVariables());
+    const IkResult ik = SolveFingerIk(hand, X_WL, targets, IkSeed(hand, targets));
     residual = ik.residual;
     theta = hand.JointPositions(ik.q);
   }

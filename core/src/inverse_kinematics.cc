@@ -111,6 +111,17 @@ void UnwindRevolutes(const HandModel& model, const Eigen::VectorXd& lo, const Ei
 
 }  // namespace
 
+Eigen::VectorXd IkSeed(const HandModel& model, const std::vector<FingerTarget>& targets) {
+  Eigen::VectorXd seed = model.MidRangeVariables();
+  const Eigen::VectorXd rest = model.RestVariables();
+  for (const FingerTarget& t : targets) {
+    GRASP_CHECK_ARG(t.finger >= 0 && t.finger < static_cast<int>(model.fingers().size()),
+                    "finger index " << t.finger << " out of range");
+    for (int v : model.fingers()[t.finger].variables) seed[v] = rest[v];
+  }
+  return seed;
+}
+
 IkResult SolveFingerIk(const HandModel& model, const Eigen::Isometry3d& X_WL,
                        const std::vector<FingerTarget>& targets, const Eigen::VectorXd& q_seed,
                        const IkOptions& options) {

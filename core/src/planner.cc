@@ -266,7 +266,7 @@ class MultiStartSearch {
         model_(spec.model),
         stats_(stats),
         penalty_(spec.backend == Backend::kPenalty),
-        q_rest_(model_.RestVariables()),
+        q_seed_(IkSeed(model_, spec.targets)),
         random_(spec.options.seed),
         q_ref_(StepReference(spec.options)),
         fit_(!penalty_ && FixesPosture(model_, spec.targets, !penalty_ && spec.orientation_bound > 0.0)),
@@ -306,7 +306,7 @@ class MultiStartSearch {
       start.rotation = problem_.WithinBound(start.rotation);
     } else {
       Eigen::Isometry3d X_WL = spec_.X_WL_start;
-      Eigen::VectorXd seed = q_rest_;
+      Eigen::VectorXd seed = q_seed_;
       if (s > 0) {
         if (s % 2 == 1) MovePalm(X_WL, start);
         for (int v = 0; v < model_.num_variables(); ++v)
@@ -436,7 +436,7 @@ class MultiStartSearch {
   const HandModel& model_;
   SolveStats& stats_;
   const bool penalty_;
-  const Eigen::VectorXd q_rest_;
+  const Eigen::VectorXd q_seed_;  // IkSeed: the contacting fingers at rest, the others at mid-range
   Eigen::VectorXd lo_, hi_;
   Random random_;
   const Eigen::VectorXd* q_ref_;  // the step bound's reference (streams), or null
@@ -516,7 +516,7 @@ PlanContext MakeContext(const HandModel& model, const PlanRequest& request, Cloc
     points.push_back(c.p_WC);
   }
   p.mapping = MapHumanToRobot(model, points, request.human, options.scale);
-  p.start_ik = SolveFingerIk(model, p.mapping.X_WL, p.targets, model.RestVariables());
+  p.start_ik = SolveFingerIk(model, p.mapping.X_WL, p.targets, IkSeed(model, p.targets));
   p.primary = PrimaryBackend(options.solver);
   p.num_starts = StartsFor(options, p.primary);
   p.free = options.orientation == Orientation::kFree && options.max_orientation_change > 0.0;

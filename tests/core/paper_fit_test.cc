@@ -31,6 +31,7 @@
 #include "grasp/dexterity.h"
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
+#include "grasp/planner.h"
 
 namespace grasp {
 namespace {
@@ -251,6 +252,29 @@ TEST(PaperGeometry, PrintedOptimumIsNotAMaximumOfTheFittedHand) {
             << "/200 palm positions 0.1 mm away keep every contact, the best DXT among them " << best << "\n";
   EXPECT_GT(on_contacts, 0);
   EXPECT_GT(best, printed + 1e-5);
+}
+
+// The rest posture seeds only the contacting fingers' IK: a finger without a contact is at
+// mid-range (its most dexterous posture) at the start and in the answer, as on every other hand.
+TEST(PaperGeometry, FingerWithoutContactIsAtMidRangeNotAtRest) {
+  const HandModelPtr hand = MakeBh3PaperHand();
+  const Eigen::Vector3d centre(kStartPalm.x(), 0.0629310681, 0.040);
+  PlanRequest request;
+  request.contacts = {{"thumb", centre + kRadius * Eigen::Vector3d(0.0, -1.0, 0.0), {}},
+                      {"index", centre + kRadius * Eigen::Vector3d(std::cos(150.0 * kDeg), std::sin(150.0 * kDeg), 0.0), {}}};
+  request.human.X_WH.linear() << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+  request.human.X_WH.translation() = Eigen::Vector3d(0.0475, -0.0128448, -0.0067);
+  request.options.scale = 1.2;
+  const PlanResult r = PlanGrasp(*hand, request);
+  EXPECT_EQ(r.status, PlanStatus::kOptimal) << r.message;
+  for (const char* joint : {"middle_lateral", "middle_flex1", "middle_flex2"}) {
+    EXPECT_EQ(r.theta_initial[hand->FindJoint(joint)], 0.0) << joint;
+    EXPECT_EQ(r.theta[hand->FindJoint(joint)], 0.0) << joint;
+  }
+  // The contacting fingers' start IK began at rest: the index on the printed start's branch
+  // (distal flexion positive, towards the thumb), the thumb on its own (negative).
+  EXPECT_GT(r.theta_initial[hand->FindJoint("index_flex2")], 0.0);
+  EXPECT_LT(r.theta_initial[hand->FindJoint("thumb_flex2")], 0.0);
 }
 
 }  // namespace

@@ -29,6 +29,11 @@ struct IkResult {
   bool within_limits = false;         ///< every joint within its limits
 };
 
+/// Where the IK of the targeted fingers begins: their variables at the hand's rest posture
+/// (HandModel::RestVariables), every other variable at mid-range, where a finger without a contact
+/// is most dexterous.
+[[nodiscard]] Eigen::VectorXd IkSeed(const HandModel& model, const std::vector<FingerTarget>& targets);
+
 /// Solves for the variables of the targeted fingers with the palm link at X_WL, starting from
 /// q_seed (size num_variables); other variables keep their seed value. First within the joint
 /// limits (projected Levenberg–Marquardt); if some contact cannot be reached that way, again
