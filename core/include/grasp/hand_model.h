@@ -119,7 +119,8 @@ class HandModel {
   /// q at which every independent joint sits at the middle of its range.
   [[nodiscard]] Eigen::VectorXd MidRangeVariables() const;
   /// q of the hand's rest posture: each independent joint's `rest`, or its mid-range. The IK that
-  /// puts the fingertips on the contacts at the mapped palm (the initial posture) starts here.
+  /// puts the fingertips on the contacts at the mapped palm (the initial posture) starts here for
+  /// the contacting fingers (IkSeed in inverse_kinematics.h).
   [[nodiscard]] Eigen::VectorXd RestVariables() const;
   /// Lower and upper bounds on q implied by every joint driven by each variable (intersection).
   /// A variable whose coupled joints cannot all be within limits gets lower > upper.
