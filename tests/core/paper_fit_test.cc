@@ -158,11 +158,22 @@ TEST(PaperGeometry, PrintedAnglesFixOneExactGeometry) {
   EXPECT_GE(dxt(-3.79, 15.2), 0.75062 - 1e-4);
 }
 
+// A start in the box of plausible hands (every start of the seeded test above ends on one geometry).
+Params PlausibleStart() {
+  Params p;
+  p << 0.06, -0.04, -0.03, 0.07, 0.08, 0.07, 0.08, 0.0, 0.03, -0.1;
+  return p;
+}
+
+// The contact at `deg` about +z on the sphere's great circle z = 40 mm.
+Eigen::Vector3d ContactAt(const Eigen::Vector3d& centre, double deg) {
+  return centre + kRadius * Eigen::Vector3d(std::cos(deg * kDeg), std::sin(deg * kDeg), 0.0);
+}
+
 TEST(PaperGeometry, BuiltInHandIsTheFittedGeometry) {
   // The built-in "bh3-paper" carries the fitted numbers: roots, links and lateral offsets agree with
   // a fit from a plausible start to well below the printed digits' precision.
-  Params p;
-  p << 0.06, -0.04, -0.03, 0.07, 0.08, 0.07, 0.08, 0.0, 0.03, -0.1;
+  Params p = PlausibleStart();
   ASSERT_LT(Fit(p), 1e-12);
   const HandModelPtr hand = MakeBh3PaperHand();
   ASSERT_EQ(hand->id(), "bh3-paper");
@@ -202,15 +213,13 @@ TEST(PaperGeometry, BuiltInHandIsTheFittedGeometry) {
 // printed optimum not a maximum: within 0.1 mm of its palm there are palm positions, every fingertip
 // still on its contact, with a higher DXT.
 TEST(PaperGeometry, PrintedOptimumIsNotAMaximumOfTheFittedHand) {
-  Params p;
-  p << 0.06, -0.04, -0.03, 0.07, 0.08, 0.07, 0.08, 0.0, 0.03, -0.1;
+  Params p = PlausibleStart();
   ASSERT_LT(Fit(p), 1e-12);
   const HandModelPtr hand = MakeBh3PaperHand();
   const Eigen::Vector3d centre(kStartPalm.x(), p[0], 0.040);
   std::vector<FingerTarget> targets;
   for (const auto& [finger, deg] : {std::pair{"thumb", -90.0}, std::pair{"index", 150.0}, std::pair{"middle", 30.0}})
-    targets.push_back({hand->FindFinger(finger),
-                       centre + kRadius * Eigen::Vector3d(std::cos(deg * kDeg), std::sin(deg * kDeg), 0.0)});
+    targets.push_back({hand->FindFinger(finger), ContactAt(centre, deg)});
   const auto theta_of = [&](const Posture& posture) {
     Eigen::VectorXd theta(9);
     const std::array<double, 3>& t = posture.thumb;
@@ -257,11 +266,12 @@ TEST(PaperGeometry, PrintedOptimumIsNotAMaximumOfTheFittedHand) {
 // The rest posture seeds only the contacting fingers' IK: a finger without a contact is at
 // mid-range (its most dexterous posture) at the start and in the answer, as on every other hand.
 TEST(PaperGeometry, FingerWithoutContactIsAtMidRangeNotAtRest) {
+  Params p = PlausibleStart();
+  ASSERT_LT(Fit(p), 1e-12);
   const HandModelPtr hand = MakeBh3PaperHand();
-  const Eigen::Vector3d centre(kStartPalm.x(), 0.0629310681, 0.040);
+  const Eigen::Vector3d centre(kStartPalm.x(), p[0], 0.040);
   PlanRequest request;
-  request.contacts = {{"thumb", centre + kRadius * Eigen::Vector3d(0.0, -1.0, 0.0), {}},
-                      {"index", centre + kRadius * Eigen::Vector3d(std::cos(150.0 * kDeg), std::sin(150.0 * kDeg), 0.0), {}}};
+  request.contacts = {{"thumb", ContactAt(centre, -90.0), {}}, {"index", ContactAt(centre, 150.0), {}}};
   request.human.X_WH.linear() << 1, 0, 0, 0, 0, -1, 0, 1, 0;
   request.human.X_WH.translation() = Eigen::Vector3d(0.0475, -0.0128448, -0.0067);
   request.options.scale = 1.2;
