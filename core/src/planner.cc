@@ -545,8 +545,9 @@ void SearchCold(const PlanContext& p, double orientation_bound, const PalmPoint&
   if (p.options.solver != Solver::kAuto || Good(search.best) || search.stopped != Termination::kConverged ||
       search.best.backend == Backend::kContactFit)
     return;
-  const int ipopt_starts = p.options.num_starts > 0 ? p.options.num_starts : PlanOptions::kDefaultStarts;
-  const SearchOutcome fallback = MultiStart(p.Spec(p.targets, ipopt_starts, Backend::kIpopt, orientation_bound, &first), stats);
+  const SearchOutcome fallback =
+      MultiStart(p.Spec(p.targets, StartsFor(p.options, Backend::kIpopt), Backend::kIpopt, orientation_bound, &first),
+                 stats);
   if (fallback.best.BetterThan(search.best) || (Good(fallback.best) && !Good(search.best))) search.best = fallback.best;
   search.stopped = fallback.stopped;
 }
