@@ -9,6 +9,13 @@
 #include <vector>
 
 namespace grasp {
+
+bool FullRowRank(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr_of_Jt, int me) {
+  if (me == 0) return true;
+  const auto R = qr_of_Jt.matrixQR().topLeftCorner(me, me);
+  return std::abs(R(me - 1, me - 1)) > 1e-12 * std::max(1.0, std::abs(R(0, 0)));
+}
+
 namespace {
 
 // Ipopt's defaults for the barrier update and the fraction-to-boundary rule (Wächter & Biegler
@@ -193,7 +200,8 @@ class InteriorPointSolve {
     M_.resize(nz_, nz_);
     M_shifted_.resize(nz_, nz_);
     HZ_.resize(n_, nz_);
-    qr_ = Eigen::HouseholderQR<Eigen::MatrixXd>(n_, me_);
+    qr_ = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(n_, me_);
+    pivoted_.resize(me_);
     llt_ = Eigen::LLT<Eigen::MatrixXd>(nz_);
     grad_f_ = Eigen::VectorXd::Zero(n_);
     grad_f_[t_] = -1.0;
@@ -234,24 +242,35 @@ class InteriorPointSolve {
     return true;
   }
 
-  // J at x and the QR of Jᵀ (Y, Z: range and null space); false when J is rank deficient. The
-  // first time without multipliers, their least-squares values.
+  // J at x and the column-pivoted QR of Jᵀ (Jᵀ·P = Q·R; Y, Z: range and null space); false when
+  // J is rank deficient (FullRowRank). The first time without multipliers, their least-squares
+  // values.
   bool Factorize() {
     dp_.Jacobians(x_, J_);
     qr_.compute(J_.transpose());
-    const auto R = qr_.matrixQR().topLeftCorner(me_, me_);
-    const double r_max = R.diagonal().cwiseAbs().maxCoeff();
-    if (!(R.diagonal().cwiseAbs().minCoeff() > 1e-12 * std::max(1.0, r_max))) return false;
+    if (!FullRowRank(qr_, me_)) return false;
     Q_.setIdentity();
     Q_.applyOnTheLeft(qr_.householderQ());
     if (!have_lambda_) {
       tmp_ = grad_f_;
       rows_->AddTransposed(z_, tmp_);
-      lambda_.noalias() = -(Q_.leftCols(me_).transpose() * tmp_);
-      R.triangularView<Eigen::Upper>().solveInPlace(lambda_);
+      SolveMultipliers(tmp_, lambda_);
       have_lambda_ = true;
     }
     return true;
+  }
+
+  // λ minimising ‖g + Jᵀλ‖: R·(Pᵀλ) = −Yᵀg.
+  void SolveMultipliers(const Eigen::VectorXd& g, Eigen::VectorXd& lambda) {
+    pivoted_.noalias() = -(Q_.leftCols(me_).transpose() * g);
+    qr_.matrixQR().topLeftCorner(me_, me_).triangularView<Eigen::Upper>().solveInPlace(pivoted_);
+    lambda.noalias() = qr_.colsPermutation() * pivoted_;
+  }
+
+  // dy with J·Y·dy = −c: J·Y = P·Rᵀ, so Rᵀ·dy = −Pᵀc.
+  void SolveRangeStep(const Eigen::VectorXd& c, Eigen::VectorXd& dy) {
+    dy.noalias() = -(qr_.colsPermutation().transpose() * c);
+    qr_.matrixQR().topLeftCorner(me_, me_).transpose().triangularView<Eigen::Lower>().solveInPlace(dy);
   }
 
   // True when the solve ends here: converged (the KKT error, scaled as Ipopt scales it), at the
@@ -294,7 +313,6 @@ class InteriorPointSolve {
   // is positive definite (the problem is not convex); the new multipliers and dz. False when no
   // shift makes it so.
   bool NewtonStep() {
-    const auto R = qr_.matrixQR().topLeftCorner(me_, me_);
     const auto Y = Q_.leftCols(me_);
     const auto Z = Q_.rightCols(nz_);
     dp_.Hessian(x_, lambda_, W_);
@@ -304,8 +322,7 @@ class InteriorPointSolve {
     rows_->AddGram(sigma_, H_);
     g_b_ = grad_f_;
     rows_->AddTransposed(mu_over_s_, g_b_);
-    dy_ = -c_;
-    R.transpose().triangularView<Eigen::Lower>().solveInPlace(dy_);
+    SolveRangeStep(c_, dy_);
     dx_.noalias() = Y * dy_;
     tmp_.noalias() = g_b_ + H_ * dx_;
     rhs_.noalias() = -(Z.transpose() * tmp_);
@@ -324,8 +341,7 @@ class InteriorPointSolve {
     delta_last_ = delta;
     dx_.noalias() += Z * llt_.solve(rhs_);
     tmp_.noalias() = g_b_ + H_ * dx_ + delta * dx_;
-    lambda_plus_.noalias() = -(Y.transpose() * tmp_);
-    R.triangularView<Eigen::Upper>().solveInPlace(lambda_plus_);
+    SolveMultipliers(tmp_, lambda_plus_);
     rows_->Apply(dx_, Ad_);
     dz_ = mu_over_s_ - z_ + sigma_.cwiseProduct(Ad_);
     tau_ = std::max(kTauMin, 1.0 - mu_);
@@ -365,9 +381,7 @@ class InteriorPointSolve {
   // Pulls the contact residual of the full step back (Maratos); true when the corrected step is
   // accepted (in x_trial_).
   bool SecondOrderCorrection(double phi, double slope) {
-    const auto R = qr_.matrixQR().topLeftCorner(me_, me_);
-    dy_soc_ = -c_trial_;
-    R.transpose().triangularView<Eigen::Lower>().solveInPlace(dy_soc_);
+    SolveRangeStep(c_trial_, dy_soc_);
     dx_soc_.noalias() = dx_ + Q_.leftCols(me_) * dy_soc_;
     rows_->Apply(dx_soc_, Ad_soc_);
     if (FractionToBoundary(s_, Ad_soc_, tau_, -1.0) != 1.0) return false;
@@ -397,7 +411,8 @@ class InteriorPointSolve {
   double delta_last_ = 0.0, tau_ = 0.0, alpha_ = 0.0, alpha_z_ = 0.0;
   bool have_lambda_ = false;
   Eigen::MatrixXd J_, A_, W_, H_, Q_, M_, M_shifted_, HZ_;
-  Eigen::HouseholderQR<Eigen::MatrixXd> qr_;
+  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr_;
+  Eigen::VectorXd pivoted_;  // multipliers in R's (pivoted) order
   Eigen::LLT<Eigen::MatrixXd> llt_;
   Eigen::VectorXd grad_f_, g_b_, dx_, dy_, lambda_plus_, dz_, Ad_, Ad_soc_, sigma_, mu_over_s_, dy_soc_, grad_L_,
       x_trial_, c_trial_, s_trial_, rhs_, tmp_, dx_soc_;

@@ -7,11 +7,14 @@
 //
 // The dexterity rows are linear in x, so a start is made strictly feasible for them by lowering t,
 // and the fraction-to-boundary rule keeps every iterate so: the barrier needs no slack variables.
-// Each Newton step is solved in the null space of the contact Jacobian (a Householder QR of Jᵀ,
-// n × 3m with n ≤ ~30): the reduced Hessian of the Lagrangian plus barrier is factorised by
-// Cholesky and shifted by δ·I until it is positive definite (nonconvexity), and an ℓ1 merit
-// function with a second-order correction globalises the step. Exact second derivatives
+// Each Newton step is solved in the null space of the contact Jacobian (a column-pivoted
+// Householder QR of Jᵀ, n × 3m with n ≤ ~30, whose diagonal also tests J's rank): the reduced
+// Hessian of the Lagrangian plus barrier is factorised by Cholesky and shifted by δ·I until it is
+// positive definite (nonconvexity), and an ℓ1 merit function with a second-order correction
+// globalises the step. Exact second derivatives
 // (kinematics.h). Buffers are sized once per solve; no global state: solves run in parallel.
+
+#include <Eigen/QR>
 
 #include "grasp_problem.h"
 #include "solver_common.h"
@@ -35,6 +38,12 @@ struct InteriorPointState {
   double mu = 0.0;
   bool valid = false;  ///< the coarse solve reached stop_mu (else it failed or converged first)
 };
+
+/// The rank test of the contact Jacobian J (me rows), from the column-pivoted QR of Jᵀ: true when
+/// R's smallest diagonal entry (the last: pivoting orders them by size) is above 1e-12 of the
+/// largest (or of 1). An unpivoted QR's diagonal does not reveal the rank: it can stay near 1 for a
+/// J whose smallest singular value is below 1e-14.
+[[nodiscard]] bool FullRowRank(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr_of_Jt, int me);
 
 /// Polls `limits` every iteration.
 /// With `resume` (from a coarse solve of the same problem, `start` its point), goes on from there;

@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/SVD>
+
 #include <atomic>
 #include <chrono>
 #include <iostream>
@@ -177,6 +179,35 @@ TEST(Outcome, AnInteriorPointStartItCannotTakeIsASolverFailure) {
   const SolveOutcome out = SolveWithInteriorPoint(problem, start, SolveLimits{}, InteriorPointOptions{});
   EXPECT_FALSE(out.converged);
   EXPECT_EQ(out.termination, Termination::kSolverFailure);
+}
+
+// The interior point's rank test reads a column-pivoted QR. Jᵀ here is upper triangular with unit
+// diagonal and −2 above it (30 contact rows): an unpivoted QR of it is itself, every diagonal
+// entry 1, so a test on that diagonal passed it; its smallest singular value is below 1e-13 (the
+// rows are nearly dependent), and the pivoted test says so. A well-conditioned J and an exactly
+// dependent one (two equal rows) are told apart as well.
+TEST(Outcome, TheRankTestRevealsNearlyDependentContactRows) {
+  const int me = 30, n = 34;
+  Eigen::MatrixXd Jt = Eigen::MatrixXd::Zero(n, me);
+  for (int j = 0; j < me; ++j) {
+    Jt(j, j) = 1.0;
+    for (int i = 0; i < j; ++i) Jt(i, j) = -2.0;
+  }
+  const Eigen::HouseholderQR<Eigen::MatrixXd> unpivoted(Jt);
+  EXPECT_GT(unpivoted.matrixQR().diagonal().head(me).cwiseAbs().minCoeff(), 0.99);  // the old test's view
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(Jt);
+  const Eigen::VectorXd sv = svd.singularValues();
+  ASSERT_LT(sv[me - 1], 1e-13 * sv[0]);
+  EXPECT_FALSE(FullRowRank(Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(Jt), me));
+
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd random(n, me);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < me; ++j) random(i, j) = normal(rng);
+  EXPECT_TRUE(FullRowRank(Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(random), me));
+  random.col(7) = random.col(3);
+  EXPECT_FALSE(FullRowRank(Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(random), me));
 }
 
 // Each back end's own verdict: converged exactly when its termination says so, on reachable

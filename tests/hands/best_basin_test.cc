@@ -100,7 +100,7 @@ TEST_P(BestBasin, DefaultAgainstSixtyFourSlsqpStarts) {
 INSTANTIATE_TEST_SUITE_P(ElevenHands, BestBasin,
                          ::testing::Values(HandCase{"bh3", 1}, HandCase{"allegro", 0}, HandCase{"leap", 12},
                                            HandCase{"shadow", 4}, HandCase{"barrett", 0}, HandCase{"dclaw", 6},
-                                           HandCase{"robotiq3f", 3}, HandCase{"gen-4x3", 4},
+                                           HandCase{"robotiq3f", 3}, HandCase{"gen-4x3", 3},
                                            HandCase{"gen-5x4", 3}, HandCase{"gen-3x3", 1},
                                            HandCase{"gen-4x4", 1}),
                          [](const ::testing::TestParamInfo<HandCase>& param_info) {
