@@ -8,6 +8,7 @@ add_library(grasp_server STATIC
   request_log.cc
   security.cc
   service.cc
+  solve_queue.cc
   validation.cc)
 add_library(grasp::server ALIAS grasp_server)
 target_include_directories(grasp_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -40,6 +40,10 @@ struct Options {
   std::string hands_dir;
   // One solve per core: more at once only make each slower (and under overload every call waits).
   int max_concurrent_solves = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  // Calls that find every slot busy wait, behind at most this many, for at most max_queue_wait_s:
+  // a burst of a few dozen callers (h2load's 32 in flight, say) is served, not refused.
+  int max_queued = 64;
+  double max_queue_wait_s = 1.0;
   int max_streams = 16;
   std::string log_level = "info";
   std::string log_format = "text";
@@ -156,8 +160,18 @@ int main(int argc, char** argv) {
       "load every *.hand.json manifest in this directory (a HandDescription in proto3 JSON, urdf_file "
       "relative to it); any broken manifest stops start-up");
   app.add_option("--max-concurrent-solves", o.max_concurrent_solves,
-                 "solves in progress at once; one more is answered RESOURCE_EXHAUSTED at once (no queue)")
+                 "solves in progress at once; a call that finds them all busy waits in the queue")
       ->check(CLI::Range(1, 4096))
+      ->capture_default_str();
+  app.add_option("--max-queued", o.max_queued,
+                 "calls waiting for a solve slot at most (first come, first served; each holds a thread); "
+                 "one more is answered RESOURCE_EXHAUSTED at once. 0: no queue")
+      ->check(CLI::Range(0, 4096))
+      ->capture_default_str();
+  app.add_option("--max-queue-wait", o.max_queue_wait_s,
+                 "the longest a call waits for a solve slot (seconds; its deadline may end the wait "
+                 "sooner); then RESOURCE_EXHAUSTED")
+      ->check(CLI::Range(0.0, 60.0))
       ->capture_default_str();
   app.add_option("--max-streams", o.max_streams,
                  "StreamPlanGrasp calls open at once (each holds a thread); more get RESOURCE_EXHAUSTED")
@@ -266,11 +280,11 @@ int main(int argc, char** argv) {
                  "require 'authorization: Bearer <token>' with a token from this file (one per line); "
                  "health checks need none");
   CLI11_PARSE(app, argc, argv);
-  const int needed_threads = o.max_concurrent_solves + o.max_streams + 8;
+  const int needed_threads = o.max_concurrent_solves + o.max_queued + o.max_streams + 8;
   if (o.max_threads < needed_threads) {
     std::cerr << "graspd: --max-threads " << o.max_threads << " is too few for --max-concurrent-solves "
-              << o.max_concurrent_solves << " and --max-streams " << o.max_streams << " (need at least "
-              << needed_threads << ")\n";
+              << o.max_concurrent_solves << ", --max-queued " << o.max_queued << " and --max-streams "
+              << o.max_streams << " (need at least " << needed_threads << ")\n";
     return 2;
   }
 
@@ -310,6 +324,8 @@ int main(int argc, char** argv) {
   grasp::server::HandRegistry hands(o.inline_hand_cache);
   grasp::server::ServiceConfig config;
   config.max_concurrent_solves = o.max_concurrent_solves;
+  config.max_queued = o.max_queued;
+  config.max_queue_wait = std::chrono::duration<double>(o.max_queue_wait_s);
   config.metrics = std::make_shared<grasp::server::Metrics>(o.max_concurrent_solves);
   config.max_streams = o.max_streams;
   config.limits = o.limits;

@@ -21,6 +21,7 @@ prometheus::Histogram::BucketBoundaries LatencyBuckets() {
 const char* RejectionName(Metrics::Rejection r) {
   switch (r) {
     case Metrics::Rejection::kSaturated: return "saturated";
+    case Metrics::Rejection::kQueueTimeout: return "queue_timeout";
     case Metrics::Rejection::kTooManyStreams: return "too_many_streams";
     case Metrics::Rejection::kDraining: return "draining";
     case Metrics::Rejection::kUnauthenticated: return "unauthenticated";
@@ -54,7 +55,8 @@ Metrics::Metrics(int solve_slots)
                        .Register(*registry_)),
       rejected_(prometheus::BuildCounter()
                     .Name("graspd_rejected_requests_total")
-                    .Help("Calls refused before any work: saturated (--max-concurrent-solves), "
+                    .Help("Calls refused before any work: saturated (every solve slot busy and "
+                          "--max-queued calls waiting), queue_timeout (no slot within --max-queue-wait), "
                           "too_many_streams (--max-streams), draining, unauthenticated; and connections closed by "
                           "graspd: too_many_connections (--max-connections), stream_flood (more open streams than "
                           "4 x --max-streams-per-connection), rapid_reset (client stream resets too fast)")
@@ -64,6 +66,11 @@ Metrics::Metrics(int solve_slots)
                          .Help("Time in the planner per solve, by hand (\"inline\": a hand sent in the "
                                "request) and solver")
                          .Register(*registry_)),
+      queue_seconds_(prometheus::BuildHistogram()
+                         .Name("graspd_queue_wait_seconds")
+                         .Help("Time a call admitted to a solve slot waited for it in the queue")
+                         .Register(*registry_)
+                         .Add({}, LatencyBuckets())),
       plans_(prometheus::BuildCounter()
                  .Name("graspd_plans_total")
                  .Help("Plans answered, by hand and plan status")
@@ -82,7 +89,12 @@ Metrics::Metrics(int solve_slots)
                         .Name("graspd_streams_open")
                         .Help("StreamPlanGrasp calls open")
                         .Register(*registry_)
-                        .Add({})) {
+                        .Add({})),
+      solves_queued_(prometheus::BuildGauge()
+                         .Name("graspd_solves_queued")
+                         .Help("Calls waiting for a solve slot (at most --max-queued)")
+                         .Register(*registry_)
+                         .Add({})) {
   prometheus::BuildGauge()
       .Name("graspd_solve_slots")
       .Help("Solves allowed at once (--max-concurrent-solves)")
@@ -91,7 +103,7 @@ Metrics::Metrics(int solve_slots)
       .Set(solve_slots);
   // The refusal reasons and frame outcomes exist from the start (at 0), so rates need no absent
   // series.
-  for (Rejection r : {Rejection::kSaturated, Rejection::kTooManyStreams, Rejection::kDraining,
+  for (Rejection r : {Rejection::kSaturated, Rejection::kQueueTimeout, Rejection::kTooManyStreams, Rejection::kDraining,
                       Rejection::kUnauthenticated, Rejection::kTooManyConnections,
                       Rejection::kStreamFlood, Rejection::kRapidReset})
     rejected_.Add({{"reason", RejectionName(r)}});
@@ -127,6 +139,10 @@ void Metrics::Solve(const std::string& hand, const std::string& solver, double s
   Get(solve_seconds_, hand + '\0' + solver, {{"hand", hand}, {"solver", solver}}, LatencyBuckets())
       .Observe(seconds);
 }
+
+void Metrics::Queued(double seconds) { queue_seconds_.Observe(seconds); }
+
+void Metrics::Waiting(int calls) { solves_queued_.Set(calls); }
 
 void Metrics::Plan(const std::string& hand, const std::string& status) {
   Get(plans_, hand + '\0' + status, {{"hand", hand}, {"status", status}}).Increment();

@@ -6,11 +6,14 @@
 //   graspd_rpcs_total{method,code}                   RPCs answered, by method and status code
 //   graspd_rpc_duration_seconds{method}              their latency (histogram)
 //   graspd_rejected_requests_total{reason}           calls refused before any work: saturated,
-//                                                    too_many_streams, draining, unauthenticated;
+//                                                    queue_timeout, too_many_streams, draining,
+//                                                    unauthenticated;
 //                                                    connections closed by the gate:
 //                                                    too_many_connections, stream_flood, rapid_reset
 //   graspd_solves_in_flight                          solves in progress now
 //   graspd_solve_slots                               --max-concurrent-solves
+//   graspd_queue_wait_seconds                        time admitted calls waited for a slot (histogram)
+//   graspd_solves_queued                             calls waiting for a slot now
 //   graspd_solve_duration_seconds{hand,solver}       time in the planner per solve (histogram)
 //   graspd_plans_total{hand,status}                  plans answered, by hand and PlanStatus
 //   graspd_streams_open                              StreamPlanGrasp calls open now
@@ -42,6 +45,7 @@ class Metrics {
  public:
   enum class Rejection {
     kSaturated,
+    kQueueTimeout,
     kTooManyStreams,
     kDraining,
     kUnauthenticated,
@@ -63,6 +67,8 @@ class Metrics {
   void Rejected(Rejection reason);
   void Solve(const std::string& hand, const std::string& solver, double seconds);
   void Plan(const std::string& hand, const std::string& status);
+  void Queued(double seconds);
+  void Waiting(int calls);
   void Frames(FrameOutcome outcome, double count = 1);
 
   /// One more in a gauge for as long as it lives.
@@ -93,10 +99,12 @@ class Metrics {
   prometheus::Family<prometheus::Histogram>& rpc_seconds_;
   prometheus::Family<prometheus::Counter>& rejected_;
   prometheus::Family<prometheus::Histogram>& solve_seconds_;
+  prometheus::Histogram& queue_seconds_;
   prometheus::Family<prometheus::Counter>& plans_;
   prometheus::Family<prometheus::Counter>& frames_;
   prometheus::Gauge& solves_in_flight_;
   prometheus::Gauge& streams_open_;
+  prometheus::Gauge& solves_queued_;
   std::mutex mutex_;
   std::unordered_map<std::string, void*> cache_;
 };

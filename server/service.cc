@@ -1,5 +1,7 @@
 #include "service.h"
 
+#include <google/protobuf/util/time_util.h>
+
 #include <grpc/support/time.h>
 #include <grpcpp/server_context.h>
 #include <grpcpp/support/server_interceptor.h>
@@ -100,18 +102,18 @@ class CallStopToken final : public StopToken {
   mutable bool cancelled_ = false;
 };
 
-// A slot among --max-concurrent-solves, released on scope exit.
-class SolveSlot {
+// One of a bounded number (open streams), released on scope exit.
+class CountedSlot {
  public:
-  SolveSlot(std::atomic<int>& counter, int limit) : counter_(counter) {
+  CountedSlot(std::atomic<int>& counter, int limit) : counter_(counter) {
     acquired_ = counter_.fetch_add(1) < limit;
     if (!acquired_) counter_.fetch_sub(1);
   }
-  ~SolveSlot() {
+  ~CountedSlot() {
     if (acquired_) counter_.fetch_sub(1);
   }
-  SolveSlot(const SolveSlot&) = delete;
-  SolveSlot& operator=(const SolveSlot&) = delete;
+  CountedSlot(const CountedSlot&) = delete;
+  CountedSlot& operator=(const CountedSlot&) = delete;
   [[nodiscard]] bool acquired() const { return acquired_; }
 
  private:
@@ -253,14 +255,18 @@ std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface> GraspPlan
 GraspPlannerService::GraspPlannerService(HandRegistry& hands, ServiceConfig config)
     : hands_(hands),
       config_(std::move(config)),
-      metrics_(config_.metrics ? config_.metrics : std::make_shared<Metrics>(config_.max_concurrent_solves)) {}
+      metrics_(config_.metrics ? config_.metrics : std::make_shared<Metrics>(config_.max_concurrent_solves)),
+      solves_(SolveQueue::Config{config_.max_concurrent_solves, config_.max_queued,
+                                 std::chrono::duration_cast<SolveQueue::Clock::duration>(config_.max_queue_wait),
+                                 [metrics = metrics_](int waiting) { metrics->Waiting(waiting); }}) {}
 
 grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const v1::PlanGraspRequest* request,
                                             v1::PlanGraspResponse* response) {
   return Handle("PlanGrasp", context, draining_, activity_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
-    // Saturated: refused before validation and the hand, so that under overload a refusal costs
-    // next to nothing (Solve takes the slot itself; this early look may let a few more reach it).
-    if (solves_.load() >= config_.max_concurrent_solves) return Saturated();
+    // Every slot busy and the queue full: refused before validation and the hand, so that under
+    // overload a refusal costs next to nothing (Plan queues for the slot itself; this early look
+    // may let a few more reach the queue, which then refuses them).
+    if (solves_.Full()) return Refused(SolveQueue::Outcome::kQueueFull, {});
     const CallStopToken stop(context);
     const grpc::Status status = Plan(*request, response, ControlOf(context, stop));
     if (status.ok()) {
@@ -277,11 +283,33 @@ grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const 
   });
 }
 
-grpc::Status GraspPlannerService::Saturated() const {
+grpc::Status GraspPlannerService::Refused(SolveQueue::Outcome outcome, SolveQueue::Clock::duration waited) const {
+  const std::string busy = std::to_string(config_.max_concurrent_solves) + " solves in progress (--max-concurrent-solves)";
+  const std::string after = FormatSeconds(std::chrono::duration<double>(waited));
+  switch (outcome) {
+    case SolveQueue::Outcome::kDeadline:
+      return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
+                          "deadline passed while queued for a solve slot (after " + after + ")");
+    case SolveQueue::Outcome::kCancelled:
+      return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled while queued for a solve slot");
+    case SolveQueue::Outcome::kWaitedTooLong:
+      metrics_->Rejected(Metrics::Rejection::kQueueTimeout);
+      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                          "server saturated: " + busy + ", no slot freed within " + after + " in the queue (--max-queue-wait)");
+    case SolveQueue::Outcome::kQueueFull:
+    case SolveQueue::Outcome::kAdmitted:
+      break;
+  }
   metrics_->Rejected(Metrics::Rejection::kSaturated);
   return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                      "server saturated: " + std::to_string(config_.max_concurrent_solves) +
-                          " solves in progress (--max-concurrent-solves)");
+                      "server saturated: " + busy + " and " + std::to_string(config_.max_queued) +
+                          " calls queued (--max-queued)");
+}
+
+SolveQueue::Ticket GraspPlannerService::AcquireSlot(const CallControl& call) {
+  SolveQueue::Ticket ticket = solves_.Acquire(call.deadline, call.cancelled);
+  if (ticket.admitted()) metrics_->Queued(std::chrono::duration<double>(ticket.waited()).count());
+  return ticket;
 }
 
 grpc::Status GraspPlannerService::ResolveHand(const v1::HandSource& source, HandModelPtr* model) {
@@ -303,18 +331,21 @@ grpc::Status GraspPlannerService::Plan(const v1::PlanGraspRequest& request, v1::
   grpc::Status status = ValidatePlanRequest(request, config_.limits);
   if (!status.ok()) return status;
   // Admission before the hand: an inline URDF is parsed only for a call that will be solved.
-  const SolveSlot slot(solves_, config_.max_concurrent_solves);
-  if (!slot.acquired()) return Saturated();
+  const SolveQueue::Ticket slot = AcquireSlot(call);
+  if (!slot.admitted()) return Refused(slot.outcome(), slot.waited());
   HandModelPtr model;
   status = ResolveHand(request.hand(), &model);
   if (!status.ok()) return status;
   if (!request.human().landmarks().empty()) {  // derive what the request leaves to the landmarks
     v1::PlanGraspRequest derived = request;
     status = ApplyLandmarks(*model, derived);
-    if (!status.ok()) return status;
-    return Solve(derived, *model, response, call);
+    if (status.ok()) status = Solve(derived, *model, response, call);
+  } else {
+    status = Solve(request, *model, response, call);
   }
-  return Solve(request, *model, response, call);
+  if (status.ok()) *response->mutable_stats()->mutable_queue_time() = google::protobuf::util::TimeUtil::NanosecondsToDuration(
+        std::chrono::duration_cast<std::chrono::nanoseconds>(slot.waited()).count());
+  return status;
 }
 
 grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, const HandModel& hand,
@@ -396,8 +427,8 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
   grpc::Status status = ValidateEvaluateRequest(request, config_.limits);
   if (!status.ok()) return status;
   // An evaluation holds a slot like a solve: its IK and grasp-quality hull are work too.
-  const SolveSlot slot(solves_, config_.max_concurrent_solves);
-  if (!slot.acquired()) return Saturated();
+  const SolveQueue::Ticket slot = AcquireSlot(call);
+  if (!slot.admitted()) return Refused(slot.outcome(), slot.waited());
   HandModelPtr model;
   status = ResolveHand(request.hand(), &model);
   if (!status.ok()) return status;
@@ -509,7 +540,7 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
     grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>* stream) {
   return Handle("StreamPlanGrasp", context, draining_, activity_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
     // Each open stream holds a server thread: bounded.
-    const SolveSlot open(streams_, config_.max_streams);
+    const CountedSlot open(streams_, config_.max_streams);
     if (!open.acquired()) {
       metrics_->Rejected(Metrics::Rejection::kTooManyStreams);
       return grpc::Status(

@@ -22,12 +22,17 @@
 #include "graspplan/v1/grasp_planner.grpc.pb.h"
 #include "hand_registry.h"
 #include "metrics.h"
+#include "solve_queue.h"
 #include "validation.h"
 
 namespace grasp::server {
 
 struct ServiceConfig {
-  int max_concurrent_solves = 4;  ///< more solves in progress at once → RESOURCE_EXHAUSTED (graspd: one per core)
+  int max_concurrent_solves = 4;  ///< solves in progress at once (graspd: one per core)
+  /// A call that finds every slot busy waits for one (first come, first served) behind at most
+  /// max_queued others and for at most max_queue_wait; beyond either → RESOURCE_EXHAUSTED.
+  int max_queued = 64;
+  std::chrono::duration<double> max_queue_wait{1.0};
   RequestLimits limits;
   int max_streams = 16;  ///< StreamPlanGrasp calls open at once; more → RESOURCE_EXHAUSTED
   /// The longest a solve runs when its request sets no options.time_budget (graspd --max-solve-time):
@@ -112,8 +117,11 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
                         const CallControl& call = {});
 
  private:
-  // RESOURCE_EXHAUSTED naming --max-concurrent-solves.
-  grpc::Status Saturated() const;
+  // RESOURCE_EXHAUSTED naming the bound that refused the call (queue full, or waited too long);
+  // DEADLINE_EXCEEDED or CANCELLED for a call that left the queue so.
+  grpc::Status Refused(SolveQueue::Outcome outcome, SolveQueue::Clock::duration waited) const;
+  // A slot, waited for in the queue as the call's deadline and departure allow.
+  SolveQueue::Ticket AcquireSlot(const CallControl& call);
   // The registry's answer, plus the request limits that apply to an inline hand.
   grpc::Status ResolveHand(const v1::HandSource& source, HandModelPtr* model);
   // After validation, the hand resolved and landmarks applied.
@@ -123,7 +131,7 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
   HandRegistry& hands_;
   const ServiceConfig config_;
   const std::shared_ptr<Metrics> metrics_;
-  std::atomic<int> solves_{0};
+  SolveQueue solves_;
   std::atomic<int> streams_{0};
   std::atomic<bool> draining_{false};
   CallActivity activity_;

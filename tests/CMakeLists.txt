@@ -55,7 +55,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   set_tests_properties(soak_overload PROPERTIES LABELS soak TIMEOUT 1800 ENVIRONMENT GRASP_SOAK=1 RUN_SERIAL TRUE)
 
   # The server library in process: the inline-hand cache.
-  add_executable(server_unit_tests server/hand_registry_test.cc server/connection_gate_test.cc)
+  add_executable(server_unit_tests server/hand_registry_test.cc server/connection_gate_test.cc server/solve_queue_test.cc)
   target_link_libraries(server_unit_tests PRIVATE grasp::server GTest::gtest_main)
   grasp_target_warnings(server_unit_tests)
   gtest_discover_tests(server_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)

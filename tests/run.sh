@@ -55,6 +55,6 @@ if [[ ",$stages," == *,tsan,* ]]; then
   stage "tsan (ThreadSanitizer, Clang 14: the concurrency tests)"
   cmake -S "$root" -B "$build-tsan" "${clang[@]}" -DGRASP_SANITIZE=thread
   cmake --build "$build-tsan" -j "$jobs" --target core_tests server_tests server_unit_tests graspd graspctl graspbench
-  concurrency='^(Planner\.(EightThreads|StopTokenFromAnotherThread)|Service\.(SixteenConcurrent|StreamAnswersInOrder|StreamNewestFrameWins)|Graspd\.(AdmissionIsBounded|CancelAndDeadline|SigtermWith|OpenStreamsAreBounded)|Faults\.|LoadBalancing\.AReplicaKilled|Metrics\.EndpointCounts|ConnectionGate\.)'
+  concurrency='^(Planner\.(EightThreads|StopTokenFromAnotherThread)|Service\.(SixteenConcurrent|StreamAnswersInOrder|StreamNewestFrameWins)|Graspd\.(CallsQueueForASlot|AQueuedCallWaits|WithoutAQueue|ABurstAgainstTheDefaults|CancelAndDeadline|SigtermWith|OpenStreamsAreBounded)|SolveQueue\.|Faults\.|LoadBalancing\.AReplicaKilled|Metrics\.EndpointCounts|ConnectionGate\.)'
   ctest --test-dir "$build-tsan" --output-on-failure -R "$concurrency" "$@"
 fi

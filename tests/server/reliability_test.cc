@@ -188,7 +188,7 @@ size_t Count(const std::string& text, const std::string& what) {
 // A graspctl process killed (SIGKILL) while its slow plan is being solved: the connection drops,
 // graspd sees the call cancelled, stops the solve and frees its slot; nothing is left behind.
 TEST(Faults, ClientKilledMidCallLeavesNothingBehind) {
-  GraspdProcess server({"--max-concurrent-solves", "1"});
+  GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "0"});
   ASSERT_TRUE(server.serving()) << server.log();
   const std::string dir = MakeTempDir();
   WriteText(dir + "/slow.json", ToJson(SlowRequest()));
@@ -231,7 +231,7 @@ TEST(Faults, ClientKilledMidCallLeavesNothingBehind) {
 // Calls cancelled with ClientContext::TryCancel at different moments (before they reach graspd,
 // while they are solved): each ends CANCELLED and frees its slot.
 TEST(Faults, CancelledCallsLeaveNothingBehind) {
-  GraspdProcess server({"--max-concurrent-solves", "1"});
+  GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "0"});
   ASSERT_TRUE(server.serving()) << server.log();
   auto stub =
       v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
@@ -496,13 +496,17 @@ struct Sample {
 // a 2-core machine that also runs the load generator: at twice the capacity the generator and the
 // refusals' own RPC work (~1,100 calls/s) take the CPU the solves need, and accepted calls wait for
 // it; measured 2.9-3.4x on an otherwise idle machine (0.8-1.5x only when other load inflated the
-// unloaded p99). Admission control still keeps the tail bounded (a queue would grow it without
-// limit); the test holds it to this factor and the README states the shortfall.
+// unloaded p99). With graspd's wait queue an accepted call also waits for its slot first: behind at
+// most --max-queued others (at twice the capacity the queue stays full, so about --max-queued /
+// capacity), and never longer than --max-queue-wait, by construction. The bound adds that.
 constexpr double kOverloadLatencyFactor = 5.0;
+constexpr int kSoakMaxQueued = 64;        // graspd's defaults, passed explicitly
+constexpr double kSoakMaxQueueWaitS = 1.0;
 
 // The issue's overload criterion: open-loop load at twice the measured capacity for
 // GRASP_SOAK_SECONDS (default 120) seconds. No crash; the excess refused RESOURCE_EXHAUSTED
-// promptly; accepted calls' p99 within kOverloadLatencyFactor x the unloaded p99 (the issue: 2x);
+// promptly; accepted calls' p99 within kOverloadLatencyFactor x the unloaded p99 (the issue: 2x) plus
+// the longest queue wait;
 // RSS at the end within 10 % of RSS after warm-up; no other status code. A speed criterion on a
 // shared machine: run it when the machine is otherwise idle (its figures are printed for the README).
 TEST(Soak, OverloadAtTwiceCapacity) {
@@ -517,7 +521,9 @@ TEST(Soak, OverloadAtTwiceCapacity) {
   // solve at a time it measured 0.8-1.5x. So the test leaves graspd the cores minus one.
   const long long max_solves =
       EnvOr("GRASP_SOAK_MAX_SOLVES", std::max(1, static_cast<int>(std::thread::hardware_concurrency()) - 1));
-  std::vector<std::string> args = {"--log-level", "warn"};  // 300,000 calls: no log line each
+  std::vector<std::string> args = {"--log-level", "warn",  // 300,000 calls: no log line each
+                                   "--max-queued", std::to_string(kSoakMaxQueued), "--max-queue-wait",
+                                   std::to_string(kSoakMaxQueueWaitS)};
   if (max_solves > 0) {
     args.push_back("--max-concurrent-solves");
     args.push_back(std::to_string(max_solves));
@@ -544,6 +550,8 @@ TEST(Soak, OverloadAtTwiceCapacity) {
   ASSERT_GT(unloaded_p99, 0.0);
   ASSERT_GT(capacity, 0.0);
   const double rate = 2.0 * capacity;
+  // Accepted calls: their own plan under this load, after at most --max-queue-wait in the queue.
+  const double ok_bound_ms = kOverloadLatencyFactor * unloaded_p99 + 1000.0 * kSoakMaxQueueWaitS;
 
   std::atomic<bool> loading{true};
   std::vector<Sample> samples;
@@ -596,8 +604,8 @@ TEST(Soak, OverloadAtTwiceCapacity) {
       "  capacity (%d callers, closed loop): %.1f req/s, p99 %.3f ms\n"
       "  open loop: offered %.1f req/s (target %.1f), %lld issued, %lld shed by the generator, "
       "sent late by p99 %.3f ms\n"
-      "  accepted: %lld (%.1f req/s), p50 %.3f ms, p99 %.3f ms, max %.3f ms (bound %.3f ms = %.0f x unloaded "
-      "p99)\n"
+      "  accepted: %lld (%.1f req/s = %.1f %% of the capacity), p50 %.3f ms, p99 %.3f ms, max %.3f ms (bound "
+      "%.3f ms = %.0f x unloaded p99 + --max-queue-wait; a full queue of %d at the capacity: %.1f ms)\n"
       "  RESOURCE_EXHAUSTED: %lld, p50 %.3f ms, p99 %.3f ms, max %.3f ms (bounds: p50 <= unloaded p50, p99 "
       "<= %.3f ms)\n"
       "  status codes: %s\n"
@@ -608,8 +616,10 @@ TEST(Soak, OverloadAtTwiceCapacity) {
       Number(capacity_run, "p99_ms"), Number(summary, "offered_per_s"), rate,
       static_cast<long long>(Number(summary, "issued")), static_cast<long long>(Number(summary, "shed")),
       Number(summary, "send_lag_p99_ms"), ok, Number(summary, "requests_per_s"),
+      100.0 * Number(summary, "requests_per_s") / capacity,
       Latency(summary, "OK", "p50"), ok_p99, Latency(summary, "OK", "max"),
-      kOverloadLatencyFactor * unloaded_p99, kOverloadLatencyFactor, exhausted, exhausted_p50, exhausted_p99,
+      ok_bound_ms, kOverloadLatencyFactor, kSoakMaxQueued, 1000.0 * kSoakMaxQueued / capacity, exhausted,
+      exhausted_p50, exhausted_p99,
       exhausted_max, kOverloadLatencyFactor * unloaded_p99,
       r.out.substr(std::min(r.out.size(), r.out.find("\"status_codes\""))).c_str(), Describe(before).c_str(),
       warm->t_s, Describe(warm->status).c_str(), end_sample.t_s, Describe(end_sample.status).c_str(),
@@ -628,13 +638,13 @@ TEST(Soak, OverloadAtTwiceCapacity) {
   for (const auto& [c, n] : codes) EXPECT_TRUE(c == "OK" || c == "RESOURCE_EXHAUSTED") << c << ": " << n;
   EXPECT_GT(ok, 0);
   EXPECT_GT(exhausted, 0);
-  // Prompt refusals: a refused call waits for no solve (there is no queue) and does less work than a
-  // plan, so the typical one comes back faster than a whole plan on an idle server, and its tail
-  // stays within the issue's allowance for accepted calls under this load.
+  // Prompt refusals: a call refused because the queue is full waits for no solve and does less work
+  // than a plan, so the typical one comes back faster than a whole plan on an idle server, and its
+  // tail stays within the issue's allowance for accepted calls under this load.
   EXPECT_LE(exhausted_p50, Number(unloaded, "p50_ms"));
   EXPECT_LE(exhausted_p99, kOverloadLatencyFactor * unloaded_p99);
-  // The issue's latency criterion, with the factor this machine allows (kOverloadLatencyFactor).
-  EXPECT_LE(ok_p99, kOverloadLatencyFactor * unloaded_p99);
+  // The issue's latency criterion, with the factor this machine allows, plus the longest queue wait.
+  EXPECT_LE(ok_p99, ok_bound_ms);
   // RSS flat: the end within 10 % of after warm-up.
   EXPECT_LE(end_sample.status.rss_kb, warm->status.rss_kb * 11 / 10);
   EXPECT_LE(after.rss_kb, warm->status.rss_kb * 11 / 10);

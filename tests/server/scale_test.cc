@@ -248,7 +248,7 @@ TEST(LoadBalancing, PolicyIsChecked) {
 TEST(Metrics, EndpointCountsCallsSolvesRejectionsAndFrames) {
   const std::string dir = MakeTempDir();
   WriteText(dir + "/tokens", "metrics-test-token\n");
-  Replica r({"--auth-tokens", dir + "/tokens"}, 1);
+  Replica r({"--auth-tokens", dir + "/tokens", "--max-queued", "0"}, 1);  // refused at once
   ASSERT_TRUE(r.serving()) << r.process().log();
   client::GraspClient c(r.process().address());
   client::CallOptions with_token;
@@ -283,7 +283,7 @@ TEST(Metrics, EndpointCountsCallsSolvesRejectionsAndFrames) {
   EXPECT_EQ(c.PlanGrasp(invalid, &ignored, with_token).error_code(), StatusCode::INVALID_ARGUMENT);
   EXPECT_EQ(c.PlanGrasp(PaperRequest(), &ignored).error_code(), StatusCode::UNAUTHENTICATED);
 
-  // Saturation: slow IPOPT plans from six callers at once on one slot; some are refused.
+  // Saturation: slow IPOPT plans from six callers at once on one slot and no queue; some are refused.
   std::atomic<int> exhausted{0};
   std::atomic<int> ok{0}, ok_optimal{0};
   {

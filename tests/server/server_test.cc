@@ -39,6 +39,7 @@ Message ParseJson(const std::string& text) {
 // Everything of an answer but its timing.
 v1::PlanGraspResponse WithoutTiming(v1::PlanGraspResponse r) {
   r.mutable_stats()->clear_solve_time();
+  r.mutable_stats()->clear_queue_time();
   return r;
 }
 
@@ -551,6 +552,46 @@ TEST_F(Service, SixteenConcurrentClientsAgreeWithSequentialAnswers) {
   ExpectHealthy(*client_);
 }
 
+// A burst against a graspd with every default (one solve slot per core, the wait queue): 8
+// callers × 50 paper-scenario plans at once are all served — none refused, though at most one per
+// core is solved at a time — with the answer a lone call gets. Each call waits behind at most 7
+// others, far less than the queue's 1 s unless one plan took over 140 ms.
+TEST(Graspd, ABurstAgainstTheDefaultsIsServedNotRefused) {
+  GraspdProcess server;
+  ASSERT_TRUE(server.serving()) << server.log();
+  client::GraspClient lone(server.address());
+  v1::PlanGraspResponse reference;
+  ASSERT_TRUE(lone.PlanGrasp(PaperRequest(), &reference).ok());
+  std::atomic<int> ok{0}, same{0}, waited{0};
+  std::vector<std::string> errors;
+  std::mutex errors_mutex;
+  std::vector<std::thread> callers;
+  for (int c = 0; c < 8; ++c) {
+    callers.emplace_back([&] {
+      client::GraspClient own(server.address());
+      for (int k = 0; k < 50; ++k) {
+        v1::PlanGraspResponse response;
+        const grpc::Status s = own.PlanGrasp(PaperRequest(), &response);
+        if (!s.ok()) {
+          const std::lock_guard<std::mutex> lock(errors_mutex);
+          errors.push_back(s.error_message());
+          continue;
+        }
+        ++ok;
+        const auto& q = response.stats().queue_time();
+        if (q.seconds() > 0 || q.nanos() > 0) ++waited;
+        if (google::protobuf::util::MessageDifferencer::Equals(WithoutTiming(response), WithoutTiming(reference)))
+          ++same;
+      }
+    });
+  }
+  for (std::thread& t : callers) t.join();
+  EXPECT_EQ(ok.load(), 400) << (errors.empty() ? "" : errors.front());
+  EXPECT_EQ(same.load(), 400);
+  std::printf("burst of 8 x 50 against the defaults: %d OK, %d of them queued first\n", ok.load(), waited.load());
+  EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
+}
+
 // A previous answer as the warm start: contacts moved 1 mm, one start suffices.
 TEST_F(Service, WarmStartFromThePreviousAnswer) {
   v1::PlanGraspRequest request = PaperRequest();
@@ -914,7 +955,7 @@ TEST_F(Service, GraspbenchSmoke) {
 TEST(Graspd, HelpDocumentsEveryFlag) {
   const CommandResult help = RunCommand({GRASPD_PATH, "--help"});
   EXPECT_EQ(help.exit_code, 0);
-  for (const char* flag : {"--listen", "--hands-dir", "--max-concurrent-solves", "--log-level",
+  for (const char* flag : {"--listen", "--hands-dir", "--max-concurrent-solves", "--max-queued", "--max-queue-wait", "--log-level",
                            "--log-format", "--shutdown-grace", "--max-message-bytes", "--port-file",
                            "--tls-cert", "--tls-key", "--tls-client-ca", "--auth-tokens", "--max-streams",
                            "--max-threads", "--max-contacts", "--max-fingers", "--max-joints",
@@ -925,8 +966,9 @@ TEST(Graspd, HelpDocumentsEveryFlag) {
     EXPECT_NE(help.out.find(flag), std::string::npos) << flag;
 }
 
-TEST(Graspd, AdmissionIsBounded) {
-  GraspdProcess server({"--max-concurrent-solves", "1"});
+// Without a queue (--max-queued 0), a call that finds the one slot busy is refused at once.
+TEST(Graspd, WithoutAQueueACallBeyondTheSlotsIsRefused) {
+  GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "0"});
   ASSERT_TRUE(server.serving()) << server.log();
   std::atomic<int> ok{0}, exhausted{0}, other{0};
   std::vector<std::thread> threads;
@@ -940,7 +982,7 @@ TEST(Graspd, AdmissionIsBounded) {
       if (s.ok()) {
         ++ok;
       } else if (s.error_code() == StatusCode::RESOURCE_EXHAUSTED &&
-                 s.error_message().find("--max-concurrent-solves") != std::string::npos) {
+                 s.error_message().find("--max-queued") != std::string::npos) {
         ++exhausted;
       } else {
         ++other;
@@ -954,9 +996,151 @@ TEST(Graspd, AdmissionIsBounded) {
   EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
 }
 
+// The wait queue, step by step, each step decided by what graspd reports (its gauges), not by a
+// clock: one slot held by a call that runs until cancelled; calls behind it wait, first come first
+// served, behind at most --max-queued others and for at most --max-queue-wait; a deadline or the
+// caller leaving ends a wait; a queued call is served once the slot frees and says how long it waited.
+TEST(Graspd, CallsQueueForASlotFirstComeFirstServed) {
+  GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "3", "--max-queue-wait", "30"},
+                       /*metrics=*/true);
+  ASSERT_TRUE(server.serving()) << server.log();
+  const int metrics_port = server.metrics_port();
+  auto gauge = [&](const char* name) { return MetricValue(ScrapeMetrics(metrics_port), name); };
+  // Polls (bounded) until the gauge reads `value`.
+  auto await = [&](const char* name, double value) {
+    for (int i = 0; i < 3000; ++i) {
+      if (gauge(name) == value) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  };
+  auto stub =
+      v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  v1::PlanGraspRequest endless = PaperRequest();
+  endless.mutable_options()->set_solver(v1::SOLVER_IPOPT);
+  endless.mutable_options()->set_num_starts(1000);  // ~100 s of work if nothing stops it
+  endless.mutable_options()->mutable_time_budget()->set_seconds(60);
+
+  // The slot's holder.
+  grpc::ClientContext holder_context;
+  grpc::Status holder_status;
+  std::thread holder([&] {
+    v1::PlanGraspResponse r;
+    holder_status = stub->PlanGrasp(&holder_context, endless, &r);
+  });
+  ASSERT_TRUE(await("graspd_solves_in_flight", 1));
+
+  // Three quick plans queue behind it, in a known order (each seen queued before the next is sent).
+  std::vector<int> served;  // the order the three were answered in
+  std::mutex served_mutex;
+  std::vector<v1::PlanGraspResponse> answers(3);
+  std::vector<grpc::Status> statuses(3);
+  std::vector<std::thread> queued;
+  for (int i = 0; i < 3; ++i) {
+    queued.emplace_back([&, i] {
+      grpc::ClientContext context;
+      statuses[i] = stub->PlanGrasp(&context, PaperRequest(), &answers[i]);
+      const std::lock_guard<std::mutex> lock(served_mutex);
+      served.push_back(i);
+    });
+    ASSERT_TRUE(await("graspd_solves_queued", i + 1));
+  }
+  // The queue is full: one more is refused at once, naming the flag, before it is even validated.
+  {
+    client::GraspClient c(server.address());
+    v1::PlanGraspRequest invalid = PaperRequest();
+    invalid.mutable_options()->set_num_starts(-1);
+    v1::PlanGraspResponse r;
+    const grpc::Status s = c.PlanGrasp(invalid, &r);
+    EXPECT_EQ(s.error_code(), StatusCode::RESOURCE_EXHAUSTED);
+    EXPECT_NE(s.error_message().find("--max-queued"), std::string::npos) << s.error_message();
+  }
+  EXPECT_EQ(gauge("graspd_solves_queued"), 3);
+
+  // The holder leaves: the three are served one at a time, in the order they came.
+  holder_context.TryCancel();
+  holder.join();
+  for (std::thread& t : queued) t.join();
+  EXPECT_EQ(holder_status.error_code(), StatusCode::CANCELLED);
+  EXPECT_EQ(served, (std::vector<int>{0, 1, 2}));
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_TRUE(statuses[i].ok()) << statuses[i].error_message();
+    EXPECT_EQ(answers[i].status(), v1::PLAN_STATUS_OPTIMAL);
+    // Each waited at least from being seen queued to the holder's cancellation.
+    const auto& q = answers[i].stats().queue_time();
+    EXPECT_GT(q.seconds() * 1000000000LL + q.nanos(), 0) << i;
+  }
+  EXPECT_EQ(gauge("graspd_solves_queued"), 0);
+  EXPECT_GE(MetricValue(ScrapeMetrics(metrics_port), "graspd_queue_wait_seconds_count"), 3);
+
+  // A queued call whose caller leaves, and one whose deadline passes, leave the queue.
+  grpc::ClientContext holder2_context;
+  std::thread holder2([&] {
+    v1::PlanGraspResponse r;
+    (void)stub->PlanGrasp(&holder2_context, endless, &r);
+  });
+  ASSERT_TRUE(await("graspd_solves_in_flight", 1));
+  {
+    grpc::ClientContext context;
+    grpc::Status s;
+    std::thread waiting([&] {
+      v1::PlanGraspResponse r;
+      s = stub->PlanGrasp(&context, PaperRequest(), &r);
+    });
+    ASSERT_TRUE(await("graspd_solves_queued", 1));
+    context.TryCancel();
+    waiting.join();
+    EXPECT_EQ(s.error_code(), StatusCode::CANCELLED);
+    EXPECT_TRUE(await("graspd_solves_queued", 0));
+  }
+  {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(500));
+    v1::PlanGraspResponse r;
+    EXPECT_EQ(stub->PlanGrasp(&context, PaperRequest(), &r).error_code(), StatusCode::DEADLINE_EXCEEDED);
+    EXPECT_TRUE(await("graspd_solves_queued", 0));
+  }
+  EXPECT_EQ(gauge("graspd_solves_in_flight"), 1);  // the holder still has the slot
+  holder2_context.TryCancel();
+  holder2.join();
+  EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
+}
+
+// --max-queue-wait: a call that waited that long without a slot is refused, naming the flag.
+TEST(Graspd, AQueuedCallWaitsAtMostTheQueueWait) {
+  GraspdProcess server({"--max-concurrent-solves", "1", "--max-queue-wait", "0.2"}, /*metrics=*/true);
+  ASSERT_TRUE(server.serving()) << server.log();
+  auto stub =
+      v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  v1::PlanGraspRequest endless = PaperRequest();
+  endless.mutable_options()->set_solver(v1::SOLVER_IPOPT);
+  endless.mutable_options()->set_num_starts(1000);
+  endless.mutable_options()->mutable_time_budget()->set_seconds(60);
+  grpc::ClientContext holder_context;
+  std::thread holder([&] {
+    v1::PlanGraspResponse r;
+    (void)stub->PlanGrasp(&holder_context, endless, &r);
+  });
+  bool held = false;
+  for (int i = 0; i < 3000 && !held; ++i) {
+    held = MetricValue(ScrapeMetrics(server.metrics_port()), "graspd_solves_in_flight") == 1;
+    if (!held) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(held);
+  client::GraspClient c(server.address());
+  v1::PlanGraspResponse r;
+  const grpc::Status s = c.PlanGrasp(PaperRequest(), &r);
+  EXPECT_EQ(s.error_code(), StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(s.error_message().find("--max-queue-wait"), std::string::npos) << s.error_message();
+  EXPECT_EQ(MetricValue(ScrapeMetrics(server.metrics_port()), R"(graspd_rejected_requests_total{reason="queue_timeout"})"), 1);
+  holder_context.TryCancel();
+  holder.join();
+  EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
+}
+
 // Cancellation and deadlines reach the solver: the only solve slot is free again at once.
 TEST(Graspd, CancelAndDeadlineStopTheSolve) {
-  GraspdProcess server({"--max-concurrent-solves", "1"});
+  GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "0"});
   ASSERT_TRUE(server.serving()) << server.log();
   auto stub =
       v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
