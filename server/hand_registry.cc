@@ -19,6 +19,22 @@
 namespace grasp::server {
 namespace fs = std::filesystem;
 
+namespace {
+
+// The field path of a loader error: one about a description field (fingers[1].tip_link, couplings,
+// joint_limits, ...) already starts with the field's name; one about the URDF's own content (a
+// joint, a link, the XML) is the urdf field's.
+std::string DescriptionErrorPath(const std::string& what) {
+  for (const std::string field : {"urdf", "id", "palm_link", "fingers", "couplings", "palm_frame", "joint_limits"}) {
+    if (what.compare(0, field.size(), field) == 0 &&
+        (what.size() == field.size() || std::string(":.[ ").find(what[field.size()]) != std::string::npos))
+      return "hand.description." + what;
+  }
+  return "hand.description.urdf: " + what;
+}
+
+}  // namespace
+
 HandRegistry::HandRegistry(std::size_t inline_cache_size) : inline_cache_size_(inline_cache_size) {
   Add(MakeBh3Hand(), "built-in", hands_);
   Add(MakeBh3PaperHand(), "built-in", hands_);
@@ -143,7 +159,7 @@ grpc::Status HandRegistry::Resolve(const v1::HandSource& source, HandModelPtr* m
   try {
     *model = LoadHand(FromProto(source.description(), source.description().urdf()));
   } catch (const std::invalid_argument& e) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, std::string("hand.description.") + e.what());
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, DescriptionErrorPath(e.what()));
   }
   const std::lock_guard<std::mutex> lock(inline_mutex_);
   if (inline_cache_size_ > 0 && inline_index_.count(key) == 0) {

@@ -102,5 +102,30 @@ TEST(InlineHandCache, RejectedDescriptionsAreNotKept) {
   EXPECT_EQ(registry.InlineCacheStats().size, 0u);
 }
 
+// A loader error names its field: the URDF's own content (a joint's limits) is hand.description.urdf,
+// a description field is itself.
+TEST(InlineHands, LoaderErrorsNameTheirField) {
+  HandRegistry registry;
+  HandModelPtr model;
+  grpc::Status status = registry.Resolve(Finger("limits", -2.0), &model);  // j1: lower -1 above upper -2
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(status.error_message().rfind("hand.description.urdf: joint 'j1': ", 0), 0u) << status.error_message();
+  v1::HandSource tip = Finger("tip");
+  tip.mutable_description()->mutable_fingers(0)->set_tip_link("nowhere");
+  status = registry.Resolve(tip, &model);
+  EXPECT_EQ(status.error_message().rfind("hand.description.fingers[0]", 0), 0u) << status.error_message();
+  v1::HandSource limit = Finger("override");
+  v1::JointLimit* l = limit.mutable_description()->add_joint_limits();
+  l->set_joint("no_such_joint");
+  l->set_lower(0.0);
+  l->set_upper(1.0);
+  status = registry.Resolve(limit, &model);
+  EXPECT_EQ(status.error_message().rfind("hand.description.joint_limits[0].joint: ", 0), 0u) << status.error_message();
+  v1::HandSource xml = Finger("xml");
+  xml.mutable_description()->set_urdf("<robot name='x'><link name='palm'>");
+  status = registry.Resolve(xml, &model);
+  EXPECT_EQ(status.error_message().rfind("hand.description.urdf: malformed", 0), 0u) << status.error_message();
+}
+
 }  // namespace
 }  // namespace grasp::testing
