@@ -633,7 +633,7 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
         answer.mutable_error()->set_message(SafeText(frame_status.error_message(), kMaxMessageBytes));
       }
       metrics_->Frames(frame_status.ok() ? Metrics::FrameOutcome::kPlanned : Metrics::FrameOutcome::kError);
-      answer.set_frame(index);
+      answer.set_frame(static_cast<std::uint32_t>(index));  // modulo 2^32 (the proto says so)
       answer.set_skipped_frames(dropped);
       if (!stream->Write(answer)) {
         status = grpc::Status(grpc::StatusCode::CANCELLED, "client gone");

@@ -743,6 +743,13 @@ StreamRun RunStream(const GraspdProcess& server, std::vector<std::string> extra,
     v1::PlanGraspResponse answer;
     const std::string json = line.substr(at + 9, line.size() - at - 10);
     EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(json, &answer).ok()) << line;
+    // The frame counters are JSON numbers, not strings (proto3 JSON quotes 64-bit integers).
+    if (answer.frame() > 0) {
+      EXPECT_NE(json.find("\"frame\":" + std::to_string(answer.frame())), std::string::npos) << json;
+    }
+    if (answer.skipped_frames() > 0) {
+      EXPECT_NE(json.find("\"skipped_frames\":" + std::to_string(answer.skipped_frames())), std::string::npos) << json;
+    }
     run.answers.push_back(answer);
   }
   const size_t s = r.err.find("summary ");
