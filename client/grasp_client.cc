@@ -1,6 +1,9 @@
 #include "grasp_client.h"
 
+#include <algorithm>
+#include <random>
 #include <stdexcept>
+#include <vector>
 
 namespace grasp::client {
 
@@ -25,8 +28,30 @@ std::string ServiceConfigJson(const ChannelPolicy& policy) {
   return json + "}";
 }
 
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target, const ChannelSecurity& security,
+std::string RotateAddresses(const std::string& target, std::uint64_t start) {
+  const size_t colon = target.find(':');
+  if (colon == std::string::npos) return target;
+  const std::string scheme = target.substr(0, colon);
+  if (scheme != "ipv4" && scheme != "ipv6") return target;
+  std::vector<std::string> addresses;
+  for (size_t from = colon + 1;;) {
+    const size_t comma = target.find(',', from);
+    addresses.push_back(target.substr(from, comma == std::string::npos ? std::string::npos : comma - from));
+    if (comma == std::string::npos) break;
+    from = comma + 1;
+  }
+  if (addresses.size() < 2) return target;
+  std::rotate(addresses.begin(), addresses.begin() + static_cast<std::ptrdiff_t>(start % addresses.size()),
+              addresses.end());
+  std::string out = scheme + ":";
+  for (size_t i = 0; i < addresses.size(); ++i) out += (i ? "," : "") + addresses[i];
+  return out;
+}
+
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& given_target, const ChannelSecurity& security,
                                            const ChannelPolicy& policy) {
+  const std::string target =
+      policy.load_balancing == "round_robin" ? RotateAddresses(given_target, std::random_device{}()) : given_target;
   grpc::ChannelArguments args;
   args.SetServiceConfigJSON(ServiceConfigJson(policy));
   if (!security.tls) return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);

@@ -5,6 +5,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <chrono>
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -46,7 +47,15 @@ struct ChannelPolicy {
 /// attempts outside 1..5).
 [[nodiscard]] std::string ServiceConfigJson(const ChannelPolicy& policy);
 
+/// A target that names several addresses itself ("ipv4:A,B,C", "ipv6:..."), rotated to start at
+/// the address `start` picks (start modulo their number); any other target unchanged. round_robin
+/// begins at the first address it is given, so one-shot clients (a graspctl per plan) that all
+/// name the same list would otherwise all send their one call to its first address.
+[[nodiscard]] std::string RotateAddresses(const std::string& target, std::uint64_t start);
+
 /// A channel to `target` (any gRPC target), plaintext or TLS, balanced and retried by `policy`.
+/// With round_robin, a multi-address target starts at a random one of its addresses
+/// (RotateAddresses), so that separate clients spread their first calls.
 [[nodiscard]] std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target,
                                                          const ChannelSecurity& security = {},
                                                          const ChannelPolicy& policy = {});

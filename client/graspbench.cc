@@ -186,7 +186,8 @@ int RunOpenLoop(const Settings& o, const v1::PlanGraspRequest& request) {
     args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
     args.SetServiceConfigJSON(grasp::client::ServiceConfigJson({}));  // round_robin over every address
     stubs.push_back(
-        v1::GraspPlanner::NewStub(grpc::CreateCustomChannel(o.server, grpc::InsecureChannelCredentials(), args)));
+        v1::GraspPlanner::NewStub(grpc::CreateCustomChannel(grasp::client::RotateAddresses(o.server, c),
+                                                            grpc::InsecureChannelCredentials(), args)));
   }
   std::mutex mutex;
   std::condition_variable done;

@@ -176,6 +176,41 @@ TEST(LoadBalancing, RoundRobinSpreadsCallsOverThreeReplicas) {
   }
 }
 
+// A multi-address target starts at an address the caller picks: every rotation keeps the addresses,
+// and others than the first come first.
+TEST(LoadBalancing, AMultiAddressTargetIsRotated) {
+  const std::string target = "ipv4:127.0.0.1:1,127.0.0.1:2,127.0.0.1:3";
+  EXPECT_EQ(client::RotateAddresses(target, 0), target);
+  EXPECT_EQ(client::RotateAddresses(target, 1), "ipv4:127.0.0.1:2,127.0.0.1:3,127.0.0.1:1");
+  EXPECT_EQ(client::RotateAddresses(target, 5), "ipv4:127.0.0.1:3,127.0.0.1:1,127.0.0.1:2");
+  EXPECT_EQ(client::RotateAddresses("ipv6:[::1]:1,[::1]:2", 1), "ipv6:[::1]:2,[::1]:1");
+  for (const char* unchanged : {"127.0.0.1:1", "ipv4:127.0.0.1:1", "dns:///graspd:50051", "localhost:5"})
+    EXPECT_EQ(client::RotateAddresses(unchanged, 1), unchanged);
+}
+
+// One-shot clients (a graspctl process per plan, as scripts run it) naming three replicas spread
+// their calls: with each channel starting at a random address, 24 processes all landing on one
+// replica has probability 3 · 3^-24 ≈ 1e-11.
+TEST(LoadBalancing, OneShotClientsSpreadOverTheReplicas) {
+  Replica a, b, c;
+  ASSERT_TRUE(a.serving() && b.serving() && c.serving());
+  const std::string request = std::string(GRASP_TEST_DATA_DIR) + "/paper_sphere.request.json";
+  constexpr int kProcesses = 24;
+  for (int i = 0; i < kProcesses; ++i) {
+    const CommandResult r = RunCommand({GRASPCTL_PATH, "--server", Target({&a, &b, &c}), "plan", request});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+  }
+  double total = 0;
+  int used = 0;
+  for (Replica* r : {&a, &b, &c}) {
+    const double n = r->Metric(kPlanOk);
+    total += n;
+    used += n > 0;
+  }
+  EXPECT_EQ(total, kProcesses);
+  EXPECT_GE(used, 2);
+}
+
 // The same with one replica dying mid-run with calls in flight: the retry policy sends those calls
 // to the others and every call succeeds; the dead replica answers nothing after its death.
 TEST(LoadBalancing, AReplicaKilledMidRunLosesNoCall) {
