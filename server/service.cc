@@ -6,7 +6,6 @@
 #include <grpcpp/server_context.h>
 #include <grpcpp/support/server_interceptor.h>
 
-#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <mutex>
@@ -553,9 +552,6 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
     std::condition_variable arrived;
     std::optional<v1::PlanGraspRequest> pending;
     std::uint64_t received = 0, pending_index = 0;
-    // The frames' arrival interval (a moving average), for the budget of a frame that sets none.
-    std::optional<Clock::time_point> last_arrival;
-    double interval_s = 0.0;
     std::uint32_t skipped = 0, total_skipped = 0;
     bool closed = false;        // the reader has returned (the client half-closed, or left)
     bool stop_reading = false;  // the stream is ending: the reader returns after its current Read
@@ -565,12 +561,6 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
         const std::lock_guard<std::mutex> lock(mutex);
         if (stop_reading) break;
         if (pending) ++skipped;
-        const Clock::time_point now = Clock::now();
-        if (last_arrival) {
-          const double gap = std::chrono::duration<double>(now - *last_arrival).count();
-          interval_s = interval_s > 0.0 ? 0.8 * interval_s + 0.2 * gap : gap;
-        }
-        last_arrival = now;
         pending = std::move(frame);
         pending_index = received++;
         arrived.notify_one();
@@ -590,7 +580,6 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
       v1::PlanGraspRequest frame;
       std::uint64_t index = 0;
       std::uint32_t dropped = 0;
-      double frame_interval_s = 0.0;
       {
         std::unique_lock<std::mutex> lock(mutex);
         while (!pending && !closed && !draining_.load() && !context->IsCancelled())
@@ -609,21 +598,10 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
         frame = std::move(*pending);
         pending.reset();
         index = pending_index;
-        frame_interval_s = interval_s;
         dropped = skipped;
         total_skipped += skipped;
         if (skipped > 0) metrics_->Frames(Metrics::FrameOutcome::kSkipped, skipped);
         skipped = 0;
-      }
-      // A frame that sets no time budget gets one that keeps the stream live: half the frames'
-      // arrival interval, within [kMinFrameBudget, kMaxFrameBudget] (kDefaultFrameBudget until two
-      // frames have come), so that an answer is out before the next frame is due (service.h).
-      if (!frame.options().has_time_budget()) {
-        const double budget_s =
-            frame_interval_s > 0.0 ? std::clamp(0.5 * frame_interval_s, kMinFrameBudget, kMaxFrameBudget)
-                                   : kDefaultFrameBudget;
-        *frame.mutable_options()->mutable_time_budget() = google::protobuf::util::TimeUtil::NanosecondsToDuration(
-            static_cast<std::int64_t>(budget_s * 1e9));
       }
       const std::string hand_key = frame.hand().SerializeAsString();
       if (previous && hand_key == previous_hand && !frame.options().has_warm_start()) {

@@ -77,15 +77,6 @@ struct CallActivity {
 
 class GraspPlannerService final : public v1::GraspPlanner::Service {
  public:
-  /// A stream frame without options.time_budget gets half the frames' arrival interval (a moving
-  /// average), within these bounds (seconds); the first frame, a cold start with no interval known
-  /// yet, kMaxFrameBudget. A client that sends each frame only after the previous answer makes the
-  /// interval its own answers' pace: its hard frames are cut at the shorter budgets and say so; it
-  /// sets options.time_budget to choose.
-  static constexpr double kMinFrameBudget = 0.002;
-  static constexpr double kMaxFrameBudget = 0.050;
-  static constexpr double kDefaultFrameBudget = kMaxFrameBudget;
-
   GraspPlannerService(HandRegistry& hands, ServiceConfig config);
 
   grpc::Status PlanGrasp(grpc::ServerContext* context, const v1::PlanGraspRequest* request,

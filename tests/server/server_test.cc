@@ -697,8 +697,6 @@ TEST_F(Service, StreamNewestFrameWins) {
   auto stream = client_->StreamPlanGrasp(&context);
   v1::PlanGraspRequest slow = PaperRequest();
   slow.mutable_options()->set_solver(v1::SOLVER_IPOPT);  // ~0.1 s a frame
-  // A budget of its own: without one, frames sent back to back would get graspd's shortest (2 ms).
-  slow.mutable_options()->mutable_time_budget()->set_seconds(30);
   constexpr int kFrames = 20;
   for (int i = 0; i < kFrames; ++i) ASSERT_TRUE(stream->Write(slow));
   stream->WritesDone();
@@ -729,15 +727,11 @@ struct StreamRun {
 };
 
 StreamRun RunStream(const GraspdProcess& server, std::vector<std::string> extra, double budget_factor = 1.0) {
-  // 100 Hz and 8 ms a frame; as much slower as a sanitizer build is. budget_factor 0: no frame
-  // budget (graspd derives one from the frames' arrival interval).
   std::vector<std::string> args = {GRASPCTL_PATH, "--server", server.address(), "stream",
                                    std::string(GRASP_SHARED_DIR) + "/data/mediapipe/asl_hand_3d.full.json",
-                                   "--rate", std::to_string(100 / kSlowdown)};
-  if (budget_factor > 0.0) {
-    args.push_back("--frame-budget");
-    args.push_back(std::to_string(0.008 * kSlowdown * budget_factor));
-  }
+                                   // 100 Hz and 8 ms a frame; as much slower as a sanitizer build is
+                                   "--rate", std::to_string(100 / kSlowdown), "--frame-budget",
+                                   std::to_string(0.008 * kSlowdown * budget_factor)};
   args.insert(args.end(), extra.begin(), extra.end());
   const CommandResult r = RunCommand(args);
   StreamRun run;
@@ -763,27 +757,26 @@ StreamRun RunStream(const GraspdProcess& server, std::vector<std::string> extra,
   return run;
 }
 
-// What every answer of a stream of the recorded frames must be, counted.
-struct StreamCounts {
+TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
+  const StreamRun run = RunStream(*server_, {});
+  ASSERT_EQ(run.exit_code, 0) << run.summary;  // never a stream error
+  std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz: " << run.summary;  // quoted in the README
+  ASSERT_FALSE(run.answers.empty());
   uint64_t accounted = 0;
   int optimal = 0, unreachable = 0, cut_short = 0;
-};
-StreamCounts CheckStreamAnswers(const StreamRun& run) {
-  StreamCounts n;
-  EXPECT_FALSE(run.answers.empty());
   for (size_t i = 0; i < run.answers.size(); ++i) {
     const v1::PlanGraspResponse& a = run.answers[i];
     if (i > 0) {
       EXPECT_GT(a.frame(), run.answers[i - 1].frame());
     }
-    n.accounted += 1 + a.skipped_frames();
+    accounted += 1 + a.skipped_frames();
     EXPECT_FALSE(a.has_error()) << a.error().message();
     // A frame its budget cut short says so: FEASIBLE or INCOMPLETE, never a statement about the
     // problem (UNREACHABLE, LIMITS_VIOLATED) nor OPTIMAL.
     const v1::Termination t = a.stats().termination();
     EXPECT_NE(t, v1::TERMINATION_UNSPECIFIED) << "frame " << a.frame();
     if (t == v1::TERMINATION_TIME_BUDGET || t == v1::TERMINATION_CANCELLED) {
-      ++n.cut_short;
+      ++cut_short;
       EXPECT_TRUE(a.status() == v1::PLAN_STATUS_FEASIBLE || a.status() == v1::PLAN_STATUS_INCOMPLETE)
           << "frame " << a.frame() << ": " << a.message();
     } else {
@@ -791,8 +784,8 @@ StreamCounts CheckStreamAnswers(const StreamRun& run) {
     }
     if (a.status() == v1::PLAN_STATUS_OPTIMAL) {
       EXPECT_EQ(t, v1::TERMINATION_CONVERGED) << "frame " << a.frame();
-      ++n.optimal;
-      EXPECT_EQ(a.fingers_size(), 3);
+      ++optimal;
+      ASSERT_EQ(a.fingers_size(), 3);
       for (const v1::FingerResult& f : a.fingers()) {
         EXPECT_TRUE(f.reached());
         EXPECT_LE(f.residual(), 1e-6) << "frame " << a.frame() << " " << f.name();
@@ -802,42 +795,18 @@ StreamCounts CheckStreamAnswers(const StreamRun& run) {
         EXPECT_LE(j.position(), j.upper()) << "frame " << a.frame() << " " << j.name();
       }
     } else if (a.status() == v1::PLAN_STATUS_UNREACHABLE) {
-      ++n.unreachable;
+      ++unreachable;
       bool named = false;
       for (const v1::FingerResult& f : a.fingers())
         if (!f.reached()) named = named || a.message().find(" " + f.name() + " by ") != std::string::npos;
       EXPECT_TRUE(named) << a.message();
     }
   }
-  return n;
-}
-
-TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
-  const StreamRun run = RunStream(*server_, {});
-  ASSERT_EQ(run.exit_code, 0) << run.summary;  // never a stream error
-  std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz: " << run.summary;  // quoted in the README
-  const StreamCounts n = CheckStreamAnswers(run);
-  EXPECT_EQ(n.accounted, 325u);  // every frame answered or counted as skipped
+  EXPECT_EQ(accounted, 325u);  // every frame answered or counted as skipped
   EXPECT_GE(run.answers.size(), 290u);  // at 100 Hz with an 8 ms budget per frame nearly all are answered
-  EXPECT_GE(n.optimal, 150);
-  std::cout << "  answered " << run.answers.size() << ", OPTIMAL " << n.optimal << ", UNREACHABLE " << n.unreachable
-            << ", cut short by the frame budget " << n.cut_short << "\n";
-}
-
-// The same frames with no options at all (bare landmarks, no frame budget): graspd gives each frame
-// half the frames' arrival interval, so the frames whose search would run long (contacts reachable
-// only outside the limits: 64 starts) are cut short and say so, instead of holding the stream for
-// hundreds of milliseconds while newer frames are dropped.
-TEST_F(Service, StreamWithoutOptionsGetsAFrameBudget) {
-  const StreamRun run = RunStream(*server_, {}, /*budget_factor=*/0.0);
-  ASSERT_EQ(run.exit_code, 0) << run.summary;
-  std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz, no options: " << run.summary;  // README
-  const StreamCounts n = CheckStreamAnswers(run);
-  EXPECT_EQ(n.accounted, 325u);
-  EXPECT_GT(n.cut_short, 0);  // a budget was applied: without one no search is cut short
-  EXPECT_GE(n.optimal, 1);
-  std::cout << "  answered " << run.answers.size() << ", OPTIMAL " << n.optimal << ", cut short by the derived budget "
-            << n.cut_short << "\n";
+  EXPECT_GE(optimal, 150);
+  std::cout << "  answered " << run.answers.size() << ", OPTIMAL " << optimal << ", UNREACHABLE " << unreachable
+            << ", cut short by the frame budget " << cut_short << "\n";
 }
 
 TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
@@ -1038,7 +1007,7 @@ TEST(Graspd, WithoutAQueueACallBeyondTheSlotsIsRefused) {
 // clock: one slot held by a call that runs until cancelled; calls behind it wait, first come first
 // served, behind at most --max-queued others and for at most --max-queue-wait; a deadline or the
 // caller leaving ends a wait; a queued call is served once the slot frees and says how long it waited.
-TEST(Graspd, CallsQueueForASlotWithinItsBounds) {
+TEST(Graspd, CallsQueueForASlotFirstComeFirstServed) {
   GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "3", "--max-queue-wait", "30"},
                        /*metrics=*/true);
   ASSERT_TRUE(server.serving()) << server.log();
@@ -1069,7 +1038,7 @@ TEST(Graspd, CallsQueueForASlotWithinItsBounds) {
   ASSERT_TRUE(await("graspd_solves_in_flight", 1));
 
   // Three quick plans queue behind it, in a known order (each seen queued before the next is sent).
-  std::vector<int> served;  // the three, as they were answered
+  std::vector<int> served;  // the order the three were answered in
   std::mutex served_mutex;
   std::vector<v1::PlanGraspResponse> answers(3);
   std::vector<grpc::Status> statuses(3);
@@ -1095,15 +1064,12 @@ TEST(Graspd, CallsQueueForASlotWithinItsBounds) {
   }
   EXPECT_EQ(gauge("graspd_solves_queued"), 3);
 
-  // The holder leaves: the three are served one at a time.
+  // The holder leaves: the three are served one at a time, in the order they came.
   holder_context.TryCancel();
   holder.join();
   for (std::thread& t : queued) t.join();
   EXPECT_EQ(holder_status.error_code(), StatusCode::CANCELLED);
-  // All three served. (Their order of arrival at the client is not their order of admission — a
-  // slot frees before its answer is on the wire — so first come, first served is checked where the
-  // admission order itself is seen: SolveQueue.AdmitsAtMostItsSlotsAndServesEveryWaiterInArrivalOrder.)
-  EXPECT_EQ(served.size(), 3u);
+  EXPECT_EQ(served, (std::vector<int>{0, 1, 2}));
   for (int i = 0; i < 3; ++i) {
     ASSERT_TRUE(statuses[i].ok()) << statuses[i].error_message();
     EXPECT_EQ(answers[i].status(), v1::PLAN_STATUS_OPTIMAL);
