@@ -27,8 +27,7 @@ SolveQueue::Ticket SolveQueue::Acquire(std::optional<Clock::time_point> deadline
     ++busy_;
     return Ticket(this, Outcome::kAdmitted, Clock::duration::zero());
   }
-  if (static_cast<int>(queue_.size()) >= config_.max_queued || config_.max_wait <= Clock::duration::zero())
-    return Ticket(nullptr, Outcome::kQueueFull, Clock::duration::zero());
+  if (NoRoomToWait()) return Ticket(nullptr, Outcome::kQueueFull, Clock::duration::zero());
   Waiter self;
   queue_.push_back(&self);
   Changed();
@@ -79,8 +78,11 @@ void SolveQueue::Release() {
 
 bool SolveQueue::Full() const {
   const std::lock_guard<std::mutex> lock(mutex_);
-  return busy_ >= config_.slots &&
-         (static_cast<int>(queue_.size()) >= config_.max_queued || config_.max_wait <= Clock::duration::zero());
+  return busy_ >= config_.slots && NoRoomToWait();
+}
+
+bool SolveQueue::NoRoomToWait() const {
+  return static_cast<int>(queue_.size()) >= config_.max_queued || config_.max_wait <= Clock::duration::zero();
 }
 
 int SolveQueue::busy() const {

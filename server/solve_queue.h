@@ -82,6 +82,7 @@ class SolveQueue {
   void Leave(Waiter* waiter);  // lock held
   void WakeFirst();            // lock held: the first in line may take a free slot
   void Changed();              // lock held: the queue's length changed
+  [[nodiscard]] bool NoRoomToWait() const;  // lock held: the queue is full, or there is none
 
   const Config config_;
   mutable std::mutex mutex_;
