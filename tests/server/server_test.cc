@@ -1007,7 +1007,7 @@ TEST(Graspd, WithoutAQueueACallBeyondTheSlotsIsRefused) {
 // clock: one slot held by a call that runs until cancelled; calls behind it wait, first come first
 // served, behind at most --max-queued others and for at most --max-queue-wait; a deadline or the
 // caller leaving ends a wait; a queued call is served once the slot frees and says how long it waited.
-TEST(Graspd, CallsQueueForASlotFirstComeFirstServed) {
+TEST(Graspd, CallsQueueForASlotWithinItsBounds) {
   GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "3", "--max-queue-wait", "30"},
                        /*metrics=*/true);
   ASSERT_TRUE(server.serving()) << server.log();
@@ -1038,7 +1038,7 @@ TEST(Graspd, CallsQueueForASlotFirstComeFirstServed) {
   ASSERT_TRUE(await("graspd_solves_in_flight", 1));
 
   // Three quick plans queue behind it, in a known order (each seen queued before the next is sent).
-  std::vector<int> served;  // the order the three were answered in
+  std::vector<int> served;  // the three, as they were answered
   std::mutex served_mutex;
   std::vector<v1::PlanGraspResponse> answers(3);
   std::vector<grpc::Status> statuses(3);
@@ -1064,12 +1064,15 @@ TEST(Graspd, CallsQueueForASlotFirstComeFirstServed) {
   }
   EXPECT_EQ(gauge("graspd_solves_queued"), 3);
 
-  // The holder leaves: the three are served one at a time, in the order they came.
+  // The holder leaves: the three are served one at a time.
   holder_context.TryCancel();
   holder.join();
   for (std::thread& t : queued) t.join();
   EXPECT_EQ(holder_status.error_code(), StatusCode::CANCELLED);
-  EXPECT_EQ(served, (std::vector<int>{0, 1, 2}));
+  // All three served. (Their order of arrival at the client is not their order of admission — a
+  // slot frees before its answer is on the wire — so first come, first served is checked where the
+  // admission order itself is seen: SolveQueue.AdmitsAtMostItsSlotsAndServesEveryWaiterInArrivalOrder.)
+  EXPECT_EQ(served.size(), 3u);
   for (int i = 0; i < 3; ++i) {
     ASSERT_TRUE(statuses[i].ok()) << statuses[i].error_message();
     EXPECT_EQ(answers[i].status(), v1::PLAN_STATUS_OPTIMAL);
