@@ -28,27 +28,46 @@ packages=(
 )
 
 recommends=(--no-install-recommends)
+optional=()
 case "${1:-}" in
   --sanitizers) packages=(clang-14 libclang-rt-14-dev) ;;  # ASan, UBSan, TSan and libFuzzer runtimes
   # No Docker engine or registry needed. With podman's recommended helpers (buildah, fuse-overlayfs,
   # slirp4netns, uidmap, catatonit, ...): the set the image build and its test were run with.
-  --image) packages=(podman debootstrap); recommends=() ;;
+  # kubectl (with its built-in kustomize) renders deploy/k8s for the manifest test; optional: where
+  # no apt source offers it the test skips, saying so (Debian's kubernetes-client is kubectl 1.20,
+  # whose kustomize v2 cannot render the manifests: no components, no directories in resources).
+  --image) packages=(podman debootstrap); optional=(kubectl); recommends=() ;;
   "") ;;
   *) echo "install-deps: unknown option '$1' (--sanitizers, --image)" >&2; exit 2 ;;
 esac
 
+installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q "install ok installed"; }
 missing=()
 for p in "${packages[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  installed "$p" || missing+=("$p")
 done
-[ ${#missing[@]} -eq 0 ] && exit 0
+# An optional package is installed when an apt source offers it (after the index is updated below).
+wanted=()
+for p in "${optional[@]}"; do
+  installed "$p" || command -v "$p" >/dev/null || wanted+=("$p")
+done
+[ ${#missing[@]} -eq 0 ] && [ ${#wanted[@]} -eq 0 ] && exit 0
 
-echo "install-deps: installing ${missing[*]}" >&2
+echo "install-deps: installing ${missing[*]} ${wanted[*]}" >&2
 as_root=()
 if [ "$(id -u)" -ne 0 ]; then
-  command -v sudo >/dev/null || { echo "install-deps: need root or sudo to install ${missing[*]}" >&2; exit 1; }
+  command -v sudo >/dev/null || { echo "install-deps: need root or sudo to install ${missing[*]} ${wanted[*]}" >&2; exit 1; }
   as_root=(sudo)
 fi
 export DEBIAN_FRONTEND=noninteractive
 "${as_root[@]}" apt-get update -qq
-"${as_root[@]}" apt-get install -y -qq "${recommends[@]}" "${missing[@]}"
+if [ ${#missing[@]} -gt 0 ]; then
+  "${as_root[@]}" apt-get install -y -qq "${recommends[@]}" "${missing[@]}"
+fi
+for p in "${wanted[@]}"; do
+  if apt-cache policy "$p" 2>/dev/null | grep -q "Candidate: [^(]"; then
+    "${as_root[@]}" apt-get install -y -qq "${recommends[@]}" "$p"
+  else
+    echo "install-deps: no apt source offers $p; the tests that need it skip" >&2
+  fi
+done
