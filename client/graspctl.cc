@@ -126,7 +126,7 @@ double Percentile(std::vector<double> v, double q) {
 struct StreamArgs {
   std::string file, template_file, hand = "bh3", handedness;
   double rate = 100.0, max_joint_step = 0.0, frame_budget_s = 0.0;
-  int repeat = 1;
+  int repeat = 1, first = 0;  // first: only the file's first N frames (0 = all)
   std::vector<std::string> finger_map;
 };
 
@@ -136,6 +136,7 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
            const std::string& request_id, const std::string& token) {
   std::vector<std::vector<v1::Vector3>> frames;
   if (!ReadFrames(a.file, &frames)) return kUsage;
+  if (a.first > 0 && frames.size() > static_cast<size_t>(a.first)) frames.resize(static_cast<size_t>(a.first));
   v1::PlanGraspRequest base;
   if (!a.template_file.empty()) {
     if (!ParseInput(a.template_file, &base)) return kUsage;
@@ -171,7 +172,8 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
   std::mutex mutex;
   std::condition_variable progressed;
   std::vector<Clock::time_point> sent(total);
-  size_t settled = 0;  // frames answered or counted as skipped
+  size_t settled = 0;    // frames answered or counted as skipped
+  bool ended = false;    // the stream has ended (its last answer read, or an error): send no more
   const Clock::time_point start = Clock::now();
   std::thread writer([&] {
     for (size_t i = 0; i < total; ++i) {
@@ -179,7 +181,8 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
         std::this_thread::sleep_until(start + std::chrono::nanoseconds(static_cast<long long>(1e9 * i / a.rate)));
       } else {  // lock step: the next frame once the previous one is answered
         std::unique_lock<std::mutex> lock(mutex);
-        progressed.wait(lock, [&] { return settled >= i; });
+        progressed.wait(lock, [&] { return settled >= i || ended; });
+        if (ended) break;
       }
       v1::PlanGraspRequest request = base;
       for (const v1::Vector3& p : frames[i % frames.size()]) *request.mutable_human()->add_landmarks() = p;
@@ -215,6 +218,11 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
       ++outcomes[v1::PlanStatus_Name(answer.status())];
     std::cout << "{\"latency_ms\":" << ms << ",\"answer\":" << OneLine(answer) << "}\n";
   }
+  {
+    const std::lock_guard<std::mutex> lock(mutex);
+    ended = true;  // a lock-step writer waiting for an answer that will not come stops waiting
+  }
+  progressed.notify_one();
   writer.join();
   const grpc::Status status = stream->Finish();
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
@@ -362,6 +370,9 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   stream->add_option("--repeat", stream_args.repeat, "replay the file this many times")
       ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  stream->add_option("--first", stream_args.first, "only the file's first N frames (0 = all)")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   RenderArgs render_args;
   CLI::App* render = app.add_subcommand(

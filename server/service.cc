@@ -6,7 +6,10 @@
 #include <grpcpp/server_context.h>
 #include <grpcpp/support/server_interceptor.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <limits>
 #include <condition_variable>
 #include <mutex>
 #include <optional>
@@ -178,6 +181,34 @@ std::optional<Clock::time_point> SteadyDeadline(const grpc::ServerContext& conte
   const auto left = std::chrono::seconds(remaining.tv_sec) + std::chrono::nanoseconds(remaining.tv_nsec);
   return Clock::now() + std::chrono::duration_cast<Clock::duration>(left);
 }
+
+// The budget of a frame of a paced stream that sets none: half the frames' arrival interval, so its
+// answer is out before the next frame is due, within 2-50 ms (the fast path's cold search of a
+// 3-finger hand takes ~1-3 ms; a longer budget buys a sender slower than 10 Hz nothing it would see).
+constexpr double kMinFrameBudget = 0.002, kMaxFrameBudget = 0.050;
+Clock::duration FrameBudget(double interval_s) {
+  return std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(std::clamp(0.5 * interval_s, kMinFrameBudget, kMaxFrameBudget)));
+}
+
+// A stream frame's stop: its call's, or a time set while it is planned (a newer frame arrived
+// at a stream that set no budget: see StreamPlanGrasp).
+class FrameStopToken final : public StopToken {
+ public:
+  explicit FrameStopToken(const StopToken& call) : call_(call) {}
+  [[nodiscard]] bool StopRequested() const override {
+    if (call_.StopRequested()) return true;
+    const std::int64_t at = stop_at_ns_.load(std::memory_order_relaxed);
+    return at != kNever && Clock::now().time_since_epoch().count() >= at;
+  }
+  void StopAt(Clock::time_point at) { stop_at_ns_.store(at.time_since_epoch().count(), std::memory_order_relaxed); }
+  void Clear() { stop_at_ns_.store(kNever, std::memory_order_relaxed); }
+
+ private:
+  static constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
+  const StopToken& call_;
+  std::atomic<std::int64_t> stop_at_ns_{kNever};
+};
 
 CallControl ControlOf(grpc::ServerContext* context, const StopToken& stop) {
   return {SteadyDeadline(*context), &stop, [context] { return context->IsCancelled(); }};
@@ -535,6 +566,12 @@ grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const 
 // replaces are counted as skipped); this thread plans frames one at a time, each warm-started from
 // the previous answer for the same hand, and writes one answer per planned frame, in order. A frame
 // that fails gets its error in the answer and the stream goes on.
+//
+// Frames without options.time_budget: a stream whose client sends each frame once the previous
+// one is answered (lock step) plans them like unary calls (no budget). Once a frame arrives while
+// another is being planned, the stream is paced by its sender, not by graspd: from then on such a
+// frame gets FrameBudget(arrival interval), and the frame being planned when that happened stops
+// at the same budget from its start (its answer says so), so the stream keeps up with its sender.
 grpc::Status GraspPlannerService::StreamPlanGrasp(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>* stream) {
@@ -555,11 +592,27 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
     std::uint32_t skipped = 0, total_skipped = 0;
     bool closed = false;        // the reader has returned (the client half-closed, or left)
     bool stop_reading = false;  // the stream is ending: the reader returns after its current Read
+    // Pacing (see above): the frames' arrival interval (a moving average), whether a frame has
+    // arrived while another was planned, and the frame being planned without a budget, if any.
+    std::optional<Clock::time_point> last_arrival;
+    double interval_s = 0.0;
+    bool planning = false, paced = false;
+    std::optional<Clock::time_point> unbudgeted_since;
+    const CallStopToken call_stop(context);
+    FrameStopToken frame_stop(call_stop);
     std::thread reader([&] {
       v1::PlanGraspRequest frame;
       while (stream->Read(&frame)) {
         const std::lock_guard<std::mutex> lock(mutex);
         if (stop_reading) break;
+        const Clock::time_point now = Clock::now();
+        if (last_arrival) {
+          const double gap = std::chrono::duration<double>(now - *last_arrival).count();
+          interval_s = interval_s > 0.0 ? 0.8 * interval_s + 0.2 * gap : gap;
+        }
+        last_arrival = now;
+        if (planning || pending) paced = true;
+        if (unbudgeted_since) frame_stop.StopAt(*unbudgeted_since + FrameBudget(interval_s));
         if (pending) ++skipped;
         pending = std::move(frame);
         pending_index = received++;
@@ -570,8 +623,7 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
       arrived.notify_all();
     });
 
-    const CallStopToken stop(context);
-    const CallControl call = ControlOf(context, stop);
+    const CallControl call = ControlOf(context, frame_stop);
     grpc::Status status = grpc::Status::OK;
     std::uint64_t answered = 0, planned_ok = 0;
     std::optional<v1::PlanGraspResponse> previous;  // the last answer, for warm starts
@@ -598,6 +650,16 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
         frame = std::move(*pending);
         pending.reset();
         index = pending_index;
+        planning = true;
+        frame_stop.Clear();
+        if (!frame.options().has_time_budget()) {
+          if (paced) {
+            *frame.mutable_options()->mutable_time_budget() = google::protobuf::util::TimeUtil::NanosecondsToDuration(
+                std::chrono::duration_cast<std::chrono::nanoseconds>(FrameBudget(interval_s)).count());
+          } else {
+            unbudgeted_since = Clock::now();
+          }
+        }
         dropped = skipped;
         total_skipped += skipped;
         if (skipped > 0) metrics_->Frames(Metrics::FrameOutcome::kSkipped, skipped);
@@ -620,6 +682,14 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
         bug.Add("frame", static_cast<long long>(index)).Add("internal_error", e.what()).Error();
         frame_status =
             grpc::Status(grpc::StatusCode::INTERNAL, "internal error (frame " + std::to_string(index) + ")");
+      }
+      {
+        const std::lock_guard<std::mutex> lock(mutex);
+        planning = false;  // before the answer is written: a lock-step client's next frame finds it so
+        if (unbudgeted_since && frame_status.ok() && answer.stats().termination() == v1::TERMINATION_CANCELLED)
+          answer.set_message(answer.message() + " (stopped for the newer frames: graspd's frame budget)");
+        unbudgeted_since.reset();
+        frame_stop.Clear();
       }
       if (frame_status.ok()) {
         ++planned_ok;

@@ -29,13 +29,20 @@ if [[ ",$stages," == *,asan,* || ",$stages," == *,tsan,* ]]; then
   "$root/deploy/install-deps.sh" --sanitizers
 fi
 
-stage() { echo "=== tests/run.sh: $1 ===" >&2; }
+# Each stage's start and, when it passes, its duration (the figures the README quotes).
+stage_name="" stage_start=0
+stage() {
+  stage_name="$1" stage_start=$SECONDS
+  echo "=== tests/run.sh: $1 ===" >&2
+}
+passed() { echo "=== tests/run.sh: $stage_name passed in $((SECONDS - stage_start)) s ===" >&2; }
 
 if [[ ",$stages," == *,plain,* ]]; then
   stage "plain (Release)"
   cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release
   cmake --build "$build" -j "$jobs"
   ctest --test-dir "$build" --output-on-failure "$@"
+  passed
 fi
 
 # Reports go to stderr and end the process with an error; leaks are checked at exit (ASan).
@@ -49,12 +56,15 @@ if [[ ",$stages," == *,asan,* ]]; then
   cmake -S "$root" -B "$build-asan" "${clang[@]}" -DGRASP_SANITIZE="address;undefined" -DGRASP_BUILD_FUZZERS=ON
   cmake --build "$build-asan" -j "$jobs"
   ctest --test-dir "$build-asan" --output-on-failure -LE soak "$@"
+  passed
 fi
 
 if [[ ",$stages," == *,tsan,* ]]; then
   stage "tsan (ThreadSanitizer, Clang 14: the concurrency tests)"
   cmake -S "$root" -B "$build-tsan" "${clang[@]}" -DGRASP_SANITIZE=thread
   cmake --build "$build-tsan" -j "$jobs" --target core_tests server_tests server_unit_tests graspd graspctl graspbench
-  concurrency='^(Planner\.(EightThreads|StopTokenFromAnotherThread)|Service\.(SixteenConcurrent|StreamAnswersInOrder|StreamNewestFrameWins)|Graspd\.(CallsQueueForASlot|AQueuedCallWaits|WithoutAQueue|ABurstAgainstTheDefaults|CancelAndDeadline|SigtermWith|OpenStreamsAreBounded)|SolveQueue\.|Faults\.|LoadBalancing\.AReplicaKilled|Metrics\.EndpointCounts|ConnectionGate\.)'
+  concurrency='^(Planner\.(EightThreads|StopTokenFromAnotherThread)|Service\.(SixteenConcurrent|StreamAnswersInOrder|StreamNewestFrameWins)|Graspd\.(AStreamSentFaster|CallsQueueForASlot|AQueuedCallWaits|WithoutAQueue|ABurstAgainstTheDefaults|CancelAndDeadline|SigtermWith|OpenStreamsAreBounded)|SolveQueue\.|Faults\.|LoadBalancing\.AReplicaKilled|Metrics\.EndpointCounts|ConnectionGate\.)'
   ctest --test-dir "$build-tsan" --output-on-failure -R "$concurrency" "$@"
+  passed
 fi
+echo "=== tests/run.sh: every stage passed in $SECONDS s (set-up included) ===" >&2

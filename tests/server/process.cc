@@ -1,5 +1,7 @@
 #include "process.h"
 
+#include <algorithm>
+
 #include <arpa/inet.h>
 #include <fcntl.h>
 #include <netinet/in.h>
@@ -91,7 +93,9 @@ std::string ReadText(const std::string& path) {
 void WriteText(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
 
 GraspdProcess::GraspdProcess(const std::vector<std::string>& extra_args, bool metrics) : dir_(MakeTempDir()) {
-  std::vector<std::string> argv = {GRASPD_PATH, "--listen", "127.0.0.1:0", "--port-file", dir_ + "/port"};
+  std::vector<std::string> argv = {GRASPD_PATH, "--port-file", dir_ + "/port"};
+  if (std::find(extra_args.begin(), extra_args.end(), "--listen") == extra_args.end())
+    argv.insert(argv.end(), {"--listen", "127.0.0.1:0"});
   if (metrics) argv.insert(argv.end(), {"--metrics-listen", "127.0.0.1:0", "--metrics-port-file", dir_ + "/metrics-port"});
   argv.insert(argv.end(), extra_args.begin(), extra_args.end());
   pid_ = Spawn(argv, "", "", dir_ + "/stderr");

@@ -18,6 +18,7 @@ namespace grasp::testing {
 /// 127.0.0.1:0 --metrics-port-file). The destructor kills it if it still runs.
 class GraspdProcess {
  public:
+  /// graspd --listen 127.0.0.1:0 (unless extra_args has its own --listen) --port-file ... extra_args.
   explicit GraspdProcess(const std::vector<std::string>& extra_args = {}, bool metrics = false);
   ~GraspdProcess();
   GraspdProcess(const GraspdProcess&) = delete;

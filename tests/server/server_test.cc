@@ -7,7 +7,9 @@
 
 #include <atomic>
 #include <cmath>
+#include <filesystem>
 #include <map>
+#include <set>
 #include <mutex>
 #include <sstream>
 #include <thread>
@@ -697,6 +699,9 @@ TEST_F(Service, StreamNewestFrameWins) {
   auto stream = client_->StreamPlanGrasp(&context);
   v1::PlanGraspRequest slow = PaperRequest();
   slow.mutable_options()->set_solver(v1::SOLVER_IPOPT);  // ~0.1 s a frame
+  // A budget of its own: frames sent faster than they are answered without one get graspd's
+  // paced-stream budget (StreamSentFasterThanAnsweredIsPacedByItsSender).
+  slow.mutable_options()->mutable_time_budget()->set_seconds(30);
   constexpr int kFrames = 20;
   for (int i = 0; i < kFrames; ++i) ASSERT_TRUE(stream->Write(slow));
   stream->WritesDone();
@@ -718,22 +723,71 @@ TEST_F(Service, StreamNewestFrameWins) {
   EXPECT_EQ(answers.back().frame(), static_cast<uint64_t>(kFrames - 1));  // the newest is answered
 }
 
-// The real recorded MediaPipe frames through graspctl stream at 100 Hz, bh3 taking thumb, index and
-// middle (the default finger map by name).
+// A stream that sets no time_budget and sends its next frame while one is being planned is paced
+// by its sender: the frame being planned stops at graspd's frame budget, and so does every later
+// one. Ordered by the metrics, not by sleeps: the second frame is sent once the first is seen
+// being solved.
+TEST(Graspd, AStreamSentFasterThanAnsweredIsPacedByItsSender) {
+  GraspdProcess server({}, /*metrics=*/true);
+  ASSERT_TRUE(server.serving()) << server.log();
+  const int metrics_port = server.metrics_port();
+  auto solving = [&] {
+    for (int i = 0; i < 3000; ++i) {
+      if (MetricValue(ScrapeMetrics(metrics_port), "graspd_solves_in_flight") == 1) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  };
+  client::GraspClient c(server.address());
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60 * kSlowdown));
+  auto stream = c.StreamPlanGrasp(&context);
+  v1::PlanGraspRequest endless = PaperRequest();
+  endless.mutable_options()->set_solver(v1::SOLVER_IPOPT);
+  endless.mutable_options()->set_num_starts(1000);  // ~100 s of work; no time_budget
+  ASSERT_TRUE(stream->Write(endless));
+  ASSERT_TRUE(solving());
+  ASSERT_TRUE(stream->Write(endless));  // sent while the first is planned
+  stream->WritesDone();
+  std::vector<v1::PlanGraspResponse> answers;
+  for (v1::PlanGraspResponse a; stream->Read(&a);) answers.push_back(a);
+  ASSERT_TRUE(stream->Finish().ok());
+  ASSERT_EQ(answers.size(), 2u);
+  // The first was planned with no budget until the second came; then it stopped and says why.
+  EXPECT_EQ(answers[0].frame(), 0u);
+  EXPECT_EQ(answers[0].skipped_frames(), 0u);
+  EXPECT_EQ(answers[0].stats().termination(), v1::TERMINATION_CANCELLED) << answers[0].message();
+  EXPECT_NE(answers[0].message().find("stopped for the newer frames"), std::string::npos) << answers[0].message();
+  EXPECT_NE(answers[0].status(), v1::PLAN_STATUS_OPTIMAL);
+  // The second had the paced stream's budget (half the arrival interval, at most 50 ms), not
+  // graspd's 5 s cap on a solve without a budget.
+  EXPECT_EQ(answers[1].frame(), 1u);
+  EXPECT_EQ(answers[1].stats().termination(), v1::TERMINATION_TIME_BUDGET) << answers[1].message();
+  EXPECT_EQ(answers[1].message().find("--max-solve-time"), std::string::npos) << answers[1].message();
+  EXPECT_LT(answers[1].stats().starts(), 1000) << answers[1].message();
+}
+
+// The real recorded MediaPipe frames through graspctl stream, bh3 taking thumb, index and middle
+// (the default finger map by name).
 struct StreamRun {
   std::vector<v1::PlanGraspResponse> answers;
   std::string summary;
   int exit_code = -1;
 };
 
-StreamRun RunStream(const GraspdProcess& server, std::vector<std::string> extra, double budget_factor = 1.0) {
-  std::vector<std::string> args = {GRASPCTL_PATH, "--server", server.address(), "stream",
+// rate_hz 0: lock step (each frame sent once the previous is answered); budget_s 0: none.
+StreamRun RunStream(const GraspdProcess& server, double rate_hz, double budget_s, std::vector<std::string> extra = {}) {
+  // The stream's deadline (graspctl --timeout, beyond the frames' own duration at `rate_hz`) and
+  // the wait for graspctl: generous bounds that only a stuck stream reaches.
+  std::vector<std::string> args = {GRASPCTL_PATH, "--server", server.address(), "--timeout", "240", "stream",
                                    std::string(GRASP_SHARED_DIR) + "/data/mediapipe/asl_hand_3d.full.json",
-                                   // 100 Hz and 8 ms a frame; as much slower as a sanitizer build is
-                                   "--rate", std::to_string(100 / kSlowdown), "--frame-budget",
-                                   std::to_string(0.008 * kSlowdown * budget_factor)};
+                                   "--rate", std::to_string(rate_hz)};
+  if (budget_s > 0.0) {
+    args.push_back("--frame-budget");
+    args.push_back(std::to_string(budget_s));
+  }
   args.insert(args.end(), extra.begin(), extra.end());
-  const CommandResult r = RunCommand(args);
+  const CommandResult r = RunCommand(args, "", std::chrono::seconds(300));
   StreamRun run;
   run.exit_code = r.exit_code;
   std::istringstream lines(r.out);
@@ -757,26 +811,27 @@ StreamRun RunStream(const GraspdProcess& server, std::vector<std::string> extra,
   return run;
 }
 
-TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
-  const StreamRun run = RunStream(*server_, {});
-  ASSERT_EQ(run.exit_code, 0) << run.summary;  // never a stream error
-  std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz: " << run.summary;  // quoted in the README
-  ASSERT_FALSE(run.answers.empty());
+// What every answer of a stream of the recorded frames must be, whatever the machine's speed, counted.
+struct StreamCounts {
   uint64_t accounted = 0;
-  int optimal = 0, unreachable = 0, cut_short = 0;
+  int optimal = 0, unreachable = 0, limits_violated = 0, cut_short = 0;
+};
+StreamCounts CheckStreamAnswers(const StreamRun& run) {
+  StreamCounts n;
+  EXPECT_FALSE(run.answers.empty());
   for (size_t i = 0; i < run.answers.size(); ++i) {
     const v1::PlanGraspResponse& a = run.answers[i];
     if (i > 0) {
       EXPECT_GT(a.frame(), run.answers[i - 1].frame());
     }
-    accounted += 1 + a.skipped_frames();
+    n.accounted += 1 + a.skipped_frames();
     EXPECT_FALSE(a.has_error()) << a.error().message();
     // A frame its budget cut short says so: FEASIBLE or INCOMPLETE, never a statement about the
     // problem (UNREACHABLE, LIMITS_VIOLATED) nor OPTIMAL.
     const v1::Termination t = a.stats().termination();
     EXPECT_NE(t, v1::TERMINATION_UNSPECIFIED) << "frame " << a.frame();
     if (t == v1::TERMINATION_TIME_BUDGET || t == v1::TERMINATION_CANCELLED) {
-      ++cut_short;
+      ++n.cut_short;
       EXPECT_TRUE(a.status() == v1::PLAN_STATUS_FEASIBLE || a.status() == v1::PLAN_STATUS_INCOMPLETE)
           << "frame " << a.frame() << ": " << a.message();
     } else {
@@ -784,8 +839,8 @@ TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
     }
     if (a.status() == v1::PLAN_STATUS_OPTIMAL) {
       EXPECT_EQ(t, v1::TERMINATION_CONVERGED) << "frame " << a.frame();
-      ++optimal;
-      ASSERT_EQ(a.fingers_size(), 3);
+      ++n.optimal;
+      EXPECT_EQ(a.fingers_size(), 3);
       for (const v1::FingerResult& f : a.fingers()) {
         EXPECT_TRUE(f.reached());
         EXPECT_LE(f.residual(), 1e-6) << "frame " << a.frame() << " " << f.name();
@@ -795,28 +850,119 @@ TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
         EXPECT_LE(j.position(), j.upper()) << "frame " << a.frame() << " " << j.name();
       }
     } else if (a.status() == v1::PLAN_STATUS_UNREACHABLE) {
-      ++unreachable;
+      ++n.unreachable;
       bool named = false;
       for (const v1::FingerResult& f : a.fingers())
         if (!f.reached()) named = named || a.message().find(" " + f.name() + " by ") != std::string::npos;
       EXPECT_TRUE(named) << a.message();
+    } else if (a.status() == v1::PLAN_STATUS_LIMITS_VIOLATED) {
+      ++n.limits_violated;
     }
   }
-  EXPECT_EQ(accounted, 325u);  // every frame answered or counted as skipped
-  EXPECT_GE(run.answers.size(), 290u);  // at 100 Hz with an 8 ms budget per frame nearly all are answered
-  EXPECT_GE(optimal, 150);
-  std::cout << "  answered " << run.answers.size() << ", OPTIMAL " << optimal << ", UNREACHABLE " << unreachable
-            << ", cut short by the frame budget " << cut_short << "\n";
+  return n;
 }
 
+// A template for lock-step runs whose every answer the code alone decides: the fast path with 4
+// starts (no Ipopt fallback, no time budget), so a frame's answer is the same on any machine.
+std::string LockStepTemplate() {
+  static const std::string file = [] {
+    const std::string path = MakeTempDir() + "/lock_step.template.json";
+    WriteText(path, R"({"hand": {"hand_id": "bh3"}, "options": {"solver": "SOLVER_INTERIOR_POINT", "num_starts": 4}})");
+    return path;
+  }();
+  return file;
+}
+
+// Lock-step frames under a sanitizer take ~40 times as long (the hard ones ~0.2 s): there, the
+// file's first 80 frames only (mostly hard ones).
+constexpr int kLockStepFrames = kSanitized ? 80 : 325;
+std::vector<std::string> LockStepArgs() {
+  return {"--template", LockStepTemplate(), "--first", std::to_string(kLockStepFrames)};
+}
+
+// The recorded frames in lock step: each answered, in order, none skipped, none cut short (a
+// lock-step stream gets no budget from graspd), the OPTIMAL ones exact on their contacts.
+TEST_F(Service, StreamRecordedMediaPipeFramesInLockStep) {
+  const StreamRun run = RunStream(*server_, 0.0, 0.0, LockStepArgs());
+  ASSERT_EQ(run.exit_code, 0) << run.summary;
+  std::cout << "asl_hand_3d.full.json through bh3 in lock step: " << run.summary;
+  const StreamCounts n = CheckStreamAnswers(run);
+  ASSERT_EQ(run.answers.size(), static_cast<size_t>(kLockStepFrames));
+  for (size_t i = 0; i < run.answers.size(); ++i) {
+    EXPECT_EQ(run.answers[i].frame(), i);
+    EXPECT_EQ(run.answers[i].skipped_frames(), 0u);
+  }
+  EXPECT_EQ(n.cut_short, 0);
+  // When this was written (Release build): of 325, 223 OPTIMAL and 102 LIMITS_VIOLATED (hand shapes
+  // BH-3 cannot take within its ±20° lateral and ±80° flexion ranges); of the first 80, 21 and 59.
+  // A little slack for another compiler's rounding (the sanitizer builds are Clang's).
+  EXPECT_GE(n.optimal, kSanitized ? 15 : 200);
+  EXPECT_EQ(n.optimal + n.limits_violated + n.unreachable, kLockStepFrames);
+}
+
+// At 100 Hz (as much slower as a sanitizer build is) with an 8 ms frame budget (scaled alike). How
+// many frames are answered within it depends on the machine's speed: printed (the README quotes
+// it), not asserted; every answer must still be what CheckStreamAnswers says, and the newest frame
+// is always answered.
+TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
+  const StreamRun run = RunStream(*server_, 100.0 / kSlowdown, 0.008 * kSlowdown);
+  ASSERT_EQ(run.exit_code, 0) << run.summary;  // never a stream error
+  std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz: " << run.summary;  // quoted in the README
+  const StreamCounts n = CheckStreamAnswers(run);
+  EXPECT_EQ(n.accounted, 325u);  // every frame answered or counted as skipped
+  ASSERT_FALSE(run.answers.empty());
+  EXPECT_EQ(run.answers.back().frame(), 324u);
+  std::cout << "  answered " << run.answers.size() << ", OPTIMAL " << n.optimal << ", UNREACHABLE " << n.unreachable
+            << ", cut short by the frame budget " << n.cut_short << "\n";
+}
+
+// The same frames with no options at all (bare landmarks, no frame budget), at 100 Hz: graspd
+// paces the stream by its sender, so the hard frames (their full search runs 64 starts and the
+// Ipopt fallback, up to ~0.5 s) are cut short and say so instead of holding the stream while newer
+// frames are dropped. The figures (answered, latency) are printed for the README.
+TEST_F(Service, StreamWithoutOptionsKeepsUpWithItsSender) {
+  const StreamRun run = RunStream(*server_, 100.0 / kSlowdown, 0.0);
+  ASSERT_EQ(run.exit_code, 0) << run.summary;
+  std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz, no options: " << run.summary;  // README
+  const StreamCounts n = CheckStreamAnswers(run);
+  EXPECT_EQ(n.accounted, 325u);
+  ASSERT_FALSE(run.answers.empty());
+  EXPECT_EQ(run.answers.back().frame(), 324u);
+  // A budget was applied: with none, no search of these frames is cut short (the lock-step test).
+  EXPECT_GT(n.cut_short, 0);
+  for (const v1::PlanGraspResponse& a : run.answers)
+    if (a.stats().termination() == v1::TERMINATION_CANCELLED) {
+      EXPECT_NE(a.message().find("stopped for the newer frames"), std::string::npos) << a.message();
+    }
+  std::cout << "  answered " << run.answers.size() << ", OPTIMAL " << n.optimal << ", cut short by the frame budget "
+            << n.cut_short << "\n";
+}
+
+// A lock-step stream whose deadline passes mid-run ends with the deadline's error: graspctl's
+// writer, waiting for an answer that will not come, stops waiting (it once hung there).
+TEST_F(Service, GraspctlLockStepStreamEndsWhenItsDeadlinePasses) {
+  // No options: the hard frames run their full search (64 starts and the Ipopt fallback, ~0.1-0.5 s
+  // each), so the 325 frames take far longer than the 0.3 s deadline.
+  const CommandResult r = RunCommand({GRASPCTL_PATH, "--server", server_->address(), "--timeout", "0.3", "stream",
+                                      std::string(GRASP_SHARED_DIR) + "/data/mediapipe/asl_hand_3d.full.json",
+                                      "--rate", "0"},
+                                     "", std::chrono::seconds(120));
+  EXPECT_NE(r.exit_code, -1) << "graspctl did not end";
+  EXPECT_NE(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("DEADLINE_EXCEEDED"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("summary "), std::string::npos) << r.err;
+}
+
+// A joint-step bound, in lock step (the answers decided by the code alone, as above): every answer
+// within the bound of the one before, OPTIMAL or not.
 TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
   constexpr double kStep = 0.3;
-  // Under a sanitizer step-bounded frames that fall back to the cold multi-start take about the
-  // whole scaled budget (p50 83 ms of 80 ms under ASan, 36 % OPTIMAL; none when the machine was
-  // busy besides): three times the budget there, newer frames replacing the waiting ones.
-  const StreamRun run = RunStream(*server_, {"--max-joint-step", std::to_string(kStep)}, kSanitized ? 3.0 : 1.0);
+  std::vector<std::string> args = LockStepArgs();
+  args.insert(args.end(), {"--max-joint-step", std::to_string(kStep)});
+  const StreamRun run = RunStream(*server_, 0.0, 0.0, args);
   ASSERT_EQ(run.exit_code, 0) << run.summary;
   std::cout << "with --max-joint-step " << kStep << ": " << run.summary;
+  ASSERT_EQ(run.answers.size(), static_cast<size_t>(kLockStepFrames));
   int pairs = 0, optimal_pairs = 0;
   const auto on_contacts = [](const v1::PlanGraspResponse& r) {
     if (r.fingers().empty()) return false;
@@ -827,7 +973,7 @@ TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
   for (size_t i = 1; i < run.answers.size(); ++i) {
     const v1::PlanGraspResponse& a = run.answers[i - 1];
     const v1::PlanGraspResponse& b = run.answers[i];
-    if (a.has_error() || b.has_error()) continue;
+    ASSERT_FALSE(a.has_error() || b.has_error()) << a.error().message() << b.error().message();
     // Every answer is bounded by the one before it (the stream's warm start), OPTIMAL or not.
     ASSERT_EQ(a.joints_size(), b.joints_size());
     for (int j = 0; j < a.joints_size(); ++j)
@@ -836,12 +982,11 @@ TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
     pairs += on_contacts(a) && on_contacts(b);
     optimal_pairs += a.status() == v1::PLAN_STATUS_OPTIMAL && b.status() == v1::PLAN_STATUS_OPTIMAL;
   }
-  // Not vacuous: among the pairs compared, many had every fingertip on its moving contact (so the
-  // joints had to move). ~180 pairs are also both OPTIMAL on an idle 2-core machine; when the
-  // solves run out of their 8 ms frame budget (a busy machine, a sanitizer build) a step-bounded
-  // stream can stay outside the limits (on the contacts, LIMITS_VIOLATED or INCOMPLETE) for the whole run.
+  // Not vacuous: many pairs had every fingertip on its moving contact (so the joints had to move).
+  // When this was written: 298 of 324 pairs, 179 both OPTIMAL; of the first 80 frames' 79, 70 and 6.
   std::cout << "pairs on the contacts: " << pairs << ", both OPTIMAL: " << optimal_pairs << "\n";
-  EXPECT_GE(pairs, 100);
+  EXPECT_GE(pairs, kSanitized ? 55 : 250);
+  EXPECT_GE(optimal_pairs, kSanitized ? 3 : 150);
 }
 
 // ---- graspctl ----
@@ -1418,6 +1563,45 @@ TEST(Graspd, MutualTlsAndBearerTokens) {
   EXPECT_EQ(other_ca.exit_code, 3) << other_ca.out;
   EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
   EXPECT_NE(server.log().find("tls=mutual auth=bearer"), std::string::npos) << server.log();
+}
+
+// The TCP ports a process listens on: its socket inodes (/proc/PID/fd) found in LISTEN state (0A)
+// in /proc/PID/net/tcp and tcp6.
+std::vector<int> ListeningPorts(int pid) {
+  std::set<std::string> inodes;
+  const std::string fd_dir = "/proc/" + std::to_string(pid) + "/fd";
+  for (const auto& entry : std::filesystem::directory_iterator(fd_dir)) {
+    std::error_code error;
+    const std::string target = std::filesystem::read_symlink(entry.path(), error).string();
+    if (!error && target.rfind("socket:[", 0) == 0) inodes.insert(target.substr(8, target.size() - 9));
+  }
+  std::vector<int> ports;
+  for (const char* table : {"tcp", "tcp6"}) {
+    std::istringstream lines(ReadText("/proc/" + std::to_string(pid) + "/net/" + table));
+    std::string line;
+    std::getline(lines, line);  // the header
+    while (std::getline(lines, line)) {
+      std::istringstream f(line);
+      std::string slot, local, remote, state, queues, timer, retransmits, uid, timeout, inode;
+      f >> slot >> local >> remote >> state >> queues >> timer >> retransmits >> uid >> timeout >> inode;
+      if (state == "0A" && inodes.count(inode) > 0)
+        ports.push_back(std::stoi(local.substr(local.rfind(':') + 1), nullptr, 16));
+    }
+  }
+  return ports;
+}
+
+// Port 0 picks one free port, the one graspd reports (--port-file), and the only one it listens on: also
+// for a name and for the any-address, which resolve to more than one address.
+TEST(Graspd, PortZeroListensOnOnePortTheReportedOne) {
+  for (const std::string listen : {"127.0.0.1:0", "localhost:0", "[::]:0", "0.0.0.0:0"}) {
+    GraspdProcess server({"--listen", listen});
+    ASSERT_TRUE(server.serving()) << listen << ": " << server.log();
+    EXPECT_EQ(ListeningPorts(server.pid()), std::vector<int>{server.port()}) << listen;
+    client::GraspClient c(server.address());
+    v1::ListHandsResponse hands;
+    EXPECT_TRUE(c.ListHands(&hands).ok()) << listen;
+  }
 }
 
 TEST(Graspd, TlsFlagsAreChecked) {
