@@ -9,8 +9,8 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
-#include <limits>
 #include <condition_variable>
+#include <limits>
 #include <mutex>
 #include <optional>
 #include <random>
@@ -650,8 +650,7 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
         frame = std::move(*pending);
         pending.reset();
         index = pending_index;
-        planning = true;
-        frame_stop.Clear();
+        planning = true;  // frame_stop was cleared when the frame before was planned
         if (!frame.options().has_time_budget()) {
           if (paced) {
             *frame.mutable_options()->mutable_time_budget() = google::protobuf::util::TimeUtil::NanosecondsToDuration(

@@ -920,7 +920,7 @@ TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
 // paces the stream by its sender, so the hard frames (their full search runs 64 starts and the
 // Ipopt fallback, up to ~0.5 s) are cut short and say so instead of holding the stream while newer
 // frames are dropped. The figures (answered, latency) are printed for the README.
-TEST_F(Service, StreamWithoutOptionsKeepsUpWithItsSender) {
+TEST_F(Service, StreamWithoutOptionsGetsTheFrameBudget) {
   const StreamRun run = RunStream(*server_, 100.0 / kSlowdown, 0.0);
   ASSERT_EQ(run.exit_code, 0) << run.summary;
   std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz, no options: " << run.summary;  // README
