@@ -1,5 +1,6 @@
 add_library(grasp_core
   src/builtin_hands.cc
+  src/collision.cc
   src/contact_jacobian.cc
   src/dexterity.cc
   src/fit_solver.cc
@@ -15,6 +16,7 @@ add_library(grasp_core
   src/slsqp_solver.cc
   src/interior_point_solver.cc
   src/landmarks.cc
+  src/object.cc
   src/status.cc
   src/urdf_loader.cc)
 add_library(grasp::core ALIAS grasp_core)

@@ -139,6 +139,8 @@ int BuildFingers(std::vector<Finger>& fingers, const std::vector<Joint>& joints)
     GRASP_CHECK_ARG(f.p_ET.allFinite(), "finger '" << f.name << "': tip offset has a non-finite number");
     GRASP_CHECK_ARG(Bounded(f.p_ET), "finger '" << f.name << "': tip offset more than " << kMaxLength
                                                 << " m away, got (" << f.p_ET.transpose() << ")");
+    GRASP_CHECK_ARG(std::isfinite(f.link_radius) && f.link_radius >= 0.0 && f.link_radius <= 1.0,
+                    "finger '" << f.name << "': link radius expected 0 to 1 m, got " << f.link_radius);
     std::vector<int> chain;
     for (int j = f.chain[0]; j >= 0; j = joints[j].parent) chain.push_back(j);
     std::reverse(chain.begin(), chain.end());

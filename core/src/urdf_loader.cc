@@ -571,6 +571,7 @@ class SpecFromUrdf {
     f.name = fd.name;
     f.chain = {parent};
     f.p_ET = X_fixed * fd.tip_offset;
+    f.link_radius = fd.link_radius;
     spec_.fingers.push_back(f);
   }
 

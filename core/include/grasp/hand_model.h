@@ -50,6 +50,10 @@ struct Joint {
   [[nodiscard]] bool independent() const { return multiplier == 1.0 && offset == 0.0; }
 };
 
+/// The link radius of a finger whose description states none (m): a 16 mm wide finger, the size
+/// of a human adult's (and of most of the robot fingers in tests/hands).
+inline constexpr double kDefaultLinkRadius = 0.008;
+
 /// A finger: the chain of movable joints from the palm link to its last joint, and the fingertip.
 struct Finger {
   std::string name;
@@ -59,6 +63,8 @@ struct Finger {
   std::vector<int> variables;
   /// p_ET: the fingertip point in the child frame E of the last joint of the chain (metres).
   Eigen::Vector3d p_ET = Eigen::Vector3d::Zero();
+  /// Radius of the capsules standing for the finger's links in collision checks (collision.h), m.
+  double link_radius = kDefaultLinkRadius;
 };
 
 /// A coupling θ_joint = multiplier · θ_source + offset (a URDF <mimic> or a manifest entry).

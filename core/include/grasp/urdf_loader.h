@@ -46,6 +46,7 @@ struct FingerDescription {
   std::string name;
   std::string tip_link;
   Eigen::Vector3d tip_offset = Eigen::Vector3d::Zero();
+  double link_radius = kDefaultLinkRadius;  ///< m (Finger::link_radius)
 };
 
 /// Limits that replace a joint's URDF <limit> (for files whose limits are known to be wrong).
