@@ -20,6 +20,7 @@ if(GRASP_BUILD_TESTS)
     core/kinematics_test.cc
     core/landmarks_test.cc
     core/mapping_test.cc
+    core/object_test.cc
     core/outcome_test.cc
     core/paper_fit_test.cc
     core/planner_test.cc
@@ -101,7 +102,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
     add_test(NAME render_${mode}
       COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/render_test.py ${mode}
               $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl>
-              ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json ${CMAKE_CURRENT_SOURCE_DIR}/data/hands)
+              ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere_object.request.json ${CMAKE_CURRENT_SOURCE_DIR}/data/hands)
     set_tests_properties(render_${mode} PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
   endforeach()
 endif()

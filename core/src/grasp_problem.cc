@@ -11,6 +11,11 @@ namespace {
 
 // A start's rotation parameter is kept within this fraction of the bound (Pack).
 constexpr double kStartInside = 0.99;
+// The least object slack a start gets (scaled by 1/ℓ: 1e-2 ℓ, 1.6 mm for bh3).
+constexpr double kStartSlack = 1e-2;
+// Central-difference step of the object rows' second derivatives (m, rad or the rotation
+// parameter's unit): truncation ~h²·d''' and rounding ~ε/h both far below the solvers' tolerances.
+constexpr double kDifferenceStep = 1e-6;
 
 // Q(v)·b and its derivatives in v, with w = √(1 − vᵀv) (grasp_problem.h):
 //   Q(v)·b = (1 − 2vᵀv)·b + 2v·(vᵀb) + 2w·(v × b).
@@ -40,7 +45,8 @@ Eigen::Matrix3d RotationOf(const Eigen::Vector3d& v, double w) {
 
 GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
                            const std::vector<FingerTarget>& targets, const Eigen::VectorXd& q_fixed,
-                           const Eigen::VectorXd* q_ref, double step, double orientation_bound)
+                           const Eigen::VectorXd* q_ref, double step, double orientation_bound,
+                           const ObjectConstraint* object)
     : model_(model),
       R_ref_(R_ref),
       R_(R_ref),
@@ -64,6 +70,7 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
     q0_ = 7;
   }
   AssignVariables();
+  if (object != nullptr && object->object != nullptr && !object->object->empty()) BuildObjectRows(*object);
   BuildJacobianStructure();
   BuildHessianStructure();
 }
@@ -81,6 +88,33 @@ void GraspProblem::AssignVariables() {
   }
   for (int i = 0; i < model_.num_joints(); ++i)
     if (x_of_var_[model_.joints()[i].variable] >= 0) dex_joints_.push_back(i);
+  sigma0_ = q0_ + static_cast<int>(active_.size());
+}
+
+// One row per link capsule (its checked part non-empty) and shape.
+void GraspProblem::BuildObjectRows(const ObjectConstraint& object) {
+  GRASP_CHECK_LOGIC(object.contacting.size() == model_.fingers().size(), "contacting has the wrong size");
+  object_ = object.object;
+  clearance_ = object.clearance;
+  inv_length_ = 1.0 / model_.characteristic_length();
+  capsules_ = LinkCapsules(model_);
+  for (size_t c = 0; c < capsules_.size(); ++c) {
+    const double exempt = ExemptFraction(model_, capsules_[c], object.contacting[capsules_[c].finger]);
+    if (exempt >= 1.0) continue;
+    for (size_t s = 0; s < object_->shapes.size(); ++s)
+      object_rows_.push_back({static_cast<int>(c), static_cast<int>(s), exempt, {}});
+  }
+  fk_all_.assign(model_.fingers().size(), FingerKinematics(model_));
+  // The palm position and rotation move every row; a finger's variable only its finger's rows.
+  rows_of_slot_.assign(sigma0_, {});
+  for (int r = 0; r < num_object_rows(); ++r) {
+    for (int j = 0; j < q0_; ++j) rows_of_slot_[j].push_back(r);
+    for (int v : model_.fingers()[capsules_[object_rows_[r].capsule].finger].variables)
+      if (x_of_var_[v] >= 0) rows_of_slot_[x_of_var_[v]].push_back(r);
+  }
+  grad_plus_.resize(sigma0_);
+  grad_minus_.resize(sigma0_);
+  fd_hessian_.resize(sigma0_, sigma0_);
 }
 
 // Jacobian structure: contact rows, the angle row, dexterity rows, step rows.
@@ -124,6 +158,26 @@ void GraspProblem::BuildJacobianStructure() {
     jac_rows_.push_back(first_step_row() + r);
     jac_cols_.push_back(q0_ + r / 2);
   }
+  // Object rows: the palm position, the rotation parameters, the finger's active variables, the
+  // slack; then each slack's bound row.
+  for (int r = 0; r < num_object_rows(); ++r) {
+    const int row = first_object_row() + r;
+    for (int c = 0; c < (free_orientation() ? 6 : 3); ++c) {
+      jac_rows_.push_back(row);
+      jac_cols_.push_back(c);
+    }
+    for (int v : model_.fingers()[capsules_[object_rows_[r].capsule].finger].variables) {
+      if (x_of_var_[v] < 0) continue;
+      jac_rows_.push_back(row);
+      jac_cols_.push_back(x_of_var_[v]);
+    }
+    jac_rows_.push_back(row);
+    jac_cols_.push_back(sigma0_ + r);
+  }
+  for (int r = 0; r < num_object_rows(); ++r) {
+    jac_rows_.push_back(first_slack_row() + r);
+    jac_cols_.push_back(sigma0_ + r);
+  }
 }
 
 // Hessian structure: pairs of active variables that move the same targeted finger; with a free
@@ -152,6 +206,11 @@ void GraspProblem::BuildHessianStructure() {
       for (int a : model_.fingers()[t.finger].variables)
         for (int i = 0; i < 3; ++i) add(x_of_var_[a], 3 + i);
   }
+  // The object rows couple the palm position, the rotation and every active variable: dense over
+  // slots [0, sigma0_) (the slack u of a free orientation included, where they add nothing).
+  if (num_object_rows() > 0)
+    for (int a = 0; a < sigma0_; ++a)
+      for (int b = 0; b <= a; ++b) add(a, b);
 }
 
 Eigen::Matrix3d RotationFromParameter(const Eigen::Matrix3d& R_ref, const Eigen::Vector3d& v) {
@@ -177,7 +236,7 @@ Eigen::Vector3d GraspProblem::WithinBound(const Eigen::Vector3d& v) const {
   return free_orientation() ? ClampRotationParameter(v, orientation_bound_) : Eigen::Vector3d::Zero();
 }
 
-void GraspProblem::Pack(const PalmPoint& point, double* x) const {
+void GraspProblem::Pack(const PalmPoint& point, double* x) {
   for (int a = 0; a < 3; ++a) x[a] = point.p_WL[a];
   if (free_orientation()) {
     // Strictly inside the bound: on it the slack u is 0, where the angle row's derivative in u
@@ -190,6 +249,14 @@ void GraspProblem::Pack(const PalmPoint& point, double* x) const {
   }
   for (size_t i = 0; i < active_.size(); ++i) x[q0_ + i] = point.q[active_[i]];
   x[num_x() - 1] = point.t;
+  if (num_object_rows() == 0) return;
+  for (int r = 0; r < num_object_rows(); ++r) x[sigma0_ + r] = kStartSlack;
+  Update(x);
+  EvaluateObject(x);
+  for (int r = 0; r < num_object_rows(); ++r) {
+    const double margin = (object_rows_[r].hit.distance - capsules_[object_rows_[r].capsule].radius - clearance_);
+    x[sigma0_ + r] = std::max(kStartSlack, margin * inv_length_);
+  }
 }
 
 void GraspProblem::Unpack(const double* x, PalmPoint& point) const {
@@ -219,6 +286,7 @@ void GraspProblem::Update(const double* x) {
   for (size_t i = 0; i < active_.size(); ++i) q_[active_[i]] = x[q0_ + i];
   model_.JointPositions(q_, theta_);
   for (int k = 0; k < num_targets(); ++k) ComputeFingerKinematics(model_, targets_[k].finger, theta_, fk_[k]);
+  for (size_t f = 0; f < fk_all_.size(); ++f) ComputeFingerKinematics(model_, static_cast<int>(f), theta_, fk_all_[f]);
   if (free_orientation()) {
     v_ << x[3], x[4], x[5];
     w_ = std::sqrt(1.0 - v_.squaredNorm());  // NaN beyond |v| = 1: no rotation there, and the solvers back off
@@ -255,6 +323,93 @@ void GraspProblem::Constraints(const double* x, double* g) {
     g[first_step_row() + r] = u;
     g[first_step_row() + r + 1] = -u;
   }
+  if (num_object_rows() == 0) return;
+  EvaluateObject(x);
+  for (int r = 0; r < num_object_rows(); ++r) {
+    const double margin = object_rows_[r].hit.distance - capsules_[object_rows_[r].capsule].radius - clearance_;
+    g[first_object_row() + r] = margin * inv_length_ - x[sigma0_ + r];
+    g[first_slack_row() + r] = 1.0 - x[sigma0_ + r];
+  }
+}
+
+void GraspProblem::EvaluateObject(const double* x, const std::vector<int>* rows) {
+  const Eigen::Vector3d p(x[0], x[1], x[2]);
+  const int count = rows != nullptr ? static_cast<int>(rows->size()) : num_object_rows();
+  for (int i = 0; i < count; ++i) {
+    ObjectRow& row = object_rows_[rows != nullptr ? (*rows)[i] : i];
+    const LinkCapsule& c = capsules_[row.capsule];
+    const FingerKinematics& fk = fk_all_[c.finger];
+    const Eigen::Vector3d a = p + R_ * ChainPoint(fk, c.from);
+    const Eigen::Vector3d b = p + R_ * ChainPoint(fk, c.to);
+    row.hit = SegmentDistance(object_->shapes[row.shape], a, a + (1.0 - row.exempt) * (b - a));
+  }
+}
+
+Eigen::Vector3d GraspProblem::ChainPointDerivative(int f, int k, int c) const {
+  const FingerKinematics& fk = fk_all_[f];
+  if (k == fk.size) return fk.J_LT.col(c);
+  if (c >= k) return Eigen::Vector3d::Zero();  // joint c turns or moves only what comes after its origin
+  const Joint& j = model_.joints()[model_.fingers()[f].chain[c]];
+  if (j.type == JointType::kPrismatic) return fk.w_L.col(c);
+  return fk.w_L.col(c).cross(fk.p_LO.col(k) - fk.p_LO.col(c));
+}
+
+// d_r = sd(P(s*)) with P(s) = (1 − α)·A + α·B, α = s*·(1 − exempt): by the envelope theorem
+// ∂d_r/∂x = n · ∂P/∂x at the closest point, n the shape's unit gradient there.
+void GraspProblem::AddObjectGradient(int r, double weight, Eigen::Ref<Eigen::VectorXd> out) const {
+  const ObjectRow& row = object_rows_[r];
+  const LinkCapsule& c = capsules_[row.capsule];
+  const FingerKinematics& fk = fk_all_[c.finger];
+  const double alpha = row.hit.s * (1.0 - row.exempt);
+  const Eigen::Vector3d n = weight * inv_length_ * row.hit.gradient;
+  out.head<3>() += n;
+  if (free_orientation()) {
+    const Eigen::Vector3d P_L = (1.0 - alpha) * ChainPoint(fk, c.from) + alpha * ChainPoint(fk, c.to);
+    const Eigen::Vector3d n_ref = R_ref_.transpose() * n;
+    for (int i = 0; i < 3; ++i) out[3 + i] += n_ref.dot(RotationDerivative(v_, w_, i, P_L));
+  }
+  const Eigen::Vector3d n_L = R_.transpose() * n;
+  const auto& chain = model_.fingers()[c.finger].chain;
+  for (int k = 0; k < fk.size; ++k) {
+    const Joint& j = model_.joints()[chain[k]];
+    const int slot = x_of_var_[j.variable];
+    if (slot < 0) continue;
+    const Eigen::Vector3d dP =
+        (1.0 - alpha) * ChainPointDerivative(c.finger, c.from, k) + alpha * ChainPointDerivative(c.finger, c.to, k);
+    out[slot] += j.multiplier * n_L.dot(dP);
+  }
+}
+
+// Σ_r λ_r ∇²d_r/ℓ by central differences of the exact gradients, symmetrised.
+void GraspProblem::AddObjectHessian(const double* x, const double* lambda, double* values) {
+  const double* lambda_object = lambda + first_object_row();
+  if (std::all_of(lambda_object, lambda_object + num_object_rows(), [](double l) { return l == 0.0; })) return;
+  x_shift_ = Eigen::Map<const Eigen::VectorXd>(x, num_x());
+  // Column j: only the rows that depend on slot j change their gradient with it.
+  const auto gradient = [&](const std::vector<int>& rows, Eigen::VectorXd& out) {
+    Update(x_shift_.data());
+    EvaluateObject(x_shift_.data(), &rows);
+    out.setZero();
+    for (int r : rows)
+      if (lambda_object[r] != 0.0) AddObjectGradient(r, lambda_object[r], out);
+  };
+  for (int j = 0; j < sigma0_; ++j) {
+    const std::vector<int>& rows = rows_of_slot_[j];
+    if (rows.empty() || (free_orientation() && j == 6)) {  // u (the angle row's slack): no object row
+      fd_hessian_.col(j).setZero();
+      continue;
+    }
+    x_shift_[j] = x[j] + kDifferenceStep;
+    gradient(rows, grad_plus_);
+    x_shift_[j] = x[j] - kDifferenceStep;
+    gradient(rows, grad_minus_);
+    x_shift_[j] = x[j];
+    fd_hessian_.col(j) = (grad_plus_ - grad_minus_) / (2.0 * kDifferenceStep);
+  }
+  Update(x);
+  EvaluateObject(x);
+  for (int a = 0; a < sigma0_; ++a)
+    for (int b = 0; b <= a; ++b) values[hess_index_(a, b)] += 0.5 * (fd_hessian_(a, b) + fd_hessian_(b, a));
 }
 
 void GraspProblem::JacobianStructure(int* rows, int* cols) const {
@@ -290,6 +445,17 @@ void GraspProblem::JacobianValues(const double* x, double* values) {
     values[e++] = 1.0;
   }
   for (int r = 0; r < num_step_rows(); ++r) values[e++] = (r % 2 == 0 ? 1.0 : -1.0) / step_;
+  if (num_object_rows() == 0) return;
+  EvaluateObject(x);
+  for (int r = 0; r < num_object_rows(); ++r) {
+    grad_plus_.setZero();
+    AddObjectGradient(r, 1.0, grad_plus_);
+    for (int c = 0; c < (free_orientation() ? 6 : 3); ++c) values[e++] = grad_plus_[c];
+    for (int v : model_.fingers()[capsules_[object_rows_[r].capsule].finger].variables)
+      if (x_of_var_[v] >= 0) values[e++] = grad_plus_[x_of_var_[v]];
+    values[e++] = -1.0;
+  }
+  for (int r = 0; r < num_object_rows(); ++r) values[e++] = -1.0;
 }
 
 void GraspProblem::HessianStructure(int* rows, int* cols) const {
@@ -334,6 +500,7 @@ void GraspProblem::HessianValues(const double* x, const double* lambda, double* 
     for (int i = 0; i < 3; ++i) values[hess_index_(3 + i, 3 + i)] += angle_term;
     values[hess_index_(6, 6)] += angle_term;
   }
+  if (num_object_rows() > 0) AddObjectHessian(x, lambda, values);
 }
 
 }  // namespace grasp

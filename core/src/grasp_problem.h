@@ -8,6 +8,12 @@
 //   dexterity rows (2 per joint):  t + (θ_i − θ_m,i)/Δθ_i ≤ 1,  t − (θ_i − θ_m,i)/Δθ_i ≤ 1
 //   step rows (2 per active variable, only with a step bound b about q_ref, for streams):
 //                                  ±(q_v − q_ref,v)/b ≤ 1
+//   object rows (with an object: 1 per link capsule and shape, collision.h), each with a slack σ_r
+//   in x (after q_a, before t):    (d_r(x) − radius_r − clearance)/ℓ − σ_r = 0,  1 − σ_r ≤ 1
+//   where d_r is the signed distance of capsule r's checked centre line to shape r and ℓ the hand's
+//   characteristic length. The slack keeps every inequality row linear (the distance is not);
+//   d_r's gradient is exact (object.h: the envelope theorem), its second derivatives central
+//   differences of that gradient.
 //
 // R(v) = R_ref · Q(v): R_ref is the given orientation (the human palm's, through the palm frame),
 // Q(v) the rotation whose unit quaternion is (w, v), w = √(1 − vᵀv) > 0 — a minimal parametrisation
@@ -22,8 +28,10 @@
 #include <Eigen/Core>
 #include <vector>
 
+#include "grasp/collision.h"
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
+#include "grasp/object.h"
 #include "grasp/planner.h"
 #include "solver_common.h"
 
@@ -36,6 +44,14 @@ namespace grasp {
 /// v scaled back onto the bound angle(Q(v)) ≤ bound (|v| ≤ sin(bound/2)) when beyond it.
 [[nodiscard]] Eigen::Vector3d ClampRotationParameter(const Eigen::Vector3d& v, double bound);
 
+/// What keeps the links outside the object: the object (non-empty), the least clearance every
+/// capsule must keep (m) and which fingers touch it at their tip (model order, collision.h).
+struct ObjectConstraint {
+  const GraspObject* object = nullptr;
+  double clearance = 0.0;
+  std::vector<bool> contacting;
+};
+
 class GraspProblem {
  public:
   /// With step > 0, every active variable stays within `step` of q_ref (size num_variables).
@@ -43,15 +59,19 @@ class GraspProblem {
   /// orientation is free within that angle of R_ref.
   GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref, const std::vector<FingerTarget>& targets,
                const Eigen::VectorXd& q_fixed, const Eigen::VectorXd* q_ref = nullptr, double step = 0.0,
-               double orientation_bound = 0.0);
+               double orientation_bound = 0.0, const ObjectConstraint* object = nullptr);
 
   [[nodiscard]] bool free_orientation() const { return orientation_bound_ > 0.0; }
-  [[nodiscard]] int num_x() const { return q0_ + static_cast<int>(active_.size()) + 1; }
-  /// Equality rows first: 3 per target, then the angle row of a free orientation.
-  [[nodiscard]] int num_equalities() const { return 3 * num_targets() + (free_orientation() ? 1 : 0); }
-  [[nodiscard]] int num_g() const {
-    return num_equalities() + 2 * static_cast<int>(dex_joints_.size()) + num_step_rows();
+  [[nodiscard]] int num_x() const { return sigma0_ + num_object_rows() + 1; }
+  /// Equality rows first: 3 per target, the angle row of a free orientation, the object rows.
+  [[nodiscard]] int num_equalities() const {
+    return 3 * num_targets() + (free_orientation() ? 1 : 0) + num_object_rows();
   }
+  [[nodiscard]] int num_g() const {
+    return num_equalities() + 2 * static_cast<int>(dex_joints_.size()) + num_step_rows() + num_object_rows();
+  }
+  /// One per link capsule and object shape (0 without an object).
+  [[nodiscard]] int num_object_rows() const { return static_cast<int>(object_rows_.size()); }
   [[nodiscard]] int num_step_rows() const { return step_ > 0.0 ? 2 * static_cast<int>(active_.size()) : 0; }
   [[nodiscard]] int num_targets() const { return static_cast<int>(targets_.size()); }
   [[nodiscard]] int nnz_jacobian() const { return static_cast<int>(jac_rows_.size()); }
@@ -64,8 +84,10 @@ class GraspProblem {
   /// v scaled back onto the bound |v| ≤ sin(b/2) when beyond it (0 when the orientation is fixed).
   [[nodiscard]] Eigen::Vector3d WithinBound(const Eigen::Vector3d& v) const;
 
-  /// A start's rotation parameter outside the bound is scaled back onto it.
-  void Pack(const PalmPoint& point, double* x) const;
+  /// A start's rotation parameter outside the bound is scaled back onto it; each object slack is
+  /// the start's scaled clearance margin, at least kStartSlack (so a penetrating start begins
+  /// off its object rows, strictly inside their slack bounds).
+  void Pack(const PalmPoint& point, double* x);
   /// q gets every variable (fixed ones from q_fixed); rotation is 0 when the orientation is fixed.
   void Unpack(const double* x, PalmPoint& point) const;
 
@@ -86,6 +108,23 @@ class GraspProblem {
   void BuildJacobianStructure();
   void BuildHessianStructure();
   int first_step_row() const { return num_equalities() + 2 * static_cast<int>(dex_joints_.size()); }
+  int first_object_row() const { return 3 * num_targets() + (free_orientation() ? 1 : 0); }
+  int first_slack_row() const { return first_step_row() + num_step_rows(); }
+  void BuildObjectRows(const ObjectConstraint& object);
+  /// Every object row's closest approach at x (after Update); only `rows` when given.
+  void EvaluateObject(const double* x, const std::vector<int>* rows = nullptr);
+  /// ∂(chain point k of finger f)/∂θ_chain[c] (after Update).
+  [[nodiscard]] Eigen::Vector3d ChainPointDerivative(int f, int k, int c) const;
+  /// ∂d_r/∂x over slots [0, sigma0_) into `out` (scaled by 1/ℓ, times `weight`, added).
+  void AddObjectGradient(int r, double weight, Eigen::Ref<Eigen::VectorXd> out) const;
+  void AddObjectHessian(const double* x, const double* lambda, double* values);
+
+  struct ObjectRow {
+    int capsule = 0;  // into capsules_
+    int shape = 0;
+    double exempt = 0.0;  // the tip end's exempt fraction
+    SegmentApproach hit;  // at the last EvaluateObject
+  };
 
   const HandModel& model_;
   Eigen::Matrix3d R_ref_;
@@ -108,6 +147,16 @@ class GraspProblem {
   Eigen::MatrixXi hess_index_;  // (row ≥ col) → position in values, or -1
   Eigen::VectorXd x_last_;       // the point θ, fk_ and R_ were computed at (slots 3 .. t)
   Eigen::VectorXd q_ref_;        // step rows: the reference posture
+  int sigma0_ = 3;               // x index of the first object slack
+  const GraspObject* object_ = nullptr;
+  double clearance_ = 0.0;
+  double inv_length_ = 1.0;      // 1/ℓ
+  std::vector<LinkCapsule> capsules_;
+  std::vector<ObjectRow> object_rows_;
+  std::vector<FingerKinematics> fk_all_;  // every finger's, with an object
+  Eigen::VectorXd grad_plus_, grad_minus_, x_shift_;
+  std::vector<std::vector<int>> rows_of_slot_;  // the object rows that depend on x slot j < sigma0_
+  Eigen::MatrixXd fd_hessian_;
   double step_ = 0.0;
   bool have_x_ = false;
 };

@@ -32,6 +32,9 @@ constexpr int kDiagnosisStarts = 2;
 // README) for ~20 % fewer iterations.
 constexpr double kCoarseMu = 1e-3;
 constexpr int kRefined = 2;
+// Starts of the object-blind search that looks for a COLLIDING answer's least-penetrating posture
+// on the contacts (when the object-aware search found none clear on every contact).
+constexpr int kBlindStarts = 4;
 // Levenberg–Marquardt iterations (per phase) of the IK that makes each start.
 constexpr int kStartIkIterations = 30;
 
@@ -61,6 +64,36 @@ class Random {
 constexpr double kMaxCoordinate = 1e6;
 
 bool Bounded(const Eigen::Vector3d& v) { return v.cwiseAbs().maxCoeff() <= kMaxCoordinate; }
+
+// The largest object size (m): a radius, a box's edge, a capsule's length.
+constexpr double kMaxObjectSize = 1000.0;
+
+void ValidateObject(const GraspObject& object) {
+  GRASP_CHECK_ARG(object.shapes.size() <= static_cast<size_t>(kMaxObjectShapes),
+                  "object.shapes: expected at most " << kMaxObjectShapes << " shapes, got " << object.shapes.size());
+  for (size_t i = 0; i < object.shapes.size(); ++i) {
+    const ObjectShape& s = object.shapes[i];
+    const std::string where = "object.shapes[" + std::to_string(i) + "]";
+    switch (s.kind) {
+      case ObjectShape::Kind::kSphere:
+      case ObjectShape::Kind::kCapsule:
+        GRASP_CHECK_ARG(s.a.allFinite() && s.b.allFinite() && Bounded(s.a) && Bounded(s.b),
+                        where << ": a point not finite or more than " << kMaxCoordinate << " m from the origin");
+        GRASP_CHECK_ARG(std::isfinite(s.radius) && s.radius > 0.0 && s.radius <= kMaxObjectSize,
+                        where << ".radius: expected > 0 and at most " << kMaxObjectSize << " m, got " << s.radius);
+        GRASP_CHECK_ARG((s.b - s.a).norm() <= kMaxObjectSize,
+                        where << ": a capsule longer than " << kMaxObjectSize << " m");
+        break;
+      case ObjectShape::Kind::kBox:
+        GRASP_CHECK_ARG(s.X_WB.matrix().allFinite() && Bounded(s.X_WB.translation()),
+                        where << ".pose: not finite or more than " << kMaxCoordinate << " m from the origin");
+        GRASP_CHECK_ARG(IsRotation(s.X_WB.linear()), where << ".pose.orientation: not a rotation");
+        GRASP_CHECK_ARG((s.half_size.array() > 0.0).all() && (s.half_size.array() <= 0.5 * kMaxObjectSize).all(),
+                        where << ".size: expected edges > 0 and at most " << kMaxObjectSize << " m");
+        break;
+    }
+  }
+}
 
 void ValidateRequest(const HandModel& model, const PlanRequest& request) {
   GRASP_CHECK_ARG(!request.contacts.empty(), "contacts: expected at least one contact, got none");
@@ -118,6 +151,11 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
   GRASP_CHECK_ARG(
       !o.time_budget || o.time_budget->count() > 0,
       "options.time_budget: expected a positive duration, got " << o.time_budget->count() << " ns");
+  GRASP_CHECK_ARG(std::isfinite(o.object_clearance) && o.object_clearance >= 0.0 &&
+                      o.object_clearance <= kMaxObjectClearance,
+                  "options.object_clearance: expected 0 to " << kMaxObjectClearance << " m, got "
+                                                             << o.object_clearance);
+  ValidateObject(request.object);
 }
 
 // The back end that found an answer (stats.solver): the one name table of the planner.
@@ -150,14 +188,34 @@ struct Candidate {
   bool converged = false;
   Termination termination = Termination::kConverged;
   std::optional<Backend> backend;  ///< the back end that found it
+  /// With an object: the least link clearance minus the required one (m; +∞ without an object).
+  double margin = std::numeric_limits<double>::infinity();
 
   [[nodiscard]] bool reached() const { return max_residual <= kContactTolerance; }
+  [[nodiscard]] bool clear() const { return margin >= -kClearanceTolerance; }
+  /// On every contact first; then clear of the object; then the larger DXT (clear) or the
+  /// smaller penetration (not clear); off a contact, the smaller residual.
   [[nodiscard]] bool BetterThan(const Candidate& o) const {
     if (!o.valid) return valid;
     if (reached() != o.reached()) return reached();
+    if (reached() && clear() != o.clear()) return clear();
+    if (reached() && !clear()) return margin > o.margin + 1e-12;
     if (reached()) return dexterity > o.dexterity + 1e-12;
     return max_residual < o.max_residual;
   }
+};
+
+// Which fingers of the model the targets name.
+std::vector<bool> ContactingFingers(const HandModel& model, const std::vector<FingerTarget>& targets) {
+  std::vector<bool> contacting(model.fingers().size(), false);
+  for (const FingerTarget& t : targets) contacting[t.finger] = true;
+  return contacting;
+}
+
+// The object a search keeps the links out of (or none) and the clearance it requires.
+struct ObjectCheck {
+  const GraspObject* object = nullptr;
+  double clearance = 0.0;
 };
 
 // Gauss–Newton with minimum-norm steps at a fixed palm position: removes the last bit of contact
@@ -190,7 +248,7 @@ void ClampToStep(Eigen::VectorXd& q, const Eigen::VectorXd& q_ref, double bound,
 
 // With a step bound (q_ref, step), the polish may not take the posture outside it.
 Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
-                   const std::vector<FingerTarget>& targets, const SolveOutcome& outcome,
+                   const std::vector<FingerTarget>& targets, const SolveOutcome& outcome, const ObjectCheck& object,
                    const Eigen::VectorXd* q_ref = nullptr, double step = 0.0) {
   Candidate c;
   c.p_WL = outcome.x.p_WL;
@@ -215,6 +273,12 @@ Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
   // A solver stopped early (Ipopt's and SLSQP's iterates need not be feasible) may be outside the
   // step bound: then it is no answer.
   if (q_ref != nullptr && (c.q - *q_ref).cwiseAbs().maxCoeff() > step * (1.0 + 1e-9)) c.valid = false;
+  if (c.valid && object.object != nullptr && !object.object->empty()) {
+    for (const FingerClearance& f : FingerClearances(model, X_WL, model.JointPositions(c.q), *object.object,
+                                                     ContactingFingers(model, targets)))
+      c.margin = std::min(c.margin, f.clearance - object.clearance);
+    if (std::isnan(c.margin)) c.valid = false;
+  }
   return c;
 }
 
@@ -257,6 +321,8 @@ struct SearchSpec {
   double orientation_bound = 0.0;
   const PalmPoint* first = nullptr;
   bool warm = false;
+  ObjectCheck object;   // every answer is checked against it
+  bool keep_out = true;  // and the NLP keeps the links out of it
 };
 
 class MultiStartSearch {
@@ -270,15 +336,24 @@ class MultiStartSearch {
         random_(spec.options.seed),
         q_ref_(StepReference(spec.options)),
         fit_(!penalty_ && FixesPosture(model_, spec.targets, !penalty_ && spec.orientation_bound > 0.0)),
+        object_constraint_{spec.object.object, spec.object.clearance, ContactingFingers(model_, spec.targets)},
         problem_(model_, spec.X_WL_start.linear(), spec.targets, model_.MidRangeVariables(), q_ref_,
                  q_ref_ != nullptr ? spec.options.max_joint_step : 0.0,
-                 !penalty_ && spec.orientation_bound > 0.0 && !fit_ ? spec.orientation_bound : 0.0),
+                 !penalty_ && spec.orientation_bound > 0.0 && !fit_ ? spec.orientation_bound : 0.0,
+                 // The NLP back ends keep the links out of the object; the contact fit has no freedom
+                 // left to, and the penalty baseline stays the paper's (object-blind).
+                 !penalty_ && !fit_ && spec.keep_out ? &object_constraint_ : nullptr),
         used_(UsedVariables(model_, spec.targets)),
         sigma_(0.25 * model_.characteristic_length()),
         backend_(fit_ ? Backend::kContactFit : spec.backend),
         // An answer outside the limits (or off a contact) may be a local optimum: then keep trying,
         // up to kExtraStartFactor times as many starts, until one is within limits.
-        max_starts_(penalty_ ? spec.num_starts : spec.num_starts * PlanOptions::kExtraStartFactor) {
+        // With an object the extra rounds are not run: there an answer outside the limits is most
+        // often the object's doing (every posture within them passes through it), which more starts
+        // do not change, and each start costs several times an object-free one.
+        max_starts_(penalty_ || object_constraint_.object != nullptr
+                        ? spec.num_starts
+                        : spec.num_starts * PlanOptions::kExtraStartFactor) {
     model_.VariableBounds(lo_, hi_);
     start_ik_.max_iterations = kStartIkIterations;  // a start need not be polished: near enough
   }
@@ -333,7 +408,8 @@ class MultiStartSearch {
   void Consider(const SolveOutcome& outcome) {
     stats_.iterations += outcome.iterations;
     const Eigen::Matrix3d R_WL = problem_.Orientation(problem_.WithinBound(outcome.x.rotation));
-    Candidate c = Evaluate(model_, R_WL, spec_.targets, outcome, q_ref_, spec_.options.max_joint_step);
+    Candidate c =
+        Evaluate(model_, R_WL, spec_.targets, outcome, spec_.object, q_ref_, spec_.options.max_joint_step);
     c.backend = backend_;
     if (c.BetterThan(out_.best)) out_.best = c;
   }
@@ -441,6 +517,7 @@ class MultiStartSearch {
   Random random_;
   const Eigen::VectorXd* q_ref_;  // the step bound's reference (streams), or null
   const bool fit_;
+  const ObjectConstraint object_constraint_;
   GraspProblem problem_;
   const std::vector<bool> used_;
   const double sigma_;
@@ -465,11 +542,14 @@ struct PlanContext {
   int num_starts = 1;
   bool free = false;   // Orientation::kFree with a positive bound
   double bound = 0.0;  // the orientation bound when free, else 0
+  ObjectCheck object;  // the request's object, when it has one
+  bool keep_out = true;  // false: an object-blind search (whose answers are still checked)
 
   [[nodiscard]] SearchSpec Spec(const std::vector<FingerTarget>& of, int starts, Backend backend,
                                 double orientation_bound, const PalmPoint* first = nullptr,
                                 bool warm = false) const {
-    return {model, mapping.X_WL, of, options, limits, starts, backend, orientation_bound, first, warm};
+    return {model,   mapping.X_WL, of,   options, limits, starts, backend, orientation_bound,
+            first,   warm,         object, keep_out};
   }
 };
 
@@ -505,7 +585,7 @@ int StartsFor(const PlanOptions& options, Backend primary) {
 
 PlanContext MakeContext(const HandModel& model, const PlanRequest& request, Clock::time_point started) {
   const PlanOptions& options = request.options;
-  PlanContext p{model, request, options, {}, {}, {}, {}};
+  PlanContext p{model, request, options, {}, {}, {}, {}, Backend::kInteriorPoint, 1, false, 0.0, {}};
   p.limits.stop = options.stop;
   p.limits.max_iterations = options.max_iterations;
   if (options.deadline) p.limits.deadline = *options.deadline;
@@ -521,6 +601,7 @@ PlanContext MakeContext(const HandModel& model, const PlanRequest& request, Cloc
   p.num_starts = StartsFor(options, p.primary);
   p.free = options.orientation == Orientation::kFree && options.max_orientation_change > 0.0;
   p.bound = p.free ? options.max_orientation_change : 0.0;
+  if (!request.object.empty()) p.object = {&request.object, options.object_clearance};
   return p;
 }
 
@@ -529,7 +610,7 @@ bool AllReached(const PlanResult& result) {
 }
 
 // Converged, on every contact and within limits.
-bool Good(const Candidate& c) { return c.valid && c.reached() && c.dexterity >= 0.0 && c.converged; }
+bool Good(const Candidate& c) { return c.valid && c.reached() && c.clear() && c.dexterity >= 0.0 && c.converged; }
 
 // The cold multi-start from `first` (with the orientation free within orientation_bound, or fixed).
 // SOLVER_AUTO: where the fast path does not end converged, on every contact and within limits,
@@ -542,8 +623,10 @@ void SearchCold(const PlanContext& p, double orientation_bound, const PalmPoint&
   const bool keep_good = orientation_bound > 0.0 && Good(search.best) && !Good(cold.best);
   if (!keep_good && (cold.best.BetterThan(search.best) || !search.best.valid)) search.best = cold.best;
   search.stopped = cold.stopped;
+  // (The object-blind search for a COLLIDING answer needs no second back end: it looks only for
+  // the least-penetrating posture on the contacts.)
   if (p.options.solver != Solver::kAuto || Good(search.best) || search.stopped != Termination::kConverged ||
-      search.best.backend == Backend::kContactFit)
+      search.best.backend == Backend::kContactFit || !p.keep_out)
     return;
   const SearchOutcome fallback =
       MultiStart(p.Spec(p.targets, StartsFor(p.options, Backend::kIpopt), Backend::kIpopt, orientation_bound, &first),
@@ -634,7 +717,7 @@ Candidate StayAtStart(const PlanContext& p) {
   if (q_ref != nullptr && p.free && p.options.warm_start->R_WL)
     R_start = RotationFromParameter(
         R_WL, ClampRotationParameter(RotationParameter(R_WL, *p.options.warm_start->R_WL), p.bound));
-  Candidate best = Evaluate(p.model, R_start, p.targets, from_start, q_ref, p.options.max_joint_step);
+  Candidate best = Evaluate(p.model, R_start, p.targets, from_start, p.object, q_ref, p.options.max_joint_step);
   best.converged = false;
   best.termination = Termination::kSolverFailure;  // unless the search was cut short
   return best;
@@ -671,6 +754,15 @@ void AssembleAnswer(const PlanContext& p, const Candidate& best, Termination sto
     f.reached = f.residual <= kContactTolerance;
     result.fingers.push_back(f);
   }
+  bool clear = true;
+  if (p.object.object != nullptr) {
+    result.clearances = FingerClearances(model, result.X_WL, result.theta, *p.object.object,
+                                         ContactingFingers(model, p.targets));
+    for (size_t k = 0; k < p.targets.size(); ++k)
+      result.fingers[k].clearance = result.clearances[p.targets[k].finger].clearance;
+    for (const FingerClearance& c : result.clearances)
+      clear = clear && c.clearance >= p.object.clearance - kClearanceTolerance;
+  }
   // The search's own stop (time budget, cancelled) first; else how the best start's solve ended.
   result.termination = stopped != Termination::kConverged ? stopped
                        : best.converged                   ? Termination::kConverged
@@ -680,9 +772,11 @@ void AssembleAnswer(const PlanContext& p, const Candidate& best, Termination sto
   const bool cut_short =
       result.termination == Termination::kTimeBudget || result.termination == Termination::kCancelled;
   if (cut_short) {  // no statement about the problem: the search did not end
-    result.status = all_reached && within_limits ? PlanStatus::kFeasible : PlanStatus::kIncomplete;
+    result.status = all_reached && within_limits && clear ? PlanStatus::kFeasible : PlanStatus::kIncomplete;
   } else if (!all_reached) {
     result.status = PlanStatus::kUnreachable;
+  } else if (!clear) {
+    result.status = PlanStatus::kColliding;
   } else if (!within_limits) {
     result.status = PlanStatus::kLimitsViolated;
   } else {
@@ -713,6 +807,26 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
         msg << " " << j.name << " by " << excess << (j.type == JointType::kRevolute ? " rad;" : " m;");
     }
   }
+  if (!result.clearances.empty()) {
+    int deepest = 0;
+    for (size_t f = 0; f < result.clearances.size(); ++f)
+      if (result.clearances[f].clearance < result.clearances[deepest].clearance) deepest = static_cast<int>(f);
+    const FingerClearance& c = result.clearances[deepest];
+    if (c.clearance < p.object.clearance - kClearanceTolerance) {
+      const LinkCapsule link = LinkCapsules(model)[c.capsule];
+      msg << "; " << (c.clearance < 0.0 ? "into" : "nearer") << " the object: " << model.fingers()[deepest].name
+          << "'s link from joint '" << model.joints()[model.fingers()[deepest].chain[link.from]].name << "' by "
+          << (p.object.clearance - c.clearance) << " m at (" << c.p_W.transpose() << "), object.shapes["
+          << c.shape << "]";
+    } else {
+      msg << "; least clearance " << c.clearance << " m (" << model.fingers()[deepest].name << ")";
+    }
+    for (size_t k = 0; k < p.targets.size(); ++k) {
+      const double off = std::abs(SignedDistance(*p.object.object, p.targets[k].p_WC));
+      if (off > kSurfaceTolerance)
+        msg << "; warning: contacts[" << k << "] is " << off << " m from the object's surface";
+    }
+  }
   if (p.free) msg << "; palm turned " << result.orientation_change << " rad from the human palm";
   msg << "; " << result.stats.starts << " start(s), " << result.stats.iterations << " iterations";
   if (result.termination == Termination::kSolverFailure) {
@@ -734,6 +848,17 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   const SearchOutcome search = Search(p, result.stats);
   Candidate best = search.best;
   Termination stopped = search.stopped;
+  // With an object, no clear answer on every contact: the object-blind search too. Its answers
+  // reach the contacts where the object rows kept the solves from them, and the least
+  // penetrating of them is the COLLIDING answer (or, rarely, one that happens to be clear).
+  if (p.object.object != nullptr && stopped == Termination::kConverged && !(best.valid && best.reached() && best.clear())) {
+    PlanContext blind = p;
+    blind.keep_out = false;
+    blind.num_starts = std::min(p.num_starts, kBlindStarts);
+    const SearchOutcome through = Search(blind, result.stats);
+    if (through.best.BetterThan(best)) best = through.best;
+    stopped = through.stopped;
+  }
   if (best.valid && !best.reached() && p.targets.size() > 1 && stopped == Termination::kConverged)
     DiagnoseUnreachable(p, best, stopped, result.stats);
   if (!best.valid) best = StayAtStart(p);

@@ -16,6 +16,8 @@ std::string_view ToString(PlanStatus status) {
       return "limits violated";
     case PlanStatus::kIncomplete:
       return "incomplete";
+    case PlanStatus::kColliding:
+      return "colliding";
   }
   return "unknown";
 }

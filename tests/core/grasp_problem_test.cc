@@ -46,16 +46,24 @@ HandModelPtr CoupledHand() {
 }
 
 // orientation_bound > 0: the free orientation's rotation parameters v (|v| < 0.6 < 1) and slack u too.
-void CheckProblem(const HandModel& hand, std::mt19937_64& rng, double orientation_bound = 0.0) {
+// With `object`, the object rows too (every finger targeted, so each distal capsule has its exempt
+// tip end): their Jacobian is the envelope theorem's, their Hessian a difference of it.
+void CheckProblem(const HandModel& hand, std::mt19937_64& rng, double orientation_bound = 0.0,
+                  const GraspObject* object = nullptr) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::vector<FingerTarget> targets;
   for (int f = 0; f < static_cast<int>(hand.fingers().size()); ++f)
     targets.push_back({f, Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.1});
   const Eigen::Matrix3d R = testing::RandomRotation(rng);
-  GraspProblem problem(hand, R, targets, hand.MidRangeVariables(), nullptr, 0.0, orientation_bound);
+  ObjectConstraint constraint{object, 0.002, std::vector<bool>(hand.fingers().size(), true)};
+  GraspProblem problem(hand, R, targets, hand.MidRangeVariables(), nullptr, 0.0, orientation_bound,
+                       object != nullptr ? &constraint : nullptr);
   const int n = problem.num_x(), m = problem.num_g();
   ASSERT_EQ(problem.free_orientation(), orientation_bound > 0.0);
-  ASSERT_EQ(problem.num_equalities(), 3 * problem.num_targets() + (orientation_bound > 0.0 ? 1 : 0));
+  const int capsules = static_cast<int>(LinkCapsules(hand).size());
+  ASSERT_EQ(problem.num_object_rows(), object != nullptr ? capsules * static_cast<int>(object->shapes.size()) : 0);
+  ASSERT_EQ(problem.num_equalities(),
+            3 * problem.num_targets() + (orientation_bound > 0.0 ? 1 : 0) + problem.num_object_rows());
 
   std::vector<int> jr(problem.nnz_jacobian()), jc(problem.nnz_jacobian());
   problem.JacobianStructure(jr.data(), jc.data());
@@ -106,7 +114,9 @@ void CheckProblem(const HandModel& hand, std::mt19937_64& rng, double orientatio
       H_fd.col(k) = (grad_p - grad_m) / (2 * h);
     }
     EXPECT_LT((J - J_fd).cwiseAbs().maxCoeff(), 1e-7) << hand.id();
-    EXPECT_LT((H - H_fd).cwiseAbs().maxCoeff(), 1e-6) << hand.id() << "\n" << H << "\n\n" << H_fd;
+    Eigen::Index wr = 0, wc = 0;
+    const double worst = (H - H_fd).cwiseAbs().maxCoeff(&wr, &wc);
+    EXPECT_LT(worst, 1e-6) << hand.id() << " at (" << wr << ", " << wc << "): " << H(wr, wc) << " vs " << H_fd(wr, wc);
     // Entries outside the declared structure must be zero in the differenced Hessian.
     for (int r = 0; r < n; ++r) {
       for (int c = 0; c <= r; ++c) {
@@ -128,6 +138,23 @@ TEST(GraspProblem, FreeOrientationDerivativesMatchCentralDifferences) {
   std::mt19937_64 rng(13);
   CheckProblem(*MakeBh3Hand(), rng, 0.7);
   CheckProblem(*CoupledHand(), rng, 2.5);
+}
+
+// The object rows (one per link capsule and shape) with a sphere, a turned box and a capsule,
+// fixed and free orientation, on bh3 and a hand with a coupled joint.
+TEST(GraspProblem, ObjectRowDerivativesMatchCentralDifferences) {
+  std::mt19937_64 rng(17);
+  GraspObject object;
+  object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.1, -0.2, 0.3), 0.15));
+  Eigen::Isometry3d X_WB = Eigen::Isometry3d::Identity();
+  X_WB.linear() = testing::RandomRotation(rng);
+  X_WB.translation() << -0.3, 0.2, 0.1;
+  object.shapes.push_back(ObjectShape::Box(X_WB, Eigen::Vector3d(0.3, 0.2, 0.4)));
+  object.shapes.push_back(ObjectShape::Capsule(Eigen::Vector3d(0.4, 0.4, -0.4), Eigen::Vector3d(-0.2, 0.5, -0.3), 0.1));
+  for (const double bound : {0.0, 0.7}) {
+    CheckProblem(*MakeBh3Hand(), rng, bound, &object);
+    CheckProblem(*CoupledHand(), rng, bound, &object);
+  }
 }
 
 // R(v) = R_ref · Q(v) is a rotation at angle 2·asin|v| from R_ref; RotationParameter inverts it;

@@ -70,6 +70,10 @@ void ExpectHonest(const HandModel& hand, const PlanResult& r, const std::string&
       EXPECT_FALSE(cut_short) << what << ": " << r.message;
       EXPECT_FALSE(all_reached) << what << ": " << r.message;
       break;
+    case PlanStatus::kColliding:
+      EXPECT_FALSE(cut_short) << what << ": " << r.message;
+      EXPECT_TRUE(all_reached) << what << ": " << r.message;
+      break;
     case PlanStatus::kLimitsViolated:
       EXPECT_FALSE(cut_short) << what << ": " << r.message;
       EXPECT_TRUE(all_reached && !good) << what << ": " << r.message;

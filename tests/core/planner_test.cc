@@ -619,14 +619,7 @@ TEST(Planner, FreeOrientationWarmStartBeyondTheBoundStillFindsTheOptimum) {
 
 TEST(Planner, FreeOrientationRejectsABadBoundAndThePenaltyBaseline) {
   const HandModelPtr hand = MakeBh3Hand();
-  const auto message = [&](const PlanRequest& r) {
-    try {
-      (void)PlanGrasp(*hand, r);
-    } catch (const std::invalid_argument& e) {
-      return std::string(e.what());
-    }
-    return std::string("accepted");
-  };
+  const auto message = [&](const PlanRequest& r) { return testing::PlanError(*hand, r); };
   for (const double bad : {-0.1, 3.1, std::nan(""), double{INFINITY}}) {
     const std::string m = message(Free(testing::PaperScenario(), bad));
     EXPECT_NE(m.find("options.max_orientation_change: expected 0 to 3 rad"), std::string::npos) << m;

@@ -40,6 +40,15 @@ PlanRequest PaperScenario() {
   return r;
 }
 
+std::string PlanError(const HandModel& model, const PlanRequest& request) {
+  try {
+    (void)PlanGrasp(model, request);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "accepted";
+}
+
 Eigen::Matrix3d RandomRotation(std::mt19937_64& rng) {
   std::normal_distribution<double> n(0.0, 1.0);
   // Drawn one by one, last component first: the order GCC gives the four arguments of one call,

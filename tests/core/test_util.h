@@ -34,6 +34,9 @@ struct RandomCase {
 };
 RandomCase MakeRandomCase(const HandModel& model, std::mt19937_64& rng, double perturbation = 0.02);
 
+/// The std::invalid_argument message PlanGrasp throws for the request, or "accepted".
+std::string PlanError(const HandModel& model, const PlanRequest& request);
+
 /// A uniformly random rotation.
 Eigen::Matrix3d RandomRotation(std::mt19937_64& rng);
 

@@ -17,8 +17,10 @@
 #include <string>
 #include <vector>
 
+#include "grasp/collision.h"
 #include "grasp/hand_model.h"
 #include "grasp/human_mapping.h"
+#include "grasp/object.h"
 #include "grasp/status.h"
 #include "grasp/stop_token.h"
 
@@ -90,6 +92,9 @@ struct PlanOptions {
   /// Not with the penalty baseline (position only).
   Orientation orientation = Orientation::kFixed;
   double max_orientation_change = 0.0;
+  /// With an object: the least distance every link capsule must keep from it (m, 0 to
+  /// kMaxObjectClearance; 0 = it may touch).
+  double object_clearance = 0.0;
 
   static constexpr int kDefaultStarts = 8;       ///< Ipopt
   static constexpr int kDefaultFastStarts = 16;   ///< the interior-point fast path (coarse to fine)
@@ -99,10 +104,21 @@ struct PlanOptions {
   static constexpr int kExtraStartFactor = 4;
 };
 
+/// The largest PlanOptions::object_clearance accepted (m).
+inline constexpr double kMaxObjectClearance = 0.1;
+/// A contact farther than this (m) from the object's surface is named in the answer's message.
+inline constexpr double kSurfaceTolerance = 1e-3;
+/// A clearance this far (m) below the required one still counts as clear (the solvers' tolerance).
+inline constexpr double kClearanceTolerance = 1e-6;
+
 struct PlanRequest {
   std::vector<ContactPoint> contacts;  ///< one per finger in contact, a subset allowed
   HumanHand human;
   PlanOptions options;
+  /// The grasped object (world). Empty: planning ignores the rest of the hand, as the paper does.
+  /// Else every link capsule keeps options.object_clearance from it (collision.h) in the NLP back
+  /// ends; the penalty baseline and the contact fit ignore it, and their answers are checked.
+  GraspObject object;
 };
 
 /// Per contacting finger, in request order.
@@ -111,6 +127,9 @@ struct FingerOutcome {
   Eigen::Vector3d p_WT = Eigen::Vector3d::Zero();  ///< fingertip reached, world (m)
   double residual = 0.0;                           ///< |p_WT − p_WC| (m)
   bool reached = false;                            ///< residual ≤ kContactTolerance
+  /// With an object: the least clearance of the finger's link capsules to it (m, negative:
+  /// penetration; the tip end exempt, collision.h).
+  std::optional<double> clearance;
 };
 
 struct SolveStats {
@@ -136,6 +155,8 @@ struct PlanResult {
   /// Angle between the answer's palm frame orientation and the human palm's (rad; 0 when fixed).
   double orientation_change = 0.0;
   std::vector<FingerOutcome> fingers;
+  /// With an object: every finger's (contacting or not; model order) least clearance and where.
+  std::vector<FingerClearance> clearances;
   SolveStats stats;
   std::string message;  ///< one-line human-readable summary
 };

@@ -7,7 +7,8 @@
 namespace grasp {
 
 /// What the planner found (API.md PlanStatus).
-/// UNREACHABLE and LIMITS_VIOLATED are statements about the problem: the search ran to its end.
+/// UNREACHABLE, COLLIDING and LIMITS_VIOLATED are statements about the problem: the search ran to
+/// its end.
 /// A search the time budget or a cancellation cut short answers FEASIBLE when its best posture is
 /// on every contact and within limits, INCOMPLETE otherwise.
 enum class PlanStatus {
@@ -16,6 +17,9 @@ enum class PlanStatus {
   kUnreachable,     ///< the search ran to its end: some contact was not reached from any palm tried
   kLimitsViolated,  ///< the search ran to its end: every contact reached, not within limits
   kIncomplete,      ///< cut short before a posture on every contact within limits was found
+  /// With an object: every contact reached, but some link capsule is nearer the object than the
+  /// required clearance (penetrates it, clearance 0) at every posture found: the least-penetrating one.
+  kColliding,
 };
 
 /// Why the solver stopped.
