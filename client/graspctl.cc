@@ -380,7 +380,7 @@ int main(int argc, char** argv) {
                 "(local: no RPC)");
   render->add_option("RESPONSE", render_args.response_file, "a PlanGraspResponse in proto3 JSON, or -")->required();
   render->add_option("--request", render_args.request_file,
-                     "the PlanGraspRequest it answers (hand, contacts, display_object), or -; without it the "
+                     "the PlanGraspRequest it answers (hand, contacts, object), or -; without it the "
                      "hand is the one whose joints the response has, and no contacts or object are drawn");
   render->add_option("--out", render_args.out, "the SVG file to write, or - for standard output")->required();
   render->add_option("--hands-dir", render_args.hands_dir,

@@ -19,7 +19,9 @@
 #include <stdexcept>
 
 #include "conversions.h"
+#include "grasp/collision.h"
 #include "grasp/kinematics.h"
+#include "grasp/object.h"
 #include "hand_registry.h"
 #include "validation.h"
 
@@ -147,11 +149,11 @@ std::vector<Vector3d> ScenePoints(const RenderScene& s) {
     }
   }
   for (const auto& c : s.contacts) points.push_back(c.second);
-  if (s.box) {
+  for (const RenderScene::Box& box : s.boxes) {
     for (int i = 0; i < 8; ++i) {
-      const Vector3d corner((i & 1 ? 0.5 : -0.5) * s.box->size.x(), (i & 2 ? 0.5 : -0.5) * s.box->size.y(),
-                            (i & 4 ? 0.5 : -0.5) * s.box->size.z());
-      points.push_back(s.box->pose * corner);
+      const Vector3d corner((i & 1 ? 0.5 : -0.5) * box.size.x(), (i & 2 ? 0.5 : -0.5) * box.size.y(),
+                            (i & 4 ? 0.5 : -0.5) * box.size.z());
+      points.push_back(box.pose * corner);
     }
   }
   return points;
@@ -288,30 +290,52 @@ void PaintPosture(ViewPainter& painter, const RenderScene& s, const HandPosture&
                                                 Num(t.x()) + "\" cy=\"" + Num(t.y()) +
                                                 "\" r=\"4.5\" fill=\"" + colour + "\"/>");
   }
+  if (initial) return;
+  for (const RenderScene::LinkCapsule& c : s.link_capsules) {
+    const Vector2d a = p.Px(c.a), b = p.Px(c.b);
+    const std::string colour = kFingerColours[c.finger_index % kFingerColours.size()];
+    const std::string data = " data-finger=\"" + Escape(c.finger) + "\"";
+    painter.Add(0.5 * (p.Depth(c.a) + p.Depth(c.b)) - 1e-7,
+                "<line class=\"link-capsule\"" + data + " x1=\"" + Num(a.x()) + "\" y1=\"" + Num(a.y()) +
+                    "\" x2=\"" + Num(b.x()) + "\" y2=\"" + Num(b.y()) + "\" stroke=\"" + colour +
+                    "\" stroke-width=\"" + Num(2.0 * c.radius * p.scale) + "\"/>");
+    if (c.clearance < -kClearanceTolerance) {
+      const Vector2d d = p.Px(c.deepest);
+      painter.Add(p.Depth(c.deepest) + 1e-5, "<circle class=\"penetration\"" + data + " data-depth=\"" +
+                                                 Num(-c.clearance) + "\" cx=\"" + Num(d.x()) + "\" cy=\"" +
+                                                 Num(d.y()) + "\" r=\"6\"/>");
+    }
+  }
 }
 
 void PaintObject(ViewPainter& painter, const RenderScene& s) {
   const Projection& p = painter.projection();
-  if (s.sphere) {
-    const Vector2d c = p.Px(s.sphere->center);
+  for (const RenderScene::Sphere& sphere : s.spheres) {
+    const Vector2d c = p.Px(sphere.center);
     // Orthographic views of a sphere are circles, the oblique one too.
     std::string equator;
     for (int i = 0; i <= 72; ++i) {
       const double a = 2.0 * 3.14159265358979323846 * i / 72.0;
-      const Vector2d q = p.Px(s.sphere->center + s.sphere->radius * Vector3d(std::cos(a), std::sin(a), 0.0));
+      const Vector2d q = p.Px(sphere.center + sphere.radius * Vector3d(std::cos(a), std::sin(a), 0.0));
       equator += (equator.empty() ? "" : " ") + Num(q.x()) + "," + Num(q.y());
     }
-    painter.Add(p.Depth(s.sphere->center),
+    painter.Add(p.Depth(sphere.center),
                 "<g><circle class=\"object sphere\" cx=\"" + Num(c.x()) + "\" cy=\"" + Num(c.y()) +
-                    "\" r=\"" + Num(p.scale * s.sphere->radius) +
+                    "\" r=\"" + Num(p.scale * sphere.radius) +
                     "\"/><polyline class=\"object-detail\" points=\"" + equator + "\"/></g>");
   }
-  if (s.box) {
+  for (const RenderScene::Capsule& capsule : s.capsules) {
+    const Vector2d a = p.Px(capsule.a), b = p.Px(capsule.b);
+    painter.Add(0.5 * (p.Depth(capsule.a) + p.Depth(capsule.b)),
+                "<line class=\"object capsule\" x1=\"" + Num(a.x()) + "\" y1=\"" + Num(a.y()) + "\" x2=\"" +
+                    Num(b.x()) + "\" y2=\"" + Num(b.y()) + "\" style=\"stroke-width:" +
+                    Num(2.0 * capsule.radius * p.scale) + "px\"/>");
+  }
+  for (const RenderScene::Box& box : s.boxes) {
     std::array<Vector3d, 8> corner;
     for (int i = 0; i < 8; ++i)
-      corner[i] = s.box->pose * Vector3d((i & 1 ? 0.5 : -0.5) * s.box->size.x(),
-                                         (i & 2 ? 0.5 : -0.5) * s.box->size.y(),
-                                         (i & 4 ? 0.5 : -0.5) * s.box->size.z());
+      corner[i] = box.pose * Vector3d((i & 1 ? 0.5 : -0.5) * box.size.x(), (i & 2 ? 0.5 : -0.5) * box.size.y(),
+                                      (i & 4 ? 0.5 : -0.5) * box.size.z());
     for (int i = 0; i < 8; ++i) {
       for (int bit : {1, 2, 4}) {
         if (i & bit) continue;
@@ -402,7 +426,7 @@ std::string Legend(const RenderScene& s) {
       "<line class=\"legend-axis-y\" x1=\"8\" y1=\"0\" x2=\"16\" y2=\"0\"/>"
       "<line class=\"legend-axis-z\" x1=\"16\" y1=\"0\" x2=\"24\" y2=\"0\"/></g>",
       "palm frame x, y, z", 160);
-  if (s.sphere || s.box)
+  if (s.has_object())
     entry("<rect class=\"legend-object\" x=\"4\" y=\"-7\" width=\"16\" height=\"14\"/>", "object", 90);
   x = 0;
   out << "  </g>\n  <g id=\"legend-fingers\" transform=\"translate(" << kMargin << " " << top + 40
@@ -436,6 +460,9 @@ constexpr const char* kStyle = R"(
     .contact path, .legend-contact { stroke: #000; stroke-width: 2; }
     .object, .legend-object { fill: #9ecae1; fill-opacity: 0.3; stroke: #4292c6; stroke-width: 1.2; }
     .object.box-edge { fill: none; stroke-width: 1.5; }
+    .object.capsule { fill: none; stroke-opacity: 0.3; stroke-linecap: round; }
+    .link-capsule { stroke-opacity: 0.22; stroke-linecap: round; }
+    .penetration { fill: none; stroke: #e31a1c; stroke-width: 2.5; }
     .object-detail { fill: none; stroke: #4292c6; stroke-width: 0.8; stroke-dasharray: 3 3; }
     .world-axes line { stroke: #666; stroke-width: 1.2; }
     .world-axes text { font-size: 11px; fill: #666; text-anchor: middle; }
@@ -554,12 +581,44 @@ bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse
   }
   for (const v1::Contact& c : request.contacts())
     s.contacts.emplace_back(c.finger(), server::FromProto(c.position()));
-  if (request.display_object().has_sphere()) {
-    s.sphere = RenderScene::Sphere{server::FromProto(request.display_object().sphere().center()),
-                                   request.display_object().sphere().radius()};
-  } else if (request.display_object().has_box()) {
-    s.box = RenderScene::Box{server::FromProto(request.display_object().box().pose()),
-                             server::FromProto(request.display_object().box().size())};
+  const GraspObject object = server::FromProto(request.object());
+  for (const ObjectShape& shape : object.shapes) {
+    switch (shape.kind) {
+      case ObjectShape::Kind::kSphere:
+        s.spheres.push_back({shape.a, shape.radius});
+        break;
+      case ObjectShape::Kind::kBox:
+        s.boxes.push_back({shape.X_WB, 2.0 * shape.half_size});
+        break;
+      case ObjectShape::Kind::kCapsule:
+        s.capsules.push_back({shape.a, shape.b, shape.radius});
+        break;
+    }
+  }
+  if (!object.empty()) {
+    Eigen::VectorXd theta = Eigen::VectorXd::Zero(model.num_joints());
+    for (const v1::JointState& j : response.joints()) theta[model.FindJoint(j.name())] = j.position();
+    std::vector<bool> contacting(model.fingers().size(), false);
+    for (const v1::Contact& c : request.contacts()) contacting[model.FindFinger(c.finger())] = true;
+    for (const WorldCapsule& w :
+         WorldCapsules(model, server::FromProto(response.palm_pose()), theta, object, contacting)) {
+      RenderScene::LinkCapsule c;
+      c.finger = model.fingers()[w.finger].name;
+      c.finger_index = w.finger;
+      c.a = w.a;
+      c.b = w.b;
+      c.radius = w.radius;
+      c.clearance = w.clearance;
+      double nearest = std::numeric_limits<double>::infinity();
+      for (const ObjectShape& shape : object.shapes) {
+        const SegmentApproach hit = SegmentDistance(shape, w.a, w.checked_b);
+        if (hit.distance < nearest) {
+          nearest = hit.distance;
+          c.deepest = w.a + hit.s * (w.checked_b - w.a);
+        }
+      }
+      s.link_capsules.push_back(c);
+    }
   }
   s.axis_length = 0.25 * model.characteristic_length();
   return true;
@@ -576,9 +635,11 @@ std::string RenderSvg(const RenderScene& s) {
   double scale = std::numeric_limits<double>::infinity();
   for (size_t v = 0; v < views.size(); ++v) {
     for (const Vector3d& q : points) bounds[v].Add({views[v].right.dot(q), views[v].up.dot(q)});
-    if (s.sphere)
-      bounds[v].Add({views[v].right.dot(s.sphere->center), views[v].up.dot(s.sphere->center)},
-                    s.sphere->radius);
+    for (const RenderScene::Sphere& sphere : s.spheres)
+      bounds[v].Add({views[v].right.dot(sphere.center), views[v].up.dot(sphere.center)}, sphere.radius);
+    for (const RenderScene::Capsule& capsule : s.capsules)
+      for (const Vector3d& end : {capsule.a, capsule.b})
+        bounds[v].Add({views[v].right.dot(end), views[v].up.dot(end)}, capsule.radius);
     const Vector2d extent = (bounds[v].hi - bounds[v].lo).cwiseMax(Vector2d::Constant(1e-3));
     scale = std::min({scale, inner_w / extent.x(), inner_h / extent.y()});
   }

@@ -1,16 +1,21 @@
 #pragma once
 
 // Pictures of a planned grasp (graspctl render): the hand at a PlanGraspResponse's answer and at
-// its start, the request's contacts and display object, in three orthographic views (front x–z,
-// side y–z, top x–y) and one oblique view, as a self-contained SVG 1.1 document.
+// its start, the request's contacts and object (with the optimum's link capsules), in three
+// orthographic views (front x–z, side y–z, top x–y) and one oblique view, as a self-contained SVG
+// 1.1 document.
 //
 // Every drawn element carries a class (and the per-finger ones a data-finger attribute), so a
 // picture can be checked by counting: inside each <g class="view" id="view-…"> group, per
 // configuration c ("optimum" or "initial"): one "link c" polyline per finger (finger root, joint
 // origins, fingertip), one "joint c" circle per chain joint, one "fingertip c" circle per finger,
 // one "palm c" polygon and three "axis axis-x|y|z c" lines (the palm frame); once per view: a
-// "contact" group per request contact and the object ("object sphere" circle or twelve
-// "object box-edge" lines). data-px-per-m on a view is the drawing scale, common to the four views.
+// "contact" group per request contact and the object (per shape an "object sphere" circle, twelve
+// "object box-edge" lines or an "object capsule" line). With an object, the optimum's links are
+// also drawn as the capsules the planner keeps outside it: one "link-capsule" line per capsule
+// (stroke width = its diameter at the drawing scale) and a "penetration" circle at the deepest
+// point of each capsule that enters the object. data-px-per-m on a view is the drawing scale,
+// common to the four views.
 
 #include <Eigen/Geometry>
 #include <optional>
@@ -53,8 +58,24 @@ struct RenderScene {
     Eigen::Isometry3d pose;
     Eigen::Vector3d size;
   };
-  std::optional<Sphere> sphere;
-  std::optional<Box> box;
+  struct Capsule {
+    Eigen::Vector3d a, b;
+    double radius;
+  };
+  std::vector<Sphere> spheres;
+  std::vector<Box> boxes;
+  std::vector<Capsule> capsules;
+  /// With an object: the optimum's link capsules (collision.h), and where each penetrates.
+  struct LinkCapsule {
+    std::string finger;
+    int finger_index = 0;
+    Eigen::Vector3d a, b;
+    double radius = 0.0;
+    double clearance = 0.0;  ///< of its checked part (m; +∞ when all of it is exempt)
+    Eigen::Vector3d deepest = Eigen::Vector3d::Zero();  ///< its centre-line point nearest the object
+  };
+  std::vector<LinkCapsule> link_capsules;
+  [[nodiscard]] bool has_object() const { return !spheres.empty() || !boxes.empty() || !capsules.empty(); }
   double axis_length = 0.02;  ///< drawn length of the palm frame axes (m)
 };
 

@@ -3,6 +3,8 @@
 #include <google/protobuf/util/time_util.h>
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
 
 namespace grasp::server {
 
@@ -44,12 +46,28 @@ HandDescription FromProto(const v1::HandDescription& d, std::string urdf_text) {
   out.urdf = std::move(urdf_text);
   out.palm_link = d.palm_link();
   for (const v1::FingerDescription& f : d.fingers())
-    out.fingers.push_back({f.name(), f.tip_link(), FromProto(f.tip_offset())});
+    out.fingers.push_back({f.name(), f.tip_link(), FromProto(f.tip_offset()),
+                           f.has_link_radius() ? f.link_radius() : kDefaultLinkRadius});
   for (const v1::JointCoupling& c : d.couplings())
     out.couplings.push_back({c.joint(), c.source_joint(), c.multiplier(), c.offset()});
   for (const v1::JointLimit& l : d.joint_limits())
     out.joint_limits.push_back({l.joint(), l.lower(), l.upper()});
   out.palm_frame = FromProto(d.palm_frame());
+  return out;
+}
+
+GraspObject FromProto(const v1::GraspObject& object) {
+  GraspObject out;
+  for (const v1::ObjectShape& s : object.shapes()) {
+    if (s.has_sphere()) {
+      out.shapes.push_back(ObjectShape::Sphere(FromProto(s.sphere().center()), s.sphere().radius()));
+    } else if (s.has_box()) {
+      out.shapes.push_back(ObjectShape::Box(FromProto(s.box().pose()), FromProto(s.box().size())));
+    } else if (s.has_capsule()) {
+      out.shapes.push_back(
+          ObjectShape::Capsule(FromProto(s.capsule().a()), FromProto(s.capsule().b()), s.capsule().radius()));
+    }
+  }
   return out;
 }
 
@@ -62,6 +80,8 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
     if (c.has_normal()) p.n_W = FromProto(c.normal());
     out.contacts.push_back(p);
   }
+  out.object = FromProto(request.object());
+  out.options.object_clearance = request.options().object_clearance();
   out.human.X_WH = FromProto(request.human().palm_pose());
   out.human.finger_length = request.human().finger_length();
   out.human.reach = request.human().reach();
@@ -120,6 +140,8 @@ v1::PlanStatus ToProto(PlanStatus status) {
       return v1::PLAN_STATUS_LIMITS_VIOLATED;
     case PlanStatus::kIncomplete:
       return v1::PLAN_STATUS_INCOMPLETE;
+    case PlanStatus::kColliding:
+      return v1::PLAN_STATUS_COLLIDING;
   }
   return v1::PLAN_STATUS_UNSPECIFIED;
 }
@@ -175,7 +197,11 @@ void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse*
     const FingerMeasures& m = report.fingers[model.FindFinger(f.name)];
     out->set_manipulability(m.manipulability);
     out->set_inverse_condition_number(m.inverse_condition_number);
+    if (f.clearance && std::isfinite(*f.clearance)) out->set_clearance(*f.clearance);
   }
+  double least = std::numeric_limits<double>::infinity();
+  for (const FingerClearance& c : r.clearances) least = std::min(least, c.clearance);
+  if (std::isfinite(least)) response->set_clearance(least);
   v1::SolveStats* stats = response->mutable_stats();
   stats->set_solver(r.stats.solver);
   stats->set_iterations(r.stats.iterations);
@@ -196,6 +222,7 @@ void HandInfoToProto(const HandModel& model, const std::string& source, v1::Hand
     v1::FingerInfo* fi = info->add_fingers();
     fi->set_name(f.name);
     for (int j : f.chain) fi->add_joints(model.joints()[j].name);
+    fi->set_link_radius(f.link_radius);
   }
   for (const Joint& j : model.joints()) {
     v1::JointInfo* ji = info->add_joints();
@@ -224,15 +251,25 @@ GraspQualityOptions FromProto(const v1::QualityOptions& options) {
 }
 
 bool QualityToProto(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
-                    const std::vector<bool>& reached, const v1::QualityOptions& options, v1::GraspQuality* out) {
+                    const std::vector<bool>& reached, const v1::QualityOptions& options, v1::GraspQuality* out,
+                    const GraspObject* object) {
   if (contacts.empty()) return false;
+  const bool from_object = object != nullptr && !object->empty();
   for (const v1::Contact& c : contacts) {
-    if (!c.has_normal()) return false;
+    if (!c.has_normal() && !from_object) return false;
   }
   const GraspQualityOptions o = FromProto(options);
   std::vector<QualityContact> touched;
   for (int i = 0; i < contacts.size(); ++i) {
-    if (reached[i]) touched.push_back({FromProto(contacts[i].position()), FromProto(contacts[i].normal())});
+    if (!reached[i]) continue;
+    const Eigen::Vector3d p = FromProto(contacts[i].position());
+    Eigen::Vector3d n;
+    if (contacts[i].has_normal()) {
+      n = FromProto(contacts[i].normal());
+    } else {
+      (void)SignedDistance(*object, p, &n);
+    }
+    touched.push_back({p, n});
   }
   const GraspQuality q = EvaluateGraspQuality(touched, o);
   out->set_force_closure(q.force_closure);

@@ -40,9 +40,14 @@ void HandInfoToProto(const HandModel& model, const std::string& source, v1::Hand
 /// The core's quality options from a request's (validated): μ unset = 0.5, 0 cone edges = 8.
 [[nodiscard]] GraspQualityOptions FromProto(const v1::QualityOptions& options);
 
-/// When every contact has a normal: the grasp quality of the contacts whose `reached` entry is
-/// true (those a fingertip touches) into `out`, and true; false, `out` untouched, otherwise.
+/// When every contact has a normal (with an object, a contact without one takes the object's
+/// outward surface normal at the nearest surface point): the grasp quality of the contacts whose
+/// `reached` entry is true (those a fingertip touches) into `out`, and true; false, `out`
+/// untouched, otherwise.
 bool QualityToProto(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
-                    const std::vector<bool>& reached, const v1::QualityOptions& options, v1::GraspQuality* out);
+                    const std::vector<bool>& reached, const v1::QualityOptions& options, v1::GraspQuality* out,
+                    const GraspObject* object = nullptr);
+
+[[nodiscard]] GraspObject FromProto(const v1::GraspObject& object);
 
 }  // namespace grasp::server

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <limits>
 #include <mutex>
@@ -20,6 +21,7 @@
 
 #include "connection_gate.h"
 #include "conversions.h"
+#include "grasp/collision.h"
 #include "grasp/dexterity.h"
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
@@ -433,7 +435,8 @@ grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, con
   std::vector<bool> reached;
   for (const v1::FingerResult& f : response->fingers()) reached.push_back(f.reached());
   v1::GraspQuality quality;
-  if (QualityToProto(request.contacts(), reached, request.options().quality(), &quality))
+  const GraspObject object = FromProto(request.object());
+  if (QualityToProto(request.contacts(), reached, request.options().quality(), &quality, &object))
     *response->mutable_quality() = std::move(quality);
   // Hands sent in requests share one label: clients cannot grow the label set.
   const std::string& hand_label = request.hand().has_description() ? kInlineHandLabel : request.hand().hand_id();
@@ -507,6 +510,19 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
     out->set_manipulability(report.fingers[f].manipulability);
     out->set_inverse_condition_number(report.fingers[f].inverse_condition_number);
   }
+  if (request.object().shapes_size() > 0) {
+    std::vector<bool> contacting(hand.fingers().size(), false);
+    for (size_t f = 0; f < contacting.size(); ++f) contacting[f] = contact_of_finger[f] >= 0;
+    const std::vector<FingerClearance> clearances =
+        FingerClearances(hand, X_WL, theta, FromProto(request.object()), contacting);
+    double least = std::numeric_limits<double>::infinity();
+    for (size_t f = 0; f < clearances.size(); ++f) {
+      if (!std::isfinite(clearances[f].clearance)) continue;  // every link exempt
+      response->mutable_fingers(static_cast<int>(f))->set_clearance(clearances[f].clearance);
+      least = std::min(least, clearances[f].clearance);
+    }
+    if (std::isfinite(least)) response->set_clearance(least);
+  }
   if (by_pose) {
     // The hull cannot be interrupted (its size is bounded: kMaxPrimitiveWrenches); it is not
     // started for a caller who has gone or whose deadline has passed.
@@ -514,7 +530,8 @@ grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& r
     std::vector<bool> reached;
     for (const double r : residual) reached.push_back(r <= kContactTolerance);
     v1::GraspQuality quality;
-    if (QualityToProto(request.contacts(), reached, request.quality(), &quality))
+    const GraspObject object = FromProto(request.object());
+    if (QualityToProto(request.contacts(), reached, request.quality(), &quality, &object))
       *response->mutable_quality() = std::move(quality);
   }
   return grpc::Status::OK;

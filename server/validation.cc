@@ -131,7 +131,7 @@ grpc::Status CheckQualityOptions(const v1::QualityOptions& q, int contacts, cons
   return grpc::Status::OK;
 }
 
-// A length of a display shape: finite, positive, at most 1000 m (as the quality options' lengths).
+// A length of an object shape: finite, positive, at most 1000 m (as the quality options' lengths).
 grpc::Status CheckLength(double value, const std::string& path) {
   GRASP_RETURN_IF_ERROR(CheckFinite(value, path));
   if (!(value > 0.0)) return Invalid(path, "expected > 0 m, got " + std::to_string(value));
@@ -139,23 +139,39 @@ grpc::Status CheckLength(double value, const std::string& path) {
   return grpc::Status::OK;
 }
 
-grpc::Status CheckDisplayObject(const v1::DisplayObject& object, const std::string& path) {
-  switch (object.shape_case()) {
-    case v1::DisplayObject::kSphere:
-      GRASP_RETURN_IF_ERROR(CheckVector(object.sphere().center(), path + ".sphere.center"));
-      return CheckLength(object.sphere().radius(), path + ".sphere.radius");
-    case v1::DisplayObject::kBox:
-      GRASP_RETURN_IF_ERROR(CheckPose(object.box().pose(), path + ".box.pose"));
-      GRASP_RETURN_IF_ERROR(CheckLength(object.box().size().x(), path + ".box.size.x"));
-      GRASP_RETURN_IF_ERROR(CheckLength(object.box().size().y(), path + ".box.size.y"));
-      return CheckLength(object.box().size().z(), path + ".box.size.z");
-    case v1::DisplayObject::SHAPE_NOT_SET:
+grpc::Status CheckShape(const v1::ObjectShape& shape, const std::string& path) {
+  switch (shape.shape_case()) {
+    case v1::ObjectShape::kSphere:
+      GRASP_RETURN_IF_ERROR(CheckVector(shape.sphere().center(), path + ".sphere.center"));
+      return CheckLength(shape.sphere().radius(), path + ".sphere.radius");
+    case v1::ObjectShape::kBox:
+      GRASP_RETURN_IF_ERROR(CheckPose(shape.box().pose(), path + ".box.pose"));
+      GRASP_RETURN_IF_ERROR(CheckLength(shape.box().size().x(), path + ".box.size.x"));
+      GRASP_RETURN_IF_ERROR(CheckLength(shape.box().size().y(), path + ".box.size.y"));
+      return CheckLength(shape.box().size().z(), path + ".box.size.z");
+    case v1::ObjectShape::kCapsule: {
+      GRASP_RETURN_IF_ERROR(CheckVector(shape.capsule().a(), path + ".capsule.a"));
+      GRASP_RETURN_IF_ERROR(CheckVector(shape.capsule().b(), path + ".capsule.b"));
+      const Eigen::Vector3d ab = FromProto(shape.capsule().b()) - FromProto(shape.capsule().a());
+      if (!(ab.norm() <= 1e3)) return Invalid(path + ".capsule", "a segment longer than 1000 m");
+      return CheckLength(shape.capsule().radius(), path + ".capsule.radius");
+    }
+    case v1::ObjectShape::SHAPE_NOT_SET:
       break;
   }
-  return Invalid(path, "no shape: expected sphere or box");
+  return Invalid(path, "no shape: expected sphere, box or capsule");
 }
 
 }  // namespace
+
+grpc::Status ValidateObject(const v1::GraspObject& object, const std::string& path) {
+  if (object.shapes_size() > kMaxObjectShapes)
+    return Invalid(path + ".shapes", "at most " + std::to_string(kMaxObjectShapes) + " shapes, got " +
+                                         std::to_string(object.shapes_size()));
+  for (int i = 0; i < object.shapes_size(); ++i)
+    GRASP_RETURN_IF_ERROR(CheckShape(object.shapes(i), Index(path + ".shapes", i)));
+  return grpc::Status::OK;
+}
 
 grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits& limits) {
   switch (hand.source_case()) {
@@ -188,6 +204,11 @@ grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits&
     if (d.fingers(i).name().empty()) return Invalid(fp + ".name", "missing");
     if (d.fingers(i).tip_link().empty()) return Invalid(fp + ".tip_link", "missing");
     GRASP_RETURN_IF_ERROR(CheckVector(d.fingers(i).tip_offset(), fp + ".tip_offset"));
+    if (d.fingers(i).has_link_radius()) {
+      const double r = d.fingers(i).link_radius();
+      GRASP_RETURN_IF_ERROR(CheckFinite(r, fp + ".link_radius"));
+      if (r < 0.0 || r > 1.0) return Invalid(fp + ".link_radius", "expected 0 to 1 m, got " + std::to_string(r));
+    }
   }
   if (d.couplings_size() > limits.max_joints) {
     return Invalid(path + ".couplings", "at most " + std::to_string(limits.max_joints) + " couplings, got " +
@@ -296,8 +317,11 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
     return Invalid("options.num_starts", "expected 0 (default) to " + std::to_string(limits.max_starts) +
                                              ", got " + std::to_string(o.num_starts()) + " (graspd --max-starts)");
   GRASP_RETURN_IF_ERROR(CheckQualityOptions(o.quality(), request.contacts_size(), "options.quality"));
-  if (request.has_display_object())
-    GRASP_RETURN_IF_ERROR(CheckDisplayObject(request.display_object(), "display_object"));
+  GRASP_RETURN_IF_ERROR(CheckFinite(o.object_clearance(), "options.object_clearance"));
+  if (o.object_clearance() < 0.0 || o.object_clearance() > kMaxObjectClearance)
+    return Invalid("options.object_clearance", "expected 0 to " + std::to_string(kMaxObjectClearance) +
+                                                   " m, got " + std::to_string(o.object_clearance()));
+  GRASP_RETURN_IF_ERROR(ValidateObject(request.object(), "object"));
   return grpc::Status::OK;
 }
 
@@ -322,6 +346,7 @@ grpc::Status ValidateEvaluateRequest(const v1::EvaluateDexterityRequest& request
                                      const RequestLimits& limits) {
   GRASP_RETURN_IF_ERROR(ValidateHandSource(request.hand(), limits));
   GRASP_RETURN_IF_ERROR(CheckQualityOptions(request.quality(), request.contacts_size(), "quality"));
+  GRASP_RETURN_IF_ERROR(ValidateObject(request.object(), "object"));
   const bool by_joints = !request.joints().empty();
   const bool by_pose = request.has_palm_pose() || !request.contacts().empty();
   if (by_joints && by_pose)

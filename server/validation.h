@@ -37,6 +37,8 @@ struct RequestLimits {
 /// Everything in a PlanGraspRequest that does not need the hand model.
 [[nodiscard]] grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request,
                                                const RequestLimits& limits);
+/// A GraspObject (PlanGraspRequest.object, EvaluateDexterityRequest.object) at `path`.
+[[nodiscard]] grpc::Status ValidateObject(const v1::GraspObject& object, const std::string& path);
 /// Contacts against the hand model: known, distinct fingers.
 [[nodiscard]] grpc::Status ValidateContactFingers(
     const google::protobuf::RepeatedPtrField<v1::Contact>& contacts, const HandModel& model);

@@ -249,7 +249,7 @@ void FuzzPlan(const uint8_t* data, size_t size) {
     case grpc::StatusCode::OK:
       break;
     case grpc::StatusCode::INVALID_ARGUMENT:
-      CheckFieldPath(status.error_message(), {"hand", "contacts", "human", "options", "display_object"});
+      CheckFieldPath(status.error_message(), {"hand", "contacts", "human", "options", "object"});
       return;
     case grpc::StatusCode::NOT_FOUND:
       FUZZ_CHECK(request.hand().has_hand_id(), "NOT_FOUND for an inline hand: " + Describe(status));

@@ -6,8 +6,10 @@ Modes:
          joints and fingertips per finger of the hand as ListHands describes it, the palm and its
          frame's axes), the request's contacts and its sphere; in the front view the optimum's
          fingertips are on their contacts (1e-6 m through the drawing scale) and the contacts are
-         where the world puts them; the title carries the response's status and DXTs; planning
-         ignores the display object.
+         where the world puts them; the title carries the response's status and DXTs; the
+         optimum's link capsules are drawn at their radius, none marked as penetrating the object;
+         the object-blind answer (the request without its object) drawn with the object marks
+         the capsules that penetrate it, at their deepest points.
   bad    bad inputs end with exit code 2 and a message naming the problem, never a crash.
   png    --png writes a PNG of the picture's size; exit 77 (skipped) without rsvg-convert or chromium.
 
@@ -104,7 +106,9 @@ try:
         check(len(scales) == 1, "one scale for every view")
         scale = scales.pop()
         contacts = {c["finger"]: c["position"] for c in request["contacts"]}
-        sphere = request["display_object"]["sphere"]
+        sphere = request["object"]["shapes"][0]["sphere"]
+        radius = {f["name"]: f["link_radius"] for f in hand["fingers"]}
+        check(all(r > 0 for r in radius.values()), "ListHands gives every finger's link radius: %s" % radius)
 
         for name, view in sorted(views.items()):
             for which in ("optimum", "initial"):
@@ -132,6 +136,13 @@ try:
             spheres = find(view, "object", "sphere")
             check(len(spheres) == 1 and abs(float(spheres[0].get("r")) - sphere["radius"] * scale) < 1e-3,
                   "%s: the sphere, radius %g m at the view's scale" % (name, sphere["radius"]))
+            # bh3: the lateral and first flexion joints share an origin, so two capsules a finger.
+            capsules = find(view, "link-capsule")
+            check(sorted(c.get("data-finger") for c in capsules) == sorted(2 * list(fingers)),
+                  "%s: two link capsules per finger" % name)
+            check(all(abs(float(c.get("stroke-width")) - 2 * radius[c.get("data-finger")] * scale) < 1e-3
+                      for c in capsules), "%s: each capsule drawn at its diameter" % name)
+            check(not find(view, "penetration"), "%s: no link of the object-aware answer penetrates" % name)
 
         # Front view (x right, z up): the optimum's fingertips on their contacts, the contacts
         # where the world puts them relative to each other, the start's palm elsewhere (the
@@ -156,13 +167,29 @@ try:
         check(math.hypot(world[0] - drawn[0], world[1] - drawn[1]) <= 1e-6,
               "front: contacts %s and %s are %s m apart in x and z, drawn %s" % (a, b, world, drawn))
 
-        # Planning ignores the display object.
+        # The object-aware answer keeps every link out: OPTIMAL, every clearance >= -1e-6 m.
+        check(response["status"] == "PLAN_STATUS_OPTIMAL" and response["clearance"] >= -1e-6 and
+              all(f["clearance"] >= -1e-6 for f in response["fingers"]),
+              "the object-aware answer: OPTIMAL, clearances %s" % [f["clearance"] for f in response["fingers"]])
+        # Without the object, the object-blind plan: more dexterous, and through the sphere; drawn
+        # with the object, a penetration mark per penetrating capsule, where the blind plan's
+        # links are deepest.
         without = dict(request)
-        del without["display_object"]
+        del without["object"]
         plain = run(["--server", address, "plan", "-"], input=json.dumps(without))
-        check(plain.returncode == 0 and json.loads(plain.stdout)["dexterity"] == response["dexterity"]
-              and json.loads(plain.stdout)["joints"] == response["joints"],
-              "the same plan without the display object")
+        check(plain.returncode == 0, "the plan without the object (%s)" % plain.stderr.strip())
+        blind = json.loads(plain.stdout)
+        check(blind["dexterity"] > response["dexterity"] and "clearance" not in blind,
+              "the object-blind answer: DXT %g > %g, no clearance" % (blind["dexterity"], response["dexterity"]))
+        blind_file = os.path.join(workdir, "blind.response.json")
+        open(blind_file, "w").write(plain.stdout)
+        out = run(["render", blind_file, "--request", request_file, "--out", "-"])
+        check(out.returncode == 0, "render the blind answer with the object (%s)" % out.stderr.strip())
+        blind_root = ET.fromstring(out.stdout)
+        for view in (e for e in blind_root.iter(SVG + "g") if "view" in classes(e)):
+            marks = find(view, "penetration")
+            check(len(marks) >= 1 and all(float(m.get("data-depth")) > 0 for m in marks),
+                  "%s: the blind answer's penetrating capsules marked (%d)" % (view.get("id"), len(marks)))
 
         # A free orientation's answer: the subtitle says how far the palm turned, and the optimum's
         # fingertips are on the contacts in every view (the turned palm drawn as answered).
@@ -219,7 +246,7 @@ try:
 
         # A box instead of the sphere: its twelve edges in every view.
         boxed = dict(request)
-        boxed["display_object"] = {"box": {"pose": {"position": {"z": 0.04}}, "size": {"x": 0.06, "y": 0.05, "z": 0.08}}}
+        boxed["object"] = {"shapes": [{"box": {"pose": {"position": {"z": 0.04}}, "size": {"x": 0.06, "y": 0.05, "z": 0.08}}}]}
         boxed_file = os.path.join(workdir, "boxed.request.json")
         json.dump(boxed, open(boxed_file, "w"))
         out = run(["render", response_file, "--request", boxed_file, "--out", "-"])
@@ -272,9 +299,13 @@ try:
         expect_error([response_file, "--request", request_file, "--out", svg_file, "--hands-dir",
                       os.path.join(workdir, "nowhere")], "--hands-dir", "a missing hands directory")
         bad_sphere = json.loads(json.dumps(request))
-        bad_sphere["display_object"]["sphere"]["radius"] = -1
+        bad_sphere["object"]["shapes"][0]["sphere"]["radius"] = -1
         expect_error([response_file, "--request", write("bad_sphere.json", bad_sphere), "--out", svg_file],
-                     "display_object.sphere.radius: expected > 0 m", "a negative sphere radius")
+                     "object.shapes[0].sphere.radius: expected > 0 m", "a negative sphere radius")
+        old = json.loads(json.dumps(request))
+        old["display_object"] = old.pop("object")["shapes"][0]
+        expect_error([response_file, "--request", write("old.json", old), "--out", svg_file],
+                     "display_object", "a request with the replaced display_object field")
         expect_error([response_file] + ok[:2] + ["--out", os.path.join(workdir, "nowhere", "x.svg")],
                      "cannot write", "an unwritable output")
         expect_error([response_file, "--request", "-", "--out", svg_file], "not a graspplan.v1.PlanGraspRequest",

@@ -262,6 +262,79 @@ TEST_F(Service, GraspQualityOfTheContactsWithNormals) {
   EXPECT_NEAR(evaluated.quality().epsilon(), by_default.quality().epsilon(), 1e-12);
 }
 
+// The object over the wire (issue 19): the paper scenario with its sphere answers OPTIMAL with
+// every finger's clearance >= -1e-6 m and a lower DXT than without; without the object there is no
+// clearance; contacts without normals take the sphere's surface normals for the quality (the same
+// ε as the exact normals given); EvaluateDexterity at the answer's joints, the sphere in the palm
+// frame, gives each fingertip's capsule end the link radius deep (no contact, so no exemption);
+// and an old binary request that still carries display_object (field 5) is planned as before.
+TEST_F(Service, TheObjectOverTheWire) {
+  v1::PlanGraspRequest request = PaperRequest();
+  v1::Sphere* sphere = request.mutable_object()->add_shapes()->mutable_sphere();
+  sphere->mutable_center()->set_z(0.04);
+  sphere->set_radius(0.04);
+  v1::PlanGraspResponse aware, plain;
+  ASSERT_TRUE(client_->PlanGrasp(request, &aware).ok());
+  ASSERT_TRUE(client_->PlanGrasp(PaperRequest(), &plain).ok());
+  ASSERT_EQ(aware.status(), v1::PLAN_STATUS_OPTIMAL) << aware.message();
+  ASSERT_TRUE(aware.has_clearance());
+  EXPECT_GE(aware.clearance(), -1e-6);
+  for (const v1::FingerResult& f : aware.fingers()) {
+    ASSERT_TRUE(f.has_clearance()) << f.name();
+    EXPECT_GE(f.clearance(), -1e-6) << f.name();
+    EXPECT_TRUE(f.reached()) << f.name();
+  }
+  EXPECT_LT(aware.dexterity(), plain.dexterity());
+  EXPECT_FALSE(plain.has_clearance());
+  for (const v1::FingerResult& f : plain.fingers()) EXPECT_FALSE(f.has_clearance());
+
+  v1::PlanGraspRequest with_normals = request;
+  for (v1::Contact& c : *with_normals.mutable_contacts()) {
+    c.mutable_normal()->set_x(c.position().x() / 0.04);
+    c.mutable_normal()->set_y(c.position().y() / 0.04);
+    c.mutable_normal()->set_z((c.position().z() - 0.04) / 0.04);
+  }
+  v1::PlanGraspResponse by_surface, by_normals;
+  ASSERT_TRUE(client_->PlanGrasp(request, &by_surface).ok());
+  ASSERT_TRUE(client_->PlanGrasp(with_normals, &by_normals).ok());
+  ASSERT_TRUE(by_surface.has_quality());
+  ASSERT_TRUE(by_normals.has_quality());
+  EXPECT_NEAR(by_surface.quality().epsilon(), by_normals.quality().epsilon(), 1e-12);
+  EXPECT_GT(by_surface.quality().epsilon(), 0.0);
+
+  v1::EvaluateDexterityRequest e;
+  e.mutable_hand()->set_hand_id("bh3");
+  *e.mutable_joints() = aware.joints();
+  const v1::Pose& pose = aware.palm_pose();
+  Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+  X_WL.linear() = Eigen::Quaterniond(pose.orientation().w(), pose.orientation().x(), pose.orientation().y(),
+                                     pose.orientation().z())
+                      .normalized()
+                      .toRotationMatrix();
+  X_WL.translation() << pose.position().x(), pose.position().y(), pose.position().z();
+  const Eigen::Vector3d centre_L = X_WL.inverse() * Eigen::Vector3d(0.0, 0.0, 0.04);
+  v1::Vector3* centre = e.mutable_object()->add_shapes()->mutable_sphere()->mutable_center();
+  centre->set_x(centre_L.x()), centre->set_y(centre_L.y()), centre->set_z(centre_L.z());
+  e.mutable_object()->mutable_shapes(0)->mutable_sphere()->set_radius(0.04);
+  v1::EvaluateDexterityResponse evaluated;
+  ASSERT_TRUE(client_->EvaluateDexterity(e, &evaluated).ok());
+  ASSERT_EQ(evaluated.fingers_size(), 3);
+  for (const v1::FingerResult& f : evaluated.fingers()) {
+    ASSERT_TRUE(f.has_clearance()) << f.name();
+    EXPECT_NEAR(f.clearance(), -0.008, 1e-6) << f.name() << ": the tip on the sphere, one link radius deep";
+  }
+  EXPECT_NEAR(evaluated.clearance(), -0.008, 1e-6);
+
+  std::string old_bytes = PaperRequest().SerializeAsString();
+  old_bytes += std::string("\x2a\x02\x0a\x00", 4);  // field 5 (display_object) holding an empty sphere
+  v1::PlanGraspRequest old;
+  ASSERT_TRUE(old.ParseFromString(old_bytes));
+  v1::PlanGraspResponse old_answer;
+  ASSERT_TRUE(client_->PlanGrasp(old, &old_answer).ok());
+  EXPECT_EQ(old_answer.dexterity(), plain.dexterity());
+  EXPECT_FALSE(old_answer.has_clearance());
+}
+
 // One request per validation rule: the status code and the field path at the start of the message.
 struct Rule {
   const char* name;
@@ -426,36 +499,70 @@ TEST_F(Service, EveryValidationRule) {
          r.mutable_options()->set_solver(v1::SOLVER_PENALTY);
        },
        StatusCode::INVALID_ARGUMENT, "options.orientation_mode: ORIENTATION_MODE_FREE needs an NLP solver"},
-      {"display sphere: zero radius",
-       [](auto& r) { r.mutable_display_object()->mutable_sphere()->set_radius(0.0); },
-       StatusCode::INVALID_ARGUMENT, "display_object.sphere.radius: expected > 0 m"},
-      {"display sphere: NaN centre",
+      {"object sphere: zero radius",
+       [](auto& r) { r.mutable_object()->add_shapes()->mutable_sphere()->set_radius(0.0); },
+       StatusCode::INVALID_ARGUMENT, "object.shapes[0].sphere.radius: expected > 0 m"},
+      {"object sphere: NaN centre",
        [](auto& r) {
-         r.mutable_display_object()->mutable_sphere()->set_radius(0.04);
-         r.mutable_display_object()->mutable_sphere()->mutable_center()->set_y(NAN);
+         auto* sphere = r.mutable_object()->add_shapes()->mutable_sphere();
+         sphere->set_radius(0.04);
+         sphere->mutable_center()->set_y(NAN);
        },
-       StatusCode::INVALID_ARGUMENT, "display_object.sphere.center.y: not finite"},
-      {"display box: huge edge",
+       StatusCode::INVALID_ARGUMENT, "object.shapes[0].sphere.center.y: not finite"},
+      {"object box: huge edge (second shape)",
        [](auto& r) {
-         auto* size = r.mutable_display_object()->mutable_box()->mutable_size();
+         r.mutable_object()->add_shapes()->mutable_sphere()->set_radius(0.04);
+         auto* size = r.mutable_object()->add_shapes()->mutable_box()->mutable_size();
          size->set_x(0.1), size->set_y(0.1), size->set_z(2e3);
        },
-       StatusCode::INVALID_ARGUMENT, "display_object.box.size.z: expected at most 1000 m"},
-      {"display box: negative edge",
+       StatusCode::INVALID_ARGUMENT, "object.shapes[1].box.size.z: expected at most 1000 m"},
+      {"object box: negative edge",
        [](auto& r) {
-         auto* size = r.mutable_display_object()->mutable_box()->mutable_size();
+         auto* size = r.mutable_object()->add_shapes()->mutable_box()->mutable_size();
          size->set_x(-0.1), size->set_y(0.1), size->set_z(0.1);
        },
-       StatusCode::INVALID_ARGUMENT, "display_object.box.size.x: expected > 0 m"},
-      {"display box: bad orientation",
+       StatusCode::INVALID_ARGUMENT, "object.shapes[0].box.size.x: expected > 0 m"},
+      {"object box: bad orientation",
        [](auto& r) {
-         auto* box = r.mutable_display_object()->mutable_box();
+         auto* box = r.mutable_object()->add_shapes()->mutable_box();
          box->mutable_pose()->mutable_orientation()->set_w(2.0);
          box->mutable_size()->set_x(0.1), box->mutable_size()->set_y(0.1), box->mutable_size()->set_z(0.1);
        },
-       StatusCode::INVALID_ARGUMENT, "display_object.box.pose.orientation: not a unit quaternion"},
-      {"display object without a shape", [](auto& r) { r.mutable_display_object()->clear_shape(); },
-       StatusCode::INVALID_ARGUMENT, "display_object: no shape"},
+       StatusCode::INVALID_ARGUMENT, "object.shapes[0].box.pose.orientation: not a unit quaternion"},
+      {"object capsule: infinite end",
+       [](auto& r) {
+         auto* capsule = r.mutable_object()->add_shapes()->mutable_capsule();
+         capsule->set_radius(0.01);
+         capsule->mutable_b()->set_x(INFINITY);
+       },
+       StatusCode::INVALID_ARGUMENT, "object.shapes[0].capsule.b.x: not finite"},
+      {"object capsule: negative radius",
+       [](auto& r) {
+         auto* capsule = r.mutable_object()->add_shapes()->mutable_capsule();
+         capsule->mutable_b()->set_x(0.05);
+         capsule->set_radius(-0.01);
+       },
+       StatusCode::INVALID_ARGUMENT, "object.shapes[0].capsule.radius: expected > 0 m"},
+      {"object capsule: 2 km long",
+       [](auto& r) {
+         auto* capsule = r.mutable_object()->add_shapes()->mutable_capsule();
+         capsule->mutable_a()->set_x(-1e3), capsule->mutable_b()->set_x(1e3);
+         capsule->set_radius(0.01);
+       },
+       StatusCode::INVALID_ARGUMENT, "object.shapes[0].capsule: a segment longer than 1000 m"},
+      {"object shape without a shape", [](auto& r) { r.mutable_object()->add_shapes(); },
+       StatusCode::INVALID_ARGUMENT, "object.shapes[0]: no shape"},
+      {"object with 17 shapes",
+       [](auto& r) {
+         for (int i = 0; i < 17; ++i) r.mutable_object()->add_shapes()->mutable_sphere()->set_radius(0.01);
+       },
+       StatusCode::INVALID_ARGUMENT, "object.shapes: at most 16 shapes, got 17"},
+      {"object clearance: negative", [](auto& r) { r.mutable_options()->set_object_clearance(-1e-3); },
+       StatusCode::INVALID_ARGUMENT, "options.object_clearance: expected 0 to 0.1"},
+      {"object clearance: NaN", [](auto& r) { r.mutable_options()->set_object_clearance(NAN); },
+       StatusCode::INVALID_ARGUMENT, "options.object_clearance: not finite"},
+      {"object clearance: 1 m", [](auto& r) { r.mutable_options()->set_object_clearance(1.0); },
+       StatusCode::INVALID_ARGUMENT, "options.object_clearance: expected 0 to 0.1"},
   };
   for (const Rule& rule : rules) {
     v1::PlanGraspRequest request = PaperRequest();
