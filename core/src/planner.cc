@@ -623,10 +623,13 @@ void SearchCold(const PlanContext& p, double orientation_bound, const PalmPoint&
   const bool keep_good = orientation_bound > 0.0 && Good(search.best) && !Good(cold.best);
   if (!keep_good && (cold.best.BetterThan(search.best) || !search.best.valid)) search.best = cold.best;
   search.stopped = cold.stopped;
-  // (The object-blind search for a COLLIDING answer needs no second back end: it looks only for
-  // the least-penetrating posture on the contacts.)
+  // Nor where the fast path's best is on every contact but not clear of the object: its 16 starts
+  // found no clear posture, and Ipopt's 8 on the same rows cost several times as much for the same
+  // infeasibility. (The object-blind search for a COLLIDING answer needs no second back end either:
+  // it looks only for the least-penetrating posture on the contacts.)
+  const bool blocked_by_object = search.best.valid && search.best.reached() && !search.best.clear();
   if (p.options.solver != Solver::kAuto || Good(search.best) || search.stopped != Termination::kConverged ||
-      search.best.backend == Backend::kContactFit || !p.keep_out)
+      search.best.backend == Backend::kContactFit || !p.keep_out || blocked_by_object)
     return;
   const SearchOutcome fallback =
       MultiStart(p.Spec(p.targets, StartsFor(p.options, Backend::kIpopt), Backend::kIpopt, orientation_bound, &first),
