@@ -74,6 +74,16 @@ void BM_PlanPaper(benchmark::State& state, Solver solver, double orientation_bou
   state.counters["dxt"] = dexterity;
 }
 
+// The paper scenario with its 40 mm sphere as the object: every link kept outside it.
+void BM_PlanPaperObject(benchmark::State& state, Solver solver) {
+  PlanRequest request = PaperRequest(0.0);
+  request.options.solver = solver;
+  request.object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.0, 0.0, 0.040), 0.040));
+  double dexterity = 0.0;
+  for (auto _ : state) dexterity = PlanGrasp(*Bh3(), request).dexterity;
+  state.counters["dxt"] = dexterity;
+}
+
 // Teleoperation-like sequence: the contacts (and the human palm) move 1 mm per frame, back and
 // forth over 20 mm, each plan warm-started from the previous answer.
 void RunWarm(benchmark::State& state, const HandModel& hand, const PlanRequest& base, Solver solver) {
@@ -194,6 +204,12 @@ BENCHMARK_CAPTURE(BM_PlanPaper, auto, Solver::kAuto) -> Name("PlanGrasp/bh3/auto
     -> Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PlanPaper, ipopt, Solver::kIpopt)
     ->Name("PlanGrasp/bh3/ipopt/cold/paper")
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanPaperObject, auto, Solver::kAuto)
+    ->Name("PlanGrasp/bh3/auto/cold/paper-sphere")
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanPaperObject, ipopt, Solver::kIpopt)
+    ->Name("PlanGrasp/bh3/ipopt/cold/paper-sphere")
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PlanPaper, penalty, Solver::kPenalty)
     ->Name("PlanGrasp/bh3/penalty/cold/paper")

@@ -125,7 +125,11 @@ TEST(ObjectPlanning, PaperSphereAnswerKeepsEveryLinkOutside) {
       return c;
     }();
     EXPECT_LT(blind_clearance.least, -1e-3) << hand->id() << ": the object-blind answer penetrates";
-    for (Solver solver : {Solver::kAuto, Solver::kInteriorPoint, Solver::kSlsqp, Solver::kIpopt}) {
+    // (Under a sanitizer, the default and Ipopt: the other two take the same rows.)
+    const std::vector<Solver> solvers = testing::kSanitized ? std::vector<Solver>{Solver::kAuto, Solver::kIpopt}
+                                                            : std::vector<Solver>{Solver::kAuto, Solver::kInteriorPoint,
+                                                                                  Solver::kSlsqp, Solver::kIpopt};
+    for (Solver solver : solvers) {
       PlanRequest request = aware;
       request.options.solver = solver;
       const PlanResult r = PlanGrasp(*hand, request);
@@ -177,7 +181,8 @@ TEST(ObjectPlanning, ContactsOnlyReachableThroughTheObjectAreColliding) {
   PlanRequest far = PaperWithSphere();
   far.options.object_clearance = 0.1;
   for (PlanRequest* request : {&swallowed, &far}) {
-    for (Solver solver : {Solver::kAuto, Solver::kSlsqp, Solver::kIpopt}) {
+    for (Solver solver : testing::kSanitized ? std::vector<Solver>{Solver::kAuto}
+                                             : std::vector<Solver>{Solver::kAuto, Solver::kSlsqp, Solver::kIpopt}) {
       request->options.solver = solver;
       const PlanResult r = PlanGrasp(*hand, *request);
       EXPECT_EQ(r.status, PlanStatus::kColliding) << ToString(solver) << ": " << r.message;
@@ -249,7 +254,7 @@ TEST(ObjectPlanning, GeneratedHandsKeepTheirLinksOutOnRandomCases) {
     spec.fingers = 3 + static_cast<int>(seed % 3);
     const HandModelPtr hand = LoadHand(testing::GeneratedHand(spec));
     std::mt19937_64 rng(77 + seed);
-    const int cases = testing::kSanitized ? 3 : 15;
+    const int cases = testing::kSanitized ? 1 : 15;
     for (int i = 0; i < cases; ++i) {
       const testing::RandomCase c = testing::MakeObjectCase(*hand, rng, i % 2 == 0);
       const PlanResult r = PlanGrasp(*hand, c.request);
@@ -264,7 +269,9 @@ TEST(ObjectPlanning, GeneratedHandsKeepTheirLinksOutOnRandomCases) {
     }
   }
   std::cout << total << " cases: " << optimal << " OPTIMAL, " << colliding << " COLLIDING\n";
-  EXPECT_GT(optimal, total / 4);
+  if (!testing::kSanitized) {  // (a sanitizer runs 4 cases: too few to count)
+    EXPECT_GT(optimal, total / 4);
+  }
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
 #include "hands/manifest_hands.h"
+#include "object_reference.h"
 #include "sanitized.h"
 #include "test_util.h"
 
@@ -105,6 +106,74 @@ TEST_P(RealHand, FreeOrientationIsNeverWorseOnTheRandomCases) {
               << " cases: DXT gain median " << g[g.size() / 2] << ", quartiles " << g[g.size() / 4] << " / "
               << g[3 * g.size() / 4] << ", max " << g.back() << ", improved in " << 100.0 * improved / g.size()
               << " %\n";
+  }
+}
+
+// Issue 19 on 200 seeded random cases per hand with an object through the contacts
+// (testing::MakeObjectCase: two fingers pinching a box on even cases, three on a sphere on odd ones): every OPTIMAL answer keeps every link out (clearance >= -1e-6 m
+// by the independent sampled check of object_reference.h, and as the answer states it), and a free
+// orientation (0.3 rad; on every fourth case) never does worse than the fixed one (OPTIMAL where
+// the fixed one is, its DXT at least as large). Printed: how often the object-blind answer (the same request without
+// the object) passes through the object, and what keeping the links out costs in DXT.
+TEST_P(RealHand, ObjectThroughTheContactsIsKeptOutOnTwoHundredRandomCases) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  std::mt19937_64 rng(5000 + std::hash<std::string>{}(GetParam()) % 1000);
+  const int cases = testing::kSanitized ? 4 : 200;
+  int optimal = 0, colliding = 0, blind_optimal = 0, blind_penetrating = 0, free_checked = 0;
+  int clear_start = 0, clear_start_optimal = 0;  // cases whose generating posture is clear
+  std::vector<double> cost, depth;
+  for (int i = 0; i < cases; ++i) {
+    const testing::RandomCase c = testing::MakeObjectCase(*model, rng, i % 2 == 0);
+    const std::string what = std::string(GetParam()) + " case " + std::to_string(i);
+    PlanRequest blind_request = c.request;
+    blind_request.object.shapes.clear();
+    const PlanResult blind = PlanGrasp(*model, blind_request);
+    const double blind_clearance = testing::ReferenceClearance(*model, c.request, blind.X_WL, blind.theta).least;
+    if (blind.status == PlanStatus::kOptimal) {
+      ++blind_optimal;
+      if (blind_clearance < -1e-6) {
+        ++blind_penetrating;
+        depth.push_back(-blind_clearance);
+      }
+    }
+    const PlanResult fixed = PlanGrasp(*model, c.request);
+    const bool generating_clear =
+        testing::ReferenceClearance(*model, c.request, c.X_WL, model->JointPositions(c.q)).least >= 0.0;
+    clear_start += generating_clear ? 1 : 0;
+    clear_start_optimal += generating_clear && fixed.status == PlanStatus::kOptimal ? 1 : 0;
+    if (fixed.status == PlanStatus::kColliding) {
+      ++colliding;
+      EXPECT_LT(testing::ReferenceClearance(*model, c.request, fixed.X_WL, fixed.theta).least, -1e-6) << what;
+    }
+    if (fixed.status != PlanStatus::kOptimal) continue;
+    ++optimal;
+    EXPECT_GE(testing::ReferenceClearance(*model, c.request, fixed.X_WL, fixed.theta).least, -1e-6)
+        << what << ": " << fixed.message;
+    for (const FingerClearance& f : fixed.clearances) EXPECT_GE(f.clearance, -1e-6) << what;
+    for (const FingerOutcome& f : fixed.fingers) EXPECT_LE(f.residual, kContactTolerance) << what;
+    if (blind.status == PlanStatus::kOptimal) cost.push_back(blind.dexterity - fixed.dexterity);
+    if (i % 4 != 0) continue;  // the free search on every fourth case
+    PlanRequest request = c.request;
+    request.options.orientation = Orientation::kFree;
+    request.options.max_orientation_change = 0.3;
+    const PlanResult free = PlanGrasp(*model, request);
+    ++free_checked;
+    ASSERT_EQ(free.status, PlanStatus::kOptimal) << what << ": " << free.message;
+    EXPECT_GE(free.dexterity, fixed.dexterity - 1e-12) << what;
+    EXPECT_GE(testing::ReferenceClearance(*model, c.request, free.X_WL, free.theta).least, -1e-6) << what;
+  }
+  std::sort(cost.begin(), cost.end());
+  std::sort(depth.begin(), depth.end());
+  const auto median = [](const std::vector<double>& v) { return v.empty() ? 0.0 : v[v.size() / 2]; };
+  std::cout << GetParam() << " with an object, " << cases << " cases: object-aware " << optimal << " OPTIMAL, "
+            << colliding << " COLLIDING; object-blind " << blind_optimal << " OPTIMAL, of which " << blind_penetrating
+            << " through the object (median depth " << 1e3 * median(depth) << " mm); DXT cost of keeping out: median "
+            << median(cost) << " over " << cost.size() << " cases both OPTIMAL; free orientation checked on "
+            << free_checked << "; the generating posture clear in " << clear_start << " cases, "
+            << clear_start_optimal << " of them OPTIMAL\n";
+  if (!testing::kSanitized) {  // (a sanitizer runs 4 cases: too few to count)
+    EXPECT_GE(optimal, cases / 4) << "too few OPTIMAL answers to say anything";
   }
 }
 

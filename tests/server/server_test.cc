@@ -273,6 +273,9 @@ TEST_F(Service, TheObjectOverTheWire) {
   v1::Sphere* sphere = request.mutable_object()->add_shapes()->mutable_sphere();
   sphere->mutable_center()->set_z(0.04);
   sphere->set_radius(0.04);
+  // A budget of its own (graspd's largest), not --max-solve-time's 5 s cap: under a sanitizer the
+  // object-aware plan takes longer than that, and the test counts what the search decides.
+  request.mutable_options()->mutable_time_budget()->set_seconds(60);
   v1::PlanGraspResponse aware, plain;
   ASSERT_TRUE(client_->PlanGrasp(request, &aware).ok());
   ASSERT_TRUE(client_->PlanGrasp(PaperRequest(), &plain).ok());
