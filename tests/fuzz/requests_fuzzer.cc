@@ -18,8 +18,9 @@
 // - OK (for requests whose numbers are all below 1e150 in magnitude, see kMaxCheckedMagnitude):
 //   every number in the response is finite; joints and fingers are consistent with their
 //   limits, residuals and the summary fields; the PlanStatus matches what the answer shows
-//   (OPTIMAL/FEASIBLE: every contact reached and every joint within limits; LIMITS_VIOLATED:
-//   every contact reached, some joint outside; UNREACHABLE: some contact not reached).
+//   (OPTIMAL/FEASIBLE: every contact reached, every joint within limits and, with an object,
+//   clear of it; COLLIDING: every contact reached, not clear; LIMITS_VIOLATED: every contact
+//   reached, some joint outside; UNREACHABLE: some contact not reached).
 
 #include <google/protobuf/descriptor.h>
 #include <google/protobuf/message.h>
@@ -216,12 +217,13 @@ void CheckDexterity(double dexterity, const std::string& limiting_joint,
   FUZZ_CHECK(found, "limiting_joint '" + limiting_joint + "' is not among the joints");
 }
 
-// The grasp quality: present exactly when every contact has a normal; ε >= 0, and > 0 exactly
-// when force-closure.
-void CheckQuality(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts, bool has, const v1::GraspQuality& q) {
+// The grasp quality: present exactly when every contact has a normal (or the request an object,
+// whose surface normals stand in); ε >= 0, and > 0 exactly when force-closure.
+void CheckQuality(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts, bool has, const v1::GraspQuality& q,
+                  bool object) {
   bool all_normals = !contacts.empty();
-  for (const v1::Contact& c : contacts) all_normals = all_normals && c.has_normal();
-  FUZZ_CHECK(has == all_normals, "grasp quality present iff every contact has a normal");
+  for (const v1::Contact& c : contacts) all_normals = all_normals && (c.has_normal() || object);
+  FUZZ_CHECK(has == all_normals, "grasp quality present iff every contact has a normal (or an object)");
   if (!has) return;
   FUZZ_CHECK(std::isfinite(q.epsilon()) && q.epsilon() >= 0.0, "epsilon not finite and >= 0");
   FUZZ_CHECK(q.force_closure() == (q.epsilon() > 0.0), "force_closure disagrees with epsilon");
@@ -288,15 +290,23 @@ void FuzzPlan(const uint8_t* data, size_t size) {
                            v1::Termination_Name(termination) + ": " + response.message();
   const bool cut_short = termination == v1::TERMINATION_TIME_BUDGET || termination == v1::TERMINATION_CANCELLED;
   FUZZ_CHECK(termination != v1::TERMINATION_UNSPECIFIED, what);
+  // With an object: a clearance, and clear when at least the required one (to the solvers' 1e-6 m).
+  const bool object = request.object().shapes_size() > 0;
+  const bool clear = !response.has_clearance() ||
+                     response.clearance() >= request.options().object_clearance() - grasp::kClearanceTolerance;
+  FUZZ_CHECK(object || !response.has_clearance(), "a clearance without an object: " + what);
   switch (response.status()) {
     case v1::PLAN_STATUS_OPTIMAL:
       FUZZ_CHECK(termination == v1::TERMINATION_CONVERGED, what);
-      FUZZ_CHECK(all_reached && within, what);
+      FUZZ_CHECK(all_reached && within && clear, what);
       FUZZ_CHECK(response.dexterity() >= 0.0, what);
       break;
     case v1::PLAN_STATUS_FEASIBLE:
-      FUZZ_CHECK(all_reached && within, what);
+      FUZZ_CHECK(all_reached && within && clear, what);
       FUZZ_CHECK(response.dexterity() >= 0.0, what);
+      break;
+    case v1::PLAN_STATUS_COLLIDING:  // a statement about the problem too
+      FUZZ_CHECK(all_reached && !clear && !cut_short, what);
       break;
     case v1::PLAN_STATUS_LIMITS_VIOLATED:  // statements about the problem: the search ran to its end
       FUZZ_CHECK(all_reached && !within && !cut_short, what);
@@ -305,13 +315,13 @@ void FuzzPlan(const uint8_t* data, size_t size) {
       FUZZ_CHECK(!all_reached && !cut_short, what);
       break;
     case v1::PLAN_STATUS_INCOMPLETE:
-      FUZZ_CHECK(cut_short && !(all_reached && within), what);
+      FUZZ_CHECK(cut_short && !(all_reached && within && clear), what);
       break;
     default:
       Fail("unknown " + what);
   }
   FUZZ_CHECK(response.stats().scale() > 0.0, "scale k not positive");
-  CheckQuality(request.contacts(), response.has_quality(), response.quality());
+  CheckQuality(request.contacts(), response.has_quality(), response.quality(), object);
 }
 
 void FuzzEvaluate(const uint8_t* data, size_t size) {
@@ -332,7 +342,7 @@ void FuzzEvaluate(const uint8_t* data, size_t size) {
     case grpc::StatusCode::OK:
       break;
     case grpc::StatusCode::INVALID_ARGUMENT:
-      CheckFieldPath(status.error_message(), {"hand", "joints", "palm_pose", "contacts", "quality"});
+      CheckFieldPath(status.error_message(), {"hand", "joints", "palm_pose", "contacts", "quality", "object"});
       return;
     case grpc::StatusCode::NOT_FOUND:
       FUZZ_CHECK(request.hand().has_hand_id(), "NOT_FOUND for an inline hand: " + Describe(status));
@@ -355,7 +365,7 @@ void FuzzEvaluate(const uint8_t* data, size_t size) {
                "reached with a residual over the tolerance, finger '" + f.name() + "'");
     FUZZ_CHECK(f.manipulability() >= 0.0, "negative manipulability of finger '" + f.name() + "'");
   }
-  CheckQuality(request.contacts(), response.has_quality(), response.quality());
+  CheckQuality(request.contacts(), response.has_quality(), response.quality(), request.object().shapes_size() > 0);
 }
 
 }  // namespace
