@@ -38,8 +38,10 @@ def check(condition, what):
         failures.append(what)
 
 
+# graspctl's own deadline is raised for the plans: under a sanitizer the object-aware free plan
+# outlasts its default.
 def run(args, **kwargs):
-    return subprocess.run([graspctl] + args, capture_output=True, text=True, timeout=120, **kwargs)
+    return subprocess.run([graspctl] + args, capture_output=True, text=True, timeout=150, **kwargs)
 
 
 def classes(element):
@@ -71,7 +73,7 @@ try:
     while not os.path.exists(port_file) and time.monotonic() < deadline and server.poll() is None:
         time.sleep(0.01)
     address = "127.0.0.1:%d" % int(open(port_file).read())
-    plan = run(["--server", address, "plan", request_file])
+    plan = run(["--server", address, "--timeout", "110", "plan", request_file])
     check(plan.returncode == 0, "graspctl plan exit 0 (%s)" % plan.stderr.strip())
     response_file = os.path.join(workdir, "response.json")
     with open(response_file, "w") as f:
@@ -176,7 +178,7 @@ try:
         # links are deepest.
         without = dict(request)
         del without["object"]
-        plain = run(["--server", address, "plan", "-"], input=json.dumps(without))
+        plain = run(["--server", address, "--timeout", "110", "plan", "-"], input=json.dumps(without))
         check(plain.returncode == 0, "the plan without the object (%s)" % plain.stderr.strip())
         blind = json.loads(plain.stdout)
         check(blind["dexterity"] > response["dexterity"] and "clearance" not in blind,
@@ -199,7 +201,7 @@ try:
         free["options"] = dict(request["options"], orientation_mode="ORIENTATION_MODE_FREE", max_orientation_change=0.3)
         free_file = os.path.join(workdir, "free.request.json")
         json.dump(free, open(free_file, "w"))
-        free_plan = run(["--server", address, "plan", free_file])
+        free_plan = run(["--server", address, "--timeout", "110", "plan", free_file])
         check(free_plan.returncode == 0, "graspctl plan, free orientation (%s)" % free_plan.stderr.strip())
         free_response = json.loads(free_plan.stdout)
         check(0 < free_response["orientation_change"] <= 0.3 + 1e-9, "the free answer turned within 0.3 rad")
