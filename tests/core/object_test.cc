@@ -207,8 +207,8 @@ TEST(ObjectPlanning, ARequiredClearanceIsKept) {
   }
 }
 
-// Contacts off the object's surface are named in the message; a request without an object is
-// planned exactly as before (the same answer, bit for bit, as with an empty object).
+// Contacts off the object's surface are named in the message, contacts on it are not; and an
+// object without shapes is no object: the same answer, bit for bit, as the request without one.
 TEST(ObjectPlanning, ContactsOffTheSurfaceAreNamed) {
   const HandModelPtr hand = MakeBh3Hand();
   PlanRequest request = PaperWithSphere();
@@ -217,9 +217,16 @@ TEST(ObjectPlanning, ContactsOffTheSurfaceAreNamed) {
   for (int k = 0; k < 3; ++k)
     EXPECT_NE(r.message.find("warning: contacts[" + std::to_string(k) + "] is 0.005"), std::string::npos)
         << r.message;
-  EXPECT_EQ(PaperWithSphere().object.shapes.size(), 1u);
   const PlanResult on = PlanGrasp(*hand, PaperWithSphere());
   EXPECT_EQ(on.message.find("warning"), std::string::npos) << on.message;
+  PlanRequest empty = PaperWithSphere();
+  empty.object.shapes.clear();
+  const PlanResult without = PlanGrasp(*hand, testing::PaperScenario());
+  const PlanResult with_empty = PlanGrasp(*hand, empty);
+  EXPECT_EQ(with_empty.dexterity, without.dexterity);
+  EXPECT_EQ(with_empty.q, without.q);
+  EXPECT_EQ(with_empty.X_WL.matrix(), without.X_WL.matrix());
+  EXPECT_TRUE(with_empty.clearances.empty());
 }
 
 // Bad objects are invalid_argument naming the field.
