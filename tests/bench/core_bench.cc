@@ -52,6 +52,24 @@ void BM_FingerKinematics(benchmark::State& state, int finger) {
   }
 }
 
+// One request planned cold per iteration; counters: its DXT, and the starts and interior-point (or
+// Ipopt, SLSQP) iterations per plan: what the time per plan is made of.
+void RunCold(benchmark::State& state, const PlanRequest& request) {
+  double dexterity = 0.0;
+  int starts = 0, iterations = 0;
+  for (auto _ : state) {
+    // No DoNotOptimize on a double here: libbenchmark 1.7's "+m,r" asm constraint miscompiles
+    // it with GCC 12. PlanGrasp has side effects, so it cannot be optimised away anyway.
+    const PlanResult r = PlanGrasp(*Bh3(), request);
+    dexterity = r.dexterity;
+    starts = r.stats.starts;
+    iterations = r.stats.iterations;
+  }
+  state.counters["dxt"] = dexterity;
+  state.counters["starts"] = starts;
+  state.counters["iterations"] = iterations;
+}
+
 // orientation_bound > 0: ORIENTATION_MODE_FREE within that angle (rad).
 PlanRequest PaperRequest(double orientation_bound) {
   PlanRequest request = testing::PaperScenario();
@@ -65,13 +83,7 @@ PlanRequest PaperRequest(double orientation_bound) {
 void BM_PlanPaper(benchmark::State& state, Solver solver, double orientation_bound = 0.0) {
   PlanRequest request = PaperRequest(orientation_bound);
   request.options.solver = solver;
-  double dexterity = 0.0;
-  for (auto _ : state) {
-    // No DoNotOptimize on a double here: libbenchmark 1.7's "+m,r" asm constraint miscompiles
-    // it with GCC 12. PlanGrasp has side effects, so it cannot be optimised away anyway.
-    dexterity = PlanGrasp(*Bh3(), request).dexterity;
-  }
-  state.counters["dxt"] = dexterity;
+  RunCold(state, request);
 }
 
 // The paper scenario with its 40 mm sphere as the object: every link kept outside it.
@@ -79,9 +91,7 @@ void BM_PlanPaperObject(benchmark::State& state, Solver solver) {
   PlanRequest request = PaperRequest(0.0);
   request.options.solver = solver;
   request.object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.0, 0.0, 0.040), 0.040));
-  double dexterity = 0.0;
-  for (auto _ : state) dexterity = PlanGrasp(*Bh3(), request).dexterity;
-  state.counters["dxt"] = dexterity;
+  RunCold(state, request);
 }
 
 // Teleoperation-like sequence: the contacts (and the human palm) move 1 mm per frame, back and
