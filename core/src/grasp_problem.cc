@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "check.h"
 
@@ -54,6 +55,8 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
       x_of_var_(model.num_variables(), -1),
       q_(q_fixed),
       theta_(model.num_joints()),
+      theta_fk_(Eigen::VectorXd::Constant(model.num_joints(), std::numeric_limits<double>::quiet_NaN())),
+      finger_moved_(model.fingers().size(), true),
       fk_(targets.size(), FingerKinematics(model)),
       H_chain_(model.max_chain_length(), model.max_chain_length()) {
   GRASP_CHECK_LOGIC(q_fixed.size() == model.num_variables(), "q_fixed has the wrong size");
@@ -285,8 +288,27 @@ void GraspProblem::Update(const double* x) {
   have_x_ = true;
   for (size_t i = 0; i < active_.size(); ++i) q_[active_[i]] = x[q0_ + i];
   model_.JointPositions(q_, theta_);
-  for (int k = 0; k < num_targets(); ++k) ComputeFingerKinematics(model_, targets_[k].finger, theta_, fk_[k]);
-  for (size_t f = 0; f < fk_all_.size(); ++f) ComputeFingerKinematics(model_, static_cast<int>(f), theta_, fk_all_[f]);
+  // Only the fingers whose joints moved are computed again (a finite-difference column of the
+  // object Hessian moves one finger); every target's finger from fk_all_ when there is one.
+  const auto& fingers = model_.fingers();
+  for (size_t f = 0; f < fingers.size(); ++f) {
+    bool moved = false;
+    for (int joint : fingers[f].chain) moved = moved || !(theta_[joint] == theta_fk_[joint]);
+    finger_moved_[f] = moved;
+  }
+  for (size_t f = 0; f < fk_all_.size(); ++f)
+    if (finger_moved_[f]) ComputeFingerKinematics(model_, static_cast<int>(f), theta_, fk_all_[f]);
+  for (int k = 0; k < num_targets(); ++k) {
+    const int f = targets_[k].finger;
+    if (!finger_moved_[f]) continue;
+    if (fk_all_.empty())
+      ComputeFingerKinematics(model_, f, theta_, fk_[k]);
+    else
+      fk_[k] = fk_all_[f];  // same buffer sizes: no allocation
+  }
+  for (size_t f = 0; f < fingers.size(); ++f)
+    if (finger_moved_[f])
+      for (int joint : fingers[f].chain) theta_fk_[joint] = theta_[joint];
   if (free_orientation()) {
     v_ << x[3], x[4], x[5];
     w_ = std::sqrt(1.0 - v_.squaredNorm());  // NaN beyond |v| = 1: no rotation there, and the solvers back off

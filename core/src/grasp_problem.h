@@ -140,6 +140,8 @@ class GraspProblem {
   std::vector<int> dex_joints_;  // joints driven by active variables
   Eigen::VectorXd q_;            // every variable
   Eigen::VectorXd theta_;
+  Eigen::VectorXd theta_fk_;        // θ each finger's kinematics was last computed at (NaN: never)
+  std::vector<char> finger_moved_;  // per finger, in the last Update
   std::vector<FingerKinematics> fk_;
   Eigen::MatrixXd H_chain_;
   std::vector<int> jac_rows_, jac_cols_;
