@@ -27,6 +27,17 @@ constexpr double kTauMin = 0.99;
 constexpr double kArmijo = 1e-4;
 constexpr double kContactTol = 1e-11;  // m: the planner's polish takes what is left
 constexpr int kMaxBacktracks = 40;
+// A start is given up (a solver failure) when for kStallIterations iterations its equality rows'
+// error has stayed above kStallFloor without falling below kStallDecrease of what it was, and t has
+// not risen by kStallGain either: a local infeasibility, most often a link pressed against the
+// object with its slack at zero, where the iterate stays put until the iteration limit or a failed
+// line search. On the paper scenario with its sphere, 13 of 16 starts end so, after 18–36
+// iterations instead of 39–200. Only with object rows: without them a start may leave the contacts
+// for several iterations and come back (a tight orientation bound does), and was never seen stuck.
+constexpr int kStallIterations = 15;
+constexpr double kStallDecrease = 0.99;
+constexpr double kStallGain = 1e-3;
+constexpr double kStallFloor = 1e-6;
 
 // The problem in dense form at one point, with every buffer sized once per solve.
 class DenseProblem {
@@ -152,7 +163,8 @@ class InteriorPointSolve {
         me_(dp_.me),
         mi_(dp_.mi),
         nz_(n_ - me_),
-        t_(n_ - 1) {}
+        t_(n_ - 1),
+        stall_test_(problem.num_object_rows() > 0) {}
 
   SolveOutcome Run(const PalmPoint& start, const InteriorPointState* resume, InteriorPointState* state) {
     SolveOutcome out;
@@ -174,6 +186,10 @@ class InteriorPointSolve {
         break;
       }
       if (Finished(out, state)) break;
+      if (stall_test_ && Stalled(out.iterations)) {
+        out.termination = Termination::kSolverFailure;
+        break;
+      }
       ++out.iterations;
       if (!NewtonStep() || !LineSearch()) {
         out.termination = Termination::kSolverFailure;
@@ -209,6 +225,7 @@ class InteriorPointSolve {
     for (Eigen::VectorXd* v : {&dy_, &lambda_plus_, &dy_soc_, &c_trial_}) v->resize(me_);
     for (Eigen::VectorXd* v : {&dz_, &Ad_, &Ad_soc_, &sigma_, &mu_over_s_, &s_trial_}) v->resize(mi_);
     rhs_.resize(nz_);
+    step_z_.resize(nz_);
   }
 
   // The start point, its slacks and multipliers: resumed from a coarse solve, or strictly inside
@@ -309,6 +326,19 @@ class InteriorPointSolve {
     return true;
   }
 
+  // See kStallIterations. Called once per iteration, before it.
+  bool Stalled(int iteration) {
+    const double primal = c_.lpNorm<Eigen::Infinity>();
+    if (iteration == 0 || !(primal > kStallFloor) || primal < kStallDecrease * anchor_primal_ ||
+        x_[t_] > anchor_t_ + kStallGain) {
+      anchor_primal_ = primal;
+      anchor_t_ = x_[t_];
+      anchor_at_ = iteration;
+      return false;
+    }
+    return iteration - anchor_at_ >= kStallIterations;
+  }
+
   // Newton step in the null space of J: dx = Y·dy + Z·dz_n, the reduced Hessian shifted until it
   // is positive definite (the problem is not convex); the new multipliers and dz. False when no
   // shift makes it so.
@@ -324,7 +354,8 @@ class InteriorPointSolve {
     rows_->AddTransposed(mu_over_s_, g_b_);
     SolveRangeStep(c_, dy_);
     dx_.noalias() = Y * dy_;
-    tmp_.noalias() = g_b_ + H_ * dx_;
+    tmp_.noalias() = H_ * dx_;
+    tmp_ += g_b_;
     rhs_.noalias() = -(Z.transpose() * tmp_);
     HZ_.noalias() = H_.lazyProduct(Z);
     M_.noalias() = Z.transpose().lazyProduct(HZ_);
@@ -339,8 +370,11 @@ class InteriorPointSolve {
     }
     if (llt_.info() != Eigen::Success) return false;
     delta_last_ = delta;
-    dx_.noalias() += Z * llt_.solve(rhs_);
-    tmp_.noalias() = g_b_ + H_ * dx_ + delta * dx_;
+    step_z_ = rhs_;
+    llt_.solveInPlace(step_z_);
+    dx_.noalias() += Z * step_z_;
+    tmp_.noalias() = H_ * dx_;
+    tmp_ = g_b_ + tmp_ + delta * dx_;  // coefficient-wise: no aliasing
     SolveMultipliers(tmp_, lambda_plus_);
     rows_->Apply(dx_, Ad_);
     dz_ = mu_over_s_ - z_ + sigma_.cwiseProduct(Ad_);
@@ -361,7 +395,8 @@ class InteriorPointSolve {
     // only raised): one bad start point must not leave a huge ν that then allows only tiny steps.
     const double c1 = c_.lpNorm<1>();
     const double gdx = g_b_.dot(dx_);
-    const double curvature = dx_.dot(H_ * dx_);
+    tmp_.noalias() = H_ * dx_;
+    const double curvature = dx_.dot(tmp_);
     if (c1 > 0.0) nu_ = std::max(1.0, (gdx + std::max(0.0, 0.5 * curvature)) / (0.9 * c1));
     const double phi = Merit(x_, c_, s_);
     const double slope = gdx - nu_ * c1;
@@ -405,17 +440,20 @@ class InteriorPointSolve {
   const InteriorPointOptions& options_;
   DenseProblem dp_;
   const int n_, me_, mi_, nz_, t_;  // sizes; t_ the index of t in x
+  const bool stall_test_;           // see kStallIterations
   std::optional<LinearRows> rows_;
   Eigen::VectorXd x_, c_, s_, z_, lambda_;
   double mu_ = 0.0, nu_ = 1.0;  // barrier parameter; ℓ1 penalty on the contact residual in the merit
   double delta_last_ = 0.0, tau_ = 0.0, alpha_ = 0.0, alpha_z_ = 0.0;
   bool have_lambda_ = false;
+  double anchor_primal_ = 0.0, anchor_t_ = 0.0;  // see Stalled: the last iteration that progressed
+  int anchor_at_ = 0;
   Eigen::MatrixXd J_, A_, W_, H_, Q_, M_, M_shifted_, HZ_;
   Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr_;
   Eigen::VectorXd pivoted_;  // multipliers in R's (pivoted) order
   Eigen::LLT<Eigen::MatrixXd> llt_;
   Eigen::VectorXd grad_f_, g_b_, dx_, dy_, lambda_plus_, dz_, Ad_, Ad_soc_, sigma_, mu_over_s_, dy_soc_, grad_L_,
-      x_trial_, c_trial_, s_trial_, rhs_, tmp_, dx_soc_;
+      x_trial_, c_trial_, s_trial_, rhs_, step_z_, tmp_, dx_soc_;
 };
 
 }  // namespace

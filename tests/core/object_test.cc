@@ -158,6 +158,20 @@ TEST(ObjectPlanning, PaperSphereAnswerKeepsEveryLinkOutside) {
   }
 }
 
+// Starts stuck against the object are given up (interior_point_solver.cc, kStallIterations) instead
+// of running to the iteration limit or a failed line search: on the paper sphere the default's 16
+// starts took 1,413 iterations before the rule and take ~500 with it, for the same answer (the
+// DXT recorded in README "The object"). Counted, not timed: fewer than 16 × 50.
+TEST(ObjectPlanning, StartsStuckAgainstTheObjectAreGivenUp) {
+  const HandModelPtr hand = MakeBh3Hand();
+  const PlanResult r = PlanGrasp(*hand, PaperWithSphere());
+  ASSERT_EQ(r.status, PlanStatus::kOptimal) << r.message;
+  EXPECT_NEAR(r.dexterity, 0.248527, 1e-6);
+  EXPECT_EQ(r.stats.starts, 16);
+  EXPECT_LT(r.stats.iterations, 16 * 50) << "stuck starts ran on";
+  std::cout << "paper sphere: " << r.stats.starts << " starts, " << r.stats.iterations << " iterations\n";
+}
+
 // The penalty baseline stays object-blind: its answer through the sphere says COLLIDING, names
 // the deepest point, and is never OPTIMAL.
 TEST(ObjectPlanning, ThePenaltyBaselineIsCheckedNotSteered) {
