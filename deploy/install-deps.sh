@@ -25,6 +25,7 @@ packages=(
   python3-yaml                     # the Kubernetes manifest test reads kubectl kustomize's output
   libssl-dev                       # SHA-256 of inline hand descriptions (libcrypto, already under gRPC)
   librsvg2-bin                     # rsvg-convert: graspctl render --png (and the test of it)
+  liborocos-kdl-dev                # KDL: the reference IK of one benchmark (graspplan_ik_bench) only
 )
 
 recommends=(--no-install-recommends)
