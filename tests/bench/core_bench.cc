@@ -67,7 +67,7 @@ void RunCold(benchmark::State& state, const PlanRequest& request) {
   }
   state.counters["dxt"] = dexterity;
   state.counters["starts"] = starts;
-  state.counters["iterations"] = iterations;
+  state.counters["solver_iterations"] = iterations;
 }
 
 // orientation_bound > 0: ORIENTATION_MODE_FREE within that angle (rad).
