@@ -8,6 +8,10 @@ target_link_libraries(grasp_test_support PUBLIC grasp::core)
 target_compile_definitions(grasp_test_support PRIVATE GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")
 grasp_target_warnings(grasp_test_support)
 
+# tests/run.sh runs ctest with one job per core. The in-process tests that only count what the code
+# decides (core, hands, basin, fuzz replays and smokes, benchmark smokes) run side by side; every test
+# that starts graspd or another process, listens on a port or watches how a server copes with load
+# runs alone (RUN_SERIAL), so that it sees the machine it was written for (at most one core busy).
 if(GRASP_BUILD_TESTS)
   find_package(GTest REQUIRED)
   include(GoogleTest)
@@ -46,7 +50,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
     GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data" GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")
   add_dependencies(server_tests graspd graspctl graspbench)
   grasp_target_warnings(server_tests)
-  gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300
+  gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE
                        TEST_FILTER "-Soak.*")
   # The overload soak test (server/reliability_test.cc) is not one of the discovered tests: it is
   # skipped unless GRASP_SOAK=1 and runs only as the test below, with the label "soak" (ctest -L
@@ -59,7 +63,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   add_executable(server_unit_tests server/hand_registry_test.cc server/connection_gate_test.cc server/solve_queue_test.cc)
   target_link_libraries(server_unit_tests PRIVATE grasp::server GTest::gtest_main)
   grasp_target_warnings(server_unit_tests)
-  gtest_discover_tests(server_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+  gtest_discover_tests(server_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE)
 
   # The six real hands from their manifests (parsed like graspd does, hence the server library).
   add_executable(hands_tests hands/real_hands_test.cc)
@@ -79,7 +83,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/python_client_test.py
             $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl> ${GRASP_PYTHON_STUBS_DIR}
             ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json)
-  set_tests_properties(python_client PROPERTIES TIMEOUT 300)
+  set_tests_properties(python_client PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
 
   # graspd against hostile clients (server/hostile_test.py): raw HTTP/2 frames and gRPC messages
   # written by hand (Debian's python3-h2 family), then checks that graspd lives, answers and gives its
@@ -103,7 +107,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
       COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/render_test.py ${mode}
               $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl>
               ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere_object.request.json ${CMAKE_CURRENT_SOURCE_DIR}/data/hands)
-    set_tests_properties(render_${mode} PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
+    set_tests_properties(render_${mode} PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
   endforeach()
 endif()
 

@@ -8,7 +8,8 @@
 #          plus a short libFuzzer run of each fuzz target (the soak is left out: its latency
 #          criterion means nothing at the sanitizer's speed);
 #   tsan   the concurrency tests under ThreadSanitizer (Clang 14).
-# Any sanitizer report fails the test that caused it.
+# Any sanitizer report fails the test that caused it. ctest runs one job per core: the in-process
+# tests side by side, every test that starts a process or a server alone (tests/CMakeLists.txt).
 #
 # Usage: tests/run.sh [--stages plain,asan,tsan] [extra ctest arguments]
 set -euo pipefail
@@ -41,7 +42,7 @@ if [[ ",$stages," == *,plain,* ]]; then
   stage "plain (Release)"
   cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release
   cmake --build "$build" -j "$jobs"
-  ctest --test-dir "$build" --output-on-failure "$@"
+  ctest --test-dir "$build" --output-on-failure -j "$jobs" "$@"
   passed
 fi
 
@@ -55,7 +56,7 @@ if [[ ",$stages," == *,asan,* ]]; then
   stage "asan (AddressSanitizer + UndefinedBehaviorSanitizer, Clang 14, with the fuzzers)"
   cmake -S "$root" -B "$build-asan" "${clang[@]}" -DGRASP_SANITIZE="address;undefined" -DGRASP_BUILD_FUZZERS=ON
   cmake --build "$build-asan" -j "$jobs"
-  ctest --test-dir "$build-asan" --output-on-failure -LE soak "$@"
+  ctest --test-dir "$build-asan" --output-on-failure -j "$jobs" -LE soak "$@"
   passed
 fi
 

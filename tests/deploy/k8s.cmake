@@ -8,5 +8,5 @@ if(NOT GRASP_SANITIZE AND NOT GRASP_BUILD_FUZZERS)
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/k8s_test.py
             $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl>)
   set_tests_properties(deploy_k8s PROPERTIES
-    LABELS deploy TIMEOUT 180 SKIP_RETURN_CODE 77)
+    LABELS deploy TIMEOUT 180 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
 endif()
