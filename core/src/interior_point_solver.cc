@@ -31,8 +31,8 @@ constexpr int kMaxBacktracks = 40;
 // error has stayed above kStallFloor without falling below kStallDecrease of what it was, and t has
 // not risen by kStallGain either: a local infeasibility, most often a link pressed against the
 // object with its slack at zero, where the iterate stays put until the iteration limit or a failed
-// line search. On the paper scenario with its sphere, 13 of 16 starts end so, after 18–36
-// iterations instead of 39–200. Only with object rows: without them a start may leave the contacts
+// line search. On the paper scenario with its sphere, the 13 of 16 starts that end without an
+// answer now end sooner: the plan takes 515 iterations instead of 1,413. Only with object rows: without them a start may leave the contacts
 // for several iterations and come back (a tight orientation bound does), and was never seen stuck.
 constexpr int kStallIterations = 15;
 constexpr double kStallDecrease = 0.99;
