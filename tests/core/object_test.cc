@@ -102,7 +102,7 @@ PlanRequest PaperWithSphere() {
   return r;
 }
 
-// The case: the paper scenario with its 40 mm sphere. Every NLP back end answers OPTIMAL
+// The case the object was added for: the paper scenario with its 40 mm sphere. Every NLP back end answers OPTIMAL
 // with every link centre line at >= 40 mm + link_radius from the sphere's centre (sampled every
 // 0.1 mm on the test's own forward kinematics, each fingertip's exempt end left out); the
 // object-blind answer has centre-line points inside that (the check can fail), and it is more

@@ -11,7 +11,7 @@
 // A case is missed when the default's DXT is more than 1e-3 below the reference's (a default above
 // the reference is not a miss). The miss counts are printed (README's table); the test holds each
 // hand to the count measured when the ranking was last changed, so that a change that loses basins
-// fails. The target (≤ 1 in 200 per hand) is not reached on every hand yet: README says which.
+// fails. The goal (≤ 1 in 200 per hand) is not reached on every hand yet: README says which.
 
 #include <gtest/gtest.h>
 

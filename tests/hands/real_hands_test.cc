@@ -109,7 +109,7 @@ TEST_P(RealHand, FreeOrientationIsNeverWorseOnTheRandomCases) {
   }
 }
 
-// Issue 19 on 200 seeded random cases per hand with an object through the contacts
+// The object on 200 seeded random cases per hand with an object through the contacts
 // (testing::MakeObjectCase: two fingers pinching a box on even cases, three on a sphere on odd ones): every OPTIMAL answer keeps every link out (clearance >= -1e-6 m
 // by the independent sampled check of object_reference.h, and as the answer states it), and a free
 // orientation (0.3 rad; on every fourth case) never does worse than the fixed one (OPTIMAL where

@@ -492,7 +492,7 @@ struct Sample {
   ProcStatus status;
 };
 
-// The issue asks accepted calls' p99 within 2x the unloaded p99 at twice the capacity. Not met on
+// The goal: accepted calls' p99 within 2x the unloaded p99 at twice the capacity. Not met on
 // a 2-core machine that also runs the load generator: at twice the capacity the generator and the
 // refusals' own RPC work (~1,100 calls/s) take the CPU the solves need, and accepted calls wait for
 // it; measured 2.9-3.4x on an otherwise idle machine (0.8-1.5x only when other load inflated the
@@ -503,9 +503,9 @@ constexpr double kOverloadLatencyFactor = 5.0;
 constexpr int kSoakMaxQueued = 64;        // graspd's defaults, passed explicitly
 constexpr double kSoakMaxQueueWaitS = 1.0;
 
-// The issue's overload criterion: open-loop load at twice the measured capacity for
+// The overload criterion: open-loop load at twice the measured capacity for
 // GRASP_SOAK_SECONDS (default 120) seconds. No crash; the excess refused RESOURCE_EXHAUSTED
-// promptly; accepted calls' p99 within kOverloadLatencyFactor x the unloaded p99 (the issue: 2x) plus
+// promptly; accepted calls' p99 within kOverloadLatencyFactor x the unloaded p99 (the goal: 2x) plus
 // the longest queue wait;
 // RSS at the end within 10 % of RSS after warm-up; no other status code. A speed criterion on a
 // shared machine: run it when the machine is otherwise idle (its figures are printed for the README).
@@ -640,10 +640,10 @@ TEST(Soak, OverloadAtTwiceCapacity) {
   EXPECT_GT(exhausted, 0);
   // Prompt refusals: a call refused because the queue is full waits for no solve and does less work
   // than a plan, so the typical one comes back faster than a whole plan on an idle server, and its
-  // tail stays within the issue's allowance for accepted calls under this load.
+  // tail stays within the allowance for accepted calls under this load.
   EXPECT_LE(exhausted_p50, Number(unloaded, "p50_ms"));
   EXPECT_LE(exhausted_p99, kOverloadLatencyFactor * unloaded_p99);
-  // The issue's latency criterion, with the factor this machine allows, plus the longest queue wait.
+  // The latency criterion, with the factor this machine allows, plus the longest queue wait.
   EXPECT_LE(ok_p99, ok_bound_ms);
   // RSS flat: the end within 10 % of after warm-up.
   EXPECT_LE(end_sample.status.rss_kb, warm->status.rss_kb * 11 / 10);

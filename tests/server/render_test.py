@@ -221,7 +221,7 @@ try:
                 check(distance / scale <= 1e-6, "%s: the free optimum's %s fingertip is on its contact"
                       % (view.get("id"), finger))
 
-        # Without --request (the issue's `graspctl render RESPONSE.json --out grasp.svg`): the hand
+        # Without --request (the documented `graspctl render RESPONSE.json --out grasp.svg`): the hand
         # is the one the response's hand_id names, with the response's joints; everything of the
         # hand is drawn, no contacts and no object.
         check(response.get("hand_id") == "bh3", "the response names its hand: %s" % response.get("hand_id"))

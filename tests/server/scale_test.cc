@@ -25,7 +25,7 @@ namespace v1 = ::graspplan::v1;
 using Clock = std::chrono::steady_clock;
 using grpc::StatusCode;
 
-// The 3,000 calls; a fifth of them under a sanitizer (each call is ~10x slower there, and
+// 3,000 calls; a fifth of them under a sanitizer (each call is ~10x slower there, and
 // what a sanitizer looks for needs no more).
 constexpr int kCalls = kSanitized ? 600 : 3000;
 constexpr int kCallers = 4;

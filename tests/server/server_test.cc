@@ -262,7 +262,7 @@ TEST_F(Service, GraspQualityOfTheContactsWithNormals) {
   EXPECT_NEAR(evaluated.quality().epsilon(), by_default.quality().epsilon(), 1e-12);
 }
 
-// The object over the wire (issue 19): the paper scenario with its sphere answers OPTIMAL with
+// The object over the wire: the paper scenario with its sphere answers OPTIMAL with
 // every finger's clearance >= -1e-6 m and a lower DXT than without; without the object there is no
 // clearance; contacts without normals take the sphere's surface normals for the quality (the same
 // ε as the exact normals given); EvaluateDexterity at the answer's joints, the sphere in the palm
