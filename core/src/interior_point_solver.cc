@@ -218,6 +218,7 @@ class InteriorPointSolve {
     HZ_.resize(n_, nz_);
     qr_ = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(n_, me_);
     pivoted_.resize(me_);
+    q_work_.resize(n_);
     llt_ = Eigen::LLT<Eigen::MatrixXd>(nz_);
     grad_f_ = Eigen::VectorXd::Zero(n_);
     grad_f_[t_] = -1.0;
@@ -266,8 +267,9 @@ class InteriorPointSolve {
     dp_.Jacobians(x_, J_);
     qr_.compute(J_.transpose());
     if (!FullRowRank(qr_, me_)) return false;
-    Q_.setIdentity();
-    Q_.applyOnTheLeft(qr_.householderQ());
+    // Q from the reflectors applied to the identity's shrinking corners (Eigen's evalTo: the
+    // zeros are never touched), into buffers sized once.
+    qr_.householderQ().evalTo(Q_, q_work_);
     if (!have_lambda_) {
       tmp_ = grad_f_;
       rows_->AddTransposed(z_, tmp_);
@@ -451,6 +453,7 @@ class InteriorPointSolve {
   Eigen::MatrixXd J_, A_, W_, H_, Q_, M_, M_shifted_, HZ_;
   Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr_;
   Eigen::VectorXd pivoted_;  // multipliers in R's (pivoted) order
+  Eigen::VectorXd q_work_;   // evalTo's workspace
   Eigen::LLT<Eigen::MatrixXd> llt_;
   Eigen::VectorXd grad_f_, g_b_, dx_, dy_, lambda_plus_, dz_, Ad_, Ad_soc_, sigma_, mu_over_s_, dy_soc_, grad_L_,
       x_trial_, c_trial_, s_trial_, rhs_, step_z_, tmp_, dx_soc_;
