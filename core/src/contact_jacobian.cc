@@ -13,14 +13,20 @@ ContactJacobian::ContactJacobian(const HandModel& model, const std::vector<Finge
       fk(targets.size(), FingerKinematics(model)),
       model_(model),
       uses_(model.num_variables(), false) {
-  const Eigen::Isometry3d X_LW = X_WL.inverse();
   for (const FingerTarget& t : targets) {
     GRASP_CHECK_ARG(t.finger >= 0 && t.finger < static_cast<int>(model.fingers().size()),
                     "target finger index " << t.finger << " out of range");
     fingers_.push_back(t.finger);
-    p_LC_.push_back(X_LW * t.p_WC);
+    p_WC_.push_back(t.p_WC);
     for (int v : model.fingers()[t.finger].variables) uses_[v] = true;
   }
+  p_LC_.resize(p_WC_.size());
+  SetPalm(X_WL);
+}
+
+void ContactJacobian::SetPalm(const Eigen::Isometry3d& X_WL) {
+  const Eigen::Isometry3d X_LW = X_WL.inverse();
+  for (size_t t = 0; t < p_WC_.size(); ++t) p_LC_[t] = X_LW * p_WC_[t];
 }
 
 void ContactJacobian::Evaluate(const Eigen::VectorXd& q) {

@@ -16,6 +16,8 @@ class ContactJacobian {
   ContactJacobian(const HandModel& model, const std::vector<FingerTarget>& targets,
                   const Eigen::Isometry3d& X_WL);
 
+  /// The palm moved: the contacts again in L.
+  void SetPalm(const Eigen::Isometry3d& X_WL);
   /// Fills theta, p_LT, fk, r = p_LT − p_LC (3m) and J = ∂r/∂q (3m × num_variables).
   void Evaluate(const Eigen::VectorXd& q);
   [[nodiscard]] double MaxResidual() const;
@@ -30,7 +32,7 @@ class ContactJacobian {
  private:
   const HandModel& model_;
   std::vector<int> fingers_;
-  std::vector<Eigen::Vector3d> p_LC_;
+  std::vector<Eigen::Vector3d> p_WC_, p_LC_;
   std::vector<bool> uses_;
 };
 

@@ -3,6 +3,7 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
+#include <memory>
 
 #include "check.h"
 #include "contact_jacobian.h"
@@ -13,8 +14,37 @@ namespace {
 // Levenberg–Marquardt on ½‖r(q)‖² over the variables `vars` only, optionally projecting every
 // iterate onto [lo, hi]. Stops when reached, when the cost stalls (an unreachable target within
 // the limits makes the projected iteration creep), or after max_iterations.
-void LevenbergMarquardt(ContactJacobian& cj, const std::vector<int>& vars, const Eigen::VectorXd& lo,
-                        const Eigen::VectorXd& hi, bool project, const IkOptions& options, Eigen::VectorXd& q) {
+// One group of targets that share variables (IndependentGroups) and the buffers of its iteration,
+// sized once.
+struct Group {
+  Group(const HandModel& model, const std::vector<FingerTarget>& targets, const Eigen::Isometry3d& X_WL)
+      : cj(model, targets, X_WL) {
+    for (int v = 0; v < model.num_variables(); ++v)
+      if (cj.uses_variable(v)) vars.push_back(v);
+    const auto n = static_cast<Eigen::Index>(vars.size());
+    Jc.resize(cj.r.size(), n);
+    A.resize(n, n);
+    M.resize(n, n);
+    g.resize(n);
+    diag.resize(n);
+    step.resize(n);
+    trial.resize(model.num_variables());
+    ldlt = Eigen::LDLT<Eigen::MatrixXd>(n);
+  }
+  ContactJacobian cj;
+  std::vector<int> vars;
+  Eigen::MatrixXd Jc, A, M;
+  Eigen::VectorXd g, diag, step, trial;
+  Eigen::LDLT<Eigen::MatrixXd> ldlt;
+};
+
+void LevenbergMarquardt(Group& group, const Eigen::VectorXd& lo, const Eigen::VectorXd& hi, bool project,
+                        const IkOptions& options, Eigen::VectorXd& q) {
+  ContactJacobian& cj = group.cj;
+  const std::vector<int>& vars = group.vars;
+  Eigen::MatrixXd &Jc = group.Jc, &A = group.A, &M = group.M;
+  Eigen::VectorXd &g = group.g, &diag = group.diag, &step = group.step, &trial = group.trial;
+  Eigen::LDLT<Eigen::MatrixXd>& ldlt = group.ldlt;
   const auto n = static_cast<Eigen::Index>(vars.size());
   const auto clamp = [&](Eigen::VectorXd& v) {
     if (!project) return;
@@ -24,9 +54,7 @@ void LevenbergMarquardt(ContactJacobian& cj, const std::vector<int>& vars, const
   cj.Evaluate(q);
   double cost = cj.r.squaredNorm();
   double lambda = 1e-3;
-  Eigen::MatrixXd Jc(cj.r.size(), n), A(n, n), M(n, n);
-  Eigen::VectorXd g(n), diag(n), step(n), trial = q;
-  Eigen::LDLT<Eigen::MatrixXd> ldlt(n);
+  trial = q;
   int stalled = 0;
   for (int it = 0; it < options.max_iterations; ++it) {
     if (cj.MaxResidual() <= options.tolerance) return;
@@ -97,12 +125,16 @@ std::vector<std::vector<FingerTarget>> IndependentGroups(const HandModel& model,
 // The free iteration can wind a revolute joint by whole turns: a variable that drives only revolute
 // joints with multiplier ±1 is brought to within half a turn of the middle of its range (the same
 // fingertip, a better start).
-void UnwindRevolutes(const HandModel& model, const Eigen::VectorXd& lo, const Eigen::VectorXd& hi,
-                     Eigen::VectorXd& q) {
+std::vector<bool> PeriodicVariables(const HandModel& model) {
   std::vector<bool> periodic(model.num_variables(), true);
   for (const Joint& j : model.joints())
     if (j.type != JointType::kRevolute || std::abs(j.multiplier) != 1.0) periodic[j.variable] = false;
-  for (int v = 0; v < model.num_variables(); ++v) {
+  return periodic;
+}
+
+void UnwindRevolutes(const std::vector<bool>& periodic, const Eigen::VectorXd& lo, const Eigen::VectorXd& hi,
+                     Eigen::VectorXd& q) {
+  for (Eigen::Index v = 0; v < q.size(); ++v) {
     if (!periodic[v] || !(lo[v] <= hi[v])) continue;
     const double mid = 0.5 * (lo[v] + hi[v]);
     q[v] -= 2.0 * M_PI * std::round((q[v] - mid) / (2.0 * M_PI));
@@ -122,47 +154,71 @@ Eigen::VectorXd IkSeed(const HandModel& model, const std::vector<FingerTarget>& 
   return seed;
 }
 
+struct FingerIkSolver::Impl {
+  Impl(const HandModel& m, const std::vector<FingerTarget>& t)
+      : model(m), targets(t), all(m, t, Eigen::Isometry3d::Identity()), periodic(PeriodicVariables(m)) {
+    model.VariableBounds(lo, hi);
+    for (const std::vector<FingerTarget>& group : IndependentGroups(model, targets))
+      groups.emplace_back(model, group, Eigen::Isometry3d::Identity());
+  }
+  const HandModel& model;
+  const std::vector<FingerTarget> targets;
+  ContactJacobian all;  // checks the finger indices
+  std::vector<Group> groups;
+  Eigen::VectorXd lo, hi;
+  const std::vector<bool> periodic;
+};
+
+FingerIkSolver::FingerIkSolver(const HandModel& model, const std::vector<FingerTarget>& targets)
+    : impl_(std::make_unique<Impl>(model, targets)) {}
+
+FingerIkSolver::~FingerIkSolver() = default;
+
+IkResult FingerIkSolver::Solve(const Eigen::Isometry3d& X_WL, const Eigen::VectorXd& q_seed,
+                               const IkOptions& options) {
+  Impl& s = *impl_;
+  GRASP_CHECK_ARG(q_seed.size() == s.model.num_variables(),
+                  "ik seed: expected " << s.model.num_variables() << " variables, got " << q_seed.size());
+  GRASP_CHECK_ARG(q_seed.allFinite(), "ik seed: not finite");
+  Eigen::VectorXd q = q_seed;
+  // Each group of fingers first within the limits (projected); if some contact cannot be reached
+  // that way, again without limits.
+  for (Group& group : s.groups) {
+    group.cj.SetPalm(X_WL);
+    LevenbergMarquardt(group, s.lo, s.hi, true, options, q);
+    if (group.cj.MaxResidual() > options.tolerance) LevenbergMarquardt(group, s.lo, s.hi, false, options, q);
+  }
+  UnwindRevolutes(s.periodic, s.lo, s.hi, q);
+
+  IkResult result;
+  result.q = q;
+  s.all.SetPalm(X_WL);
+  s.all.Evaluate(q);
+  result.reached = s.all.MaxResidual() <= options.tolerance;
+  for (size_t t = 0; t < s.targets.size(); ++t) {
+    // norm() squares the components: infinite for a finite distance beyond ~1e154 m (a contact that
+    // far away); stableNorm() rescales, at a cost paid only then.
+    const Eigen::Vector3d r = s.all.r.segment<3>(static_cast<Eigen::Index>(3 * t));
+    const double distance = r.norm();
+    result.residual.push_back(std::isinf(distance) ? r.stableNorm() : distance);
+    result.p_WT.push_back(X_WL * s.all.p_LT[t]);
+  }
+  const Eigen::VectorXd& theta = s.all.theta;  // at q
+  result.within_limits = true;
+  for (int i = 0; i < s.model.num_joints(); ++i) {
+    const Joint& j = s.model.joints()[i];
+    if (theta[i] < j.lower || theta[i] > j.upper) result.within_limits = false;
+  }
+  return result;
+}
+
 IkResult SolveFingerIk(const HandModel& model, const Eigen::Isometry3d& X_WL,
                        const std::vector<FingerTarget>& targets, const Eigen::VectorXd& q_seed,
                        const IkOptions& options) {
   GRASP_CHECK_ARG(q_seed.size() == model.num_variables(),
                   "ik seed: expected " << model.num_variables() << " variables, got " << q_seed.size());
   GRASP_CHECK_ARG(q_seed.allFinite(), "ik seed: not finite");
-  ContactJacobian all(model, targets, X_WL);  // checks the finger indices
-  Eigen::VectorXd lo, hi;
-  model.VariableBounds(lo, hi);
-  Eigen::VectorXd q = q_seed;
-  // Each group of fingers first within the limits (projected); if some contact cannot be reached
-  // that way, again without limits.
-  for (const std::vector<FingerTarget>& group : IndependentGroups(model, targets)) {
-    ContactJacobian cj(model, group, X_WL);
-    std::vector<int> vars;
-    for (int v = 0; v < model.num_variables(); ++v)
-      if (cj.uses_variable(v)) vars.push_back(v);
-    LevenbergMarquardt(cj, vars, lo, hi, true, options, q);
-    if (cj.MaxResidual() > options.tolerance) LevenbergMarquardt(cj, vars, lo, hi, false, options, q);
-  }
-  UnwindRevolutes(model, lo, hi, q);
-
-  IkResult result;
-  result.q = q;
-  all.Evaluate(q);
-  result.reached = all.MaxResidual() <= options.tolerance;
-  for (size_t t = 0; t < targets.size(); ++t) {
-    // norm() squares the components: infinite for a finite distance beyond ~1e154 m (a contact that
-    // far away); stableNorm() rescales, at a cost paid only then.
-    const Eigen::Vector3d r = all.r.segment<3>(static_cast<Eigen::Index>(3 * t));
-    const double distance = r.norm();
-    result.residual.push_back(std::isinf(distance) ? r.stableNorm() : distance);
-    result.p_WT.push_back(X_WL * all.p_LT[t]);
-  }
-  const Eigen::VectorXd theta = model.JointPositions(q);
-  result.within_limits = true;
-  for (int i = 0; i < model.num_joints(); ++i) {
-    const Joint& j = model.joints()[i];
-    if (theta[i] < j.lower || theta[i] > j.upper) result.within_limits = false;
-  }
-  return result;
+  return FingerIkSolver(model, targets).Solve(X_WL, q_seed, options);
 }
 
 }  // namespace grasp

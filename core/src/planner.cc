@@ -388,7 +388,8 @@ class MultiStartSearch {
           if (used_[v] && lo_[v] <= hi_[v]) seed[v] = lo_[v] + (hi_[v] - lo_[v]) * random_.Uniform();
       }
       start.p_WL = X_WL.translation();
-      start.q = SolveFingerIk(model_, X_WL, spec_.targets, seed, start_ik_).q;
+      if (!start_solver_) start_solver_.emplace(model_, spec_.targets);
+      start.q = start_solver_->Solve(X_WL, seed, start_ik_).q;
     }
     if (q_ref_ != nullptr) ClampToStep(start.q, *q_ref_, 0.9 * spec_.options.max_joint_step, &used_);
     start.t = HandDexterity(model_, model_.JointPositions(start.q));
@@ -524,6 +525,7 @@ class MultiStartSearch {
   const Backend backend_;
   const int max_starts_;
   IkOptions start_ik_;
+  std::optional<FingerIkSolver> start_solver_;  // the starts' IK, made at the first
   SearchOutcome out_;
 };
 

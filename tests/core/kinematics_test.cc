@@ -190,5 +190,44 @@ TEST(InverseKinematics, RejectsBadInput) {
                std::invalid_argument);
 }
 
+// The planner's starts reuse one FingerIkSolver for one set of contacts across palm poses and
+// seeds: every answer must be the one a fresh SolveFingerIk gives, to the last bit. The palm is
+// moved up to 3 cm and turned up to 0.6 rad from where the targets were made, so some starts miss
+// a contact within the limits and take the unbounded phase too.
+TEST(InverseKinematics, ReusedSolverGivesFreshAnswersBitForBit) {
+  const HandModelPtr hand = MakeBh3Hand();
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  const Eigen::VectorXd q_made = testing::RandomVariables(*hand, rng);
+  std::vector<FingerTarget> targets;
+  for (int f = 0; f < 3; ++f) targets.push_back({f, FingertipPosition(*hand, f, hand->JointPositions(q_made))});
+  FingerIkSolver reused(*hand, targets);
+  int unreached = 0, outside = 0;
+  for (int s = 0; s < 300; ++s) {
+    Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+    X_WL.translation() = 0.01 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+    const Eigen::Vector3d axis = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    X_WL.linear() = Eigen::AngleAxisd(0.2 * normal(rng), axis).toRotationMatrix();
+    const Eigen::VectorXd seed = testing::RandomVariables(*hand, rng);
+    const IkResult a = reused.Solve(X_WL, seed);
+    const IkResult b = SolveFingerIk(*hand, X_WL, targets, seed);
+    ASSERT_EQ(a.q, b.q) << "call " << s;
+    ASSERT_EQ(a.residual, b.residual) << "call " << s;
+    ASSERT_EQ(a.reached, b.reached) << "call " << s;
+    ASSERT_EQ(a.within_limits, b.within_limits) << "call " << s;
+    for (size_t k = 0; k < targets.size(); ++k) ASSERT_EQ(a.p_WT[k], b.p_WT[k]) << "call " << s;
+    unreached += a.reached ? 0 : 1;
+    outside += a.within_limits ? 0 : 1;
+  }
+  // Both phases were exercised: some palms leave a contact out of reach or out of the limits.
+  EXPECT_GT(unreached + outside, 0);
+  EXPECT_LT(unreached, 300);
+  EXPECT_THROW(FingerIkSolver(*hand, {{7, Eigen::Vector3d::Zero()}}), std::invalid_argument);
+  EXPECT_THROW((void)reused.Solve(Eigen::Isometry3d::Identity(), Eigen::VectorXd::Zero(2)), std::invalid_argument);
+  Eigen::VectorXd nan_seed = hand->MidRangeVariables();
+  nan_seed[0] = std::nan("");
+  EXPECT_THROW((void)reused.Solve(Eigen::Isometry3d::Identity(), nan_seed), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace grasp

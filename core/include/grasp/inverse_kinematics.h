@@ -4,6 +4,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <memory>
 #include <vector>
 
 #include "grasp/hand_model.h"
@@ -43,5 +44,24 @@ struct IkResult {
 [[nodiscard]] IkResult SolveFingerIk(const HandModel& model, const Eigen::Isometry3d& X_WL,
                                      const std::vector<FingerTarget>& targets, const Eigen::VectorXd& q_seed,
                                      const IkOptions& options = {});
+
+/// SolveFingerIk for one set of targets solved again and again (a planner's starts, other palm
+/// poses and seeds): the targets' grouping, the bounds and every buffer are made once. The same
+/// answers as SolveFingerIk; one object per thread. Throws std::invalid_argument for a bad finger
+/// index (constructor) or seed (Solve).
+class FingerIkSolver {
+ public:
+  FingerIkSolver(const HandModel& model, const std::vector<FingerTarget>& targets);
+  ~FingerIkSolver();
+  FingerIkSolver(const FingerIkSolver&) = delete;
+  FingerIkSolver& operator=(const FingerIkSolver&) = delete;
+
+  [[nodiscard]] IkResult Solve(const Eigen::Isometry3d& X_WL, const Eigen::VectorXd& q_seed,
+                               const IkOptions& options = {});
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 }  // namespace grasp
