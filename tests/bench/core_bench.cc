@@ -10,6 +10,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include <Eigen/QR>
 #include <map>
 #include <random>
 
@@ -48,6 +49,37 @@ void BM_FingerKinematics(benchmark::State& state, int finger) {
   for (auto _ : state) {
     ComputeFingerKinematics(hand, finger, thetas[i++ & 63], fk);
     benchmark::DoNotOptimize(fk.J_LT.data());
+    benchmark::ClobberMemory();
+  }
+}
+
+// What one interior-point iteration of the paper scenario cannot do without: the column-pivoted QR
+// of Jᵀ (13 × 9: the palm position, nine joints and t against three fingertips' contact rows) and
+// its orthonormal Q (the range and null-space bases), with the solver's own Eigen calls and buffers
+// sized once. Jᵀ has the contact rows' structure ([I I I] over the palm, one 3 × 3 block per
+// finger, a zero row for t) with random entries: the dense algorithm's cost does not depend on them.
+void BM_NullSpaceFactorization(benchmark::State& state) {
+  constexpr int n = 13, me = 9;
+  std::mt19937_64 rng(2);
+  std::uniform_real_distribution<double> u(-0.1, 0.1);
+  std::vector<Eigen::MatrixXd> jts;
+  for (int i = 0; i < 16; ++i) {
+    Eigen::MatrixXd Jt = Eigen::MatrixXd::Zero(n, me);
+    for (int k = 0; k < 3; ++k) {
+      Jt.block<3, 3>(0, 3 * k).setIdentity();
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) Jt(3 + 3 * k + r, 3 * k + c) = u(rng);
+    }
+    jts.push_back(Jt);
+  }
+  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(n, me);
+  Eigen::MatrixXd Q(n, n);
+  Eigen::VectorXd work(n);
+  size_t i = 0;
+  for (auto _ : state) {
+    qr.compute(jts[i++ & 15]);
+    qr.householderQ().evalTo(Q, work);
+    benchmark::DoNotOptimize(Q.data());
     benchmark::ClobberMemory();
   }
 }
@@ -207,6 +239,7 @@ BENCHMARK_CAPTURE(BM_GraspQuality, c5e8, 5, 8)->Name("GraspQuality/5contacts/8ed
 BENCHMARK_CAPTURE(BM_GraspQuality, c5e16, 5, 16)->Name("GraspQuality/5contacts/16edges")->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_GraspQuality, c3e32, 3, 32)->Name("GraspQuality/3contacts/32edges")->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_GraspQuality, c4e32, 4, 32)->Name("GraspQuality/4contacts/32edges")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_NullSpaceFactorization)->Name("NullSpaceFactorization/13x9");
 BENCHMARK_CAPTURE(BM_FingerKinematics, thumb, 0)->Name("FingerKinematics/bh3/thumb");
 BENCHMARK_CAPTURE(BM_FingerKinematics, index, 1)->Name("FingerKinematics/bh3/index");
 BENCHMARK_CAPTURE(BM_FingerKinematics, middle, 2)->Name("FingerKinematics/bh3/middle");

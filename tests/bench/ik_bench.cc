@@ -140,6 +140,32 @@ void BM_OurIk(benchmark::State& state, const char* id) {
   Report(state, s, answers, i);
 }
 
+// The same with one FingerIkSolver per finger made before the loop (as KDL's solvers are made
+// below): the grouping, bounds and buffers are not made per call. Its contact is the world origin
+// and each call puts the palm where the origin lies at the target in L (X_WL a translation by
+// −p_LT), which is how the planner's starts use it: the same contacts, another palm pose.
+void BM_OurIkReused(benchmark::State& state, const char* id) {
+  const HandSetup& s = Setup(id);
+  if (s.targets.empty()) {
+    state.SkipWithError("every finger of this hand is coupled");
+    return;
+  }
+  const HandModel& model = *s.model;
+  std::map<int, std::unique_ptr<FingerIkSolver>> solvers;
+  for (const auto& [f, chain] : s.chains)
+    solvers[f] = std::make_unique<FingerIkSolver>(model, std::vector<FingerTarget>{{f, Eigen::Vector3d::Zero()}});
+  std::vector<Eigen::VectorXd> answers(s.targets.size(), s.rest);
+  size_t i = 0;
+  for (auto _ : state) {
+    const size_t k = i++ % s.targets.size();
+    const Target& t = s.targets[k];
+    Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+    X_WL.translation() = -t.p_LT;
+    answers[k] = solvers.at(t.finger)->Solve(X_WL, s.rest).q;
+  }
+  Report(state, s, answers, i);
+}
+
 void BM_KdlIk(benchmark::State& state, const char* id) {
   const HandSetup& s = Setup(id);
   if (s.targets.empty()) {
@@ -174,6 +200,9 @@ void BM_KdlIk(benchmark::State& state, const char* id) {
 
 #define GRASP_IK_BENCHMARK(id)                                                        \
   BENCHMARK_CAPTURE(BM_OurIk, id##_ours, #id)->Name("FingerIk/" #id "/graspplan")     \
+      ->Unit(benchmark::kMicrosecond);                                                \
+  BENCHMARK_CAPTURE(BM_OurIkReused, id##_reused, #id)                                 \
+      ->Name("FingerIk/" #id "/graspplan_reused")                                     \
       ->Unit(benchmark::kMicrosecond);                                                \
   BENCHMARK_CAPTURE(BM_KdlIk, id##_kdl, #id)->Name("FingerIk/" #id "/kdl_lma")       \
       ->Unit(benchmark::kMicrosecond)
