@@ -179,6 +179,70 @@ TEST_P(RealHand, ObjectThroughTheContactsIsKeptOutOnTwoHundredRandomCases) {
 
 // A contact moved 0.5 m away: UNREACHABLE, that finger named with its distance and closest point,
 // the others still on their contacts.
+// Streams: each frame warm-starts from the previous answer (one interior-point solve from near the
+// end of the central path). Its reference is Ipopt from the same warm start on the same frame (its
+// own barrier schedule from its own μ_init, an independent implementation). 12 random cases per
+// hand walk 8 frames along a random direction, 1, 5 or 10 mm per frame (case i % 3), the contacts
+// and the human palm together, every other case turning them by 0.02 rad per frame about a random
+// axis through the first contact, and every fourth case with the palm orientation free (0.3 rad).
+// Every frame must end OPTIMAL. Counted and printed: frames where the warm start did not end
+// OPTIMAL by itself (the cold search took over: more than one start), and frames where both ended
+// OPTIMAL from the warm start alone but the fast answer's DXT is below Ipopt's by more than 1e-6
+// (another, worse local optimum): both are local methods, so one such frame in 50 is allowed, and
+// one per hand at least (one Barrett frame with the orientation free, in the Release build).
+TEST_P(RealHand, WarmStartsEndWhereIpoptFromTheSameStartEnds) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  std::mt19937_64 rng(9100 + std::hash<std::string>{}(GetParam()) % 1000);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  const int cases = testing::kSanitized ? 3 : 12;
+  int frames = 0, fell_back = 0, below = 0, not_optimal = 0, ipopt_not_optimal = 0;
+  for (int i = 0; i < cases; ++i) {
+    PlanRequest base = testing::MakeRandomCase(*model, rng).request;
+    if (i % 4 == 3) {
+      base.options.orientation = Orientation::kFree;
+      base.options.max_orientation_change = 0.3;
+    }
+    const Eigen::Vector3d direction = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d axis = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const double step = i % 3 == 0 ? 0.001 : i % 3 == 1 ? 0.005 : 0.010;
+    const double turn = i % 2 == 1 ? 0.02 : 0.0;
+    const Eigen::Vector3d pivot = base.contacts[0].p_WC;
+    PlanResult previous = PlanGrasp(*model, base);
+    if (previous.status != PlanStatus::kOptimal) continue;
+    for (int frame = 1; frame <= 8; ++frame) {
+      PlanRequest request = base;
+      Eigen::Isometry3d move = Eigen::Isometry3d::Identity();
+      move.translate(frame * step * direction + pivot).rotate(Eigen::AngleAxisd(frame * turn, axis)).translate(-pivot);
+      for (ContactPoint& c : request.contacts) c.p_WC = move * c.p_WC;
+      request.human.X_WH = move * request.human.X_WH;
+      request.options.warm_start = WarmStart{previous.X_WL.translation(), previous.q, previous.X_WL.linear()};
+      const PlanResult fast = PlanGrasp(*model, request);
+      request.options.solver = Solver::kIpopt;
+      request.options.num_starts = 1;  // where its warm start does not end OPTIMAL, no cold search either
+      const PlanResult ipopt = PlanGrasp(*model, request);
+      ++frames;
+      fell_back += fast.stats.starts > 1 ? 1 : 0;
+      not_optimal += fast.status != PlanStatus::kOptimal ? 1 : 0;
+      ipopt_not_optimal += ipopt.status != PlanStatus::kOptimal ? 1 : 0;
+      if (fast.status == PlanStatus::kOptimal && ipopt.status == PlanStatus::kOptimal &&
+          fast.stats.starts == 1 && ipopt.stats.starts == 1 && fast.dexterity < ipopt.dexterity - 1e-6) {
+        ++below;
+        std::cout << GetParam() << " case " << i << " frame " << frame << ": warm DXT " << fast.dexterity
+                  << ", Ipopt from the same start " << ipopt.dexterity << "\n";
+      }
+      if (fast.status != PlanStatus::kOptimal) break;
+      previous = fast;
+    }
+  }
+  std::cout << GetParam() << ": " << frames << " warm frames, " << fell_back << " fell back to the cold search, "
+            << not_optimal << " not OPTIMAL (Ipopt " << ipopt_not_optimal << "), " << below
+            << " below Ipopt's DXT from the same start\n";
+  EXPECT_GT(frames, cases * 4) << GetParam();
+  EXPECT_EQ(not_optimal, 0) << GetParam();
+  EXPECT_LE(below, std::max(1, frames / 50)) << GetParam();
+}
+
 TEST_P(RealHand, FarContactIsUnreachableAndNamed) {
   const HandModelPtr model = hand();
   ASSERT_NE(model, nullptr);
