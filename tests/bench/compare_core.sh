@@ -32,7 +32,7 @@ for which in "AB":
             if bm.get("aggregate_name") != "median":
                 continue
             scale = {"ns": 1e-3, "us": 1.0, "ms": 1e3, "s": 1e6}[bm["time_unit"]]
-            counters = {k: v for k, v in bm.items() if k in ("dxt", "starts", "solver_iterations", "optimal_fraction", "mean_dxt", "starts_per_plan")}
+            counters = {k: v for k, v in bm.items() if k in ("dxt", "starts", "solver_iterations", "optimal_fraction", "mean_dxt", "starts_per_plan", "iterations_per_plan")}
             rows.setdefault(bm["run_name"], {}).setdefault(which, []).append((bm["real_time"] * scale, counters))
 def fmt(us):
     return f"{us / 1e3:.3g} ms" if us >= 1e3 else f"{us:.3g} us"

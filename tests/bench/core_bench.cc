@@ -132,7 +132,7 @@ void RunWarm(benchmark::State& state, const HandModel& hand, const PlanRequest& 
   PlanRequest request = base;
   request.options.solver = solver;
   PlanResult previous = PlanGrasp(hand, request);
-  int frame = 0, optimal = 0, plans = 0, starts = 0;
+  int frame = 0, optimal = 0, plans = 0, starts = 0, iterations = 0;
   for (auto _ : state) {
     ++frame;
     const int k = frame % 40;
@@ -144,10 +144,12 @@ void RunWarm(benchmark::State& state, const HandModel& hand, const PlanRequest& 
     previous = PlanGrasp(hand, request);
     optimal += previous.status == PlanStatus::kOptimal;
     starts += previous.stats.starts;
+    iterations += previous.stats.iterations;
     ++plans;
   }
   state.counters["optimal_fraction"] = plans > 0 ? static_cast<double>(optimal) / plans : 0.0;
   state.counters["starts_per_plan"] = plans > 0 ? static_cast<double>(starts) / plans : 0.0;
+  state.counters["iterations_per_plan"] = plans > 0 ? static_cast<double>(iterations) / plans : 0.0;
 }
 
 // The paper's scenario on the BH-3.
