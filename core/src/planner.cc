@@ -155,6 +155,15 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
                       o.object_clearance <= kMaxObjectClearance,
                   "options.object_clearance: expected 0 to " << kMaxObjectClearance << " m, got "
                                                              << o.object_clearance);
+  GRASP_CHECK_ARG(o.max_grasps >= 1 && o.max_grasps <= PlanOptions::kMaxGrasps,
+                  "options.max_grasps: expected 1 to " << PlanOptions::kMaxGrasps << ", got " << o.max_grasps);
+  GRASP_CHECK_ARG(std::isfinite(o.min_grasp_separation_position) && o.min_grasp_separation_position >= 0.0 &&
+                      o.min_grasp_separation_position <= 1.0,
+                  "options.min_grasp_separation.position: expected 0 to 1 m, got " << o.min_grasp_separation_position);
+  GRASP_CHECK_ARG(std::isfinite(o.min_grasp_separation_orientation) && o.min_grasp_separation_orientation >= 0.0 &&
+                      o.min_grasp_separation_orientation <= M_PI,
+                  "options.min_grasp_separation.orientation: expected 0 to π rad, got "
+                      << o.min_grasp_separation_orientation);
   ValidateObject(request.object);
 }
 
@@ -204,6 +213,9 @@ struct Candidate {
     return max_residual < o.max_residual;
   }
 };
+
+// Converged, on every contact and within limits.
+bool Good(const Candidate& c) { return c.valid && c.reached() && c.clear() && c.dexterity >= 0.0 && c.converged; }
 
 // Which fingers of the model the targets name.
 std::vector<bool> ContactingFingers(const HandModel& model, const std::vector<FingerTarget>& targets) {
@@ -304,6 +316,7 @@ bool FixesPosture(const HandModel& model, const std::vector<FingerTarget>& targe
 struct SearchOutcome {
   Candidate best;
   Termination stopped = Termination::kConverged;
+  std::vector<Candidate> good;  // with PlanOptions::max_grasps > 1: every Good answer found
 };
 
 // What one multi-start search runs. `first`, when given, replaces start 0 (a warm start, or the
@@ -406,13 +419,15 @@ class MultiStartSearch {
     X_WL.linear() = problem_.Orientation(start.rotation);
   }
 
-  void Consider(const SolveOutcome& outcome) {
+  // alternative_only: a solve run for PlanOptions::max_grasps alone, which may not change the answer.
+  void Consider(const SolveOutcome& outcome, bool alternative_only = false) {
     stats_.iterations += outcome.iterations;
     const Eigen::Matrix3d R_WL = problem_.Orientation(problem_.WithinBound(outcome.x.rotation));
     Candidate c =
         Evaluate(model_, R_WL, spec_.targets, outcome, spec_.object, q_ref_, spec_.options.max_joint_step);
     c.backend = backend_;
-    if (c.BetterThan(out_.best)) out_.best = c;
+    if (spec_.options.max_grasps > 1 && Good(c)) out_.good.push_back(c);
+    if (!alternative_only && c.BetterThan(out_.best)) out_.best = c;
   }
 
   // Extra starts only for answers that reach every contact outside the limits: an unreachable
@@ -481,6 +496,7 @@ class MultiStartSearch {
         Consider(SolveWithInteriorPoint(problem_, ranked[k].outcome.x, spec_.limits, InteriorPointOptions{},
                                         &ranked[k].state));
       }
+      if (spec_.options.max_grasps > 1) RefineAlternatives(ranked);
     }
   }
 
@@ -489,6 +505,21 @@ class MultiStartSearch {
     SolveOutcome outcome;
     InteriorPointState state;
   };
+
+  // PlanOptions::max_grasps > 1: every other coarse start that got to kCoarseMu is refined too
+  // (distinct optima cannot be told apart before), for the alternatives only: the answer stays the
+  // default's, bit for bit. A limit (time budget, cancellation) ends the alternatives, not the answer.
+  void RefineAlternatives(std::vector<Coarse>& ranked) {
+    for (size_t k = kRefined; k < ranked.size(); ++k) {
+      if (!ranked[k].state.valid && !ranked[k].outcome.converged) return;  // failed early: ranked last
+      if (spec_.limits.Check() != Termination::kConverged) return;
+      Consider(ranked[k].outcome.converged
+                   ? ranked[k].outcome
+                   : SolveWithInteriorPoint(problem_, ranked[k].outcome.x, spec_.limits, InteriorPointOptions{},
+                                            &ranked[k].state),
+               true);
+    }
+  }
 
   // Starts s .. s + num_starts − 1 solved to kCoarseMu into `ranked`; false when the limits stopped it.
   bool SolveCoarse(int s, std::vector<Coarse>& ranked) {
@@ -611,9 +642,6 @@ bool AllReached(const PlanResult& result) {
   return std::all_of(result.fingers.begin(), result.fingers.end(), [](const FingerOutcome& f) { return f.reached; });
 }
 
-// Converged, on every contact and within limits.
-bool Good(const Candidate& c) { return c.valid && c.reached() && c.clear() && c.dexterity >= 0.0 && c.converged; }
-
 // The cold multi-start from `first` (with the orientation free within orientation_bound, or fixed).
 // SOLVER_AUTO: where the fast path does not end converged, on every contact and within limits,
 // Ipopt searches too and the better answer wins. A free search's answer replaces a good fixed one
@@ -622,6 +650,10 @@ bool Good(const Candidate& c) { return c.valid && c.reached() && c.clear() && c.
 void SearchCold(const PlanContext& p, double orientation_bound, const PalmPoint& first, SearchOutcome& search,
                 SolveStats& stats) {
   const SearchOutcome cold = MultiStart(p.Spec(p.targets, p.num_starts, p.primary, orientation_bound, &first), stats);
+  // With the orientation free, the fixed search's optima are not the free problem's: only the free
+  // search's answers are alternatives.
+  const bool alternatives = !p.free || orientation_bound > 0.0;
+  if (alternatives) search.good.insert(search.good.end(), cold.good.begin(), cold.good.end());
   const bool keep_good = orientation_bound > 0.0 && Good(search.best) && !Good(cold.best);
   if (!keep_good && (cold.best.BetterThan(search.best) || !search.best.valid)) search.best = cold.best;
   search.stopped = cold.stopped;
@@ -636,6 +668,7 @@ void SearchCold(const PlanContext& p, double orientation_bound, const PalmPoint&
   const SearchOutcome fallback =
       MultiStart(p.Spec(p.targets, StartsFor(p.options, Backend::kIpopt), Backend::kIpopt, orientation_bound, &first),
                  stats);
+  if (alternatives) search.good.insert(search.good.end(), fallback.good.begin(), fallback.good.end());
   if (fallback.best.BetterThan(search.best) || (Good(fallback.best) && !Good(search.best))) search.best = fallback.best;
   search.stopped = fallback.stopped;
 }
@@ -789,6 +822,42 @@ void AssembleAnswer(const PlanContext& p, const Candidate& best, Termination sto
   }
 }
 
+// Two palm poses at least the separation apart, in position or in orientation.
+bool Distinct(const PlanOptions& o, const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
+  if ((a.translation() - b.translation()).norm() >= o.min_grasp_separation_position) return true;
+  const double angle = Eigen::AngleAxisd(Eigen::Matrix3d(a.linear().transpose() * b.linear())).angle();
+  return angle >= o.min_grasp_separation_orientation;
+}
+
+// The alternatives: the search's Good answers, best DXT first, each OPTIMAL by the answer's own
+// assembly and distinct from the answer and from every alternative taken before it.
+void AssembleAlternatives(const PlanContext& p, std::vector<Candidate> good, PlanResult& result) {
+  std::stable_sort(good.begin(), good.end(),
+                   [](const Candidate& a, const Candidate& b) { return a.dexterity > b.dexterity; });
+  std::vector<Eigen::Isometry3d> taken{result.X_WL};
+  for (const Candidate& c : good) {
+    if (static_cast<int>(result.alternatives.size()) + 1 >= p.options.max_grasps) break;
+    if (c.dexterity > result.dexterity) continue;  // cannot be: the answer is the best Good one
+    PlanResult r;
+    AssembleAnswer(p, c, Termination::kConverged, r);
+    if (r.status != PlanStatus::kOptimal) continue;
+    if (!std::all_of(taken.begin(), taken.end(), [&](const Eigen::Isometry3d& t) { return Distinct(p.options, t, r.X_WL); }))
+      continue;
+    taken.push_back(r.X_WL);
+    GraspAlternative a;
+    a.X_WL = r.X_WL;
+    a.q = r.q;
+    a.theta = r.theta;
+    a.joint_dexterity = r.joint_dexterity;
+    a.dexterity = r.dexterity;
+    a.limiting_joint = r.limiting_joint;
+    a.orientation_change = r.orientation_change;
+    a.fingers = std::move(r.fingers);
+    a.clearances = std::move(r.clearances);
+    result.alternatives.push_back(std::move(a));
+  }
+}
+
 std::string Message(const PlanContext& p, const PlanResult& result) {
   const HandModel& model = p.model;
   std::ostringstream msg;
@@ -834,6 +903,7 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
   }
   if (p.free) msg << "; palm turned " << result.orientation_change << " rad from the human palm";
   msg << "; " << result.stats.starts << " start(s), " << result.stats.iterations << " iterations";
+  if (p.options.max_grasps > 1) msg << ", " << result.alternatives.size() << " alternative grasp(s)";
   if (result.termination == Termination::kSolverFailure) {
     msg << ", the best start's solver failed";
   } else if (result.termination != Termination::kConverged) {
@@ -868,6 +938,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     DiagnoseUnreachable(p, best, stopped, result.stats);
   if (!best.valid) best = StayAtStart(p);
   AssembleAnswer(p, best, stopped, result);
+  if (p.options.max_grasps > 1 && result.status == PlanStatus::kOptimal) AssembleAlternatives(p, search.good, result);
   result.stats.solve_time = std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - started);
   result.message = Message(p, result);
   return result;

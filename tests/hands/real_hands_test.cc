@@ -243,6 +243,75 @@ TEST_P(RealHand, WarmStartsEndWhereIpoptFromTheSameStartEnds) {
   EXPECT_LE(below, std::max(1, frames / 50)) << GetParam();
 }
 
+// PlanOptions::max_grasps 5 on random cases: every alternative OPTIMAL, its fingertips on the
+// contacts by this test's own forward kinematics, its joints within limits, its DXT recomputed from
+// its joints, ranked (none above the answer, none above the one before), and every pair of grasps
+// (the answer's among them) distinct by the default separation. The answer itself is the one of
+// max_grasps 1, bit for bit (more coarse starts refined, for the alternatives only). The median number
+// of alternatives found is printed (README), for the orientation fixed (even cases) and free
+// within 0.3 rad (odd cases).
+TEST_P(RealHand, SeveralDistinctGraspsAreEachOptimal) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  std::mt19937_64 rng(9500 + std::hash<std::string>{}(GetParam()) % 1000);
+  const int cases = testing::kSanitized ? 4 : 40;
+  std::vector<int> found[2];  // fixed, free orientation
+  for (int i = 0; i < cases; ++i) {
+    PlanRequest request = testing::MakeRandomCase(*model, rng).request;
+    if (i % 2 == 1) {  // every other case with the orientation free within 0.3 rad
+      request.options.orientation = Orientation::kFree;
+      request.options.max_orientation_change = 0.3;
+    }
+    const PlanResult one = PlanGrasp(*model, request);
+    request.options.max_grasps = 5;
+    const PlanResult r = PlanGrasp(*model, request);
+    if (r.status != PlanStatus::kOptimal) {
+      EXPECT_TRUE(r.alternatives.empty()) << GetParam() << " case " << i;
+      continue;
+    }
+    EXPECT_EQ(r.X_WL.matrix(), one.X_WL.matrix()) << GetParam() << " case " << i;
+    EXPECT_EQ(r.q, one.q) << GetParam() << " case " << i;
+    EXPECT_LE(r.alternatives.size(), 4u);
+    std::vector<Eigen::Isometry3d> poses{r.X_WL};
+    double previous = r.dexterity;
+    for (size_t a = 0; a < r.alternatives.size(); ++a) {
+      const GraspAlternative& g = r.alternatives[a];
+      const std::string where = std::string(GetParam()) + " case " + std::to_string(i) + " alternative " + std::to_string(a);
+      EXPECT_EQ(g.status, PlanStatus::kOptimal) << where;
+      EXPECT_EQ(g.theta, model->JointPositions(g.q)) << where;
+      for (size_t k = 0; k < request.contacts.size(); ++k) {
+        const int f = model->FindFinger(request.contacts[k].finger);
+        EXPECT_LE((g.X_WL * FingertipPosition(*model, f, g.theta) - request.contacts[k].p_WC).norm(), 1e-6) << where;
+      }
+      for (int j = 0; j < model->num_joints(); ++j) {
+        EXPECT_GE(g.theta[j], model->joints()[j].lower) << where << " " << model->joints()[j].name;
+        EXPECT_LE(g.theta[j], model->joints()[j].upper) << where << " " << model->joints()[j].name;
+      }
+      EXPECT_NEAR(g.dexterity, HandDexterity(*model, g.theta), 1e-12) << where;
+      EXPECT_LE(g.dexterity, previous) << where;
+      previous = g.dexterity;
+      for (const Eigen::Isometry3d& other : poses) {
+        const double apart = (g.X_WL.translation() - other.translation()).norm();
+        const double turned = Eigen::AngleAxisd(Eigen::Matrix3d(other.linear().transpose() * g.X_WL.linear())).angle();
+        EXPECT_TRUE(apart >= PlanOptions::kDefaultGraspSeparationPosition ||
+                    turned >= PlanOptions::kDefaultGraspSeparationOrientation)
+            << where << ": " << apart << " m and " << turned << " rad from another";
+      }
+      poses.push_back(g.X_WL);
+    }
+    found[i % 2].push_back(static_cast<int>(r.alternatives.size()));
+  }
+  for (int free = 0; free < 2; ++free) {
+    std::vector<int>& n = found[free];
+    ASSERT_FALSE(n.empty());
+    std::sort(n.begin(), n.end());
+    std::cout << GetParam() << (free ? " (orientation free within 0.3 rad)" : " (orientation fixed)")
+              << ": max_grasps 5 over " << n.size() << " OPTIMAL cases: median " << n[n.size() / 2]
+              << " alternatives, " << std::count(n.begin(), n.end(), 0) << " cases with none, "
+              << std::count(n.begin(), n.end(), 4) << " with four\n";
+  }
+}
+
 TEST_P(RealHand, FarContactIsUnreachableAndNamed) {
   const HandModelPtr model = hand();
   ASSERT_NE(model, nullptr);

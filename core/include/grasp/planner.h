@@ -95,7 +95,21 @@ struct PlanOptions {
   /// With an object: the least distance every link capsule must keep from it (m, 0 to
   /// kMaxObjectClearance; 0 = it may touch).
   double object_clearance = 0.0;
+  /// Up to this many distinct grasps (1 to kMaxGrasps): the answer and up to max_grasps − 1
+  /// PlanResult::alternatives, each a local optimum the search found and OPTIMAL like the answer
+  /// (on every contact, within limits, clear of the object), ranked by DXT. More than 1: the
+  /// interior-point fast path refines every coarse start, not only the best two (more iterations,
+  /// no more starts; the answer is the same as with 1); the other back ends solve every start to
+  /// its end anyway. With the orientation free, only the free search's optima count.
+  int max_grasps = 1;
+  /// Two grasps are distinct when their palm origins are at least min_grasp_separation_position
+  /// apart (m) or their palm orientations at least min_grasp_separation_orientation (rad).
+  double min_grasp_separation_position = kDefaultGraspSeparationPosition;
+  double min_grasp_separation_orientation = kDefaultGraspSeparationOrientation;
 
+  static constexpr int kMaxGrasps = 32;
+  static constexpr double kDefaultGraspSeparationPosition = 0.01;    ///< m
+  static constexpr double kDefaultGraspSeparationOrientation = 0.1;  ///< rad
   static constexpr int kDefaultStarts = 8;       ///< Ipopt
   static constexpr int kDefaultFastStarts = 16;   ///< the interior-point fast path (coarse to fine)
   static constexpr int kDefaultSlsqpStarts = 24;  ///< SLSQP: each start costs ~1/50 of an Ipopt one
@@ -140,6 +154,18 @@ struct SolveStats {
   double scale = 0.0;  ///< k used
 };
 
+/// Another grasp the search found (PlanOptions::max_grasps > 1), with the answer's own fields.
+struct GraspAlternative {
+  PlanStatus status = PlanStatus::kOptimal;  ///< always kOptimal: only such grasps are listed
+  Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+  Eigen::VectorXd q, theta, joint_dexterity;
+  double dexterity = 0.0;
+  int limiting_joint = -1;
+  double orientation_change = 0.0;
+  std::vector<FingerOutcome> fingers;
+  std::vector<FingerClearance> clearances;
+};
+
 struct PlanResult {
   PlanStatus status = PlanStatus::kUnreachable;
   Termination termination = Termination::kConverged;
@@ -159,6 +185,9 @@ struct PlanResult {
   std::vector<FingerClearance> clearances;
   SolveStats stats;
   std::string message;  ///< one-line human-readable summary
+  /// PlanOptions::max_grasps > 1 and an OPTIMAL answer: the other distinct OPTIMAL grasps found,
+  /// best DXT first (each at most the answer's), at most max_grasps − 1.
+  std::vector<GraspAlternative> alternatives;
 };
 
 /// A fingertip within this distance (m) of its contact counts as on it.
