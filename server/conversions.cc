@@ -113,6 +113,11 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
         std::chrono::nanoseconds(google::protobuf::util::TimeUtil::DurationToNanoseconds(o.time_budget()));
   }
   out.options.num_starts = o.num_starts();
+  out.options.max_grasps = o.max_grasps() > 0 ? o.max_grasps() : 1;
+  if (o.min_grasp_separation().has_position())
+    out.options.min_grasp_separation_position = o.min_grasp_separation().position();
+  if (o.min_grasp_separation().has_orientation())
+    out.options.min_grasp_separation_orientation = o.min_grasp_separation().orientation();
   if (o.has_warm_start()) {
     WarmStart warm;
     warm.p_WL = FromProto(o.warm_start().palm_pose().position());
@@ -176,6 +181,32 @@ void JointStatesToProto(const HandModel& model, const Eigen::VectorXd& theta,
   }
 }
 
+namespace {
+
+// The fingers of a grasp at joint angles theta, and the least clearance of its links (+∞ without
+// an object).
+double FingersToProto(const HandModel& model, const Eigen::VectorXd& theta, const std::vector<FingerOutcome>& fingers,
+                      const std::vector<FingerClearance>& clearances,
+                      google::protobuf::RepeatedPtrField<v1::FingerResult>* out_fingers) {
+  const DexterityReport report = EvaluateDexterity(model, theta);
+  for (const FingerOutcome& f : fingers) {
+    v1::FingerResult* out = out_fingers->Add();
+    out->set_name(f.name);
+    *out->mutable_tip_position() = ToProto(f.p_WT);
+    out->set_residual(f.residual);
+    out->set_reached(f.reached);
+    const FingerMeasures& m = report.fingers[model.FindFinger(f.name)];
+    out->set_manipulability(m.manipulability);
+    out->set_inverse_condition_number(m.inverse_condition_number);
+    if (f.clearance && std::isfinite(*f.clearance)) out->set_clearance(*f.clearance);
+  }
+  double least = std::numeric_limits<double>::infinity();
+  for (const FingerClearance& c : clearances) least = std::min(least, c.clearance);
+  return least;
+}
+
+}  // namespace
+
 void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse* response) {
   response->set_status(ToProto(r.status));
   *response->mutable_palm_pose() = ToProto(r.X_WL);
@@ -187,21 +218,19 @@ void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse*
   JointStatesToProto(model, r.theta, response->mutable_joints());
   JointStatesToProto(model, r.theta_initial, response->mutable_initial_joints());
   if (r.limiting_joint >= 0) response->set_limiting_joint(model.joints()[r.limiting_joint].name);
-  const DexterityReport report = EvaluateDexterity(model, r.theta);
-  for (const FingerOutcome& f : r.fingers) {
-    v1::FingerResult* out = response->add_fingers();
-    out->set_name(f.name);
-    *out->mutable_tip_position() = ToProto(f.p_WT);
-    out->set_residual(f.residual);
-    out->set_reached(f.reached);
-    const FingerMeasures& m = report.fingers[model.FindFinger(f.name)];
-    out->set_manipulability(m.manipulability);
-    out->set_inverse_condition_number(m.inverse_condition_number);
-    if (f.clearance && std::isfinite(*f.clearance)) out->set_clearance(*f.clearance);
-  }
-  double least = std::numeric_limits<double>::infinity();
-  for (const FingerClearance& c : r.clearances) least = std::min(least, c.clearance);
+  const double least = FingersToProto(model, r.theta, r.fingers, r.clearances, response->mutable_fingers());
   if (std::isfinite(least)) response->set_clearance(least);
+  for (const GraspAlternative& a : r.alternatives) {
+    v1::GraspAlternative* out = response->add_alternatives();
+    out->set_status(ToProto(a.status));
+    *out->mutable_palm_pose() = ToProto(a.X_WL);
+    out->set_dexterity(a.dexterity);
+    JointStatesToProto(model, a.theta, out->mutable_joints());
+    if (a.limiting_joint >= 0) out->set_limiting_joint(model.joints()[a.limiting_joint].name);
+    const double clearance = FingersToProto(model, a.theta, a.fingers, a.clearances, out->mutable_fingers());
+    out->set_orientation_change(a.orientation_change);
+    if (std::isfinite(clearance)) out->set_clearance(clearance);
+  }
   v1::SolveStats* stats = response->mutable_stats();
   stats->set_solver(r.stats.solver);
   stats->set_iterations(r.stats.iterations);

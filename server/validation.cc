@@ -316,6 +316,21 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
   if (o.num_starts() < 0 || o.num_starts() > limits.max_starts)
     return Invalid("options.num_starts", "expected 0 (default) to " + std::to_string(limits.max_starts) +
                                              ", got " + std::to_string(o.num_starts()) + " (graspd --max-starts)");
+  if (o.max_grasps() < 0 || o.max_grasps() > PlanOptions::kMaxGrasps)
+    return Invalid("options.max_grasps", "expected 0 (one) to " + std::to_string(PlanOptions::kMaxGrasps) +
+                                             ", got " + std::to_string(o.max_grasps()));
+  if (o.min_grasp_separation().has_position()) {
+    const double v = o.min_grasp_separation().position();
+    GRASP_RETURN_IF_ERROR(CheckFinite(v, "options.min_grasp_separation.position"));
+    if (v < 0.0 || v > 1.0)
+      return Invalid("options.min_grasp_separation.position", "expected 0 to 1 m, got " + std::to_string(v));
+  }
+  if (o.min_grasp_separation().has_orientation()) {
+    const double v = o.min_grasp_separation().orientation();
+    GRASP_RETURN_IF_ERROR(CheckFinite(v, "options.min_grasp_separation.orientation"));
+    if (v < 0.0 || v > M_PI)
+      return Invalid("options.min_grasp_separation.orientation", "expected 0 to pi rad, got " + std::to_string(v));
+  }
   GRASP_RETURN_IF_ERROR(CheckQualityOptions(o.quality(), request.contacts_size(), "options.quality"));
   GRASP_RETURN_IF_ERROR(CheckFinite(o.object_clearance(), "options.object_clearance"));
   if (o.object_clearance() < 0.0 || o.object_clearance() > kMaxObjectClearance)

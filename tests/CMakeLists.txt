@@ -43,7 +43,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   add_executable(server_tests server/process.cc server/server_test.cc server/reliability_test.cc
                             server/scale_test.cc)
   target_include_directories(server_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(server_tests PRIVATE grasp::client grasp::core GTest::gtest_main)
+  target_link_libraries(server_tests PRIVATE grasp::client grasp::core grasp_test_support GTest::gtest_main)
   target_compile_definitions(server_tests PRIVATE
     GRASPD_PATH="$<TARGET_FILE:graspd>" GRASPCTL_PATH="$<TARGET_FILE:graspctl>"
     GRASPBENCH_PATH="$<TARGET_FILE:graspbench>"

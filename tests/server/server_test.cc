@@ -11,6 +11,7 @@
 #include <map>
 #include <set>
 #include <mutex>
+#include <random>
 #include <sstream>
 #include <thread>
 
@@ -20,6 +21,7 @@
 #include "grasp_client.h"
 #include "process.h"
 #include "sanitized.h"
+#include "test_util.h"
 
 namespace grasp::testing {
 namespace {
@@ -566,6 +568,19 @@ TEST_F(Service, EveryValidationRule) {
        StatusCode::INVALID_ARGUMENT, "options.object_clearance: not finite"},
       {"object clearance: 1 m", [](auto& r) { r.mutable_options()->set_object_clearance(1.0); },
        StatusCode::INVALID_ARGUMENT, "options.object_clearance: expected 0 to 0.1"},
+      {"max grasps: negative", [](auto& r) { r.mutable_options()->set_max_grasps(-1); },
+       StatusCode::INVALID_ARGUMENT, "options.max_grasps: expected 0 (one) to 32, got -1"},
+      {"max grasps: 33", [](auto& r) { r.mutable_options()->set_max_grasps(33); },
+       StatusCode::INVALID_ARGUMENT, "options.max_grasps: expected 0 (one) to 32, got 33"},
+      {"grasp separation: NaN position",
+       [](auto& r) { r.mutable_options()->mutable_min_grasp_separation()->set_position(NAN); },
+       StatusCode::INVALID_ARGUMENT, "options.min_grasp_separation.position: not finite"},
+      {"grasp separation: negative position",
+       [](auto& r) { r.mutable_options()->mutable_min_grasp_separation()->set_position(-0.01); },
+       StatusCode::INVALID_ARGUMENT, "options.min_grasp_separation.position: expected 0 to 1 m"},
+      {"grasp separation: 4 rad",
+       [](auto& r) { r.mutable_options()->mutable_min_grasp_separation()->set_orientation(4.0); },
+       StatusCode::INVALID_ARGUMENT, "options.min_grasp_separation.orientation: expected 0 to pi rad"},
   };
   for (const Rule& rule : rules) {
     v1::PlanGraspRequest request = PaperRequest();
@@ -600,6 +615,71 @@ TEST_F(Service, EveryValidationRule) {
   }
   ExpectHealthy(*client_);  // nothing of that hurt the server
   EXPECT_TRUE(server_->Alive());
+}
+
+// options.max_grasps over the wire: the first of seeded random bh3 cases (the orientation free
+// within 0.3 rad) for which the core in this process finds alternatives is sent to graspd; its
+// answer and every alternative must be the in-process ones to the last bit, each OPTIMAL, on its
+// contacts by this test's own kinematics and within limits. The default (max_grasps unset) sends
+// none.
+TEST_F(Service, SeveralGraspsOverTheWire) {
+  const HandModelPtr bh3 = MakeBh3Hand();
+  std::mt19937_64 rng(31);
+  PlanRequest local;
+  PlanResult expected;
+  for (int i = 0; i < 40 && expected.alternatives.empty(); ++i) {
+    local = testing::MakeRandomCase(*bh3, rng).request;
+    local.options.orientation = Orientation::kFree;
+    local.options.max_orientation_change = 0.3;
+    local.options.max_grasps = 5;
+    expected = PlanGrasp(*bh3, local);
+  }
+  ASSERT_FALSE(expected.alternatives.empty()) << "no seeded case with alternatives";
+  v1::PlanGraspRequest request;
+  request.mutable_hand()->set_hand_id("bh3");
+  for (const ContactPoint& c : local.contacts) {
+    v1::Contact* out = request.add_contacts();
+    out->set_finger(c.finger);
+    out->mutable_position()->set_x(c.p_WC.x());
+    out->mutable_position()->set_y(c.p_WC.y());
+    out->mutable_position()->set_z(c.p_WC.z());
+  }
+  const Eigen::Quaterniond h(local.human.X_WH.linear());
+  v1::Pose* palm = request.mutable_human()->mutable_palm_pose();
+  palm->mutable_position()->set_x(local.human.X_WH.translation().x());
+  palm->mutable_position()->set_y(local.human.X_WH.translation().y());
+  palm->mutable_position()->set_z(local.human.X_WH.translation().z());
+  palm->mutable_orientation()->set_w(h.w());
+  palm->mutable_orientation()->set_x(h.x());
+  palm->mutable_orientation()->set_y(h.y());
+  palm->mutable_orientation()->set_z(h.z());
+  request.mutable_options()->set_scale(local.options.scale);
+  request.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE);
+  request.mutable_options()->set_max_orientation_change(0.3);
+
+  v1::PlanGraspResponse one;
+  ASSERT_TRUE(client_->PlanGrasp(request, &one).ok());
+  EXPECT_EQ(one.alternatives_size(), 0);
+  request.mutable_options()->set_max_grasps(5);
+  v1::PlanGraspResponse response;
+  const grpc::Status s = client_->PlanGrasp(request, &response);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  ASSERT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL) << response.message();
+  EXPECT_EQ(response.dexterity(), one.dexterity());
+  ASSERT_EQ(response.alternatives_size(), static_cast<int>(expected.alternatives.size())) << response.message();
+  double previous = response.dexterity();
+  for (int a = 0; a < response.alternatives_size(); ++a) {
+    const v1::GraspAlternative& g = response.alternatives(a);
+    EXPECT_EQ(g.status(), v1::PLAN_STATUS_OPTIMAL);
+    EXPECT_EQ(g.dexterity(), expected.alternatives[a].dexterity) << "alternative " << a;
+    EXPECT_LE(g.dexterity(), previous) << "alternative " << a;
+    previous = g.dexterity();
+    v1::PlanGraspResponse as_answer;  // the alternative's joints and palm in an answer's fields
+    *as_answer.mutable_palm_pose() = g.palm_pose();
+    *as_answer.mutable_joints() = g.joints();
+    ExpectOnContacts(request, as_answer, bh3);
+    EXPECT_EQ(g.fingers_size(), 3);
+  }
 }
 
 TEST_F(Service, OneMillisecondDeadline) {
