@@ -13,6 +13,7 @@ add_library(grasp_core
   src/kinematics.cc
   src/penalty_solver.cc
   src/planner.cc
+  src/pre_grasp.cc
   src/slsqp_solver.cc
   src/interior_point_solver.cc
   src/landmarks.cc

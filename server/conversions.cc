@@ -114,6 +114,7 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
   }
   out.options.num_starts = o.num_starts();
   out.options.max_grasps = o.max_grasps() > 0 ? o.max_grasps() : 1;
+  if (o.has_pre_grasp_distance()) out.options.pre_grasp_distance = o.pre_grasp_distance();
   if (o.min_grasp_separation().has_position())
     out.options.min_grasp_separation_position = o.min_grasp_separation().position();
   if (o.min_grasp_separation().has_orientation())
@@ -205,6 +206,14 @@ double FingersToProto(const HandModel& model, const Eigen::VectorXd& theta, cons
   return least;
 }
 
+void PreGraspToProto(const HandModel& model, const PreGrasp& g, v1::PreGrasp* out) {
+  JointStatesToProto(model, g.theta, out->mutable_joints());
+  *out->mutable_approach_direction() = ToProto(g.approach_direction);
+  out->set_reached(g.reached);
+  out->set_approach_clear(g.approach_clear);
+  for (const Eigen::Vector3d& p : g.p_WT) *out->add_tip_positions() = ToProto(p);
+}
+
 }  // namespace
 
 void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse* response) {
@@ -220,6 +229,7 @@ void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse*
   if (r.limiting_joint >= 0) response->set_limiting_joint(model.joints()[r.limiting_joint].name);
   const double least = FingersToProto(model, r.theta, r.fingers, r.clearances, response->mutable_fingers());
   if (std::isfinite(least)) response->set_clearance(least);
+  if (r.pre_grasp) PreGraspToProto(model, *r.pre_grasp, response->mutable_pre_grasp());
   for (const GraspAlternative& a : r.alternatives) {
     v1::GraspAlternative* out = response->add_alternatives();
     out->set_status(ToProto(a.status));
@@ -230,6 +240,7 @@ void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse*
     const double clearance = FingersToProto(model, a.theta, a.fingers, a.clearances, out->mutable_fingers());
     out->set_orientation_change(a.orientation_change);
     if (std::isfinite(clearance)) out->set_clearance(clearance);
+    if (a.pre_grasp) PreGraspToProto(model, *a.pre_grasp, out->mutable_pre_grasp());
   }
   v1::SolveStats* stats = response->mutable_stats();
   stats->set_solver(r.stats.solver);

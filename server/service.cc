@@ -681,6 +681,8 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
         if (skipped > 0) metrics_->Frames(Metrics::FrameOutcome::kSkipped, skipped);
         skipped = 0;
       }
+      // A stream follows a hand: no pre-grasp unless the frame asks for one.
+      if (!frame.options().has_pre_grasp_distance()) frame.mutable_options()->set_pre_grasp_distance(0.0);
       const std::string hand_key = frame.hand().SerializeAsString();
       if (previous && hand_key == previous_hand && !frame.options().has_warm_start()) {
         v1::WarmStart* warm = frame.mutable_options()->mutable_warm_start();

@@ -316,6 +316,13 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
   if (o.num_starts() < 0 || o.num_starts() > limits.max_starts)
     return Invalid("options.num_starts", "expected 0 (default) to " + std::to_string(limits.max_starts) +
                                              ", got " + std::to_string(o.num_starts()) + " (graspd --max-starts)");
+  if (o.has_pre_grasp_distance()) {
+    GRASP_RETURN_IF_ERROR(CheckFinite(o.pre_grasp_distance(), "options.pre_grasp_distance"));
+    if (o.pre_grasp_distance() < 0.0 || o.pre_grasp_distance() > PlanOptions::kMaxPreGraspDistance)
+      return Invalid("options.pre_grasp_distance", "expected 0 (none) to " +
+                                                       std::to_string(PlanOptions::kMaxPreGraspDistance) +
+                                                       " m, got " + std::to_string(o.pre_grasp_distance()));
+  }
   if (o.max_grasps() < 0 || o.max_grasps() > PlanOptions::kMaxGrasps)
     return Invalid("options.max_grasps", "expected 0 (one) to " + std::to_string(PlanOptions::kMaxGrasps) +
                                              ", got " + std::to_string(o.max_grasps()));

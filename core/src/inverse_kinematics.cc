@@ -186,7 +186,8 @@ IkResult FingerIkSolver::Solve(const Eigen::Isometry3d& X_WL, const Eigen::Vecto
   for (Group& group : s.groups) {
     group.cj.SetPalm(X_WL);
     LevenbergMarquardt(group, s.lo, s.hi, true, options, q);
-    if (group.cj.MaxResidual() > options.tolerance) LevenbergMarquardt(group, s.lo, s.hi, false, options, q);
+    if (options.unbounded_phase && group.cj.MaxResidual() > options.tolerance)
+      LevenbergMarquardt(group, s.lo, s.hi, false, options, q);
   }
   UnwindRevolutes(s.periodic, s.lo, s.hi, q);
 

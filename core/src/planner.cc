@@ -155,6 +155,10 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
                       o.object_clearance <= kMaxObjectClearance,
                   "options.object_clearance: expected 0 to " << kMaxObjectClearance << " m, got "
                                                              << o.object_clearance);
+  GRASP_CHECK_ARG(std::isfinite(o.pre_grasp_distance) && o.pre_grasp_distance >= 0.0 &&
+                      o.pre_grasp_distance <= PlanOptions::kMaxPreGraspDistance,
+                  "options.pre_grasp_distance: expected 0 to " << PlanOptions::kMaxPreGraspDistance << " m, got "
+                                                               << o.pre_grasp_distance);
   GRASP_CHECK_ARG(o.max_grasps >= 1 && o.max_grasps <= PlanOptions::kMaxGrasps,
                   "options.max_grasps: expected 1 to " << PlanOptions::kMaxGrasps << ", got " << o.max_grasps);
   GRASP_CHECK_ARG(std::isfinite(o.min_grasp_separation_position) && o.min_grasp_separation_position >= 0.0 &&
@@ -822,6 +826,15 @@ void AssembleAnswer(const PlanContext& p, const Candidate& best, Termination sto
   }
 }
 
+// The pre-grasp of a grasp at X_WL, q (PlanOptions::pre_grasp_distance).
+PreGrasp PreGraspOf(const PlanContext& p, const Eigen::Isometry3d& X_WL, const Eigen::VectorXd& q) {
+  std::vector<PreGraspContact> contacts;
+  for (size_t k = 0; k < p.targets.size(); ++k)
+    contacts.push_back({p.targets[k].finger, p.targets[k].p_WC, p.request.contacts[k].n_W});
+  return ComputePreGrasp(p.model, X_WL, q, contacts, p.options.pre_grasp_distance, p.object.object,
+                         p.object.clearance);
+}
+
 // Two palm poses at least the separation apart, in position or in orientation.
 bool Distinct(const PlanOptions& o, const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
   if ((a.translation() - b.translation()).norm() >= o.min_grasp_separation_position) return true;
@@ -854,6 +867,7 @@ void AssembleAlternatives(const PlanContext& p, std::vector<Candidate> good, Pla
     a.orientation_change = r.orientation_change;
     a.fingers = std::move(r.fingers);
     a.clearances = std::move(r.clearances);
+    if (p.options.pre_grasp_distance > 0.0) a.pre_grasp = PreGraspOf(p, a.X_WL, a.q);
     result.alternatives.push_back(std::move(a));
   }
 }
@@ -938,6 +952,9 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     DiagnoseUnreachable(p, best, stopped, result.stats);
   if (!best.valid) best = StayAtStart(p);
   AssembleAnswer(p, best, stopped, result);
+  if ((result.status == PlanStatus::kOptimal || result.status == PlanStatus::kFeasible) &&
+      p.options.pre_grasp_distance > 0.0)
+    result.pre_grasp = PreGraspOf(p, result.X_WL, result.q);
   if (p.options.max_grasps > 1 && result.status == PlanStatus::kOptimal) AssembleAlternatives(p, search.good, result);
   result.stats.solve_time = std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - started);
   result.message = Message(p, result);

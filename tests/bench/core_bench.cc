@@ -18,6 +18,7 @@
 #include "grasp/grasp_quality.h"
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
+#include "grasp/pre_grasp.h"
 #include "hands/manifest_hands.h"
 #include "test_util.h"
 
@@ -84,6 +85,23 @@ void BM_NullSpaceFactorization(benchmark::State& state) {
   }
 }
 
+// The pre-grasp of the paper scenario's answer alone (PlanGrasp computes it for every OPTIMAL or
+// FEASIBLE answer of a unary call: what it adds to a plan).
+void BM_PreGrasp(benchmark::State& state) {
+  const HandModel& hand = *Bh3();
+  const PlanRequest request = testing::PaperScenario();
+  const PlanResult r = PlanGrasp(hand, request);
+  std::vector<PreGraspContact> contacts;
+  for (const ContactPoint& c : request.contacts) contacts.push_back({hand.FindFinger(c.finger), c.p_WC, c.n_W});
+  bool reached = false;
+  for (auto _ : state) {
+    const PreGrasp g = ComputePreGrasp(hand, r.X_WL, r.q, contacts, PlanOptions::kDefaultPreGraspDistance, nullptr, 0.0);
+    reached = g.reached;
+    benchmark::DoNotOptimize(g.q.data());
+  }
+  state.counters["reached"] = reached ? 1.0 : 0.0;
+}
+
 // One request planned cold per iteration; counters: its DXT, and the starts and interior-point (or
 // Ipopt, SLSQP) iterations per plan: what the time per plan is made of.
 void RunCold(benchmark::State& state, const PlanRequest& request) {
@@ -131,6 +149,7 @@ void BM_PlanPaperObject(benchmark::State& state, Solver solver) {
 void RunWarm(benchmark::State& state, const HandModel& hand, const PlanRequest& base, Solver solver) {
   PlanRequest request = base;
   request.options.solver = solver;
+  request.options.pre_grasp_distance = 0.0;  // a stream's frames (graspd's default for StreamPlanGrasp)
   PlanResult previous = PlanGrasp(hand, request);
   int frame = 0, optimal = 0, plans = 0, starts = 0, iterations = 0;
   for (auto _ : state) {
@@ -242,6 +261,7 @@ BENCHMARK_CAPTURE(BM_GraspQuality, c5e16, 5, 16)->Name("GraspQuality/5contacts/1
 BENCHMARK_CAPTURE(BM_GraspQuality, c3e32, 3, 32)->Name("GraspQuality/3contacts/32edges")->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_GraspQuality, c4e32, 4, 32)->Name("GraspQuality/4contacts/32edges")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_NullSpaceFactorization)->Name("NullSpaceFactorization/13x9");
+BENCHMARK(BM_PreGrasp)->Name("PreGrasp/bh3/paper")->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_FingerKinematics, thumb, 0)->Name("FingerKinematics/bh3/thumb");
 BENCHMARK_CAPTURE(BM_FingerKinematics, index, 1)->Name("FingerKinematics/bh3/index");
 BENCHMARK_CAPTURE(BM_FingerKinematics, middle, 2)->Name("FingerKinematics/bh3/middle");

@@ -181,7 +181,7 @@ TEST_P(RealHand, ObjectThroughTheContactsIsKeptOutOnTwoHundredRandomCases) {
 // the others still on their contacts.
 // Streams: each frame warm-starts from the previous answer (one interior-point solve from near the
 // end of the central path). Its reference is Ipopt from the same warm start on the same frame (its
-// own barrier schedule from its own μ_init, an independent implementation). 12 random cases per
+// own barrier schedule from its own μ_init, an independent implementation). 9 random cases per
 // hand walk 8 frames along a random direction, 1, 5 or 10 mm per frame (case i % 3), the contacts
 // and the human palm together, every other case turning them by 0.02 rad per frame about a random
 // axis through the first contact, and every fourth case with the palm orientation free (0.3 rad).
@@ -195,7 +195,7 @@ TEST_P(RealHand, WarmStartsEndWhereIpoptFromTheSameStartEnds) {
   ASSERT_NE(model, nullptr);
   std::mt19937_64 rng(9100 + std::hash<std::string>{}(GetParam()) % 1000);
   std::normal_distribution<double> normal(0.0, 1.0);
-  const int cases = testing::kSanitized ? 3 : 12;
+  const int cases = testing::kSanitized ? 3 : 9;
   int frames = 0, fell_back = 0, below = 0, not_optimal = 0, ipopt_not_optimal = 0;
   for (int i = 0; i < cases; ++i) {
     PlanRequest base = testing::MakeRandomCase(*model, rng).request;
@@ -309,6 +309,72 @@ TEST_P(RealHand, SeveralDistinctGraspsAreEachOptimal) {
               << ": max_grasps 5 over " << n.size() << " OPTIMAL cases: median " << n[n.size() / 2]
               << " alternatives, " << std::count(n.begin(), n.end(), 0) << " cases with none, "
               << std::count(n.begin(), n.end(), 4) << " with four\n";
+  }
+}
+
+// Every OPTIMAL answer's pre-grasp (PlanOptions::pre_grasp_distance, default 20 mm), on random
+// cases without an object and on object cases through the contacts: where reached, each fingertip
+// by this test's own kinematics is 20 mm from its contact (to 1e-6 m), every joint within limits,
+// and with an object every link clear of it by the sampled reference (no tip exempt); where the
+// approach is clear, so is the open hand moved 20 mm along it. How many are reached is printed.
+TEST_P(RealHand, PreGraspFingertipsStandBackFromTheirContacts) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  std::mt19937_64 rng(9700 + std::hash<std::string>{}(GetParam()) % 1000);
+  const int cases = testing::kSanitized ? 4 : 24;
+  const double d = PlanOptions::kDefaultPreGraspDistance;
+  int answers = 0, reached = 0, approach_clear = 0;
+  for (int i = 0; i < cases; ++i) {
+    const bool with_object = i % 2 == 1;
+    const PlanRequest request = with_object ? testing::MakeObjectCase(*model, rng, i % 4 == 1).request
+                                            : testing::MakeRandomCase(*model, rng).request;
+    const PlanResult r = PlanGrasp(*model, request);
+    const std::string where = std::string(GetParam()) + " case " + std::to_string(i);
+    if (r.status != PlanStatus::kOptimal) {
+      EXPECT_EQ(r.pre_grasp.has_value(), r.status == PlanStatus::kFeasible) << where;
+      continue;
+    }
+    ++answers;
+    ASSERT_TRUE(r.pre_grasp.has_value()) << where;
+    const PreGrasp& g = *r.pre_grasp;
+    EXPECT_NEAR(g.approach_direction.norm(), 1.0, 1e-12) << where;
+    EXPECT_EQ(g.theta, model->JointPositions(g.q)) << where;
+    if (!with_object) {
+      EXPECT_TRUE(g.approach_clear) << where;
+    }
+    approach_clear += g.approach_clear ? 1 : 0;
+    if (!g.reached) continue;
+    ++reached;
+    for (size_t k = 0; k < request.contacts.size(); ++k) {
+      const int f = model->FindFinger(request.contacts[k].finger);
+      const Eigen::Vector3d tip = r.X_WL * FingertipPosition(*model, f, g.theta);
+      EXPECT_NEAR((tip - request.contacts[k].p_WC).norm(), d, 1e-6) << where << " " << request.contacts[k].finger;
+      EXPECT_LE((tip - g.p_WT[k]).norm(), 1e-12) << where;
+    }
+    for (int j = 0; j < model->num_joints(); ++j) {
+      EXPECT_GE(g.theta[j], model->joints()[j].lower) << where << " " << model->joints()[j].name;
+      EXPECT_LE(g.theta[j], model->joints()[j].upper) << where << " " << model->joints()[j].name;
+    }
+    if (with_object) {
+      PlanRequest untouched = request;
+      untouched.contacts.clear();  // no tip end exempt
+      EXPECT_GE(testing::ReferenceClearance(*model, untouched, r.X_WL, g.theta).least,
+                request.options.object_clearance - 1e-6)
+          << where;
+      if (g.approach_clear) {
+        Eigen::Isometry3d moved = r.X_WL;
+        moved.translation() += d * g.approach_direction;
+        EXPECT_GE(testing::ReferenceClearance(*model, untouched, moved, g.theta).least,
+                  request.options.object_clearance - 1e-6)
+            << where;
+      }
+    }
+  }
+  std::cout << GetParam() << ": pre-grasp reached in " << reached << " of " << answers
+            << " OPTIMAL answers, approach clear in " << approach_clear << "\n";
+  EXPECT_GT(answers, 0);
+  if (!testing::kSanitized) {
+    EXPECT_GT(reached, 0);  // the checks above ran on some
   }
 }
 

@@ -568,6 +568,10 @@ TEST_F(Service, EveryValidationRule) {
        StatusCode::INVALID_ARGUMENT, "options.object_clearance: not finite"},
       {"object clearance: 1 m", [](auto& r) { r.mutable_options()->set_object_clearance(1.0); },
        StatusCode::INVALID_ARGUMENT, "options.object_clearance: expected 0 to 0.1"},
+      {"pre-grasp distance: negative", [](auto& r) { r.mutable_options()->set_pre_grasp_distance(-0.01); },
+       StatusCode::INVALID_ARGUMENT, "options.pre_grasp_distance: expected 0 (none) to 0.1"},
+      {"pre-grasp distance: NaN", [](auto& r) { r.mutable_options()->set_pre_grasp_distance(NAN); },
+       StatusCode::INVALID_ARGUMENT, "options.pre_grasp_distance: not finite"},
       {"max grasps: negative", [](auto& r) { r.mutable_options()->set_max_grasps(-1); },
        StatusCode::INVALID_ARGUMENT, "options.max_grasps: expected 0 (one) to 32, got -1"},
       {"max grasps: 33", [](auto& r) { r.mutable_options()->set_max_grasps(33); },
@@ -679,7 +683,24 @@ TEST_F(Service, SeveralGraspsOverTheWire) {
     *as_answer.mutable_joints() = g.joints();
     ExpectOnContacts(request, as_answer, bh3);
     EXPECT_EQ(g.fingers_size(), 3);
+    ASSERT_TRUE(g.has_pre_grasp()) << "alternative " << a;
+    EXPECT_EQ(g.pre_grasp().reached(), expected.alternatives[a].pre_grasp->reached);
+    EXPECT_EQ(g.pre_grasp().joints_size(), bh3->num_joints());
   }
+  // The answer's pre-grasp (unset pre_grasp_distance: 20 mm for PlanGrasp), as in this process.
+  ASSERT_TRUE(response.has_pre_grasp());
+  ASSERT_TRUE(expected.pre_grasp.has_value());
+  EXPECT_EQ(response.pre_grasp().reached(), expected.pre_grasp->reached);
+  ASSERT_EQ(response.pre_grasp().tip_positions_size(), 3);
+  for (int k = 0; k < 3; ++k) {
+    const v1::Vector3& t = response.pre_grasp().tip_positions(k);
+    EXPECT_EQ(Eigen::Vector3d(t.x(), t.y(), t.z()), expected.pre_grasp->p_WT[k]);
+  }
+  const v1::Vector3& a = response.pre_grasp().approach_direction();
+  EXPECT_NEAR(Eigen::Vector3d(a.x(), a.y(), a.z()).norm(), 1.0, 1e-12);
+  request.mutable_options()->set_pre_grasp_distance(0.0);  // none
+  ASSERT_TRUE(client_->PlanGrasp(request, &response).ok());
+  EXPECT_FALSE(response.has_pre_grasp());
 }
 
 TEST_F(Service, OneMillisecondDeadline) {

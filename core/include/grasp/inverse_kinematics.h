@@ -20,6 +20,8 @@ struct FingerTarget {
 struct IkOptions {
   int max_iterations = 200;  ///< per phase
   double tolerance = 1e-10;  ///< fingertip distance (m) that counts as reached
+  /// false: the projected phase only (an answer within the limits, or none reached).
+  bool unbounded_phase = true;
 };
 
 struct IkResult {

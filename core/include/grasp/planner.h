@@ -21,6 +21,7 @@
 #include "grasp/hand_model.h"
 #include "grasp/human_mapping.h"
 #include "grasp/object.h"
+#include "grasp/pre_grasp.h"
 #include "grasp/status.h"
 #include "grasp/stop_token.h"
 
@@ -107,6 +108,12 @@ struct PlanOptions {
   double min_grasp_separation_position = kDefaultGraspSeparationPosition;
   double min_grasp_separation_orientation = kDefaultGraspSeparationOrientation;
 
+  /// The pre-grasp of every OPTIMAL or FEASIBLE grasp (pre_grasp.h): each fingertip this far back
+  /// from its contact (m, 0 = none, at most kMaxPreGraspDistance).
+  double pre_grasp_distance = kDefaultPreGraspDistance;
+
+  static constexpr double kDefaultPreGraspDistance = 0.02;  ///< m
+  static constexpr double kMaxPreGraspDistance = 0.1;       ///< m
   static constexpr int kMaxGrasps = 32;
   static constexpr double kDefaultGraspSeparationPosition = 0.01;    ///< m
   static constexpr double kDefaultGraspSeparationOrientation = 0.1;  ///< rad
@@ -164,6 +171,7 @@ struct GraspAlternative {
   double orientation_change = 0.0;
   std::vector<FingerOutcome> fingers;
   std::vector<FingerClearance> clearances;
+  std::optional<PreGrasp> pre_grasp;
 };
 
 struct PlanResult {
@@ -185,6 +193,8 @@ struct PlanResult {
   std::vector<FingerClearance> clearances;
   SolveStats stats;
   std::string message;  ///< one-line human-readable summary
+  /// OPTIMAL or FEASIBLE with PlanOptions::pre_grasp_distance > 0: the answer's pre-grasp.
+  std::optional<PreGrasp> pre_grasp;
   /// PlanOptions::max_grasps > 1 and an OPTIMAL answer: the other distinct OPTIMAL grasps found,
   /// best DXT first (each at most the answer's), at most max_grasps − 1.
   std::vector<GraspAlternative> alternatives;
