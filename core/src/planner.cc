@@ -423,7 +423,7 @@ class MultiStartSearch {
     X_WL.linear() = problem_.Orientation(start.rotation);
   }
 
-  // alternative_only: a solve run for PlanOptions::max_grasps alone, which may not change the answer.
+  // alternative_only: a solve run for PlanOptions::max_grasps alone, kept out of this search's best.
   void Consider(const SolveOutcome& outcome, bool alternative_only = false) {
     stats_.iterations += outcome.iterations;
     const Eigen::Matrix3d R_WL = problem_.Orientation(problem_.WithinBound(outcome.x.rotation));
@@ -511,8 +511,10 @@ class MultiStartSearch {
   };
 
   // PlanOptions::max_grasps > 1: every other coarse start that got to kCoarseMu is refined too
-  // (distinct optima cannot be told apart before), for the alternatives only: the answer stays the
-  // default's, bit for bit. A limit (time budget, cancellation) ends the alternatives, not the answer.
+  // (distinct optima cannot be told apart before), apart from the search: it goes on from the
+  // default's answer as it would (a free search starts from the fixed one), and PlanGrasp takes a
+  // better optimum found here as the answer at the end. A limit (time budget, cancellation) ends the
+  // alternatives, not the answer.
   void RefineAlternatives(std::vector<Coarse>& ranked) {
     for (size_t k = kRefined; k < ranked.size(); ++k) {
       if (!ranked[k].state.valid && !ranked[k].outcome.converged) return;  // failed early: ranked last
@@ -850,7 +852,6 @@ void AssembleAlternatives(const PlanContext& p, std::vector<Candidate> good, Pla
   std::vector<Eigen::Isometry3d> taken{result.X_WL};
   for (const Candidate& c : good) {
     if (static_cast<int>(result.alternatives.size()) + 1 >= p.options.max_grasps) break;
-    if (c.dexterity > result.dexterity) continue;  // cannot be: the answer is the best Good one
     PlanResult r;
     AssembleAnswer(p, c, Termination::kConverged, r);
     if (r.status != PlanStatus::kOptimal) continue;
@@ -951,6 +952,11 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   if (best.valid && !best.reached() && p.targets.size() > 1 && stopped == Termination::kConverged)
     DiagnoseUnreachable(p, best, stopped, result.stats);
   if (!best.valid) best = StayAtStart(p);
+  // The coarse starts refined for alternatives alone may have found a better optimum than the
+  // default's two: then it is the answer (and the default's an alternative).
+  if (stopped == Termination::kConverged && Good(best))
+    for (const Candidate& c : search.good)
+      if (c.dexterity > best.dexterity + 1e-12) best = c;
   AssembleAnswer(p, best, stopped, result);
   if ((result.status == PlanStatus::kOptimal || result.status == PlanStatus::kFeasible) &&
       p.options.pre_grasp_distance > 0.0)

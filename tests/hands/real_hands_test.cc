@@ -247,7 +247,8 @@ TEST_P(RealHand, WarmStartsEndWhereIpoptFromTheSameStartEnds) {
 // contacts by this test's own forward kinematics, its joints within limits, its DXT recomputed from
 // its joints, ranked (none above the answer, none above the one before), and every pair of grasps
 // (the answer's among them) distinct by the default separation. The answer itself is the one of
-// max_grasps 1, bit for bit (more coarse starts refined, for the alternatives only). The median number
+// max_grasps 1, bit for bit, or more dexterous (one of the coarse starts refined for the
+// alternatives found a better optimum; counted and printed). The median number
 // of alternatives found is printed (README), for the orientation fixed (even cases) and free
 // within 0.3 rad (odd cases).
 TEST_P(RealHand, SeveralDistinctGraspsAreEachOptimal) {
@@ -256,6 +257,7 @@ TEST_P(RealHand, SeveralDistinctGraspsAreEachOptimal) {
   std::mt19937_64 rng(9500 + std::hash<std::string>{}(GetParam()) % 1000);
   const int cases = testing::kSanitized ? 4 : 40;
   std::vector<int> found[2];  // fixed, free orientation
+  int better = 0;             // answers more dexterous than max_grasps 1's
   for (int i = 0; i < cases; ++i) {
     PlanRequest request = testing::MakeRandomCase(*model, rng).request;
     if (i % 2 == 1) {  // every other case with the orientation free within 0.3 rad
@@ -269,8 +271,13 @@ TEST_P(RealHand, SeveralDistinctGraspsAreEachOptimal) {
       EXPECT_TRUE(r.alternatives.empty()) << GetParam() << " case " << i;
       continue;
     }
-    EXPECT_EQ(r.X_WL.matrix(), one.X_WL.matrix()) << GetParam() << " case " << i;
-    EXPECT_EQ(r.q, one.q) << GetParam() << " case " << i;
+    EXPECT_GE(r.dexterity, one.dexterity) << GetParam() << " case " << i;
+    if (r.dexterity > one.dexterity) {
+      ++better;
+    } else {
+      EXPECT_EQ(r.X_WL.matrix(), one.X_WL.matrix()) << GetParam() << " case " << i;
+      EXPECT_EQ(r.q, one.q) << GetParam() << " case " << i;
+    }
     EXPECT_LE(r.alternatives.size(), 4u);
     std::vector<Eigen::Isometry3d> poses{r.X_WL};
     double previous = r.dexterity;
@@ -310,6 +317,7 @@ TEST_P(RealHand, SeveralDistinctGraspsAreEachOptimal) {
               << " alternatives, " << std::count(n.begin(), n.end(), 0) << " cases with none, "
               << std::count(n.begin(), n.end(), 4) << " with four\n";
   }
+  std::cout << GetParam() << ": the answer more dexterous than with max_grasps 1 in " << better << " cases\n";
 }
 
 // Every OPTIMAL answer's pre-grasp (PlanOptions::pre_grasp_distance, default 20 mm), on random

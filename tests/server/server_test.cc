@@ -669,7 +669,8 @@ TEST_F(Service, SeveralGraspsOverTheWire) {
   const grpc::Status s = client_->PlanGrasp(request, &response);
   ASSERT_TRUE(s.ok()) << s.error_message();
   ASSERT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL) << response.message();
-  EXPECT_EQ(response.dexterity(), one.dexterity());
+  EXPECT_GE(response.dexterity(), one.dexterity());
+  EXPECT_EQ(response.dexterity(), expected.dexterity);
   ASSERT_EQ(response.alternatives_size(), static_cast<int>(expected.alternatives.size())) << response.message();
   double previous = response.dexterity();
   for (int a = 0; a < response.alternatives_size(); ++a) {

@@ -100,8 +100,9 @@ struct PlanOptions {
   /// PlanResult::alternatives, each a local optimum the search found and OPTIMAL like the answer
   /// (on every contact, within limits, clear of the object), ranked by DXT. More than 1: the
   /// interior-point fast path refines every coarse start, not only the best two (more iterations,
-  /// no more starts; the answer is the same as with 1); the other back ends solve every start to
-  /// its end anyway. With the orientation free, only the free search's optima count.
+  /// no more starts; the answer is the one of max_grasps 1 unless one of those solves found a more
+  /// dexterous optimum, which is then the answer); the other back ends solve every start to its
+  /// end anyway. With the orientation free, only the free search's optima count.
   int max_grasps = 1;
   /// Two grasps are distinct when their palm origins are at least min_grasp_separation_position
   /// apart (m) or their palm orientations at least min_grasp_separation_orientation (rad).
