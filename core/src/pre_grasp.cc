@@ -100,7 +100,8 @@ bool OpenAlongTheFinger(const HandModel& model, const Eigen::Isometry3d& X_WL, i
     if (!dq.allFinite() || dq.norm() < 1e-12) return false;
     dq *= 0.02 / dq.cwiseAbs().maxCoeff();  // at most 0.02 rad (or m) per variable per step
     Eigen::VectorXd next = x;
-    for (size_t k = 0; k < own.size(); ++k) next[own[k]] = std::clamp(x[own[k]] + dq[static_cast<Eigen::Index>(k)], lo[own[k]], hi[own[k]]);
+    for (size_t k = 0; k < own.size(); ++k)
+      next[own[k]] = std::clamp(x[own[k]] + dq[static_cast<Eigen::Index>(k)], lo[own[k]], hi[own[k]]);
     const double next_reach = tip_distance(next);
     if (next_reach >= distance) {  // bisect on the segment x → next
       Eigen::VectorXd a = x, b = next;
