@@ -623,9 +623,10 @@ TEST_F(Service, EveryValidationRule) {
 
 // options.max_grasps over the wire: the first of seeded random bh3 cases (the orientation free
 // within 0.3 rad) for which the core in this process finds alternatives is sent to graspd; its
-// answer and every alternative must be the in-process ones to the last bit, each OPTIMAL, on its
-// contacts by this test's own kinematics and within limits. The default (max_grasps unset) sends
-// none.
+// answer and every alternative must be the in-process ones (to 1e-9: the human palm crosses the
+// wire as a quaternion, so the last bits may differ, and do in the Clang build), each OPTIMAL, on
+// its contacts by this test's own kinematics and within limits. The default (max_grasps unset)
+// sends none.
 TEST_F(Service, SeveralGraspsOverTheWire) {
   const HandModelPtr bh3 = MakeBh3Hand();
   std::mt19937_64 rng(31);
@@ -670,13 +671,13 @@ TEST_F(Service, SeveralGraspsOverTheWire) {
   ASSERT_TRUE(s.ok()) << s.error_message();
   ASSERT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL) << response.message();
   EXPECT_GE(response.dexterity(), one.dexterity());
-  EXPECT_EQ(response.dexterity(), expected.dexterity);
+  EXPECT_NEAR(response.dexterity(), expected.dexterity, 1e-9);
   ASSERT_EQ(response.alternatives_size(), static_cast<int>(expected.alternatives.size())) << response.message();
   double previous = response.dexterity();
   for (int a = 0; a < response.alternatives_size(); ++a) {
     const v1::GraspAlternative& g = response.alternatives(a);
     EXPECT_EQ(g.status(), v1::PLAN_STATUS_OPTIMAL);
-    EXPECT_EQ(g.dexterity(), expected.alternatives[a].dexterity) << "alternative " << a;
+    EXPECT_NEAR(g.dexterity(), expected.alternatives[a].dexterity, 1e-9) << "alternative " << a;
     EXPECT_LE(g.dexterity(), previous) << "alternative " << a;
     previous = g.dexterity();
     v1::PlanGraspResponse as_answer;  // the alternative's joints and palm in an answer's fields
@@ -695,7 +696,7 @@ TEST_F(Service, SeveralGraspsOverTheWire) {
   ASSERT_EQ(response.pre_grasp().tip_positions_size(), 3);
   for (int k = 0; k < 3; ++k) {
     const v1::Vector3& t = response.pre_grasp().tip_positions(k);
-    EXPECT_EQ(Eigen::Vector3d(t.x(), t.y(), t.z()), expected.pre_grasp->p_WT[k]);
+    EXPECT_LE((Eigen::Vector3d(t.x(), t.y(), t.z()) - expected.pre_grasp->p_WT[k]).norm(), 1e-9) << k;
   }
   const v1::Vector3& a = response.pre_grasp().approach_direction();
   EXPECT_NEAR(Eigen::Vector3d(a.x(), a.y(), a.z()).norm(), 1.0, 1e-12);
