@@ -7,13 +7,11 @@
 #include "grasp/collision.h"
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
+#include "grasp/planner.h"
 
 namespace grasp {
 namespace {
 
-// A link this much inside the required clearance still counts as clear (the planner's own
-// tolerance, kClearanceTolerance in planner.h).
-constexpr double kClearTolerance = 1e-6;
 // The IK reaches a point to 1e-10 m; a pre-grasp fingertip counts as placed within this.
 constexpr double kPlaced = 1e-9;
 
@@ -40,13 +38,19 @@ bool Clear(const HandModel& model, const Eigen::Isometry3d& X_WL, const Eigen::V
            const GraspObject* object, double clearance, const std::vector<bool>& touching) {
   if (object == nullptr || object->empty()) return true;
   for (const FingerClearance& f : FingerClearances(model, X_WL, theta, *object, touching))
-    if (!(f.clearance >= clearance - kClearTolerance)) return false;
+    if (!(f.clearance >= clearance - kClearanceTolerance)) return false;
   return true;
 }
 
+Eigen::Vector3d Centroid(const std::vector<PreGraspContact>& contacts) {
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const PreGraspContact& c : contacts) centroid += c.p_WC;
+  return centroid / static_cast<double>(contacts.size());
+}
+
 // The direction a fingertip withdraws along from contact k.
-Eigen::Vector3d Withdrawal(const std::vector<PreGraspContact>& contacts, size_t k, const Eigen::Vector3d& p_WL,
-                           const GraspObject* object) {
+Eigen::Vector3d Withdrawal(const std::vector<PreGraspContact>& contacts, size_t k, const Eigen::Vector3d& centroid,
+                           const Eigen::Vector3d& p_WL, const GraspObject* object) {
   const PreGraspContact& c = contacts[k];
   if (c.n_W && c.n_W->norm() > 0.0) return c.n_W->normalized();
   if (object != nullptr && !object->empty()) {
@@ -54,9 +58,6 @@ Eigen::Vector3d Withdrawal(const std::vector<PreGraspContact>& contacts, size_t 
     SignedDistance(*object, c.p_WC, &gradient);
     if (gradient.allFinite() && gradient.norm() > 0.5) return gradient.normalized();
   }
-  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-  for (const PreGraspContact& o : contacts) centroid += o.p_WC;
-  centroid /= static_cast<double>(contacts.size());
   Eigen::Vector3d away = c.p_WC - centroid;
   if (contacts.size() < 2 || away.norm() < 1e-9) away = p_WL - c.p_WC;
   return away.norm() > 1e-12 ? away.normalized() : Eigen::Vector3d::UnitZ();
@@ -129,6 +130,7 @@ PreGrasp ComputePreGrasp(const HandModel& model, const Eigen::Isometry3d& X_WL, 
   out.q = q;
   out.theta = model.JointPositions(q);
   if (contacts.empty()) return out;
+  const Eigen::Vector3d centroid = Centroid(contacts);
   // Finger by finger, each placed with those before it (they may share variables), every finger's
   // pre-grasp point solved together from the grasp posture.
   // From the grasp posture a point 2 cm away is a few iterations off; one the finger cannot reach
@@ -143,7 +145,8 @@ PreGrasp ComputePreGrasp(const HandModel& model, const Eigen::Isometry3d& X_WL, 
   for (size_t k = 0; k < contacts.size(); ++k) {
     touching[contacts[k].finger] = false;
     bool found = false;
-    for (const Eigen::Vector3d& w : Cone(Withdrawal(contacts, k, X_WL.translation(), object))) {
+    const Eigen::Vector3d withdrawal = Withdrawal(contacts, k, centroid, X_WL.translation(), object);
+    for (const Eigen::Vector3d& w : Cone(withdrawal)) {
       // This finger alone first (the usual case: it shares no variable with those placed), else
       // together with them.
       const FingerTarget target{contacts[k].finger, contacts[k].p_WC + distance * w};
@@ -165,8 +168,7 @@ PreGrasp ComputePreGrasp(const HandModel& model, const Eigen::Isometry3d& X_WL, 
     }
     if (!found) {  // along the finger's own opening
       Eigen::VectorXd opened = out.q;
-      if (OpenAlongTheFinger(model, X_WL, contacts[k].finger, contacts[k].p_WC,
-                             Withdrawal(contacts, k, X_WL.translation(), object), distance, opened) &&
+      if (OpenAlongTheFinger(model, X_WL, contacts[k].finger, contacts[k].p_WC, withdrawal, distance, opened) &&
           Clear(model, X_WL, model.JointPositions(opened), object, clearance, touching)) {
         out.q = opened;
         placed.push_back({contacts[k].finger, X_WL * FingertipPosition(model, contacts[k].finger,
@@ -184,9 +186,6 @@ PreGrasp ComputePreGrasp(const HandModel& model, const Eigen::Isometry3d& X_WL, 
   out.reached = all_placed;
   for (const PreGraspContact& c : contacts) out.p_WT.push_back(X_WL * FingertipPosition(model, c.finger, out.theta));
 
-  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-  for (const PreGraspContact& c : contacts) centroid += c.p_WC;
-  centroid /= static_cast<double>(contacts.size());
   Eigen::Vector3d a0 = X_WL.translation() - centroid;
   a0 = a0.norm() > 1e-9 ? a0.normalized() : Eigen::Vector3d(X_WL.linear().col(2));
   out.approach_direction = a0;
