@@ -340,6 +340,7 @@ struct SearchSpec {
   bool warm = false;
   ObjectCheck object;   // every answer is checked against it
   bool keep_out = true;  // and the NLP keeps the links out of it
+  bool alternatives = false;  // collect every Good answer (PlanOptions::max_grasps > 1)
 };
 
 class MultiStartSearch {
@@ -430,7 +431,7 @@ class MultiStartSearch {
     Candidate c =
         Evaluate(model_, R_WL, spec_.targets, outcome, spec_.object, q_ref_, spec_.options.max_joint_step);
     c.backend = backend_;
-    if (spec_.options.max_grasps > 1 && Good(c)) out_.good.push_back(c);
+    if (spec_.alternatives && Good(c)) out_.good.push_back(c);
     if (!alternative_only && c.BetterThan(out_.best)) out_.best = c;
   }
 
@@ -500,7 +501,7 @@ class MultiStartSearch {
         Consider(SolveWithInteriorPoint(problem_, ranked[k].outcome.x, spec_.limits, InteriorPointOptions{},
                                         &ranked[k].state));
       }
-      if (spec_.options.max_grasps > 1) RefineAlternatives(ranked);
+      if (spec_.alternatives) RefineAlternatives(ranked);
     }
   }
 
@@ -655,11 +656,13 @@ bool AllReached(const PlanResult& result) {
 // would turn OPTIMAL into FEASIBLE).
 void SearchCold(const PlanContext& p, double orientation_bound, const PalmPoint& first, SearchOutcome& search,
                 SolveStats& stats) {
-  const SearchOutcome cold = MultiStart(p.Spec(p.targets, p.num_starts, p.primary, orientation_bound, &first), stats);
   // With the orientation free, the fixed search's optima are not the free problem's: only the free
-  // search's answers are alternatives.
-  const bool alternatives = !p.free || orientation_bound > 0.0;
-  if (alternatives) search.good.insert(search.good.end(), cold.good.begin(), cold.good.end());
+  // search looks for alternatives (the fixed one would refine its coarse starts for nothing).
+  const bool alternatives = p.options.max_grasps > 1 && (!p.free || orientation_bound > 0.0);
+  SearchSpec spec = p.Spec(p.targets, p.num_starts, p.primary, orientation_bound, &first);
+  spec.alternatives = alternatives;
+  const SearchOutcome cold = MultiStart(spec, stats);
+  search.good.insert(search.good.end(), cold.good.begin(), cold.good.end());
   const bool keep_good = orientation_bound > 0.0 && Good(search.best) && !Good(cold.best);
   if (!keep_good && (cold.best.BetterThan(search.best) || !search.best.valid)) search.best = cold.best;
   search.stopped = cold.stopped;
@@ -671,10 +674,11 @@ void SearchCold(const PlanContext& p, double orientation_bound, const PalmPoint&
   if (p.options.solver != Solver::kAuto || Good(search.best) || search.stopped != Termination::kConverged ||
       search.best.backend == Backend::kContactFit || !p.keep_out || blocked_by_object)
     return;
-  const SearchOutcome fallback =
-      MultiStart(p.Spec(p.targets, StartsFor(p.options, Backend::kIpopt), Backend::kIpopt, orientation_bound, &first),
-                 stats);
-  if (alternatives) search.good.insert(search.good.end(), fallback.good.begin(), fallback.good.end());
+  SearchSpec fallback_spec =
+      p.Spec(p.targets, StartsFor(p.options, Backend::kIpopt), Backend::kIpopt, orientation_bound, &first);
+  fallback_spec.alternatives = alternatives;
+  const SearchOutcome fallback = MultiStart(fallback_spec, stats);
+  search.good.insert(search.good.end(), fallback.good.begin(), fallback.good.end());
   if (fallback.best.BetterThan(search.best) || (Good(fallback.best) && !Good(search.best))) search.best = fallback.best;
   search.stopped = fallback.stopped;
 }
