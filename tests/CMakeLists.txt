@@ -26,6 +26,7 @@ if(GRASP_BUILD_TESTS)
     core/mapping_test.cc
     core/object_test.cc
     core/outcome_test.cc
+    core/palm_region_test.cc
     core/paper_fit_test.cc
     core/planner_test.cc
     core/urdf_hostile_test.cc

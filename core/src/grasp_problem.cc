@@ -47,7 +47,7 @@ Eigen::Matrix3d RotationOf(const Eigen::Vector3d& v, double w) {
 GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
                            const std::vector<FingerTarget>& targets, const Eigen::VectorXd& q_fixed,
                            const Eigen::VectorXd* q_ref, double step, double orientation_bound,
-                           const ObjectConstraint* object)
+                           const ObjectConstraint* object, const PalmConstraint* palm)
     : model_(model),
       R_ref_(R_ref),
       R_(R_ref),
@@ -71,6 +71,19 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
     orientation_bound_ = orientation_bound;
     max_v_ = std::sin(0.5 * orientation_bound);
     q0_ = 7;
+  }
+  if (palm != nullptr && palm->region) {
+    region_ = true;
+    region_centre_ = 0.5 * (palm->region->lower + palm->region->upper);
+    region_inverse_half_ = (0.5 * (palm->region->upper - palm->region->lower)).cwiseInverse();
+    GRASP_CHECK_LOGIC(region_inverse_half_.allFinite() && (region_inverse_half_.array() > 0.0).all(),
+                      "palm region without extent");
+  }
+  if (palm != nullptr && palm->approach && orientation_bound > 0.0 && palm->cos_max_angle > -1.0) {
+    approach_ = true;
+    approach_direction_ = palm->direction;
+    approach_axis_L_ = palm->axis_L;
+    approach_cos_ = palm->cos_max_angle;
   }
   AssignVariables();
   if (object != nullptr && object->object != nullptr && !object->object->empty()) BuildObjectRows(*object);
@@ -181,6 +194,22 @@ void GraspProblem::BuildJacobianStructure() {
     jac_rows_.push_back(first_slack_row() + r);
     jac_cols_.push_back(sigma0_ + r);
   }
+  // The approach row: the rotation parameters and its slack; then the slack's bound row.
+  tail_jacobian_ = static_cast<int>(jac_rows_.size());
+  if (approach_) {
+    for (int c = 3; c < 6; ++c) {
+      jac_rows_.push_back(approach_row());
+      jac_cols_.push_back(c);
+    }
+    jac_rows_.push_back(approach_row());
+    jac_cols_.push_back(approach_slot());
+    jac_rows_.push_back(approach_slack_row());
+    jac_cols_.push_back(approach_slot());
+  }
+  for (int r = 0; r < num_region_rows(); ++r) {
+    jac_rows_.push_back(first_region_row() + r);
+    jac_cols_.push_back(r / 2);
+  }
 }
 
 // Hessian structure: pairs of active variables that move the same targeted finger; with a free
@@ -251,9 +280,20 @@ void GraspProblem::Pack(const PalmPoint& point, double* x) {
     x[6] = std::sqrt(std::max(0.0, max_v_ * max_v_ - v.squaredNorm()));
   }
   for (size_t i = 0; i < active_.size(); ++i) x[q0_ + i] = point.q[active_[i]];
+  if (region_) {
+    for (int a = 0; a < 3; ++a) {
+      const double half = 1.0 / region_inverse_half_[a];
+      x[a] = std::clamp(x[a], region_centre_[a] - kStartInside * half, region_centre_[a] + kStartInside * half);
+    }
+  }
   x[num_x() - 1] = point.t;
-  if (num_object_rows() == 0) return;
   for (int r = 0; r < num_object_rows(); ++r) x[sigma0_ + r] = kStartSlack;
+  if (approach_) {
+    x[approach_slot()] = kStartSlack;
+    Update(x);
+    x[approach_slot()] = std::max(kStartSlack, ApproachMargin());
+  }
+  if (num_object_rows() == 0) return;
   Update(x);
   EvaluateObject(x);
   for (int r = 0; r < num_object_rows(); ++r) {
@@ -344,6 +384,15 @@ void GraspProblem::Constraints(const double* x, double* g) {
     const double u = (x[q0_ + r / 2] - q_ref_[active_[r / 2]]) / step_;
     g[first_step_row() + r] = u;
     g[first_step_row() + r + 1] = -u;
+  }
+  if (approach_) {
+    g[approach_row()] = ApproachMargin() - x[approach_slot()];
+    g[approach_slack_row()] = 1.0 - x[approach_slot()];
+  }
+  for (int r = 0; r < num_region_rows(); r += 2) {
+    const double u = (x[r / 2] - region_centre_[r / 2]) * region_inverse_half_[r / 2];
+    g[first_region_row() + r] = u;
+    g[first_region_row() + r + 1] = -u;
   }
   if (num_object_rows() == 0) return;
   EvaluateObject(x);
@@ -467,6 +516,15 @@ void GraspProblem::JacobianValues(const double* x, double* values) {
     values[e++] = 1.0;
   }
   for (int r = 0; r < num_step_rows(); ++r) values[e++] = (r % 2 == 0 ? 1.0 : -1.0) / step_;
+  // The approach and region rows' entries, after the object rows' (as in the structure).
+  int a = tail_jacobian_;
+  if (approach_) {
+    const Eigen::Vector3d d_ref = R_ref_.transpose() * approach_direction_;
+    for (int i = 0; i < 3; ++i) values[a++] = d_ref.dot(RotationDerivative(v_, w_, i, approach_axis_L_));
+    values[a++] = -1.0;
+    values[a++] = -1.0;
+  }
+  for (int r = 0; r < num_region_rows(); ++r) values[a++] = (r % 2 == 0 ? 1.0 : -1.0) * region_inverse_half_[r / 2];
   if (num_object_rows() == 0) return;
   EvaluateObject(x);
   for (int r = 0; r < num_object_rows(); ++r) {
@@ -478,6 +536,10 @@ void GraspProblem::JacobianValues(const double* x, double* values) {
     values[e++] = -1.0;
   }
   for (int r = 0; r < num_object_rows(); ++r) values[e++] = -1.0;
+}
+
+double GraspProblem::ApproachMargin() const {
+  return approach_direction_.dot(R_ * approach_axis_L_) - approach_cos_;
 }
 
 void GraspProblem::HessianStructure(int* rows, int* cols) const {
@@ -521,6 +583,12 @@ void GraspProblem::HessianValues(const double* x, const double* lambda, double* 
     const double angle_term = 2.0 * lambda[3 * num_targets()] / (max_v_ * max_v_);
     for (int i = 0; i < 3; ++i) values[hess_index_(3 + i, 3 + i)] += angle_term;
     values[hess_index_(6, 6)] += angle_term;
+  }
+  if (approach_ && lambda[approach_row()] != 0.0) {  // λ dᵀ R_ref ∂²(Q(v) b_L)/∂v_i∂v_j
+    const Eigen::Vector3d d_ref = lambda[approach_row()] * (R_ref_.transpose() * approach_direction_);
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j <= i; ++j)
+        values[hess_index_(3 + i, 3 + j)] += d_ref.dot(RotationSecondDerivative(v_, w_, i, j, approach_axis_L_));
   }
   if (num_object_rows() > 0) AddObjectHessian(x, lambda, values);
 }

@@ -10,6 +10,11 @@
 //                                  ±(q_v − q_ref,v)/b ≤ 1
 //   object rows (with an object: 1 per link capsule and shape, collision.h), each with a slack σ_r
 //   in x (after q_a, before t):    (d_r(x) − radius_r − clearance)/ℓ − σ_r = 0,  1 − σ_r ≤ 1
+//   approach row (free orientation, PlanOptions::approach), with a slack σ_a after the object ones:
+//                                  dᵀ R(v) b_L − cos α − σ_a = 0,  1 − σ_a ≤ 1
+//   (d the cone's unit direction, b_L the palm's approach axis in L, α the cone's half-angle)
+//   region rows (PlanOptions::palm_region, 2 per axis):  ±(p_WL,a − c_a)/h_a ≤ 1
+//   (c the box's centre, h its half-size)
 //   where d_r is the signed distance of capsule r's checked centre line to shape r and ℓ the hand's
 //   characteristic length. The slack keeps every inequality row linear (the distance is not);
 //   d_r's gradient is exact (object.h: the envelope theorem), its second derivatives central
@@ -26,6 +31,7 @@
 // maximising t drives every joint inside when it can, and an infeasible start can recover.
 
 #include <Eigen/Core>
+#include <optional>
 #include <vector>
 
 #include "grasp/collision.h"
@@ -52,6 +58,15 @@ struct ObjectConstraint {
   std::vector<bool> contacting;
 };
 
+/// Where the palm may be (PlanOptions::palm_region, PlanOptions::approach), in the problem's terms.
+struct PalmConstraint {
+  std::optional<PalmRegion> region;
+  bool approach = false;
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();  ///< world, unit
+  Eigen::Vector3d axis_L = Eigen::Vector3d::UnitZ();     ///< the approach axis in L, unit
+  double cos_max_angle = -1.0;
+};
+
 class GraspProblem {
  public:
   /// With step > 0, every active variable stays within `step` of q_ref (size num_variables).
@@ -59,17 +74,23 @@ class GraspProblem {
   /// orientation is free within that angle of R_ref.
   GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref, const std::vector<FingerTarget>& targets,
                const Eigen::VectorXd& q_fixed, const Eigen::VectorXd* q_ref = nullptr, double step = 0.0,
-               double orientation_bound = 0.0, const ObjectConstraint* object = nullptr);
+               double orientation_bound = 0.0, const ObjectConstraint* object = nullptr,
+               const PalmConstraint* palm = nullptr);
 
   [[nodiscard]] bool free_orientation() const { return orientation_bound_ > 0.0; }
-  [[nodiscard]] int num_x() const { return sigma0_ + num_object_rows() + 1; }
-  /// Equality rows first: 3 per target, the angle row of a free orientation, the object rows.
+  [[nodiscard]] int num_x() const { return sigma0_ + num_object_rows() + num_approach_rows() + 1; }
+  /// Equality rows first: 3 per target, the angle row of a free orientation, the object rows, the
+  /// approach row.
   [[nodiscard]] int num_equalities() const {
-    return 3 * num_targets() + (free_orientation() ? 1 : 0) + num_object_rows();
+    return 3 * num_targets() + (free_orientation() ? 1 : 0) + num_object_rows() + num_approach_rows();
   }
   [[nodiscard]] int num_g() const {
-    return num_equalities() + 2 * static_cast<int>(dex_joints_.size()) + num_step_rows() + num_object_rows();
+    return num_equalities() + 2 * static_cast<int>(dex_joints_.size()) + num_step_rows() + num_object_rows() +
+           num_approach_rows() + num_region_rows();
   }
+  /// 1 with an approach cone and a free orientation (a fixed one cannot turn into it), else 0.
+  [[nodiscard]] int num_approach_rows() const { return approach_ ? 1 : 0; }
+  [[nodiscard]] int num_region_rows() const { return region_ ? 6 : 0; }
   /// One per link capsule and object shape (0 without an object).
   [[nodiscard]] int num_object_rows() const { return static_cast<int>(object_rows_.size()); }
   [[nodiscard]] int num_step_rows() const { return step_ > 0.0 ? 2 * static_cast<int>(active_.size()) : 0; }
@@ -86,7 +107,8 @@ class GraspProblem {
 
   /// A start's rotation parameter outside the bound is scaled back onto it; each object slack is
   /// the start's scaled clearance margin, at least kStartSlack (so a penetrating start begins
-  /// off its object rows, strictly inside their slack bounds).
+  /// off its object rows, strictly inside their slack bounds); likewise the approach slack; a palm
+  /// position outside the region is moved inside it (kStartInside of the half-size from the centre).
   void Pack(const PalmPoint& point, double* x);
   /// q gets every variable (fixed ones from q_fixed); rotation is 0 when the orientation is fixed.
   void Unpack(const double* x, PalmPoint& point) const;
@@ -110,6 +132,12 @@ class GraspProblem {
   int first_step_row() const { return num_equalities() + 2 * static_cast<int>(dex_joints_.size()); }
   int first_object_row() const { return 3 * num_targets() + (free_orientation() ? 1 : 0); }
   int first_slack_row() const { return first_step_row() + num_step_rows(); }
+  int approach_row() const { return first_object_row() + num_object_rows(); }
+  int approach_slack_row() const { return first_slack_row() + num_object_rows(); }
+  int approach_slot() const { return sigma0_ + num_object_rows(); }
+  int first_region_row() const { return approach_slack_row() + num_approach_rows(); }
+  /// dᵀ R(v) b_L − cos α (after Update).
+  [[nodiscard]] double ApproachMargin() const;
   void BuildObjectRows(const ObjectConstraint& object);
   /// Every object row's closest approach at x (after Update); only `rows` when given.
   void EvaluateObject(const double* x, const std::vector<int>* rows = nullptr);
@@ -161,6 +189,14 @@ class GraspProblem {
   Eigen::MatrixXd fd_hessian_;
   double step_ = 0.0;
   bool have_x_ = false;
+  bool approach_ = false;
+  int tail_jacobian_ = 0;  // the first Jacobian entry of the approach and region rows
+  Eigen::Vector3d approach_direction_ = Eigen::Vector3d::UnitZ();
+  Eigen::Vector3d approach_axis_L_ = Eigen::Vector3d::UnitZ();
+  double approach_cos_ = -1.0;
+  bool region_ = false;
+  Eigen::Vector3d region_centre_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d region_inverse_half_ = Eigen::Vector3d::Ones();
 };
 
 }  // namespace grasp

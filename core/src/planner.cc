@@ -168,6 +168,32 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
                       o.min_grasp_separation_orientation <= M_PI,
                   "options.min_grasp_separation.orientation: expected 0 to π rad, got "
                       << o.min_grasp_separation_orientation);
+  if (o.palm_region) {
+    const PalmRegion& r = *o.palm_region;
+    GRASP_CHECK_ARG(o.solver != Solver::kPenalty,
+                    "options.palm_region: needs an NLP solver (SOLVER_PENALTY, the paper's baseline, has no rows "
+                    "for it)");
+    GRASP_CHECK_ARG(r.lower.allFinite() && r.upper.allFinite() && Bounded(r.lower) && Bounded(r.upper),
+                    "options.palm_region: a corner not finite or more than " << kMaxCoordinate
+                                                                             << " m from the origin");
+    for (int a = 0; a < 3; ++a)
+      GRASP_CHECK_ARG(r.upper[a] - r.lower[a] >= kMinRegionSize,
+                      "options.palm_region: upper." << "xyz"[a] << " must exceed lower." << "xyz"[a] << " by at least "
+                                                    << kMinRegionSize << " m, got " << r.lower[a] << " to "
+                                                    << r.upper[a]);
+  }
+  if (o.approach) {
+    const ApproachCone& a = *o.approach;
+    GRASP_CHECK_ARG(o.solver != Solver::kPenalty,
+                    "options.approach: needs an NLP solver (SOLVER_PENALTY, the paper's baseline, keeps the "
+                    "orientation fixed and has no rows for it)");
+    GRASP_CHECK_ARG(a.direction.allFinite() && Bounded(a.direction) && a.direction.norm() > 1e-9,
+                    "options.approach.direction: expected a finite, non-zero vector");
+    GRASP_CHECK_ARG(a.palm_axis.allFinite() && Bounded(a.palm_axis) && a.palm_axis.norm() > 1e-9,
+                    "options.approach.palm_axis: expected a finite, non-zero vector");
+    GRASP_CHECK_ARG(std::isfinite(a.max_angle) && a.max_angle > 0.0 && a.max_angle <= M_PI,
+                    "options.approach.max_angle: expected more than 0 and at most π rad, got " << a.max_angle);
+  }
   ValidateObject(request.object);
 }
 
@@ -203,13 +229,25 @@ struct Candidate {
   std::optional<Backend> backend;  ///< the back end that found it
   /// With an object: the least link clearance minus the required one (m; +∞ without an object).
   double margin = std::numeric_limits<double>::infinity();
+  /// How far the palm origin is outside PlanOptions::palm_region (m) and its approach axis outside
+  /// PlanOptions::approach's cone (rad); 0 inside or without them.
+  double region_excess = 0.0;
+  double approach_excess = 0.0;
 
   [[nodiscard]] bool reached() const { return max_residual <= kContactTolerance; }
   [[nodiscard]] bool clear() const { return margin >= -kClearanceTolerance; }
-  /// On every contact first; then clear of the object; then the larger DXT (clear) or the
-  /// smaller penetration (not clear); off a contact, the smaller residual.
+  [[nodiscard]] bool inside() const {
+    return region_excess <= kRegionTolerance && approach_excess <= kRegionTolerance;
+  }
+  /// Inside the palm region and the approach cone first (an arm planner cannot use an answer
+  /// outside them); then on every contact; then clear of the object; then the larger DXT (clear)
+  /// or the smaller penetration (not clear); off a contact, the smaller residual; outside the
+  /// region or cone, the nearer.
   [[nodiscard]] bool BetterThan(const Candidate& o) const {
     if (!o.valid) return valid;
+    if (inside() != o.inside()) return inside();
+    if (!inside() && region_excess + approach_excess != o.region_excess + o.approach_excess)
+      return region_excess + approach_excess < o.region_excess + o.approach_excess;
     if (reached() != o.reached()) return reached();
     if (reached() && clear() != o.clear()) return clear();
     if (reached() && !clear()) return margin > o.margin + 1e-12;
@@ -218,8 +256,35 @@ struct Candidate {
   }
 };
 
-// Converged, on every contact and within limits.
-bool Good(const Candidate& c) { return c.valid && c.reached() && c.clear() && c.dexterity >= 0.0 && c.converged; }
+// Converged, on every contact, within limits and inside the palm region and approach cone.
+bool Good(const Candidate& c) {
+  return c.valid && c.reached() && c.clear() && c.inside() && c.dexterity >= 0.0 && c.converged;
+}
+
+// The approach cone's direction (unit, world) and the palm's approach axis in L (unit).
+Eigen::Vector3d ApproachDirection(const ApproachCone& cone) { return cone.direction.normalized(); }
+Eigen::Vector3d ApproachAxisL(const HandModel& model, const ApproachCone& cone) {
+  return model.X_LF().linear() * cone.palm_axis.normalized();
+}
+
+// The angle (rad) between the palm's approach axis at R_WL and the cone's direction.
+double ApproachAngle(const HandModel& model, const ApproachCone& cone, const Eigen::Matrix3d& R_WL) {
+  const double c = std::clamp(ApproachDirection(cone).dot(R_WL * ApproachAxisL(model, cone)), -1.0, 1.0);
+  return std::acos(c);
+}
+
+// How far the palm origin p lies outside the box (m, the largest per axis; 0 inside).
+double RegionExcess(const PalmRegion& region, const Eigen::Vector3d& p) {
+  return std::max(0.0, std::max((region.lower - p).maxCoeff(), (p - region.upper).maxCoeff()));
+}
+
+// The palm pose's region and approach excesses (PlanOptions::palm_region, approach).
+void CheckPalm(const HandModel& model, const PlanOptions& options, Candidate& c) {
+  c.region_excess = options.palm_region ? RegionExcess(*options.palm_region, c.p_WL) : 0.0;
+  c.approach_excess =
+      options.approach ? std::max(0.0, ApproachAngle(model, *options.approach, c.R_WL) - options.approach->max_angle)
+                       : 0.0;
+}
 
 // Which fingers of the model the targets name.
 std::vector<bool> ContactingFingers(const HandModel& model, const std::vector<FingerTarget>& targets) {
@@ -343,6 +408,26 @@ struct SearchSpec {
   bool alternatives = false;  // collect every Good answer (PlanOptions::max_grasps > 1)
 };
 
+PalmConstraint MakePalmConstraint(const HandModel& model, const PlanOptions& options) {
+  PalmConstraint c;
+  c.region = options.palm_region;
+  if (options.approach && options.approach->max_angle < M_PI) {
+    c.approach = true;
+    c.direction = ApproachDirection(*options.approach);
+    c.axis_L = ApproachAxisL(model, *options.approach);
+    c.cos_max_angle = std::cos(options.approach->max_angle);
+  }
+  return c;
+}
+
+// p moved into the region (the start's palm: inside, its IK reaches from there).
+void ClampIntoRegion(const PlanOptions& options, Eigen::Vector3d& p) {
+  if (!options.palm_region) return;
+  const Eigen::Vector3d centre = 0.5 * (options.palm_region->lower + options.palm_region->upper);
+  const Eigen::Vector3d half = 0.9 * 0.5 * (options.palm_region->upper - options.palm_region->lower);
+  p = p.cwiseMax(centre - half).cwiseMin(centre + half);
+}
+
 class MultiStartSearch {
  public:
   MultiStartSearch(const SearchSpec& spec, SolveStats& stats)
@@ -355,12 +440,16 @@ class MultiStartSearch {
         q_ref_(StepReference(spec.options)),
         fit_(!penalty_ && FixesPosture(model_, spec.targets, !penalty_ && spec.orientation_bound > 0.0)),
         object_constraint_{spec.object.object, spec.object.clearance, ContactingFingers(model_, spec.targets)},
+        palm_constraint_(MakePalmConstraint(model_, spec.options)),
         problem_(model_, spec.X_WL_start.linear(), spec.targets, model_.MidRangeVariables(), q_ref_,
                  q_ref_ != nullptr ? spec.options.max_joint_step : 0.0,
                  !penalty_ && spec.orientation_bound > 0.0 && !fit_ ? spec.orientation_bound : 0.0,
                  // The NLP back ends keep the links out of the object; the contact fit has no freedom
                  // left to, and the penalty baseline stays the paper's (object-blind).
-                 !penalty_ && !fit_ && spec.keep_out ? &object_constraint_ : nullptr),
+                 !penalty_ && !fit_ && spec.keep_out ? &object_constraint_ : nullptr,
+                 // The palm region and approach cone: rows of the NLP back ends (the contact fit is
+                 // checked against them, not constrained).
+                 !penalty_ && !fit_ ? &palm_constraint_ : nullptr),
         used_(UsedVariables(model_, spec.targets)),
         sigma_(0.25 * model_.characteristic_length()),
         backend_(fit_ ? Backend::kContactFit : spec.backend),
@@ -406,6 +495,10 @@ class MultiStartSearch {
           if (used_[v] && lo_[v] <= hi_[v]) seed[v] = lo_[v] + (hi_[v] - lo_[v]) * random_.Uniform();
       }
       start.p_WL = X_WL.translation();
+      if (!penalty_) {
+        ClampIntoRegion(spec_.options, start.p_WL);
+        X_WL.translation() = start.p_WL;
+      }
       if (!start_solver_) start_solver_.emplace(model_, spec_.targets);
       start.q = start_solver_->Solve(X_WL, seed, start_ik_).q;
     }
@@ -430,6 +523,7 @@ class MultiStartSearch {
     const Eigen::Matrix3d R_WL = problem_.Orientation(problem_.WithinBound(outcome.x.rotation));
     Candidate c =
         Evaluate(model_, R_WL, spec_.targets, outcome, spec_.object, q_ref_, spec_.options.max_joint_step);
+    CheckPalm(model_, spec_.options, c);
     c.backend = backend_;
     if (spec_.alternatives && Good(c)) out_.good.push_back(c);
     if (!alternative_only && c.BetterThan(out_.best)) out_.best = c;
@@ -557,6 +651,7 @@ class MultiStartSearch {
   const Eigen::VectorXd* q_ref_;  // the step bound's reference (streams), or null
   const bool fit_;
   const ObjectConstraint object_constraint_;
+  const PalmConstraint palm_constraint_;
   GraspProblem problem_;
   const std::vector<bool> used_;
   const double sigma_;
@@ -766,6 +861,7 @@ Candidate StayAtStart(const PlanContext& p) {
     R_start = RotationFromParameter(
         R_WL, ClampRotationParameter(RotationParameter(R_WL, *p.options.warm_start->R_WL), p.bound));
   Candidate best = Evaluate(p.model, R_start, p.targets, from_start, p.object, q_ref, p.options.max_joint_step);
+  CheckPalm(p.model, p.options, best);
   best.converged = false;
   best.termination = Termination::kSolverFailure;  // unless the search was cut short
   return best;
@@ -817,11 +913,17 @@ void AssembleAnswer(const PlanContext& p, const Candidate& best, Termination sto
                                                           : best.termination;
   const bool all_reached = AllReached(result);
   const bool within_limits = WithinLimits(model, result.theta);
+  Candidate at_answer;
+  at_answer.p_WL = best.p_WL;
+  at_answer.R_WL = best.R_WL;
+  CheckPalm(model, p.options, at_answer);
+  const bool inside = at_answer.inside();
   const bool cut_short =
       result.termination == Termination::kTimeBudget || result.termination == Termination::kCancelled;
   if (cut_short) {  // no statement about the problem: the search did not end
-    result.status = all_reached && within_limits && clear ? PlanStatus::kFeasible : PlanStatus::kIncomplete;
-  } else if (!all_reached) {
+    result.status =
+        all_reached && within_limits && clear && inside ? PlanStatus::kFeasible : PlanStatus::kIncomplete;
+  } else if (!all_reached || !inside) {  // outside the region or cone: unreachable from where it may be
     result.status = PlanStatus::kUnreachable;
   } else if (!clear) {
     result.status = PlanStatus::kColliding;
@@ -921,6 +1023,29 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
     }
   }
   if (p.free) msg << "; palm turned " << result.orientation_change << " rad from the human palm";
+  const PlanOptions& o = p.options;
+  if (o.palm_region) {
+    const double excess = RegionExcess(*o.palm_region, result.X_WL.translation());
+    const Eigen::IOFormat row(Eigen::StreamPrecision, Eigen::DontAlignCols, ", ", ", ", "", "", "(", ")");
+    if (excess > kRegionTolerance) {
+      msg << "; palm origin " << excess << " m outside options.palm_region";
+    } else if (result.status == PlanStatus::kUnreachable) {
+      msg << "; not reachable with the palm origin inside options.palm_region";
+    } else {
+      msg << "; palm origin inside options.palm_region";
+    }
+    msg << " " << o.palm_region->lower.format(row) << " to " << o.palm_region->upper.format(row);
+  }
+  if (o.approach) {
+    const double angle = ApproachAngle(model, *o.approach, result.X_WL.linear());
+    msg << "; approach axis " << angle << " rad from options.approach.direction (max_angle " << o.approach->max_angle
+        << ")";
+    if (angle - o.approach->max_angle > kRegionTolerance) {
+      msg << ": outside the cone" << (p.free ? "" : " (the orientation is fixed at the human palm's)");
+    } else if (result.status == PlanStatus::kUnreachable) {
+      msg << ": not reachable with the approach axis inside the cone";
+    }
+  }
   msg << "; " << result.stats.starts << " start(s), " << result.stats.iterations << " iterations";
   if (p.options.max_grasps > 1) msg << ", " << result.alternatives.size() << " alternative grasp(s)";
   if (result.termination == Termination::kSolverFailure) {

@@ -48,8 +48,9 @@ HandModelPtr CoupledHand() {
 // orientation_bound > 0: the free orientation's rotation parameters v (|v| < 0.6 < 1) and slack u too.
 // With `object`, the object rows too (every finger targeted, so each distal capsule has its exempt
 // tip end): their Jacobian is the envelope theorem's, their Hessian a difference of it.
+// With `palm`, the region rows and (free orientation only) the approach row and its slack too.
 void CheckProblem(const HandModel& hand, std::mt19937_64& rng, double orientation_bound = 0.0,
-                  const GraspObject* object = nullptr) {
+                  const GraspObject* object = nullptr, const PalmConstraint* palm = nullptr) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::vector<FingerTarget> targets;
   for (int f = 0; f < static_cast<int>(hand.fingers().size()); ++f)
@@ -57,13 +58,16 @@ void CheckProblem(const HandModel& hand, std::mt19937_64& rng, double orientatio
   const Eigen::Matrix3d R = testing::RandomRotation(rng);
   ObjectConstraint constraint{object, 0.002, std::vector<bool>(hand.fingers().size(), true)};
   GraspProblem problem(hand, R, targets, hand.MidRangeVariables(), nullptr, 0.0, orientation_bound,
-                       object != nullptr ? &constraint : nullptr);
+                       object != nullptr ? &constraint : nullptr, palm);
   const int n = problem.num_x(), m = problem.num_g();
   ASSERT_EQ(problem.free_orientation(), orientation_bound > 0.0);
   const int capsules = static_cast<int>(LinkCapsules(hand).size());
   ASSERT_EQ(problem.num_object_rows(), object != nullptr ? capsules * static_cast<int>(object->shapes.size()) : 0);
+  const int approach_rows = palm != nullptr && palm->approach && orientation_bound > 0.0 ? 1 : 0;
+  ASSERT_EQ(problem.num_approach_rows(), approach_rows);
+  ASSERT_EQ(problem.num_region_rows(), palm != nullptr && palm->region ? 6 : 0);
   ASSERT_EQ(problem.num_equalities(),
-            3 * problem.num_targets() + (orientation_bound > 0.0 ? 1 : 0) + problem.num_object_rows());
+            3 * problem.num_targets() + (orientation_bound > 0.0 ? 1 : 0) + problem.num_object_rows() + approach_rows);
 
   std::vector<int> jr(problem.nnz_jacobian()), jc(problem.nnz_jacobian());
   problem.JacobianStructure(jr.data(), jc.data());
@@ -154,6 +158,26 @@ TEST(GraspProblem, ObjectRowDerivativesMatchCentralDifferences) {
   for (const double bound : {0.0, 0.7}) {
     CheckProblem(*MakeBh3Hand(), rng, bound, &object);
     CheckProblem(*CoupledHand(), rng, bound, &object);
+  }
+}
+
+// The palm region's six linear rows and the approach cone's row with its slack (a free orientation
+// only: a fixed one has no row), with and without an object, on bh3 and the coupled hand.
+TEST(GraspProblem, PalmRegionAndApproachRowDerivativesMatchCentralDifferences) {
+  std::mt19937_64 rng(19);
+  GraspObject object;
+  object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.1, -0.2, 0.3), 0.15));
+  PalmConstraint palm;
+  palm.region = PalmRegion{Eigen::Vector3d(-0.3, -0.1, 0.05), Eigen::Vector3d(0.2, 0.4, 0.07)};
+  palm.approach = true;
+  palm.direction = Eigen::Vector3d(0.3, -0.5, 0.8).normalized();
+  palm.axis_L = Eigen::Vector3d(-0.2, 0.9, 0.4).normalized();
+  palm.cos_max_angle = std::cos(0.4);
+  for (const double bound : {0.0, 0.7}) {
+    for (const GraspObject* o : std::vector<const GraspObject*>{nullptr, &object}) {
+      CheckProblem(*MakeBh3Hand(), rng, bound, o, &palm);
+      CheckProblem(*CoupledHand(), rng, bound, o, &palm);
+    }
   }
 }
 

@@ -64,6 +64,29 @@ enum class Orientation {
 /// about the human orientation is singular at π.
 inline constexpr double kMaxOrientationChange = 3.0;
 
+/// PlanOptions::palm_region: an axis-aligned box in world the palm link origin (PlanResult::X_WL's
+/// translation) must lie in, lower < upper on every axis (m).
+struct PalmRegion {
+  Eigen::Vector3d lower = Eigen::Vector3d::Zero();
+  Eigen::Vector3d upper = Eigen::Vector3d::Zero();
+};
+
+/// PlanOptions::approach: the palm's approach axis — `palm_axis` in the paper's palm frame F
+/// (HandModel::X_LF; by default F's +z, the palm normal on the palmar side, the way the open palm
+/// moves towards the object) — turned into world by the answer's orientation must lie within
+/// `max_angle` (rad, 0 < max_angle ≤ π) of `direction` (world; any length but 0, normalised).
+struct ApproachCone {
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
+  double max_angle = 0.0;
+  Eigen::Vector3d palm_axis = Eigen::Vector3d::UnitZ();
+};
+
+/// A palm origin this far (m) outside PlanOptions::palm_region, or an approach axis this far (rad)
+/// outside PlanOptions::approach's cone, still counts as inside (the solvers' tolerance).
+inline constexpr double kRegionTolerance = 1e-6;
+/// The least extent (m) of PlanOptions::palm_region on each axis.
+inline constexpr double kMinRegionSize = 1e-4;
+
 /// The most PlanOptions::num_starts accepted (graspd's --max-starts may only lower it).
 inline constexpr int kMaxStarts = 1000;
 /// The smallest PlanOptions::max_joint_step accepted (rad or m): finer than any joint encoder.
@@ -108,6 +131,16 @@ struct PlanOptions {
   /// apart (m) or their palm orientations at least min_grasp_separation_orientation (rad).
   double min_grasp_separation_position = kDefaultGraspSeparationPosition;
   double min_grasp_separation_orientation = kDefaultGraspSeparationOrientation;
+
+  /// Where the palm may be, for an arm that reaches only part of the space: the palm link origin
+  /// within a box (world) and the palm's approach axis within a cone (the approach constrains the
+  /// orientation, so it acts through Orientation::kFree; with the orientation fixed the human
+  /// palm's axis must already lie in it). Rows of the NLP on every back end but the penalty
+  /// baseline (std::invalid_argument there). Contacts that cannot be reached from inside answer
+  /// UNREACHABLE, the message naming the region or the cone; so does an answer outside them (the
+  /// contact fit, which has no freedom left, is checked, not constrained).
+  std::optional<PalmRegion> palm_region;
+  std::optional<ApproachCone> approach;
 
   /// The pre-grasp of every OPTIMAL or FEASIBLE grasp (pre_grasp.h): each fingertip this far back
   /// from its contact (m, 0 = none, at most kMaxPreGraspDistance).
