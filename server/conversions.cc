@@ -119,6 +119,15 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
     out.options.min_grasp_separation_position = o.min_grasp_separation().position();
   if (o.min_grasp_separation().has_orientation())
     out.options.min_grasp_separation_orientation = o.min_grasp_separation().orientation();
+  if (o.has_palm_region())
+    out.options.palm_region = PalmRegion{FromProto(o.palm_region().lower()), FromProto(o.palm_region().upper())};
+  if (o.has_approach()) {
+    ApproachCone cone;
+    cone.direction = FromProto(o.approach().direction());
+    cone.max_angle = o.approach().max_angle();
+    if (o.approach().has_palm_axis()) cone.palm_axis = FromProto(o.approach().palm_axis());
+    out.options.approach = cone;
+  }
   if (o.has_warm_start()) {
     WarmStart warm;
     warm.p_WL = FromProto(o.warm_start().palm_pose().position());

@@ -343,6 +343,41 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
   if (o.object_clearance() < 0.0 || o.object_clearance() > kMaxObjectClearance)
     return Invalid("options.object_clearance", "expected 0 to " + std::to_string(kMaxObjectClearance) +
                                                    " m, got " + std::to_string(o.object_clearance()));
+  if (o.has_palm_region()) {
+    const v1::PalmRegion& r = o.palm_region();
+    if (o.solver() == v1::SOLVER_PENALTY)
+      return Invalid("options.palm_region", "needs an NLP solver: SOLVER_PENALTY (the paper's baseline) has no rows for it");
+    if (!r.has_lower()) return Invalid("options.palm_region.lower", "missing");
+    if (!r.has_upper()) return Invalid("options.palm_region.upper", "missing");
+    GRASP_RETURN_IF_ERROR(CheckVector(r.lower(), "options.palm_region.lower"));
+    GRASP_RETURN_IF_ERROR(CheckVector(r.upper(), "options.palm_region.upper"));
+    const double lower[3] = {r.lower().x(), r.lower().y(), r.lower().z()};
+    const double upper[3] = {r.upper().x(), r.upper().y(), r.upper().z()};
+    for (int a = 0; a < 3; ++a) {
+      if (!(upper[a] - lower[a] >= kMinRegionSize))
+        return Invalid(std::string("options.palm_region.upper.") + "xyz"[a],
+                       "must exceed lower." + std::string(1, "xyz"[a]) + " by at least " +
+                           std::to_string(kMinRegionSize) + " m, got " + std::to_string(lower[a]) + " to " +
+                           std::to_string(upper[a]));
+    }
+  }
+  if (o.has_approach()) {
+    const v1::ApproachCone& a = o.approach();
+    if (o.solver() == v1::SOLVER_PENALTY)
+      return Invalid("options.approach", "needs an NLP solver: SOLVER_PENALTY (the paper's baseline) keeps the "
+                                         "orientation fixed and has no rows for it");
+    GRASP_RETURN_IF_ERROR(CheckVector(a.direction(), "options.approach.direction"));
+    const auto zero = [](const v1::Vector3& v) { return std::hypot(v.x(), v.y(), v.z()) <= 1e-9; };
+    if (zero(a.direction())) return Invalid("options.approach.direction", "expected a non-zero vector");
+    GRASP_RETURN_IF_ERROR(CheckFinite(a.max_angle(), "options.approach.max_angle"));
+    if (!(a.max_angle() > 0.0 && a.max_angle() <= M_PI))
+      return Invalid("options.approach.max_angle",
+                     "expected more than 0 and at most pi rad, got " + std::to_string(a.max_angle()));
+    if (a.has_palm_axis()) {
+      GRASP_RETURN_IF_ERROR(CheckVector(a.palm_axis(), "options.approach.palm_axis"));
+      if (zero(a.palm_axis())) return Invalid("options.approach.palm_axis", "expected a non-zero vector");
+    }
+  }
   GRASP_RETURN_IF_ERROR(ValidateObject(request.object(), "object"));
   return grpc::Status::OK;
 }

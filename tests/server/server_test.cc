@@ -585,6 +585,50 @@ TEST_F(Service, EveryValidationRule) {
       {"grasp separation: 4 rad",
        [](auto& r) { r.mutable_options()->mutable_min_grasp_separation()->set_orientation(4.0); },
        StatusCode::INVALID_ARGUMENT, "options.min_grasp_separation.orientation: expected 0 to pi rad"},
+      {"palm region with the penalty baseline",
+       [](auto& r) {
+         r.mutable_options()->set_solver(v1::SOLVER_PENALTY);
+         r.mutable_options()->mutable_palm_region()->mutable_lower()->set_x(-1);
+         r.mutable_options()->mutable_palm_region()->mutable_upper()->set_x(1);
+       },
+       StatusCode::INVALID_ARGUMENT, "options.palm_region: needs an NLP solver: SOLVER_PENALTY"},
+      {"palm region without upper",
+       [](auto& r) { r.mutable_options()->mutable_palm_region()->mutable_lower(); },
+       StatusCode::INVALID_ARGUMENT, "options.palm_region.upper: missing"},
+      {"palm region empty on y",
+       [](auto& r) {
+         auto* region = r.mutable_options()->mutable_palm_region();
+         region->mutable_lower()->set_x(-1);
+         region->mutable_upper()->set_x(1);
+         region->mutable_upper()->set_z(1);
+       },
+       StatusCode::INVALID_ARGUMENT, "options.palm_region.upper.y: must exceed lower.y by at least"},
+      {"palm region corner not finite",
+       [](auto& r) {
+         r.mutable_options()->mutable_palm_region()->mutable_lower()->set_z(NAN);
+         r.mutable_options()->mutable_palm_region()->mutable_upper();
+       },
+       StatusCode::INVALID_ARGUMENT, "options.palm_region.lower.z: not finite"},
+      {"approach with the penalty baseline",
+       [](auto& r) {
+         r.mutable_options()->set_solver(v1::SOLVER_PENALTY);
+         r.mutable_options()->mutable_approach()->mutable_direction()->set_z(1);
+         r.mutable_options()->mutable_approach()->set_max_angle(0.5);
+       },
+       StatusCode::INVALID_ARGUMENT, "options.approach: needs an NLP solver: SOLVER_PENALTY"},
+      {"approach direction zero",
+       [](auto& r) { r.mutable_options()->mutable_approach()->set_max_angle(0.5); },
+       StatusCode::INVALID_ARGUMENT, "options.approach.direction: expected a non-zero vector"},
+      {"approach max_angle zero",
+       [](auto& r) { r.mutable_options()->mutable_approach()->mutable_direction()->set_z(1); },
+       StatusCode::INVALID_ARGUMENT, "options.approach.max_angle: expected more than 0 and at most pi rad"},
+      {"approach palm axis zero",
+       [](auto& r) {
+         r.mutable_options()->mutable_approach()->mutable_direction()->set_z(1);
+         r.mutable_options()->mutable_approach()->set_max_angle(0.5);
+         r.mutable_options()->mutable_approach()->mutable_palm_axis();
+       },
+       StatusCode::INVALID_ARGUMENT, "options.approach.palm_axis: expected a non-zero vector"},
   };
   for (const Rule& rule : rules) {
     v1::PlanGraspRequest request = PaperRequest();
@@ -619,6 +663,50 @@ TEST_F(Service, EveryValidationRule) {
   }
   ExpectHealthy(*client_);  // nothing of that hurt the server
   EXPECT_TRUE(server_->Alive());
+}
+
+// options.palm_region over the wire: a 20 mm box 15 mm beside the paper scenario's answer (so it
+// excludes it) gives an OPTIMAL answer inside the box, on the contacts; a box 0.5 m away answers
+// UNREACHABLE naming the region; the server stays healthy.
+TEST_F(Service, PalmRegionOverTheWire) {
+  v1::PlanGraspResponse today;
+  ASSERT_TRUE(client_->PlanGrasp(PaperRequest(), &today).ok());
+  ASSERT_EQ(today.status(), v1::PLAN_STATUS_OPTIMAL);
+  const auto& p = today.palm_pose().position();
+  const auto box = [&](double dx, double dz, v1::PlanGraspRequest& r) {
+    auto* region = r.mutable_options()->mutable_palm_region();
+    region->mutable_lower()->set_x(p.x() + dx - 0.01);
+    region->mutable_lower()->set_y(p.y() - 0.01);
+    region->mutable_lower()->set_z(p.z() + dz - 0.01);
+    region->mutable_upper()->set_x(p.x() + dx + 0.01);
+    region->mutable_upper()->set_y(p.y() + 0.01);
+    region->mutable_upper()->set_z(p.z() + dz + 0.01);
+  };
+  v1::PlanGraspRequest beside = PaperRequest();
+  box(0.015, 0.0, beside);
+  v1::PlanGraspResponse inside;
+  ASSERT_TRUE(client_->PlanGrasp(beside, &inside).ok());
+  EXPECT_EQ(inside.status(), v1::PLAN_STATUS_OPTIMAL) << inside.message();
+  ExpectOnContacts(beside, inside);
+  const auto& q = inside.palm_pose().position();
+  const auto& lo = beside.options().palm_region().lower();
+  const auto& hi = beside.options().palm_region().upper();
+  EXPECT_GE(q.x(), lo.x() - kRegionTolerance);
+  EXPECT_LE(q.x(), hi.x() + kRegionTolerance);
+  EXPECT_GE(q.y(), lo.y() - kRegionTolerance);
+  EXPECT_LE(q.y(), hi.y() + kRegionTolerance);
+  EXPECT_GE(q.z(), lo.z() - kRegionTolerance);
+  EXPECT_LE(q.z(), hi.z() + kRegionTolerance);
+  EXPECT_LT(inside.dexterity(), today.dexterity()) << "the box excludes the unconstrained optimum";
+  EXPECT_NE(inside.message().find("inside options.palm_region"), std::string::npos) << inside.message();
+
+  v1::PlanGraspRequest away = PaperRequest();
+  box(0.0, 0.5, away);
+  v1::PlanGraspResponse unreachable;
+  ASSERT_TRUE(client_->PlanGrasp(away, &unreachable).ok());
+  EXPECT_EQ(unreachable.status(), v1::PLAN_STATUS_UNREACHABLE) << unreachable.message();
+  EXPECT_NE(unreachable.message().find("options.palm_region"), std::string::npos) << unreachable.message();
+  ExpectHealthy(*client_);
 }
 
 // options.max_grasps over the wire: the first of seeded random bh3 cases (the orientation free
