@@ -12,8 +12,14 @@ target_include_directories(grasp_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(grasp_render PUBLIC grasp::core grasp::proto PRIVATE grasp::server)
 grasp_target_warnings(grasp_render)
 
+# graspctl plan --format moveit: responses as moveit_msgs/msg/Grasp YAML (the proto alone).
+add_library(grasp_moveit STATIC moveit.cc)
+target_include_directories(grasp_moveit PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(grasp_moveit PUBLIC grasp::proto)
+grasp_target_warnings(grasp_moveit)
+
 add_executable(graspctl graspctl.cc)
-target_link_libraries(graspctl PRIVATE grasp::client grasp_render CLI11::CLI11)
+target_link_libraries(graspctl PRIVATE grasp::client grasp_render grasp_moveit grasp::server CLI11::CLI11)
 grasp_target_warnings(graspctl)
 
 add_executable(graspbench graspbench.cc)

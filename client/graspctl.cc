@@ -15,7 +15,9 @@
 #include <thread>
 #include <vector>
 
+#include "conversions.h"
 #include "grasp_client.h"
+#include "moveit.h"
 #include "render.h"
 
 namespace {
@@ -346,6 +348,22 @@ int main(int argc, char** argv) {
   std::string plan_file, evaluate_file;
   CLI::App* plan = app.add_subcommand("plan", "PlanGrasp: plan the request in FILE");
   plan->add_option("FILE", plan_file, "a PlanGraspRequest in proto3 JSON, or -")->required();
+  std::string plan_format = "json";
+  grasp::client::MoveItOptions moveit;
+  plan->add_option("--format", plan_format,
+                   "json: the PlanGraspResponse in proto3 JSON; moveit: its grasps (the answer when OPTIMAL or "
+                   "FEASIBLE, then its alternatives) as a ROS 2 YAML list of moveit_msgs/msg/Grasp")
+      ->check(CLI::IsMember({"json", "moveit"}))
+      ->capture_default_str();
+  plan->add_option("--frame-id", moveit.frame_id,
+                   "moveit: header.frame_id of grasp_pose, the postures and the approach and retreat (the frame "
+                   "the request's coordinates are in)")
+      ->capture_default_str();
+  plan->add_option("--posture-time", moveit.posture_time, "moveit: time_from_start of each posture's point, seconds")
+      ->check(CLI::Range(0.0, 3600.0))
+      ->capture_default_str();
+  plan->add_option("--touch-object", moveit.allowed_touch_objects,
+                   "moveit: a collision object the hand may touch (allowed_touch_objects; repeatable)");
   CLI::App* evaluate = app.add_subcommand("evaluate", "EvaluateDexterity: evaluate the request in FILE");
   evaluate->add_option("FILE", evaluate_file, "an EvaluateDexterityRequest in proto3 JSON, or -")->required();
   CLI::App* hands = app.add_subcommand("hands", "ListHands: the hands the server knows");
@@ -414,8 +432,45 @@ int main(int argc, char** argv) {
     v1::PlanGraspResponse response;
     const grpc::Status status = client.PlanGrasp(request, &response, options);
     if (!status.ok()) return RpcError(status);
-    Print(response);
-    return response.status() == v1::PLAN_STATUS_OPTIMAL ? kOk : kNotOptimal;
+    const int code = response.status() == v1::PLAN_STATUS_OPTIMAL ? kOk : kNotOptimal;
+    if (plan_format == "json") {
+      Print(response);
+      return code;
+    }
+    // The hand as ListHands describes it (which joints are coupled): graspd's own for a hand_id,
+    // resolved here as graspd does for an inline description.
+    v1::HandInfo hand;
+    if (request.hand().has_description()) {
+      grasp::HandModelPtr model;
+      std::string error;
+      if (!grasp::client::ResolveHand(request, "", &model, &error)) {
+        std::cerr << "graspctl: plan: " << error << "\n";
+        return kUsage;
+      }
+      grasp::server::HandInfoToProto(*model, "inline", &hand);
+    } else {
+      v1::ListHandsResponse listed_hands;
+      const grpc::Status listed = client.ListHands(&listed_hands, options);
+      if (!listed.ok()) return RpcError(listed);
+      const auto& known = listed_hands.hands();
+      const auto found = std::find_if(known.begin(), known.end(),
+                                      [&](const v1::HandInfo& h) { return h.id() == request.hand().hand_id(); });
+      if (found == known.end()) {
+        std::cerr << "graspctl: plan: ListHands has no hand '" << request.hand().hand_id() << "'\n";
+        return kRpcError;
+      }
+      hand = *found;
+    }
+    std::string yaml, error;
+    if (!grasp::client::MoveItGraspsYaml(request, response, hand, moveit, &yaml, &error)) {
+      std::cerr << "graspctl: plan: the response does not fit hand '" << hand.id() << "': " << error << "\n";
+      return kRpcError;
+    }
+    std::cout << "# moveit_msgs/msg/Grasp[] from graspd: hand '" << hand.id() << "', "
+              << v1::PlanStatus_Name(response.status()) << ", " << response.alternatives_size()
+              << " alternative(s)\n"
+              << yaml;
+    return code;
   }
   if (*evaluate) {
     v1::EvaluateDexterityRequest request;

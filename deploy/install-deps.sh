@@ -22,7 +22,7 @@ packages=(
   python3-grpcio python3-protobuf  # the independent Python client of the integration tests
   python3-h2                       # HTTP/2 frames (hyperframe, hpack) written by hand: the hostile-client suite
   openssl                          # certificates made at test time for the TLS tests
-  python3-yaml                     # the Kubernetes manifest test reads kubectl kustomize's output
+  python3-yaml                     # YAML read back: kubectl kustomize's output (manifest test), graspctl's MoveIt grasps
   libssl-dev                       # SHA-256 of inline hand descriptions (libcrypto, already under gRPC)
   librsvg2-bin                     # rsvg-convert: graspctl render --png (and the test of it)
   liborocos-kdl-dev                # KDL: the reference IK of one benchmark (graspplan_ik_bench) only

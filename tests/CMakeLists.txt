@@ -100,6 +100,15 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
     set_tests_properties(hostile_clients PROPERTIES ENVIRONMENT GRASP_HOSTILE_NO_MEMORY_CHECKS=1)
   endif()
 
+  # graspctl plan --format moveit (server/moveit_test.py): the ROS 2 YAML of moveit_msgs/msg/Grasp
+  # read back with PyYAML (python3-yaml) and compared with the JSON response, on bh3, the Barrett
+  # hand's manifest (coupled joints) and an inline description.
+  add_test(NAME moveit_yaml
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/moveit_test.py
+            $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl> ${CMAKE_CURRENT_SOURCE_DIR}/data/hands
+            ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json)
+  set_tests_properties(moveit_yaml PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
+
   # graspctl render on a real answer (server/render_test.py): the paper scenario's picture, bad
   # inputs, and the PNG (rsvg-convert, from librsvg2-bin, which deploy/install-deps.sh installs;
   # skipped without it or chromium).
