@@ -386,6 +386,72 @@ TEST_P(RealHand, PreGraspFingertipsStandBackFromTheirContacts) {
   }
 }
 
+// PlanOptions::palm_region on the real hands: a box around the random case's own palm (which
+// reaches every contact within limits at the human palm's orientation) that excludes today's
+// answer; every NLP back end answers inside it, and each OPTIMAL answer is on its contacts by
+// forward kinematics and within limits.
+TEST_P(RealHand, PalmRegionExcludingTodaysAnswerOnEveryNlpBackEnd) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  std::mt19937_64 rng(4100 + std::hash<std::string>{}(GetParam()) % 1000);
+  const int cases = testing::kSanitized ? 1 : 3;
+  int tried = 0, optimal = 0, answers = 0;
+  for (int i = 0; i < 6 * cases && tried < cases; ++i) {
+    const testing::RandomCase c = testing::MakeRandomCase(*model, rng, 0.03);
+    const PlanResult today = PlanGrasp(*model, c.request);
+    const Eigen::Vector3d gap = today.X_WL.translation() - c.X_WL.translation();
+    if (today.status != PlanStatus::kOptimal || gap.cwiseAbs().maxCoeff() < 0.004) continue;
+    ++tried;
+    const double half = std::min(0.5 * gap.cwiseAbs().maxCoeff(), 0.02);
+    const PalmRegion region{c.X_WL.translation() - Eigen::Vector3d::Constant(half),
+                            c.X_WL.translation() + Eigen::Vector3d::Constant(half)};
+    for (const Solver solver : {Solver::kAuto, Solver::kIpopt, Solver::kSlsqp, Solver::kInteriorPoint}) {
+      const std::string where = std::string(GetParam()) + " case " + std::to_string(i) + " " + std::string(ToString(solver));
+      PlanRequest request = c.request;
+      request.options.solver = solver;
+      request.options.palm_region = region;
+      const PlanResult r = PlanGrasp(*model, request);
+      ++answers;
+      const Eigen::Vector3d p = r.X_WL.translation();
+      EXPECT_TRUE(((p - region.lower).array() >= -kRegionTolerance).all() &&
+                  ((region.upper - p).array() >= -kRegionTolerance).all())
+          << where << ": " << p.transpose() << "; " << r.message;
+      EXPECT_NE(r.status, PlanStatus::kUnreachable) << where << ": " << r.message;
+      if (r.status != PlanStatus::kOptimal) {
+        std::printf("[ palm region ] %s: %s\n", where.c_str(), r.message.c_str());
+        continue;
+      }
+      ++optimal;
+      for (const ContactPoint& contact : request.contacts) {
+        const int f = model->FindFinger(contact.finger);
+        EXPECT_LE((r.X_WL * FingertipPosition(*model, f, r.theta) - contact.p_WC).norm(), kContactTolerance) << where;
+      }
+      EXPECT_TRUE(WithinLimits(*model, r.theta)) << where;
+    }
+  }
+  std::printf("[ palm region ] %s: %d cases, %d of %d answers OPTIMAL inside the box\n", GetParam(), tried, optimal,
+              answers);
+  EXPECT_GE(optimal, answers - 1) << GetParam();
+  if (tried > 0) return;
+  // Every answer was the case's own palm: the contacts fix the posture (the Barrett hand's three
+  // fingertips, 9 equations for 7 unknowns: the contact fit). Then a box beside it cannot be
+  // reached, and says so.
+  std::mt19937_64 again(4100);
+  const testing::RandomCase c = testing::MakeRandomCase(*model, again, 0.03);
+  const PlanResult today = PlanGrasp(*model, c.request);
+  ASSERT_EQ(today.status, PlanStatus::kOptimal) << today.message;
+  EXPECT_EQ(today.stats.solver, "contact-fit") << GetParam();
+  const Eigen::Vector3d beside = today.X_WL.translation() + Eigen::Vector3d(0.03, 0, 0);
+  for (const Solver solver : {Solver::kAuto, Solver::kIpopt, Solver::kSlsqp, Solver::kInteriorPoint}) {
+    PlanRequest request = c.request;
+    request.options.solver = solver;
+    request.options.palm_region = PalmRegion{beside - Eigen::Vector3d::Constant(0.01), beside + Eigen::Vector3d::Constant(0.01)};
+    const PlanResult r = PlanGrasp(*model, request);
+    EXPECT_EQ(r.status, PlanStatus::kUnreachable) << GetParam() << " " << ToString(solver) << ": " << r.message;
+    EXPECT_NE(r.message.find("options.palm_region"), std::string::npos) << r.message;
+  }
+}
+
 TEST_P(RealHand, FarContactIsUnreachableAndNamed) {
   const HandModelPtr model = hand();
   ASSERT_NE(model, nullptr);
