@@ -18,6 +18,9 @@ find_package(OpenSSL REQUIRED)
 find_package(prometheus-cpp CONFIG REQUIRED)
 target_link_libraries(grasp_server PUBLIC grasp::core grasp::proto gRPC::grpc++ spdlog::spdlog
                       PRIVATE OpenSSL::Crypto prometheus-cpp::core)
+# graspd_build_info's labels.
+set_source_files_properties(metrics.cc PROPERTIES COMPILE_DEFINITIONS
+  "GRASPPLAN_VERSION=\"${PROJECT_VERSION}\";GRASPPLAN_BUILD_TYPE=\"$<IF:$<CONFIG:>,none,$<CONFIG>>\"")
 grasp_target_warnings(grasp_server)
 
 add_executable(graspd main.cc)

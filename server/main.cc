@@ -359,6 +359,7 @@ int main(int argc, char** argv) {
       return 1;
     }
     exposer->RegisterCollectable(config.metrics->registry());
+    exposer->RegisterCollectable(config.metrics->process());
     const std::vector<int> ports = exposer->GetListeningPorts();
     if (!o.metrics_port_file.empty() && !ports.empty()) WritePortFile(o.metrics_port_file, ports.front());
     LogLine("metrics").Add("listen", o.metrics_listen).Add("port", ports.empty() ? 0 : ports.front()).Info();

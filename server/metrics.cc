@@ -4,7 +4,19 @@
 #include <prometheus/family.h>
 #include <prometheus/gauge.h>
 #include <prometheus/histogram.h>
+#include <google/protobuf/stubs/common.h>
+#include <grpcpp/grpcpp.h>
+#include <prometheus/collectable.h>
+#include <prometheus/metric_family.h>
 #include <prometheus/registry.h>
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <sstream>
+#include <vector>
 
 #include "status_code_name.h"
 
@@ -41,10 +53,118 @@ const char* FrameOutcomeName(Metrics::FrameOutcome o) {
   return "other";
 }
 
+// The process series of Prometheus' client libraries, from /proc/self at each scrape. A value
+// that cannot be read is left out (the family stays, empty), never made up.
+class ProcessCollector : public prometheus::Collectable {
+ public:
+  std::vector<prometheus::MetricFamily> Collect() const override {
+    std::vector<prometheus::MetricFamily> out;
+    const auto add = [&](const char* name, const char* help, prometheus::MetricType type, std::optional<double> v) {
+      prometheus::MetricFamily f;
+      f.name = name;
+      f.help = help;
+      f.type = type;
+      if (v) {
+        prometheus::ClientMetric m;
+        (type == prometheus::MetricType::Counter ? m.counter.value : m.gauge.value) = *v;
+        f.metric.push_back(m);
+      }
+      out.push_back(std::move(f));
+    };
+    const Stat stat = ReadStat();
+    const double tick = static_cast<double>(sysconf(_SC_CLK_TCK));
+    const double page = static_cast<double>(sysconf(_SC_PAGESIZE));
+    add("process_cpu_seconds_total", "Total user and system CPU time spent in seconds",
+        prometheus::MetricType::Counter,
+        stat.valid ? std::optional<double>((stat.utime + stat.stime) / tick) : std::nullopt);
+    add("process_resident_memory_bytes", "Resident memory size in bytes", prometheus::MetricType::Gauge,
+        stat.valid ? std::optional<double>(stat.rss_pages * page) : std::nullopt);
+    add("process_virtual_memory_bytes", "Virtual memory size in bytes", prometheus::MetricType::Gauge,
+        stat.valid ? std::optional<double>(stat.vsize) : std::nullopt);
+    add("process_open_fds", "Number of open file descriptors", prometheus::MetricType::Gauge, OpenFds());
+    rlimit limit{};
+    add("process_max_fds", "Maximum number of open file descriptors (the soft limit)",
+        prometheus::MetricType::Gauge,
+        getrlimit(RLIMIT_NOFILE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY
+            ? std::optional<double>(static_cast<double>(limit.rlim_cur))
+            : std::nullopt);
+    const std::optional<double> boot = BootTime();
+    add("process_start_time_seconds", "Start time of the process since unix epoch in seconds",
+        prometheus::MetricType::Gauge,
+        stat.valid && boot ? std::optional<double>(*boot + stat.starttime / tick) : std::nullopt);
+    return out;
+  }
+
+ private:
+  struct Stat {
+    bool valid = false;
+    double utime = 0, stime = 0, starttime = 0, vsize = 0, rss_pages = 0;
+  };
+
+  // proc(5): after "pid (comm) " — comm may hold spaces and parentheses, so from the last ')' —
+  // field 3 is the state; utime 14, stime 15, starttime 22, vsize 23, rss 24.
+  static Stat ReadStat() {
+    Stat s;
+    std::ifstream in("/proc/self/stat");
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const size_t close = text.rfind(')');
+    if (close == std::string::npos) return s;
+    std::istringstream fields(text.substr(close + 1));
+    std::vector<std::string> f;
+    for (std::string v; fields >> v;) f.push_back(v);
+    // f[0] is field 3, so field n is f[n − 3].
+    if (f.size() < 22) return s;
+    try {
+      s.utime = std::stod(f[11]);
+      s.stime = std::stod(f[12]);
+      s.starttime = std::stod(f[19]);
+      s.vsize = std::stod(f[20]);
+      s.rss_pages = std::stod(f[21]);
+      s.valid = true;
+    } catch (const std::exception&) {
+      s.valid = false;
+    }
+    return s;
+  }
+
+  static std::optional<double> OpenFds() {
+    std::error_code ec;
+    double n = 0;
+    for (std::filesystem::directory_iterator it("/proc/self/fd", ec), end; !ec && it != end; it.increment(ec)) ++n;
+    if (ec) return std::nullopt;
+    return n - 1;  // the iterator's own descriptor
+  }
+
+  static std::optional<double> BootTime() {
+    std::ifstream in("/proc/stat");
+    for (std::string line; std::getline(in, line);) {
+      if (line.rfind("btime ", 0) == 0) {
+        try {
+          return std::stod(line.substr(6));
+        } catch (const std::exception&) {
+          return std::nullopt;
+        }
+      }
+    }
+    return std::nullopt;
+  }
+};
+
+std::string CompilerName() {
+#if defined(__clang__)
+  return "clang " __clang_version__;
+#elif defined(__GNUC__)
+  return "gcc " __VERSION__;
+#else
+  return "unknown";
+#endif
+}
+
 }  // namespace
 
 Metrics::Metrics(int solve_slots)
     : registry_(std::make_shared<prometheus::Registry>()),
+      process_(std::make_shared<ProcessCollector>()),
       rpcs_(prometheus::BuildCounter()
                 .Name("graspd_rpcs_total")
                 .Help("RPCs answered, by method and gRPC status code")
@@ -95,6 +215,17 @@ Metrics::Metrics(int solve_slots)
                          .Help("Calls waiting for a solve slot (at most --max-queued)")
                          .Register(*registry_)
                          .Add({})) {
+  prometheus::BuildGauge()
+      .Name("graspd_build_info")
+      .Help("1, labelled with what this graspd is: its version, build type, compiler and the gRPC and "
+            "protobuf it was built with")
+      .Register(*registry_)
+      .Add({{"version", GRASPPLAN_VERSION},
+            {"build_type", GRASPPLAN_BUILD_TYPE},
+            {"compiler", CompilerName()},
+            {"grpc", grpc::Version()},
+            {"protobuf", google::protobuf::internal::VersionString(GOOGLE_PROTOBUF_VERSION)}})
+      .Set(1);
   prometheus::BuildGauge()
       .Name("graspd_solve_slots")
       .Help("Solves allowed at once (--max-concurrent-solves)")

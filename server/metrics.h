@@ -18,6 +18,15 @@
 //   graspd_plans_total{hand,status}                  plans answered, by hand and PlanStatus
 //   graspd_streams_open                              StreamPlanGrasp calls open now
 //   graspd_stream_frames_total{outcome}              stream frames: planned, error, skipped
+//   graspd_build_info{version,build_type,compiler,grpc,protobuf}  1: what this graspd is
+//
+// and, read from /proc/self at each scrape (process()), the series every Prometheus client exposes
+// for its process (the names of Prometheus' own client libraries):
+//
+//   process_cpu_seconds_total                        user + system CPU time
+//   process_resident_memory_bytes, process_virtual_memory_bytes
+//   process_open_fds, process_max_fds                descriptors open, and the soft limit
+//   process_start_time_seconds                       since the Unix epoch
 //
 // `hand` is a server hand's id, or "inline" for every hand sent in a request (so that clients
 // cannot grow the label set). Every method is safe to call from any thread.
@@ -31,6 +40,7 @@
 #include <unordered_map>
 
 namespace prometheus {
+class Collectable;
 class Counter;
 class Gauge;
 class Histogram;
@@ -62,6 +72,8 @@ class Metrics {
 
   /// The registry to expose (prometheus::Exposer::RegisterCollectable).
   [[nodiscard]] std::shared_ptr<prometheus::Registry> registry() const { return registry_; }
+  /// The process series, collected at each scrape: to expose beside registry().
+  [[nodiscard]] std::shared_ptr<prometheus::Collectable> process() const { return process_; }
 
   void Rpc(const std::string& method, grpc::StatusCode code, double seconds);
   void Rejected(Rejection reason);
@@ -95,6 +107,7 @@ class Metrics {
          Args&&... args);
 
   std::shared_ptr<prometheus::Registry> registry_;
+  std::shared_ptr<prometheus::Collectable> process_;
   prometheus::Family<prometheus::Counter>& rpcs_;
   prometheus::Family<prometheus::Histogram>& rpc_seconds_;
   prometheus::Family<prometheus::Counter>& rejected_;

@@ -5,10 +5,15 @@
 
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/resource.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <cmath>
+#include <ctime>
+#include <filesystem>
 #include <iostream>
+#include <sstream>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -398,6 +403,75 @@ TEST(Metrics, EndpointCountsCallsSolvesRejectionsAndFrames) {
   }
   EXPECT_EQ(solves, builtin_plans);
   EXPECT_EQ(r.process().Stop(SIGTERM, std::chrono::seconds(30)), 0);
+}
+
+// The process's own figures by this test's reading of /proc/<pid>: the user + system CPU ticks
+// (stat fields 14 and 15), the descriptors open.
+double CpuSecondsOf(int pid) {
+  const std::string stat = ReadText("/proc/" + std::to_string(pid) + "/stat");
+  std::istringstream fields(stat.substr(stat.rfind(')') + 2));
+  std::vector<std::string> f;
+  for (std::string v; fields >> v;) f.push_back(v);
+  return (std::stod(f.at(11)) + std::stod(f.at(12))) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+int OpenFdsOf(int pid) {
+  int n = 0;
+  for ([[maybe_unused]] const auto& entry : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/fd")) ++n;
+  return n;
+}
+
+// The process series and graspd_build_info: each present once, and each process figure between
+// this test's own readings of /proc/<pid> taken just before and just after the scrape (CPU time
+// only grows; the descriptors differ by the scrape's own connection and gRPC's few).
+TEST(Metrics, ProcessSeriesAndBuildInfo) {
+  const double started = static_cast<double>(std::time(nullptr));
+  Replica r;
+  ASSERT_TRUE(r.serving()) << r.process().log();
+  client::GraspClient c(r.process().address());
+  v1::PlanGraspResponse response;
+  ASSERT_TRUE(c.PlanGrasp(PaperRequest(), &response).ok());
+  const int pid = r.process().pid();
+  const double cpu_before = CpuSecondsOf(pid);
+  const int fds_before = OpenFdsOf(pid);
+  const std::string scrape = r.Scrape();
+  const double cpu_after = CpuSecondsOf(pid);
+  const int fds_after = OpenFdsOf(pid);
+
+  const double cpu = MetricValue(scrape, "process_cpu_seconds_total");
+  EXPECT_GE(cpu, cpu_before - 1e-9);
+  EXPECT_LE(cpu, cpu_after + 1e-9);
+  EXPECT_GT(cpu, 0.0);
+  const double fds = MetricValue(scrape, "process_open_fds");
+  EXPECT_GE(fds, std::min(fds_before, fds_after) - 4) << scrape;
+  EXPECT_LE(fds, std::max(fds_before, fds_after) + 4) << scrape;
+  rlimit limit{};
+  ASSERT_EQ(prlimit(pid, RLIMIT_NOFILE, nullptr, &limit), 0);
+  EXPECT_EQ(MetricValue(scrape, "process_max_fds"), static_cast<double>(limit.rlim_cur));
+  // Resident memory: VmRSS of /proc/<pid>/status (kB) read after the scrape, within a factor of 2
+  // (the allocator may give pages back between the two readings) and above 1 MiB.
+  const std::string status = ReadText("/proc/" + std::to_string(pid) + "/status");
+  const double rss_kb = std::stod(status.substr(status.find("VmRSS:") + 6));
+  const double rss = MetricValue(scrape, "process_resident_memory_bytes");
+  EXPECT_GT(rss, 1 << 20);
+  EXPECT_GT(rss, 0.5 * rss_kb * 1024) << rss_kb;
+  EXPECT_LT(rss, 2.0 * rss_kb * 1024) << rss_kb;
+  EXPECT_GE(MetricValue(scrape, "process_virtual_memory_bytes"), rss);
+  const double start = MetricValue(scrape, "process_start_time_seconds");
+  EXPECT_GE(start, started - 2.0);
+  EXPECT_LE(start, static_cast<double>(std::time(nullptr)) + 2.0);
+  for (const char* family : {"process_cpu_seconds_total", "process_resident_memory_bytes", "process_open_fds"})
+    EXPECT_NE(scrape.find(std::string("# TYPE ") + family), std::string::npos) << family;
+
+  // graspd_build_info: one series, value 1, with its labels.
+  const size_t at = scrape.find("\ngraspd_build_info{");
+  ASSERT_NE(at, std::string::npos) << scrape;
+  const std::string line = scrape.substr(at + 1, scrape.find('\n', at + 1) - at - 1);
+  EXPECT_EQ(scrape.find("\ngraspd_build_info{", at + 1), std::string::npos) << "one series";
+  EXPECT_EQ(line.substr(line.rfind(' ') + 1), "1") << line;
+  for (const char* label : {"version=\"", "build_type=\"", "compiler=\"", "grpc=\"", "protobuf=\""})
+    EXPECT_NE(line.find(label), std::string::npos) << label << " in " << line;
+  EXPECT_NE(line.find("grpc=\"" + std::string(grpc::Version()) + "\""), std::string::npos) << line;
 }
 
 TEST(Metrics, EndpointThatCannotListenStopsStartUp) {
