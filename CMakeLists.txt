@@ -35,6 +35,9 @@ function(grasp_target_warnings target)
       -Wold-style-cast -Woverloaded-virtual>)
 endfunction()
 
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
@@ -52,6 +55,35 @@ if(GRASP_BUILD_SERVICE)
   add_subdirectory(proto)
   add_subdirectory(client)
   add_subdirectory(server)
+endif()
+
+# cmake --install: graspd, graspctl, graspbench, the libraries graspplan::core, graspplan::proto
+# and graspplan::client with their headers, the .proto files, and this package's CMake files, so
+# that a client finds it with find_package(graspplan). The libraries are static: their private
+# dependencies (Ipopt, NLopt, urdfdom, qhull) are found again by graspplanConfig.cmake.
+if(GRASP_BUILD_SERVICE)
+  set(config_dir ${CMAKE_INSTALL_LIBDIR}/cmake/graspplan)
+  install(EXPORT graspplanTargets NAMESPACE graspplan:: DESTINATION ${config_dir})
+  file(CONFIGURE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/graspplanConfig.cmake.in CONTENT [[
+@PACKAGE_INIT@
+include(CMakeFindDependencyMacro)
+find_dependency(Eigen3 3.4 NO_MODULE)
+find_dependency(PkgConfig)
+pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
+pkg_check_modules(NLOPT REQUIRED IMPORTED_TARGET nlopt)
+pkg_check_modules(URDFDOM REQUIRED IMPORTED_TARGET urdfdom)
+find_dependency(Qhull CONFIG)
+find_dependency(Protobuf)
+find_dependency(gRPC CONFIG)
+include("${CMAKE_CURRENT_LIST_DIR}/graspplanTargets.cmake")
+check_required_components(graspplan)
+]] @ONLY)
+  configure_package_config_file(${CMAKE_CURRENT_BINARY_DIR}/graspplanConfig.cmake.in
+    ${CMAKE_CURRENT_BINARY_DIR}/graspplanConfig.cmake INSTALL_DESTINATION ${config_dir})
+  write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/graspplanConfigVersion.cmake
+    COMPATIBILITY SameMinorVersion)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/graspplanConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/graspplanConfigVersion.cmake
+          DESTINATION ${config_dir})
 endif()
 
 if(GRASP_BUILD_TESTS OR GRASP_BUILD_BENCHMARKS)

@@ -1,7 +1,8 @@
 # grasp::client, the typed C++ client library, and the graspctl command line.
 add_library(grasp_client STATIC grasp_client.cc)
 add_library(grasp::client ALIAS grasp_client)
-target_include_directories(grasp_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_include_directories(grasp_client PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/graspplan>)
 target_link_libraries(grasp_client PUBLIC grasp::proto gRPC::grpc++)
 grasp_target_warnings(grasp_client)
 
@@ -25,3 +26,9 @@ grasp_target_warnings(graspctl)
 add_executable(graspbench graspbench.cc)
 target_link_libraries(graspbench PRIVATE grasp::client CLI11::CLI11)
 grasp_target_warnings(graspbench)
+
+# Installed: graspplan::client (its header in include/graspplan), graspctl and graspbench.
+set_target_properties(grasp_client PROPERTIES EXPORT_NAME client)
+install(TARGETS grasp_client EXPORT graspplanTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(FILES grasp_client.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/graspplan)
+install(TARGETS graspctl graspbench RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -22,7 +22,7 @@ add_library(grasp_core
   src/urdf_loader.cc)
 add_library(grasp::core ALIAS grasp_core)
 target_include_directories(grasp_core
-  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_features(grasp_core PUBLIC cxx_std_17)
 # Eigen is part of the public headers; Ipopt, NLopt, urdfdom and qhull stay behind the seam.
@@ -30,3 +30,9 @@ target_link_libraries(grasp_core PUBLIC Eigen3::Eigen
                       PRIVATE PkgConfig::IPOPT PkgConfig::NLOPT PkgConfig::URDFDOM Qhull::qhull_r)
 set_target_properties(grasp_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 grasp_target_warnings(grasp_core)
+
+# Installed as graspplan::core (find_package(graspplan)): the library and its public headers.
+set_target_properties(grasp_core PROPERTIES EXPORT_NAME core)
+install(TARGETS grasp_core EXPORT graspplanTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY include/grasp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -6,7 +6,8 @@ add_library(grasp_proto STATIC
   status_code_name.cc)
 add_library(grasp::proto ALIAS grasp_proto)
 target_link_libraries(grasp_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
-target_include_directories(grasp_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
+target_include_directories(grasp_proto PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}>
+                           $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 set_target_properties(grasp_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 protobuf_generate(TARGET grasp_proto LANGUAGE cpp
   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
@@ -38,3 +39,13 @@ if(GRPC_PYTHON_PLUGIN)
     COMMENT "Generating Python stubs")
   add_custom_target(grasp_python_stubs ALL DEPENDS ${python_outputs})
 endif()
+
+# Installed as graspplan::proto: the generated C++ headers, the library, and the .proto files
+# themselves (share/graspplan/proto) for clients in other languages.
+set_target_properties(grasp_proto PROPERTIES EXPORT_NAME proto)
+install(TARGETS grasp_proto EXPORT graspplanTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(FILES status_code_name.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/graspplan ${CMAKE_CURRENT_BINARY_DIR}/grpc
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.pb.h")
+install(DIRECTORY graspplan grpc DESTINATION ${CMAKE_INSTALL_DATADIR}/graspplan/proto
+        FILES_MATCHING PATTERN "*.proto")

@@ -26,3 +26,5 @@ grasp_target_warnings(grasp_server)
 add_executable(graspd main.cc)
 target_link_libraries(graspd PRIVATE grasp::server gRPC::grpc++_reflection CLI11::CLI11 prometheus-cpp::pull)
 grasp_target_warnings(graspd)
+
+install(TARGETS graspd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -109,6 +109,22 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
             ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json)
   set_tests_properties(moveit_yaml PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
 
+  # The client examples (server/examples_test.py): the Python one on the generated stubs, with a
+  # stream of recorded MediaPipe frames; the C++ one built with find_package(graspplan) against
+  # this build installed into a fresh prefix (not under a sanitizer: the installed libraries would
+  # need the example built with the same runtime).
+  add_test(NAME example_python
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/examples_test.py python
+            $<TARGET_FILE:graspd> ${PROJECT_SOURCE_DIR} ${GRASP_PYTHON_STUBS_DIR}
+            ${GRASP_SHARED_DIR}/data/mediapipe/asl_hand_3d.full.json)
+  set_tests_properties(example_python PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
+  if(NOT GRASP_SANITIZE AND NOT GRASP_BUILD_FUZZERS)
+    add_test(NAME example_cpp_installed
+      COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/examples_test.py cpp
+              ${CMAKE_BINARY_DIR} ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/example-install)
+    set_tests_properties(example_cpp_installed PROPERTIES TIMEOUT 1200 RUN_SERIAL TRUE)
+  endif()
+
   # graspctl render on a real answer (server/render_test.py): the paper scenario's picture, bad
   # inputs, and the PNG (rsvg-convert, from librsvg2-bin, which deploy/install-deps.sh installs;
   # skipped without it or chromium).
