@@ -1,6 +1,7 @@
 #pragma once
 
-// The epigraph NLP of ARCHITECTURE.md §2 (private to the core), the palm orientation fixed or free:
+// The epigraph NLP (private to the core): maximise t ≤ dxt_i for every joint i, the smooth form of
+// max min_i dxt_i, with the palm orientation fixed or free:
 //
 //   x = [p_WL (3) | v (3), u (1): free orientation only | q_a (active variables) | t],  minimise −t
 //   contact rows (3 per target):   p_WL + R(v) · p_LT(q) − p_WC = 0

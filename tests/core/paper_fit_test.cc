@@ -1,5 +1,5 @@
 // The BH-3 geometry of Li, Zhang and Guo's experiment, recovered from the numbers the paper prints
-// (ARCHITECTURE.md §1): the palm at O_R⁰ = (47.5, −28, −16.04) mm with rotation
+// (its experiment section): the palm at O_R⁰ = (47.5, −28, −16.04) mm with rotation
 // R = [[1,0,0],[0,0,−1],[0,1,0]], the start angles there, the optimum angles at an unprinted
 // palm position O_R*, and three contacts evenly spaced on the great circle z = 40 mm of a sphere of
 // radius 40 mm (thumb at −90°, index at 150°, middle at 30° about +z).

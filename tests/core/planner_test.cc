@@ -217,7 +217,7 @@ TEST(Planner, StraightFingersAreTheUniqueDxtOneOptimum) {
   EXPECT_LT((r.X_WL.translation() - X_WL.translation()).norm(), 1e-5);
 }
 
-// ARCHITECTURE.md §8: contacts made from any admissible configuration q ⇒ optimum DXT ≥ DXT(q).
+// Contacts made from any admissible configuration q ⇒ optimum DXT ≥ DXT(q) (q itself is feasible).
 TEST(Planner, InvariantOnRandomReachableCases) {
   const HandModelPtr hand = MakeBh3Hand();
   std::mt19937_64 rng(2024);

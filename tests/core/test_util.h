@@ -23,7 +23,7 @@ std::string ReadFile(const std::string& path);
 /// gives the paper's start O_R⁰ = (47.5, −28, −16.04) mm.
 PlanRequest PaperScenario();
 
-/// A random reachable case (ARCHITECTURE.md §8): a random admissible configuration q, a random
+/// A random reachable case (the planner's standing check): a random admissible configuration q, a random
 /// palm pose X_WL, contacts at the fingertips, k = 1 and the human palm placed so that the
 /// mapping's start is X_WL moved by `perturbation` (m, standard deviation per axis).
 struct RandomCase {

@@ -9,7 +9,7 @@
 // Each input is cheap: small limits (starts, time budget, URDF size) and a deadline a few tens of
 // milliseconds ahead, so no input can hang the fuzzer.
 //
-// Invariants (API.md and the core's documented contracts; a broken one aborts):
+// Invariants (the proto's and the core's documented contracts; a broken one aborts):
 // - Only the statuses the API documents for one in-process call: OK, INVALID_ARGUMENT, NOT_FOUND
 //   (hand_id only), DEADLINE_EXCEEDED (PlanGrasp only).
 //   INTERNAL — or any exception other than std::invalid_argument escaping — is a bug.

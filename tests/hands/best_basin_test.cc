@@ -3,7 +3,7 @@
 // that shares neither its ranking nor its start points (the same start generator, another seed):
 // NLopt's SLSQP from 64 starts, every one solved to its end, the best kept, or the generating
 // posture where it is better. On 200 seeded random reachable cases (contacts at the fingertips of a
-// random posture, ARCHITECTURE.md §8) of each of the six real hands, bh3 and four generated hands of
+// random posture) of each of the six real hands, bh3 and four generated hands of
 // our own (tests/core/test_util.h: 3 to 5 fingers of 3 or 4 joints, couplings, joint offsets,
 // unequal lengths). The ranking was chosen on the first seven; the four generated hands were made
 // after it, so it was never tuned on them.

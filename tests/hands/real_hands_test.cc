@@ -26,7 +26,8 @@ class RealHand : public ::testing::TestWithParam<const char*> {
   }
 };
 
-// ARCHITECTURE.md §8 on 200 seeded random cases per hand: OPTIMAL in ≥ 99 %, and every OPTIMAL
+// Random reachable cases (contacts at the fingertips of a random admissible posture and palm, whose
+// optimum can be no worse than that posture) on 200 seeded cases per hand: OPTIMAL in ≥ 99 %, and every OPTIMAL
 // answer on its contacts, within limits, and at least as dexterous as the generating posture
 // (the last in all but one LEAP case of the Release build; see the end).
 TEST_P(RealHand, InvariantOnTwoHundredRandomCases) {

@@ -2,7 +2,7 @@
 
 // PlanGrasp: the robot hand's palm pose and joint angles that put the fingertips exactly on the
 // chosen contacts with the hand's dexterity DXT as large as it can be (Li, Zhang and Guo 2003,
-// solved in the smooth epigraph form of ARCHITECTURE.md §2).
+// solved in a smooth epigraph form: maximise t subject to t ≤ dxt_i for every joint; core/src/grasp_problem.h).
 //
 // Thread safety: PlanGrasp may be called from any number of threads at once with shared models.
 // Ipopt 3.11.9 + MUMPS is not reentrant, so Ipopt solves are serialised process-wide inside the

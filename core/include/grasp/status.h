@@ -6,7 +6,7 @@
 
 namespace grasp {
 
-/// What the planner found (API.md PlanStatus).
+/// What the planner found (the proto's PlanStatus).
 /// UNREACHABLE, COLLIDING and LIMITS_VIOLATED are statements about the problem: the search ran to
 /// its end.
 /// A search the time budget or a cancellation cut short answers FEASIBLE when its best posture is

@@ -1,6 +1,6 @@
 #pragma once
 
-// Loading a hand from URDF text plus a manifest (the core side of API.md's HandDescription).
+// Loading a hand from URDF text plus a manifest (the core side of the proto's HandDescription).
 //
 // Only kinematics are read: links, joints (origin, axis, limits, <mimic>). Visuals, collisions and
 // meshes are ignored.
