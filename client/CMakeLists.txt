@@ -7,10 +7,10 @@ target_link_libraries(grasp_client PUBLIC grasp::proto gRPC::grpc++)
 grasp_target_warnings(grasp_client)
 
 # Pictures of an answer (graspctl render): the hand's forward kinematics from the core, its
-# resolution (built-in, manifests, inline) and the checks of joint lists from the server library.
+# resolution (built-in, manifests, inline) and the checks of joint lists from grasp::wire.
 add_library(grasp_render STATIC render.cc)
 target_include_directories(grasp_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(grasp_render PUBLIC grasp::core grasp::proto PRIVATE grasp::server)
+target_link_libraries(grasp_render PUBLIC grasp::core grasp::proto PRIVATE grasp::wire)
 grasp_target_warnings(grasp_render)
 
 # graspctl plan --format moveit: responses as moveit_msgs/msg/Grasp YAML (the proto alone).
@@ -20,7 +20,7 @@ target_link_libraries(grasp_moveit PUBLIC grasp::proto)
 grasp_target_warnings(grasp_moveit)
 
 add_executable(graspctl graspctl.cc)
-target_link_libraries(graspctl PRIVATE grasp::client grasp_render grasp_moveit grasp::server CLI11::CLI11)
+target_link_libraries(graspctl PRIVATE grasp::client grasp_render grasp_moveit grasp::wire CLI11::CLI11)
 grasp_target_warnings(graspctl)
 
 add_executable(graspbench graspbench.cc)

@@ -447,7 +447,7 @@ int main(int argc, char** argv) {
         std::cerr << "graspctl: plan: " << error << "\n";
         return kUsage;
       }
-      grasp::server::HandInfoToProto(*model, "inline", &hand);
+      grasp::wire::HandInfoToProto(*model, "inline", &hand);
     } else {
       v1::ListHandsResponse listed_hands;
       const grpc::Status listed = client.ListHands(&listed_hands, options);

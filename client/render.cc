@@ -475,10 +475,10 @@ constexpr const char* kStyle = R"(
 namespace {
 
 // The built-in hands and, with a directory, its manifests' (as graspd --hands-dir).
-bool LoadHands(const std::string& hands_dir, server::HandRegistry* registry, std::string* error) {
+bool LoadHands(const std::string& hands_dir, wire::HandRegistry* registry, std::string* error) {
   if (hands_dir.empty()) return true;
   try {
-    registry->LoadDirectory(hands_dir, server::RequestLimits{}.max_urdf_bytes);
+    registry->LoadDirectory(hands_dir, wire::RequestLimits{}.max_urdf_bytes);
   } catch (const std::exception& e) {
     *error = std::string("--hands-dir: ") + e.what();
     return false;
@@ -490,10 +490,10 @@ bool LoadHands(const std::string& hands_dir, server::HandRegistry* registry, std
 
 bool FindHandOfResponse(const v1::PlanGraspResponse& response, const std::string& hands_dir, HandModelPtr* model,
                         std::string* error) {
-  server::HandRegistry registry(0);
+  wire::HandRegistry registry(0);
   if (!LoadHands(hands_dir, &registry, error)) return false;
   std::vector<std::string> matches;
-  for (const server::HandRegistry::Entry& e : registry.List()) {
+  for (const wire::HandRegistry::Entry& e : registry.List()) {
     // The response names its hand (graspd fills hand_id); answers without one match by joints alone.
     if (!response.hand_id().empty() && e.model->id() != response.hand_id()) continue;
     bool same = e.model->num_joints() == response.joints_size();
@@ -512,13 +512,13 @@ bool FindHandOfResponse(const v1::PlanGraspResponse& response, const std::string
 
 bool ResolveHand(const v1::PlanGraspRequest& request, const std::string& hands_dir, HandModelPtr* model,
                  std::string* error) {
-  const server::RequestLimits limits;
-  const grpc::Status valid = server::ValidatePlanRequest(request, limits);
+  const wire::RequestLimits limits;
+  const grpc::Status valid = wire::ValidatePlanRequest(request, limits);
   if (!valid.ok()) {
     *error = valid.error_message();
     return false;
   }
-  server::HandRegistry registry(0);
+  wire::HandRegistry registry(0);
   if (!LoadHands(hands_dir, &registry, error)) return false;
   const grpc::Status resolved = registry.Resolve(request.hand(), model);
   if (!resolved.ok()) {
@@ -527,7 +527,7 @@ bool ResolveHand(const v1::PlanGraspRequest& request, const std::string& hands_d
       *error += "; --hands-dir DIR reads the manifests of a hands directory";
     return false;
   }
-  const grpc::Status fingers = server::ValidateContactFingers(request.contacts(), **model);
+  const grpc::Status fingers = wire::ValidateContactFingers(request.contacts(), **model);
   if (!fingers.ok()) {
     *error = fingers.error_message();
     return false;
@@ -546,7 +546,7 @@ bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse
     return false;
   for (const auto& [joints, path] :
        {std::pair{&response.joints(), "joints"}, std::pair{&response.initial_joints(), "initial_joints"}}) {
-    const grpc::Status s = server::ValidateJointStates(*joints, model, path);
+    const grpc::Status s = wire::ValidateJointStates(*joints, model, path);
     if (!s.ok()) {
       *error = s.error_message();
       return false;
@@ -558,8 +558,8 @@ bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse
   s.dexterity = response.dexterity();
   s.initial_dexterity = response.initial_dexterity();
   s.orientation_change = response.orientation_change();
-  s.optimum = Posture(model, server::FromProto(response.palm_pose()), response.joints());
-  s.initial = Posture(model, server::FromProto(response.initial_palm_pose()), response.initial_joints());
+  s.optimum = Posture(model, wire::FromProto(response.palm_pose()), response.joints());
+  s.initial = Posture(model, wire::FromProto(response.initial_palm_pose()), response.initial_joints());
   // The response's fingertips must be where its joints put this hand's: else it is another hand's.
   for (int i = 0; i < response.fingers_size(); ++i) {
     const v1::FingerResult& f = response.fingers(i);
@@ -569,7 +569,7 @@ bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse
       *error = path + ".name: unknown finger '" + f.name() + "' of hand '" + model.id() + "'";
       return false;
     }
-    const double distance = (server::FromProto(f.tip_position()) - s.optimum.fingers[index].tip).norm();
+    const double distance = (wire::FromProto(f.tip_position()) - s.optimum.fingers[index].tip).norm();
     if (!(distance <= 1e-6)) {
       std::ostringstream m;
       m << path << ".tip_position: " << distance
@@ -580,8 +580,8 @@ bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse
     }
   }
   for (const v1::Contact& c : request.contacts())
-    s.contacts.emplace_back(c.finger(), server::FromProto(c.position()));
-  const GraspObject object = server::FromProto(request.object());
+    s.contacts.emplace_back(c.finger(), wire::FromProto(c.position()));
+  const GraspObject object = wire::FromProto(request.object());
   for (const ObjectShape& shape : object.shapes) {
     switch (shape.kind) {
       case ObjectShape::Kind::kSphere:
@@ -601,7 +601,7 @@ bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse
     std::vector<bool> contacting(model.fingers().size(), false);
     for (const v1::Contact& c : request.contacts()) contacting[model.FindFinger(c.finger())] = true;
     for (const WorldCapsule& w :
-         WorldCapsules(model, server::FromProto(response.palm_pose()), theta, object, contacting)) {
+         WorldCapsules(model, wire::FromProto(response.palm_pose()), theta, object, contacting)) {
       RenderScene::LinkCapsule c;
       c.finger = model.fingers()[w.finger].name;
       c.finger_index = w.finger;

@@ -16,6 +16,24 @@ protobuf_generate(TARGET grasp_proto LANGUAGE grpc
   PLUGIN "protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>"
   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
 
+# grasp::wire: the contract's messages and the core's types, one to the other (conversions), the
+# checks of a request's fields (validation, INVALID_ARGUMENT naming the field), the hands by id or
+# description (hand_registry: built-in, manifests of a hands directory, inline URDF with a cache)
+# and the human hand from landmarks. What graspd, graspctl render and the tests share; no server
+# code (handlers, logging, metrics) in it.
+add_library(grasp_wire STATIC
+  conversions.cc
+  hand_registry.cc
+  landmark_inputs.cc
+  safe_text.cc
+  validation.cc)
+add_library(grasp::wire ALIAS grasp_wire)
+target_include_directories(grasp_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# OpenSSL's libcrypto (already under gRPC) hashes inline hand descriptions for their cache.
+find_package(OpenSSL REQUIRED)
+target_link_libraries(grasp_wire PUBLIC grasp::core grasp::proto gRPC::grpc++ PRIVATE OpenSSL::Crypto)
+grasp_target_warnings(grasp_wire)
+
 # Python stubs for the independent Python client of the integration tests (grpcio), generated
 # from the same files, plus the reflection protocol to list services.
 set(GRASP_PYTHON_STUBS_DIR ${CMAKE_CURRENT_BINARY_DIR}/python CACHE INTERNAL "")

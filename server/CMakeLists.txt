@@ -1,23 +1,17 @@
 # The service library (handlers, validation, conversions, hands) and the graspd executable.
 add_library(grasp_server STATIC
   connection_gate.cc
-  conversions.cc
-  hand_registry.cc
-  landmark_inputs.cc
   metrics.cc
   request_log.cc
   security.cc
   service.cc
-  solve_queue.cc
-  validation.cc)
+  solve_queue.cc)
 add_library(grasp::server ALIAS grasp_server)
 target_include_directories(grasp_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-# OpenSSL's libcrypto (already under gRPC) hashes inline hand descriptions for their cache.
-find_package(OpenSSL REQUIRED)
 # prometheus-cpp: the metrics registry (core) in the library, its HTTP endpoint (pull) in graspd.
 find_package(prometheus-cpp CONFIG REQUIRED)
-target_link_libraries(grasp_server PUBLIC grasp::core grasp::proto gRPC::grpc++ spdlog::spdlog
-                      PRIVATE OpenSSL::Crypto prometheus-cpp::core)
+target_link_libraries(grasp_server PUBLIC grasp::wire grasp::core grasp::proto gRPC::grpc++ spdlog::spdlog
+                      PRIVATE prometheus-cpp::core)
 # graspd_build_info's labels.
 set_source_files_properties(metrics.cc PROPERTIES COMPILE_DEFINITIONS
   "GRASPPLAN_VERSION=\"${PROJECT_VERSION}\";GRASPPLAN_BUILD_TYPE=\"$<IF:$<CONFIG:>,none,$<CONFIG>>\"")

@@ -59,8 +59,8 @@ struct Options {
   int max_memory_mib = 128;
   int max_streams_per_connection = 32;
   int max_connections = 512;
-  std::size_t inline_hand_cache = grasp::server::HandRegistry::kDefaultInlineCacheSize;
-  grasp::server::RequestLimits limits;
+  std::size_t inline_hand_cache = grasp::wire::HandRegistry::kDefaultInlineCacheSize;
+  grasp::wire::RequestLimits limits;
   // Connection management (seconds; 0 turns a timer off).
   double keepalive_time_s = 60.0;
   double keepalive_timeout_s = 20.0;
@@ -321,7 +321,7 @@ int main(int argc, char** argv) {
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  grasp::server::HandRegistry hands(o.inline_hand_cache);
+  grasp::wire::HandRegistry hands(o.inline_hand_cache);
   grasp::server::ServiceConfig config;
   config.max_concurrent_solves = o.max_concurrent_solves;
   config.max_queued = o.max_queued;

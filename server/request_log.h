@@ -9,14 +9,13 @@
 #include <utility>
 #include <vector>
 
+#include "safe_text.h"
+
 namespace grasp::server {
 
 enum class LogFormat { kText, kJson };
 
-/// Client text made safe to show in a log line or a status message: every byte that is not
-/// printable ASCII (control characters, DEL, any byte of a UTF-8 sequence) becomes `\xNN`, and the
-/// text is cut after `max_bytes` of input with `...(N bytes)` saying how long it was.
-[[nodiscard]] std::string SafeText(std::string_view text, std::size_t max_bytes);
+using ::grasp::wire::SafeText;
 
 /// A client's x-request-id is kept (logged, and echoed in the response's metadata) when it is 1 to
 /// kMaxRequestIdBytes bytes of letters, digits and "-_.:/+=@" (what tracing systems and UUIDs use);

@@ -30,6 +30,9 @@
 #include "security.h"
 
 namespace grasp::server {
+
+// The contract's conversions and checks (proto/), used throughout the handlers.
+using namespace ::grasp::wire;  // NOLINT(google-build-using-namespace)
 namespace {
 
 using Clock = std::chrono::steady_clock;

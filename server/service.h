@@ -27,13 +27,15 @@
 
 namespace grasp::server {
 
+namespace v1 = ::graspplan::v1;
+
 struct ServiceConfig {
   int max_concurrent_solves = 4;  ///< solves in progress at once (graspd: one per core)
   /// A call that finds every slot busy waits for one (first come, first served) behind at most
   /// max_queued others and for at most max_queue_wait; beyond either → RESOURCE_EXHAUSTED.
   int max_queued = 64;
   std::chrono::duration<double> max_queue_wait{1.0};
-  RequestLimits limits;
+  wire::RequestLimits limits;
   int max_streams = 16;  ///< StreamPlanGrasp calls open at once; more → RESOURCE_EXHAUSTED
   /// The longest a solve runs when its request sets no options.time_budget (graspd --max-solve-time):
   /// a call without limits, or with a deadline further away, cannot hold a solve slot for longer.
@@ -77,7 +79,7 @@ struct CallActivity {
 
 class GraspPlannerService final : public v1::GraspPlanner::Service {
  public:
-  GraspPlannerService(HandRegistry& hands, ServiceConfig config);
+  GraspPlannerService(wire::HandRegistry& hands, ServiceConfig config);
 
   grpc::Status PlanGrasp(grpc::ServerContext* context, const v1::PlanGraspRequest* request,
                          v1::PlanGraspResponse* response) override;
@@ -128,7 +130,7 @@ class GraspPlannerService final : public v1::GraspPlanner::Service {
   grpc::Status Solve(const v1::PlanGraspRequest& request, const HandModel& hand, v1::PlanGraspResponse* response,
                      const CallControl& call);
 
-  HandRegistry& hands_;
+  wire::HandRegistry& hands_;
   const ServiceConfig config_;
   const std::shared_ptr<Metrics> metrics_;
   SolveQueue solves_;

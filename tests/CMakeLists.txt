@@ -68,14 +68,14 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
 
   # The six real hands from their manifests (parsed like graspd does, hence the server library).
   add_executable(hands_tests hands/real_hands_test.cc)
-  target_link_libraries(hands_tests PRIVATE grasp::server grasp_test_support GTest::gtest_main)
+  target_link_libraries(hands_tests PRIVATE grasp::wire grasp_test_support GTest::gtest_main)
   target_compile_definitions(hands_tests PRIVATE GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
   grasp_target_warnings(hands_tests)
   gtest_discover_tests(hands_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 
   # The default search against an independent reference (64 SLSQP starts) on eleven hands.
   add_executable(basin_tests hands/best_basin_test.cc)
-  target_link_libraries(basin_tests PRIVATE grasp::server grasp_test_support GTest::gtest_main)
+  target_link_libraries(basin_tests PRIVATE grasp::wire grasp_test_support GTest::gtest_main)
   target_compile_definitions(basin_tests PRIVATE GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
   grasp_target_warnings(basin_tests)
   gtest_discover_tests(basin_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
@@ -108,6 +108,10 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
             $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl> ${CMAKE_CURRENT_SOURCE_DIR}/data/hands
             ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json)
   set_tests_properties(moveit_yaml PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
+
+  # The layers (layers_test.cmake): no client program or core/hands test links the server library.
+  add_test(NAME layers_client_links_no_server
+    COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/layers_test.cmake)
 
   # The client examples (server/examples_test.py): the Python one on the generated stubs, with a
   # stream of recorded MediaPipe frames; the C++ one built with find_package(graspplan) against

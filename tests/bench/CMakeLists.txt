@@ -1,6 +1,6 @@
 find_package(benchmark REQUIRED)
 add_executable(graspplan_bench core_bench.cc)
-target_link_libraries(graspplan_bench PRIVATE grasp::core grasp::server grasp_test_support benchmark::benchmark)
+target_link_libraries(graspplan_bench PRIVATE grasp::core grasp::wire grasp_test_support benchmark::benchmark)
 target_compile_definitions(graspplan_bench PRIVATE GRASP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
 grasp_target_warnings(graspplan_bench)
 
@@ -14,7 +14,7 @@ find_package(orocos_kdl QUIET)
 if(orocos_kdl_FOUND)
   add_executable(graspplan_ik_bench ik_bench.cc)
   target_include_directories(graspplan_ik_bench PRIVATE ${orocos_kdl_INCLUDE_DIRS})
-  target_link_libraries(graspplan_ik_bench PRIVATE grasp::core grasp::server grasp_test_support benchmark::benchmark
+  target_link_libraries(graspplan_ik_bench PRIVATE grasp::core grasp::wire grasp_test_support benchmark::benchmark
                                                    ${orocos_kdl_LIBRARIES})
   target_compile_definitions(graspplan_ik_bench PRIVATE GRASP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
   grasp_target_warnings(graspplan_ik_bench)

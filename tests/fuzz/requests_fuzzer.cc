@@ -51,7 +51,7 @@ using grasp::fuzz::Fail;
 constexpr std::chrono::milliseconds kDeadline{40};
 
 grasp::server::GraspPlannerService& Service() {
-  static grasp::server::HandRegistry* hands = new grasp::server::HandRegistry();  // built-in hands
+  static grasp::wire::HandRegistry* hands = new grasp::wire::HandRegistry();  // built-in hands
   static grasp::server::GraspPlannerService* service = [] {
     grasp::server::ServiceConfig config;
     config.max_concurrent_solves = 1;

@@ -10,9 +10,9 @@
 
 namespace grasp::testing {
 
-inline const server::HandRegistry& ManifestHands() {
-  static const server::HandRegistry* registry = [] {
-    auto* r = new server::HandRegistry();
+inline const wire::HandRegistry& ManifestHands() {
+  static const wire::HandRegistry* registry = [] {
+    auto* r = new wire::HandRegistry();
     r->LoadDirectory(std::string(GRASP_TEST_DATA_DIR) + "/hands", 1 << 22);
     return r;
   }();

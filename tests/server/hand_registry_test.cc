@@ -11,7 +11,7 @@ namespace grasp::testing {
 namespace {
 
 namespace v1 = ::graspplan::v1;
-using server::HandRegistry;
+using wire::HandRegistry;
 
 // A one-finger hand: palm → two revolute joints → tip.
 v1::HandSource Finger(const std::string& id, double upper = 1.5) {

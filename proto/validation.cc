@@ -8,9 +8,9 @@
 #include "grasp/grasp_quality.h"
 #include "grasp/landmarks.h"
 #include "grasp/planner.h"
-#include "request_log.h"
+#include "safe_text.h"
 
-namespace grasp::server {
+namespace grasp::wire {
 namespace {
 
 grpc::Status Invalid(const std::string& path, const std::string& reason) {
@@ -443,4 +443,4 @@ grpc::Status ValidateJointStates(const google::protobuf::RepeatedPtrField<v1::Jo
   return grpc::Status::OK;
 }
 
-}  // namespace grasp::server
+}  // namespace grasp::wire

@@ -16,7 +16,7 @@
 #include "grasp/hand_model.h"
 #include "graspplan/v1/grasp_planner.pb.h"
 
-namespace grasp::server {
+namespace grasp::wire {
 
 namespace v1 = ::graspplan::v1;
 
@@ -69,4 +69,4 @@ class HandRegistry {
   std::unordered_map<std::string, std::list<std::pair<std::string, HandModelPtr>>::iterator> inline_index_;
 };
 
-}  // namespace grasp::server
+}  // namespace grasp::wire

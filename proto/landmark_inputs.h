@@ -8,7 +8,7 @@
 #include "grasp/hand_model.h"
 #include "graspplan/v1/grasp_planner.pb.h"
 
-namespace grasp::server {
+namespace grasp::wire {
 
 namespace v1 = ::graspplan::v1;
 
@@ -17,4 +17,4 @@ namespace v1 = ::graspplan::v1;
 /// ValidatePlanRequest; does nothing without landmarks.
 [[nodiscard]] grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& request);
 
-}  // namespace grasp::server
+}  // namespace grasp::wire

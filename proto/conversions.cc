@@ -6,7 +6,7 @@
 #include <cmath>
 #include <limits>
 
-namespace grasp::server {
+namespace grasp::wire {
 
 Eigen::Vector3d FromProto(const v1::Vector3& v) { return {v.x(), v.y(), v.z()}; }
 
@@ -334,4 +334,4 @@ bool QualityToProto(const google::protobuf::RepeatedPtrField<v1::Contact>& conta
   return true;
 }
 
-}  // namespace grasp::server
+}  // namespace grasp::wire

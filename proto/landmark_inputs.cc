@@ -5,7 +5,7 @@
 #include "conversions.h"
 #include "grasp/landmarks.h"
 
-namespace grasp::server {
+namespace grasp::wire {
 
 grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& request) {
   v1::HumanHand& human = *request.mutable_human();
@@ -62,4 +62,4 @@ grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& reques
   return grpc::Status::OK;
 }
 
-}  // namespace grasp::server
+}  // namespace grasp::wire

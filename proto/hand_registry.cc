@@ -14,9 +14,9 @@
 #include "conversions.h"
 #include "grasp/builtin_hands.h"
 #include "grasp/urdf_loader.h"
-#include "request_log.h"
+#include "safe_text.h"
 
-namespace grasp::server {
+namespace grasp::wire {
 namespace fs = std::filesystem;
 
 namespace {
@@ -173,4 +173,4 @@ grpc::Status HandRegistry::Resolve(const v1::HandSource& source, HandModelPtr* m
   return grpc::Status::OK;
 }
 
-}  // namespace grasp::server
+}  // namespace grasp::wire

@@ -13,7 +13,7 @@
 #include "grasp/urdf_loader.h"
 #include "graspplan/v1/grasp_planner.pb.h"
 
-namespace grasp::server {
+namespace grasp::wire {
 
 namespace v1 = ::graspplan::v1;
 
@@ -50,4 +50,4 @@ bool QualityToProto(const google::protobuf::RepeatedPtrField<v1::Contact>& conta
 
 [[nodiscard]] GraspObject FromProto(const v1::GraspObject& object);
 
-}  // namespace grasp::server
+}  // namespace grasp::wire

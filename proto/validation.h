@@ -13,7 +13,7 @@
 #include "grasp/planner.h"
 #include "graspplan/v1/grasp_planner.pb.h"
 
-namespace grasp::server {
+namespace grasp::wire {
 
 namespace v1 = ::graspplan::v1;
 
@@ -51,4 +51,4 @@ struct RequestLimits {
     const google::protobuf::RepeatedPtrField<v1::JointState>& joints, const HandModel& model,
     const std::string& path = "joints");
 
-}  // namespace grasp::server
+}  // namespace grasp::wire
