@@ -15,6 +15,7 @@ enum class PlanStatus {
   kOptimal,         ///< the search ran to its end, converged; on every contact, within limits
   kFeasible,        ///< on every contact and within limits, but not converged or cut short
   kUnreachable,     ///< the search ran to its end: some contact was not reached from any palm tried
+                    ///< (inside PlanOptions::palm_region and approach, when given)
   kLimitsViolated,  ///< the search ran to its end: every contact reached, not within limits
   kIncomplete,      ///< cut short before a posture on every contact within limits was found
   /// With an object: every contact reached, but some link capsule is nearer the object than the
