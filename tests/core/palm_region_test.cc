@@ -43,37 +43,12 @@ void ExpectOnContactsWithinLimits(const HandModel& hand, const PlanRequest& requ
   EXPECT_DOUBLE_EQ(r.dexterity, HandDexterity(hand, r.theta));
 }
 
-// The Cartesian hand (two fingers of three prismatic joints along palm x, y, z, ±5 cm, rooted at
-// (∓a, 0, 0)) with contacts at (∓b, 0, h) and the palm orientation the identity: finger f's joints
-// are d_f = C_f − p − root_f, so DXT = 1 − max(|a − b| + |p_x|, |p_y|, |p_z − h|)/0.05 — as the
-// planner test derives — and the optimum within a box is the box's point that makes the max least.
-HandModelPtr CartesianHand(double a) {
-  HandModelSpec s;
-  s.id = "cartesian";
-  s.palm_link = "palm";
-  for (int f = 0; f < 2; ++f) {
-    for (int axis = 0; axis < 3; ++axis) {
-      Joint j;
-      j.name = std::string(f == 0 ? "l" : "r") + "xyz"[axis];
-      j.type = JointType::kPrismatic;
-      j.parent = axis == 0 ? -1 : static_cast<int>(s.joints.size()) - 1;
-      if (axis == 0) j.X_AJ.translation() = Eigen::Vector3d(f == 0 ? -a : a, 0, 0);
-      j.axis_J = Eigen::Vector3d::Unit(axis);
-      j.lower = -0.05;
-      j.upper = 0.05;
-      s.joints.push_back(j);
-    }
-    Finger finger;
-    finger.name = f == 0 ? "left" : "right";
-    finger.chain = {static_cast<int>(s.joints.size()) - 1};
-    s.fingers.push_back(finger);
-  }
-  return HandModel::Create(s);
-}
-
+// The Cartesian hand (test_util.h) with contacts at (∓b, 0, h) and the palm orientation the
+// identity: finger f's joints are d_f = C_f − p − root_f, so DXT = 1 − max(|a − b| + |p_x|, |p_y|,
+// |p_z − h|)/0.05, and the optimum within a box is the box's point that makes the max least.
 TEST(PalmRegion, CartesianHandOptimumIsTheDerivedOneOnEveryNlpBackEnd) {
   const double a = 0.03, b = 0.035, h = 0.1;
-  const HandModelPtr hand = CartesianHand(a);
+  const HandModelPtr hand = testing::CartesianHand(a);
   PlanRequest request;
   request.contacts = {{"left", Eigen::Vector3d(-b, 0, h), {}}, {"right", Eigen::Vector3d(b, 0, h), {}}};
   request.human.X_WH.translation() = Eigen::Vector3d(0.02, -0.03, h + 0.04);

@@ -39,36 +39,12 @@ void ExpectSound(const HandModel& hand, const PlanRequest& request, const PlanRe
   EXPECT_TRUE(r.theta.isApprox(hand.JointPositions(r.q)));
 }
 
-// A "Cartesian" hand whose optimum can be derived by hand: two fingers, each three prismatic
-// joints along palm x, y, z with limits ±5 cm, rooted at (∓a, 0, 0). With contacts at (∓b, 0, h)
+// The "Cartesian" hand (test_util.h), whose optimum can be derived by hand: two fingers, each three
+// prismatic joints along palm x, y, z with limits ±5 cm, rooted at (∓a, 0, 0). With contacts at (∓b, 0, h)
 // and the palm orientation the identity, finger f's joints are d_f = C_f − p − root_f, so
 //   d_1 = (a − b − p_x, −p_y, h − p_z),  d_2 = (b − a − p_x, −p_y, h − p_z)
 // and DXT = min over joints of 1 − |d|/0.05. The x joints alone fix p_x = 0 and DXT* = 1 − |a − b|/0.05;
 // the y and z joints then only need |p_y| ≤ |a − b| and |p_z − h| ≤ |a − b| not to lower it.
-HandModelPtr CartesianHand(double a) {
-  HandModelSpec s;
-  s.id = "cartesian";
-  s.palm_link = "palm";
-  for (int f = 0; f < 2; ++f) {
-    for (int axis = 0; axis < 3; ++axis) {
-      Joint j;
-      j.name = std::string(f == 0 ? "l" : "r") + "xyz"[axis];
-      j.type = JointType::kPrismatic;
-      j.parent = axis == 0 ? -1 : static_cast<int>(s.joints.size()) - 1;
-      if (axis == 0) j.X_AJ.translation() = Eigen::Vector3d(f == 0 ? -a : a, 0, 0);
-      j.axis_J = Eigen::Vector3d::Unit(axis);
-      j.lower = -0.05;
-      j.upper = 0.05;
-      s.joints.push_back(j);
-    }
-    Finger finger;
-    finger.name = f == 0 ? "left" : "right";
-    finger.chain = {static_cast<int>(s.joints.size()) - 1};
-    s.fingers.push_back(finger);
-  }
-  return HandModel::Create(s);
-}
-
 PlanRequest CartesianRequest(double b, double h) {
   PlanRequest r;
   r.contacts = {{"left", Eigen::Vector3d(-b, 0, h), {}}, {"right", Eigen::Vector3d(b, 0, h), {}}};
@@ -168,7 +144,7 @@ TEST(Planner, WarmStartFollowsMovingContacts) {
 
 TEST(Planner, DerivedOptimumOfTheCartesianHand) {
   const double a = 0.03, b = 0.04, h = 0.1;
-  const HandModelPtr hand = CartesianHand(a);
+  const HandModelPtr hand = testing::CartesianHand(a);
   const PlanRequest request = CartesianRequest(b, h);
   for (Solver solver : {Solver::kAuto, Solver::kIpopt, Solver::kSlsqp, Solver::kInteriorPoint, Solver::kPenalty}) {
     PlanRequest req = request;
@@ -187,7 +163,7 @@ TEST(Planner, DerivedOptimumOfTheCartesianHand) {
 TEST(Planner, LimitsViolatedWhenOnlyOutsideTheLimitsReaches) {
   // Contacts 20 cm apart need |d_x| = 0.07 > 0.05 on both fingers: reachable (prismatic joints
   // have no reach limit) but not within limits; the best is the symmetric p_x = 0, DXT = −0.4.
-  const HandModelPtr hand = CartesianHand(0.03);
+  const HandModelPtr hand = testing::CartesianHand(0.03);
   const PlanResult r = PlanGrasp(*hand, CartesianRequest(0.10, 0.1));
   EXPECT_EQ(r.status, PlanStatus::kLimitsViolated) << r.message;
   EXPECT_NEAR(r.dexterity, -0.4, 1e-6);

@@ -169,4 +169,28 @@ HandDescription GeneratedHand(const GeneratedHandSpec& spec) {
   return d;
 }
 
+HandModelPtr CartesianHand(double a) {
+  HandModelSpec s;
+  s.id = "cartesian";
+  s.palm_link = "palm";
+  for (int f = 0; f < 2; ++f) {
+    for (int axis = 0; axis < 3; ++axis) {
+      Joint j;
+      j.name = std::string(f == 0 ? "l" : "r") + "xyz"[axis];
+      j.type = JointType::kPrismatic;
+      j.parent = axis == 0 ? -1 : static_cast<int>(s.joints.size()) - 1;
+      if (axis == 0) j.X_AJ.translation() = Eigen::Vector3d(f == 0 ? -a : a, 0, 0);
+      j.axis_J = Eigen::Vector3d::Unit(axis);
+      j.lower = -0.05;
+      j.upper = 0.05;
+      s.joints.push_back(j);
+    }
+    Finger finger;
+    finger.name = f == 0 ? "left" : "right";
+    finger.chain = {static_cast<int>(s.joints.size()) - 1};
+    s.fingers.push_back(finger);
+  }
+  return HandModel::Create(s);
+}
+
 }  // namespace grasp::testing

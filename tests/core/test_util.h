@@ -56,4 +56,9 @@ struct GeneratedHandSpec {
 };
 HandDescription GeneratedHand(const GeneratedHandSpec& spec);
 
+/// The "Cartesian" hand, whose optimum can be derived by hand: two fingers "left" and "right", each
+/// three prismatic joints along palm x, y, z with limits ±5 cm, rooted at (∓a, 0, 0); the palm
+/// link is the palm frame.
+HandModelPtr CartesianHand(double a);
+
 }  // namespace grasp::testing
