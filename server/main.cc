@@ -145,14 +145,8 @@ void WritePortFile(const std::string& path, int port) {
   std::rename((path + ".tmp").c_str(), path.c_str());
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  using grasp::server::LogLine;
-  Options o;
-  CLI::App app{
-      "graspd: plans fingertip grasps for multi-fingered robot hands (graspplan.v1 over gRPC).\n"
-      "Serves graspplan.v1.GraspPlanner, grpc.health.v1.Health and server reflection."};
+// The flags, into `o`.
+void AddFlags(CLI::App& app, Options& o) {
   app.add_option("--listen", o.listen, "address to listen on, HOST:PORT (port 0 picks a free one)")
       ->capture_default_str();
   app.add_option(
@@ -279,27 +273,17 @@ int main(int argc, char** argv) {
   app.add_option("--auth-tokens", o.security.auth_tokens_file,
                  "require 'authorization: Bearer <token>' with a token from this file (one per line); "
                  "health checks need none");
-  CLI11_PARSE(app, argc, argv);
-  const int needed_threads = o.max_concurrent_solves + o.max_queued + o.max_streams + 8;
-  if (o.max_threads < needed_threads) {
-    std::cerr << "graspd: --max-threads " << o.max_threads << " is too few for --max-concurrent-solves "
-              << o.max_concurrent_solves << ", --max-queued " << o.max_queued << " and --max-streams "
-              << o.max_streams << " (need at least " << needed_threads << ")\n";
-    return 2;
-  }
+}
 
-  try {
-    grasp::server::ConfigureLogging(o.log_level, o.log_format == "json" ? grasp::server::LogFormat::kJson
-                                                                        : grasp::server::LogFormat::kText);
-  } catch (const std::exception& e) {
-    std::cerr << "graspd: " << e.what() << "\n";
-    return 2;
-  }
-
+// The process before any thread starts: logging, the heap, the descriptor limit, and SIGTERM and
+// SIGINT blocked everywhere (one thread takes them with sigwait, DrainOnSignal). Returns those
+// signals; throws std::invalid_argument for a bad log level.
+sigset_t SetUpProcess(const Options& o) {
+  grasp::server::ConfigureLogging(o.log_level, o.log_format == "json" ? grasp::server::LogFormat::kJson
+                                                                      : grasp::server::LogFormat::kText);
   // Memory freed after a burst goes back to the system: few malloc arenas (graspd's threads are
-  // mostly idle), and a trim every kTrimPeriod.
+  // mostly idle), and a trim every kTrimPeriod (HeapTrimmer).
   mallopt(M_ARENA_MAX, 2);
-
   // Each TCP connection takes three descriptors (the client's socket and the two ends of its relay
   // to gRPC): the soft limit on descriptors goes up to the hard one (often 1024 and far more).
   rlimit files{};
@@ -308,20 +292,20 @@ int main(int argc, char** argv) {
     setrlimit(RLIMIT_NOFILE, &files);
   }
   if (getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur < 3 * static_cast<rlim_t>(o.max_connections) + 64)
-    LogLine("descriptor_limit")
+    grasp::server::LogLine("descriptor_limit")
         .Add("limit", static_cast<long long>(files.rlim_cur))
         .Add("needed", 3LL * o.max_connections + 64)
         .Add("effect", "connections beyond the limit are closed as they arrive")
         .Warn();
-
-  // SIGTERM and SIGINT are taken by one thread with sigwait; block them everywhere else first.
   sigset_t signals;
   sigemptyset(&signals);
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  return signals;
+}
 
-  grasp::wire::HandRegistry hands(o.inline_hand_cache);
+grasp::server::ServiceConfig MakeServiceConfig(const Options& o) {
   grasp::server::ServiceConfig config;
   config.max_concurrent_solves = o.max_concurrent_solves;
   config.max_queued = o.max_queued;
@@ -330,83 +314,67 @@ int main(int argc, char** argv) {
   config.max_streams = o.max_streams;
   config.limits = o.limits;
   config.max_solve_time = std::chrono::duration<double>(o.max_solve_time_s);
-  std::shared_ptr<grpc::ServerCredentials> credentials;
-  try {
-    credentials = grasp::server::MakeServerCredentials(o.security);
-    if (!o.security.auth_tokens_file.empty())
-      config.auth_tokens = grasp::server::LoadTokens(o.security.auth_tokens_file);
-  } catch (const std::exception& e) {
-    LogLine("startup_failed").Add("reason", e.what()).Error();
-    std::cerr << "graspd: " << e.what() << "\n";
-    return 2;
-  }
-  if (!o.hands_dir.empty()) {
-    try {
-      hands.LoadDirectory(o.hands_dir, o.limits.max_urdf_bytes);
-    } catch (const std::exception& e) {
-      LogLine("startup_failed").Add("reason", e.what()).Error();
-      std::cerr << "graspd: hands directory rejected: " << e.what() << "\n";
-      return 1;
-    }
-  }
-  std::unique_ptr<prometheus::Exposer> exposer;
-  if (!o.metrics_listen.empty()) {
-    try {
-      exposer = std::make_unique<prometheus::Exposer>(o.metrics_listen, 2);
-    } catch (const std::exception& e) {
-      LogLine("startup_failed").Add("reason", "cannot serve metrics on " + o.metrics_listen).Error();
-      std::cerr << "graspd: cannot serve metrics on " << o.metrics_listen << ": " << e.what() << "\n";
-      return 1;
-    }
-    exposer->RegisterCollectable(config.metrics->registry());
-    exposer->RegisterCollectable(config.metrics->process());
-    const std::vector<int> ports = exposer->GetListeningPorts();
-    if (!o.metrics_port_file.empty() && !ports.empty()) WritePortFile(o.metrics_port_file, ports.front());
-    LogLine("metrics").Add("listen", o.metrics_listen).Add("port", ports.empty() ? 0 : ports.front()).Info();
-  }
-  grasp::server::GraspPlannerService service(hands, config);
+  return config;
+}
 
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
-  grpc::ServerBuilder builder;
-  // gRPC's reflection service cannot ask for graspd's bearer token: with --auth-tokens it is not
-  // served (UNIMPLEMENTED; the proto ships with graspplan, so an authenticated client builds its
-  // stubs from it).
-  if (!config.auth_tokens.empty()) builder.SetOption(std::make_unique<WithoutReflection>());
-  int port = 0;
-  // TCP addresses go through graspd's connection gate (a bound on connections, and a listener that
-  // survives running out of descriptors); unix: and other gRPC URIs are gRPC's own.
+// The metrics endpoint (none without --metrics-listen); its port into --metrics-port-file.
+// Throws std::runtime_error when it cannot listen.
+std::unique_ptr<prometheus::Exposer> StartMetrics(const Options& o, const grasp::server::Metrics& metrics) {
+  if (o.metrics_listen.empty()) return nullptr;
+  std::unique_ptr<prometheus::Exposer> exposer;
+  try {
+    exposer = std::make_unique<prometheus::Exposer>(o.metrics_listen, 2);
+  } catch (const std::exception& e) {
+    throw std::runtime_error("cannot serve metrics on " + o.metrics_listen + ": " + e.what());
+  }
+  exposer->RegisterCollectable(metrics.registry());
+  exposer->RegisterCollectable(metrics.process());
+  const std::vector<int> ports = exposer->GetListeningPorts();
+  if (!o.metrics_port_file.empty() && !ports.empty()) WritePortFile(o.metrics_port_file, ports.front());
+  grasp::server::LogLine("metrics").Add("listen", o.metrics_listen).Add("port", ports.empty() ? 0 : ports.front()).Info();
+  return exposer;
+}
+
+// Where graspd listens: TCP addresses through graspd's connection gate (a bound on connections,
+// and a listener that survives running out of descriptors); unix: and other gRPC URIs are gRPC's
+// own (the port then comes from BuildAndStart). Throws std::runtime_error when the gate cannot
+// listen.
+struct Listener {
   std::unique_ptr<grasp::server::ConnectionGate> gate;
   std::unique_ptr<grpc::experimental::ExternalConnectionAcceptor> acceptor;
-  if (o.listen.find("://") == std::string::npos && o.listen.rfind("unix:", 0) != 0) {
-    try {
-      grasp::server::ConnectionGate::Limits gate_limits;
-      gate_limits.max_connections = static_cast<std::size_t>(o.max_connections);
-      gate_limits.inspect_frames = o.security.tls_cert_file.empty();
-      gate_limits.max_open_streams = 4 * static_cast<std::size_t>(o.max_streams_per_connection);
-      gate = std::make_unique<grasp::server::ConnectionGate>(
-          o.listen, gate_limits, [metrics = config.metrics, log = GateLog()](grasp::server::ConnectionGate::Reason reason,
-                                                       const std::string& peer) mutable {
-            using Gate = grasp::server::ConnectionGate;
-            using R = grasp::server::Metrics::Rejection;
-            metrics->Rejected(reason == Gate::Reason::kStreamFlood  ? R::kStreamFlood
-                              : reason == Gate::Reason::kRapidReset ? R::kRapidReset
-                                                                    : R::kTooManyConnections);
-            log(Gate::Name(reason), peer);
-          });
-    } catch (const std::exception& e) {
-      LogLine("startup_failed").Add("reason", e.what()).Error();
-      std::cerr << "graspd: " << e.what() << "\n";
-      return 1;
-    }
-    acceptor = builder.experimental().AddExternalConnectionAcceptor(
-        grpc::ServerBuilder::experimental_type::ExternalConnectionType::FROM_FD, credentials);
-    port = gate->port();
-  } else {
-    builder.AddListeningPort(o.listen, credentials, &port);
+  int port = 0;
+};
+
+void AddListener(grpc::ServerBuilder& builder, const Options& o,
+                 const std::shared_ptr<grpc::ServerCredentials>& credentials,
+                 const std::shared_ptr<grasp::server::Metrics>& metrics, Listener& listener) {
+  if (o.listen.find("://") != std::string::npos || o.listen.rfind("unix:", 0) == 0) {
+    builder.AddListeningPort(o.listen, credentials, &listener.port);
+    return;
   }
+  grasp::server::ConnectionGate::Limits gate_limits;
+  gate_limits.max_connections = static_cast<std::size_t>(o.max_connections);
+  gate_limits.inspect_frames = o.security.tls_cert_file.empty();
+  gate_limits.max_open_streams = 4 * static_cast<std::size_t>(o.max_streams_per_connection);
+  listener.gate = std::make_unique<grasp::server::ConnectionGate>(
+      o.listen, gate_limits, [metrics, log = GateLog()](grasp::server::ConnectionGate::Reason reason,
+                                                        const std::string& peer) mutable {
+        using Gate = grasp::server::ConnectionGate;
+        using R = grasp::server::Metrics::Rejection;
+        metrics->Rejected(reason == Gate::Reason::kStreamFlood  ? R::kStreamFlood
+                          : reason == Gate::Reason::kRapidReset ? R::kRapidReset
+                                                                : R::kTooManyConnections);
+        log(Gate::Name(reason), peer);
+      });
+  listener.acceptor = builder.experimental().AddExternalConnectionAcceptor(
+      grpc::ServerBuilder::experimental_type::ExternalConnectionType::FROM_FD, credentials);
+  listener.port = listener.gate->port();
+}
+
+// Message size, threads and memory, streams per connection, compression, metadata, keepalive and
+// connection lifetimes.
+void ConfigureTransport(grpc::ServerBuilder& builder, const Options& o, grpc::ResourceQuota& quota) {
   builder.SetMaxReceiveMessageSize(o.max_message_bytes);
-  grpc::ResourceQuota quota("graspd");
   quota.SetMaxThreads(o.max_threads);
   quota.Resize(static_cast<size_t>(o.max_memory_mib) << 20);
   builder.SetResourceQuota(quota);
@@ -418,9 +386,6 @@ int main(int argc, char** argv) {
   builder.SetCompressionAlgorithmSupportStatus(GRPC_COMPRESS_GZIP, false);
   // Small metadata only (HTTP/2 header lists; gRPC's default is 8 KiB too, said here on purpose).
   builder.AddChannelArgument(GRPC_ARG_MAX_METADATA_SIZE, 8 * 1024);
-  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
-  interceptors.push_back(service.BodyParseGuard());
-  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   if (o.keepalive_time_s > 0.0) {
     builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, Milliseconds(o.keepalive_time_s));
     builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, Milliseconds(o.keepalive_timeout_s));
@@ -439,76 +404,157 @@ int main(int argc, char** argv) {
     builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS, Milliseconds(o.max_connection_age_s));
     builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS, Milliseconds(o.shutdown_grace_s));
   }
+}
+
+// Waits for SIGTERM or SIGINT, then drains: see the comment inside.
+void DrainOnSignal(const sigset_t& signals, const Options& o, grasp::server::GraspPlannerService& service,
+                   grpc::HealthCheckServiceInterface* health, grasp::server::ConnectionGate* gate,
+                   grpc::Server& server) {
+  using grasp::server::LogLine;
+  int sig = 0;
+  sigwait(&signals, &sig);
+  LogLine("draining")
+      .Add("signal", sig == SIGTERM ? "SIGTERM" : "SIGINT")
+      .Add("grace_s", o.shutdown_grace_s)
+      .Info();
+  service.StartDraining();
+  health->SetServingStatus(false);
+  // The calls in progress finish and those already on their way are answered UNAVAILABLE (which
+  // clients retry elsewhere) before the server stops dispatching: its Shutdown resets the
+  // streams of calls not yet dispatched, which clients see as CANCELLED. So: wait, within the
+  // grace, for no call in progress and none started for kQuiet. Callers that send again at once
+  // when refused never leave such a quiet: kHoldAfter after the calls in progress first all
+  // ended, refusals are held (each caller then has one call dispatched and waiting, and sends no
+  // other), and at most kMaxQuietWait after it the server stops dispatching regardless. The held
+  // refusals are answered kGoawayLead after Shutdown began, so that its GOAWAY reaches their
+  // clients first and their next calls go to a closed port (UNAVAILABLE) instead of into the
+  // shutdown.
+  constexpr auto kQuiet = std::chrono::milliseconds(50);
+  constexpr auto kHoldAfter = std::chrono::milliseconds(200);
+  constexpr auto kMaxQuietWait = std::chrono::seconds(1);
+  constexpr auto kGoawayLead = std::chrono::milliseconds(100);
+  const auto grace = std::chrono::milliseconds(static_cast<long long>(o.shutdown_grace_s * 1000));
+  const auto steady_end = std::chrono::steady_clock::now() + grace;
+  const auto system_end = std::chrono::system_clock::now() + grace;
+  std::optional<std::chrono::steady_clock::time_point> idle_since;
+  bool holding = false;
+  for (auto now = std::chrono::steady_clock::now(); now < steady_end && !service.Idle(kQuiet);
+       now = std::chrono::steady_clock::now()) {
+    if (!idle_since && service.Idle(std::chrono::steady_clock::duration::zero())) idle_since = now;
+    if (idle_since && !holding && now - *idle_since >= kHoldAfter) {
+      service.HoldRefusals();
+      holding = true;
+    }
+    if (idle_since && now - *idle_since >= kMaxQuietWait) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  LogLine("stopping").Add("held_refusals", holding ? "yes" : "no").Info();
+  std::thread release([&] {
+    std::this_thread::sleep_for(kGoawayLead);
+    service.ReleaseRefusals();
+  });
+  if (gate) gate->StopAccepting();  // new connections are refused from here (clients retry elsewhere)
+  server.Shutdown(system_end);
+  release.join();
+}
+
+int Fail(int code, const std::string& reason, const std::string& shown) {
+  grasp::server::LogLine("startup_failed").Add("reason", reason).Error();
+  std::cerr << "graspd: " << shown << "\n";
+  return code;
+}
+
+}  // namespace
+
+// Start-up in named steps; exit 2 for a bad command line or configuration, 1 when graspd cannot
+// serve (hands, metrics or listening port), 0 after a drain.
+int main(int argc, char** argv) {
+  using grasp::server::LogLine;
+  Options o;
+  CLI::App app{
+      "graspd: plans fingertip grasps for multi-fingered robot hands (graspplan.v1 over gRPC).\n"
+      "Serves graspplan.v1.GraspPlanner, grpc.health.v1.Health and server reflection."};
+  AddFlags(app, o);
+  CLI11_PARSE(app, argc, argv);
+  const int needed_threads = o.max_concurrent_solves + o.max_queued + o.max_streams + 8;
+  if (o.max_threads < needed_threads) {
+    std::cerr << "graspd: --max-threads " << o.max_threads << " is too few for --max-concurrent-solves "
+              << o.max_concurrent_solves << ", --max-queued " << o.max_queued << " and --max-streams "
+              << o.max_streams << " (need at least " << needed_threads << ")\n";
+    return 2;
+  }
+  sigset_t signals;
+  try {
+    signals = SetUpProcess(o);
+  } catch (const std::exception& e) {
+    std::cerr << "graspd: " << e.what() << "\n";
+    return 2;
+  }
+
+  grasp::wire::HandRegistry hands(o.inline_hand_cache);
+  grasp::server::ServiceConfig config = MakeServiceConfig(o);
+  std::shared_ptr<grpc::ServerCredentials> credentials;
+  try {
+    credentials = grasp::server::MakeServerCredentials(o.security);
+    if (!o.security.auth_tokens_file.empty())
+      config.auth_tokens = grasp::server::LoadTokens(o.security.auth_tokens_file);
+  } catch (const std::exception& e) {
+    return Fail(2, e.what(), e.what());
+  }
+  if (!o.hands_dir.empty()) {
+    try {
+      hands.LoadDirectory(o.hands_dir, o.limits.max_urdf_bytes);
+    } catch (const std::exception& e) {
+      return Fail(1, e.what(), std::string("hands directory rejected: ") + e.what());
+    }
+  }
+  std::unique_ptr<prometheus::Exposer> exposer;
+  try {
+    exposer = StartMetrics(o, *config.metrics);
+  } catch (const std::exception& e) {
+    return Fail(1, "cannot serve metrics on " + o.metrics_listen, e.what());
+  }
+  grasp::server::GraspPlannerService service(hands, config);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  // gRPC's reflection service cannot ask for graspd's bearer token: with --auth-tokens it is not
+  // served (UNIMPLEMENTED; the proto ships with graspplan, so an authenticated client builds its
+  // stubs from it).
+  if (!config.auth_tokens.empty()) builder.SetOption(std::make_unique<WithoutReflection>());
+  Listener listener;
+  try {
+    AddListener(builder, o, credentials, config.metrics, listener);
+  } catch (const std::exception& e) {
+    return Fail(1, e.what(), e.what());
+  }
+  grpc::ResourceQuota quota("graspd");
+  ConfigureTransport(builder, o, quota);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(service.BodyParseGuard());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (server != nullptr && gate) gate->Start(std::move(acceptor));
-  if (server == nullptr || port == 0) {
-    LogLine("startup_failed").Add("reason", "cannot listen on " + o.listen).Error();
-    std::cerr << "graspd: cannot listen on " << o.listen << "\n";
-    return 1;
-  }
+  if (server != nullptr && listener.gate) listener.gate->Start(std::move(listener.acceptor));
+  if (server == nullptr || listener.port == 0)
+    return Fail(1, "cannot listen on " + o.listen, "cannot listen on " + o.listen);
   const HeapTrimmer trimmer;
   grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
   health->SetServingStatus(true);
   health->SetServingStatus("graspplan.v1.GraspPlanner", true);
-  if (!o.port_file.empty()) WritePortFile(o.port_file, port);
+  if (!o.port_file.empty()) WritePortFile(o.port_file, listener.port);
   std::string ids;
   for (const auto& e : hands.List()) ids += (ids.empty() ? "" : ",") + e.model->id();
   LogLine("serving")
       .Add("listen", o.listen)
-      .Add("port", port)
+      .Add("port", listener.port)
       .Add("hands", ids)
       .Add("tls", o.security.tls_cert_file.empty() ? "off" : o.security.tls_client_ca_file.empty() ? "on" : "mutual")
       .Add("auth", config.auth_tokens.empty() ? "off" : "bearer")
       .Info();
 
-  std::thread signal_thread([&] {
-    int sig = 0;
-    sigwait(&signals, &sig);
-    LogLine("draining")
-        .Add("signal", sig == SIGTERM ? "SIGTERM" : "SIGINT")
-        .Add("grace_s", o.shutdown_grace_s)
-        .Info();
-    service.StartDraining();
-    health->SetServingStatus(false);
-    // The calls in progress finish and those already on their way are answered UNAVAILABLE (which
-    // clients retry elsewhere) before the server stops dispatching: its Shutdown resets the
-    // streams of calls not yet dispatched, which clients see as CANCELLED. So: wait, within the
-    // grace, for no call in progress and none started for kQuiet. Callers that send again at once
-    // when refused never leave such a quiet: kHoldAfter after the calls in progress first all
-    // ended, refusals are held (each caller then has one call dispatched and waiting, and sends no
-    // other), and at most kMaxQuietWait after it the server stops dispatching regardless. The held
-    // refusals are answered kGoawayLead after Shutdown began, so that its GOAWAY reaches their
-    // clients first and their next calls go to a closed port (UNAVAILABLE) instead of into the
-    // shutdown.
-    constexpr auto kQuiet = std::chrono::milliseconds(50);
-    constexpr auto kHoldAfter = std::chrono::milliseconds(200);
-    constexpr auto kMaxQuietWait = std::chrono::seconds(1);
-    constexpr auto kGoawayLead = std::chrono::milliseconds(100);
-    const auto grace = std::chrono::milliseconds(static_cast<long long>(o.shutdown_grace_s * 1000));
-    const auto steady_end = std::chrono::steady_clock::now() + grace;
-    const auto system_end = std::chrono::system_clock::now() + grace;
-    std::optional<std::chrono::steady_clock::time_point> idle_since;
-    bool holding = false;
-    for (auto now = std::chrono::steady_clock::now(); now < steady_end && !service.Idle(kQuiet);
-         now = std::chrono::steady_clock::now()) {
-      if (!idle_since && service.Idle(std::chrono::steady_clock::duration::zero())) idle_since = now;
-      if (idle_since && !holding && now - *idle_since >= kHoldAfter) {
-        service.HoldRefusals();
-        holding = true;
-      }
-      if (idle_since && now - *idle_since >= kMaxQuietWait) break;
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    LogLine("stopping").Add("held_refusals", holding ? "yes" : "no").Info();
-    std::thread release([&] {
-      std::this_thread::sleep_for(kGoawayLead);
-      service.ReleaseRefusals();
-    });
-    if (gate) gate->StopAccepting();  // new connections are refused from here (clients retry elsewhere)
-    server->Shutdown(system_end);
-    release.join();
-  });
+  std::thread signal_thread([&] { DrainOnSignal(signals, o, service, health, listener.gate.get(), *server); });
   server->Wait();
   signal_thread.join();
   LogLine("stopped").Info();
