@@ -1046,6 +1046,11 @@ TEST(Graspd, AStreamSentFasterThanAnsweredIsPacedByItsSender) {
   v1::PlanGraspRequest endless = PaperRequest();
   endless.mutable_options()->set_solver(v1::SOLVER_IPOPT);
   endless.mutable_options()->set_num_starts(1000);  // ~100 s of work; no time_budget
+  // The thumb's contact out of reach: no start ever ends on every contact, so the second frame,
+  // warm-started from whatever the first had when it stopped, cannot end at once on a converged
+  // answer (with reachable contacts it did when the first frame's first start had converged
+  // before the second frame came: a race with the scrape that orders them).
+  endless.mutable_contacts(0)->mutable_position()->set_z(0.5);
   ASSERT_TRUE(stream->Write(endless));
   ASSERT_TRUE(solving());
   ASSERT_TRUE(stream->Write(endless));  // sent while the first is planned
