@@ -52,9 +52,9 @@ FROM ${BASE_IMAGE} AS runtime
 SHELL ["/bin/bash", "-o", "pipefail", "-euc"]
 COPY --from=build /out/runtime-packages.txt /usr/local/share/graspplan/runtime-packages.txt
 RUN export DEBIAN_FRONTEND=noninteractive \
- && apt-get update -qq \
+ && apt-get -o Acquire::Retries=3 update -qq \
  && xargs -a /usr/local/share/graspplan/runtime-packages.txt \
-        apt-get install -y -qq --no-install-recommends \
+        apt-get -o Acquire::Retries=3 install -y -qq --no-install-recommends \
  && apt-get clean \
  && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin /var/log/apt/* /var/log/dpkg.log
 # A fixed numeric UID/GID, so that Kubernetes' runAsNonRoot can verify it from USER.

@@ -66,8 +66,19 @@ make_base() {
   workdir="$(mktemp -d "${TMPDIR:-/tmp}/graspplan-base.XXXXXX")"
   local rootfs="$workdir/rootfs"
   say "making $local_base with debootstrap from $mirror"
-  "${as_root[@]}" debootstrap --variant=minbase bookworm "$rootfs" "$mirror" > "$workdir/debootstrap.log" 2>&1 \
-    || { tail -n 30 "$workdir/debootstrap.log" >&2; say "debootstrap failed"; exit 1; }
+  # A mirror that fails for a moment (a refused or dropped connection) gets three tries, 10 s and
+  # 30 s apart, each from an empty root.
+  local attempt
+  for attempt in 1 2 3; do
+    "${as_root[@]}" rm -rf --one-file-system "$rootfs"
+    if "${as_root[@]}" debootstrap --variant=minbase bookworm "$rootfs" "$mirror" > "$workdir/debootstrap.log" 2>&1; then
+      break
+    fi
+    tail -n 30 "$workdir/debootstrap.log" >&2
+    if [ "$attempt" = 3 ]; then say "debootstrap failed 3 times"; exit 1; fi
+    say "debootstrap failed (try $attempt of 3); again in $((attempt == 1 ? 10 : 30)) s"
+    sleep $((attempt == 1 ? 10 : 30))
+  done
   # Updates and security fixes like the official image; no package caches or lists in the base.
   local security="${mirror%/debian}/debian-security"
   [ "$security" = "$mirror/debian-security" ] && security=http://deb.debian.org/debian-security

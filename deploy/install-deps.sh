@@ -61,13 +61,13 @@ if [ "$(id -u)" -ne 0 ]; then
   as_root=(sudo)
 fi
 export DEBIAN_FRONTEND=noninteractive
-"${as_root[@]}" apt-get update -qq
+"${as_root[@]}" apt-get -o Acquire::Retries=3 update -qq
 if [ ${#missing[@]} -gt 0 ]; then
-  "${as_root[@]}" apt-get install -y -qq "${recommends[@]}" "${missing[@]}"
+  "${as_root[@]}" apt-get -o Acquire::Retries=3 install -y -qq "${recommends[@]}" "${missing[@]}"
 fi
 for p in "${wanted[@]}"; do
   if apt-cache policy "$p" 2>/dev/null | grep -q "Candidate: [^(]"; then
-    "${as_root[@]}" apt-get install -y -qq "${recommends[@]}" "$p"
+    "${as_root[@]}" apt-get -o Acquire::Retries=3 install -y -qq "${recommends[@]}" "$p"
   else
     echo "install-deps: no apt source offers $p; the tests that need it skip" >&2
   fi
