@@ -18,7 +18,7 @@ std::string ServiceConfigJson(const ChannelPolicy& policy) {
     // UNAVAILABLE only: the call did not run (connection refused or lost, replica draining).
     // Other codes are answers. Throttling stops retries while most calls fail (every replica
     // down), so that retries cannot multiply an outage's load.
-    json += R"(, "methodConfig": [{"name": [{"service": "graspplan.v1.GraspPlanner"}],)"
+    json += R"(, "methodConfig": [{"name": [{"service": "graspplan.v1.GraspPlannerService"}],)"
             R"( "retryPolicy": {"maxAttempts": )" +
             std::to_string(policy.max_attempts) +
             R"(, "initialBackoff": "0.02s", "maxBackoff": "0.5s", "backoffMultiplier": 2,)"
@@ -67,7 +67,7 @@ GraspClient::GraspClient(const std::string& target) : GraspClient(MakeChannel(ta
 
 GraspClient::GraspClient(std::shared_ptr<grpc::Channel> channel)
     : channel_(std::move(channel)),
-      stub_(v1::GraspPlanner::NewStub(channel_)),
+      stub_(v1::GraspPlannerService::NewStub(channel_)),
       health_(::grpc::health::v1::Health::NewStub(channel_)) {}
 
 template <typename Call>

@@ -87,7 +87,7 @@ class GraspClient {
   grpc::Status Invoke(const CallOptions& options, Call&& call);
 
   std::shared_ptr<grpc::Channel> channel_;
-  std::unique_ptr<v1::GraspPlanner::Stub> stub_;
+  std::unique_ptr<v1::GraspPlannerService::Stub> stub_;
   std::unique_ptr<::grpc::health::v1::Health::Stub> health_;
 };
 

@@ -180,13 +180,13 @@ struct OpenCall {
 
 int RunOpenLoop(const Settings& o, const v1::PlanGraspRequest& request) {
   // Each channel its own connection (gRPC otherwise shares one between channels to one target).
-  std::vector<std::unique_ptr<v1::GraspPlanner::Stub>> stubs;
+  std::vector<std::unique_ptr<v1::GraspPlannerService::Stub>> stubs;
   for (int c = 0; c < o.concurrency; ++c) {
     grpc::ChannelArguments args;
     args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
     args.SetServiceConfigJSON(grasp::client::ServiceConfigJson({}));  // round_robin over every address
     stubs.push_back(
-        v1::GraspPlanner::NewStub(grpc::CreateCustomChannel(grasp::client::RotateAddresses(o.server, c),
+        v1::GraspPlannerService::NewStub(grpc::CreateCustomChannel(grasp::client::RotateAddresses(o.server, c),
                                                             grpc::InsecureChannelCredentials(), args)));
   }
   std::mutex mutex;

@@ -3,6 +3,7 @@
 # Needs root (or sudo) when something is missing; does nothing when all are present.
 # --sanitizers: the Clang 14 toolchain of the sanitizer and fuzzing builds instead.
 # --image: what the container image is built with instead (podman, and debootstrap for its base).
+# --lint: buf, the protobuf linter (from npm), instead.
 set -euo pipefail
 
 packages=(
@@ -28,6 +29,25 @@ packages=(
   liborocos-kdl-dev                # KDL: the reference IK of one benchmark (graspplan_ik_bench) only
 )
 
+# --lint: buf, the protobuf linter of the buf_lint test, which npm has and Debian does not: npm from
+# Debian when none is on PATH, then @bufbuild/buf (pinned) when no buf is.
+if [ "${1:-}" = "--lint" ]; then
+  command -v buf >/dev/null && exit 0
+  as_root=()
+  if [ "$(id -u)" -ne 0 ]; then
+    command -v sudo >/dev/null || { echo "install-deps: need root or sudo to install buf" >&2; exit 1; }
+    as_root=(sudo)
+  fi
+  if ! command -v npm >/dev/null; then
+    echo "install-deps: installing npm" >&2
+    DEBIAN_FRONTEND=noninteractive "${as_root[@]}" apt-get -o Acquire::Retries=3 update -qq
+    DEBIAN_FRONTEND=noninteractive "${as_root[@]}" apt-get -o Acquire::Retries=3 install -y -qq --no-install-recommends npm
+  fi
+  echo "install-deps: installing buf (npm @bufbuild/buf@1.76.0)" >&2
+  "${as_root[@]}" npm install -g --no-fund --no-audit @bufbuild/buf@1.76.0 >&2
+  exit 0
+fi
+
 recommends=(--no-install-recommends)
 optional=()
 case "${1:-}" in
@@ -39,7 +59,7 @@ case "${1:-}" in
   # whose kustomize v2 cannot render the manifests: no components, no directories in resources).
   --image) packages=(podman debootstrap); optional=(kubectl); recommends=() ;;
   "") ;;
-  *) echo "install-deps: unknown option '$1' (--sanitizers, --image)" >&2; exit 2 ;;
+  *) echo "install-deps: unknown option '$1' (--sanitizers, --image, --lint)" >&2; exit 2 ;;
 esac
 
 installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q "install ok installed"; }

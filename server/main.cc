@@ -473,7 +473,7 @@ int main(int argc, char** argv) {
   Options o;
   CLI::App app{
       "graspd: plans fingertip grasps for multi-fingered robot hands (graspplan.v1 over gRPC).\n"
-      "Serves graspplan.v1.GraspPlanner, grpc.health.v1.Health and server reflection."};
+      "Serves graspplan.v1.GraspPlannerService, grpc.health.v1.Health and server reflection."};
   AddFlags(app, o);
   CLI11_PARSE(app, argc, argv);
   const int needed_threads = o.max_concurrent_solves + o.max_queued + o.max_streams + 8;
@@ -542,7 +542,7 @@ int main(int argc, char** argv) {
   const HeapTrimmer trimmer;
   grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
   health->SetServingStatus(true);
-  health->SetServingStatus("graspplan.v1.GraspPlanner", true);
+  health->SetServingStatus("graspplan.v1.GraspPlannerService", true);
   if (!o.port_file.empty()) WritePortFile(o.port_file, listener.port);
   std::string ids;
   for (const auto& e : hands.List()) ids += (ids.empty() ? "" : ",") + e.model->id();

@@ -1,6 +1,6 @@
 #pragma once
 
-// graspplan.v1.GraspPlanner: thin handlers. Each one validates (INVALID_ARGUMENT naming the field
+// graspplan.v1.GraspPlannerService: thin handlers. Each one validates (INVALID_ARGUMENT naming the field
 // path), resolves the hand, converts, calls the core, converts back, maps the outcome to a gRPC
 // status, and writes one log line with method, request id, outcome and solve time.
 
@@ -77,7 +77,7 @@ struct CallActivity {
   Refusals refusals_ = Refusals::kAnswered;  ///< guarded by mutex_
 };
 
-class GraspPlannerService final : public v1::GraspPlanner::Service {
+class GraspPlannerService final : public v1::GraspPlannerService::Service {
  public:
   GraspPlannerService(wire::HandRegistry& hands, ServiceConfig config);
 

@@ -109,6 +109,19 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
             ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json)
   set_tests_properties(moveit_yaml PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
 
+  # The proto against buf's STANDARD lint rules (proto/buf.yaml; buf from npm: deploy/install-deps.sh
+  # --lint, which tests/run.sh runs for the plain stage). Lint does not depend on the build: plain
+  # stage only.
+  if(NOT GRASP_SANITIZE AND NOT GRASP_BUILD_FUZZERS)
+    find_program(BUF_PROGRAM buf)
+    if(BUF_PROGRAM)
+      add_test(NAME buf_lint COMMAND ${BUF_PROGRAM} lint WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/proto)
+    else()
+      add_test(NAME buf_lint COMMAND ${CMAKE_COMMAND} -E echo "buf not found: run deploy/install-deps.sh --lint")
+      set_tests_properties(buf_lint PROPERTIES WILL_FAIL TRUE)
+    endif()
+  endif()
+
   # The layers (layers_test.cmake): no client program or core/hands test links the server library.
   add_test(NAME layers_client_links_no_server
     COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/layers_test.cmake)

@@ -25,6 +25,7 @@ jobs="$(nproc)"
 "$root/deploy/install-deps.sh"
 if [[ ",$stages," == *,plain,* ]]; then
   "$root/deploy/install-deps.sh" --image  # podman, debootstrap: the image test (deploy_image) builds it
+  "$root/deploy/install-deps.sh" --lint   # buf (npm): the proto linter test (buf_lint)
 fi
 if [[ ",$stages," == *,asan,* || ",$stages," == *,tsan,* ]]; then
   "$root/deploy/install-deps.sh" --sanitizers

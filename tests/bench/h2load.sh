@@ -26,4 +26,4 @@ open(sys.argv[3], "wb").write(b"\x00" + struct.pack(">I", len(message)) + messag
 PY
 h2load -n "$requests" -c "$clients" -m 1 -d "$body" \
   -H 'content-type: application/grpc' -H 'te: trailers' \
-  "http://$server/graspplan.v1.GraspPlanner/PlanGrasp"
+  "http://$server/graspplan.v1.GraspPlannerService/PlanGrasp"

@@ -203,8 +203,8 @@ def check_manifests(objs, tls):
             check(p.get("grpc", {}).get("port") == 50051 and set(p) & {"exec", "httpGet", "tcpSocket"} == set(),
                   tag + "%s is a native gRPC probe on 50051: %s" % (name, p))
             if name == "readinessProbe":
-                check(p["grpc"].get("service", "") in ("", "graspplan.v1.GraspPlanner"),
-                      tag + "readiness checks '' or graspplan.v1.GraspPlanner")
+                check(p["grpc"].get("service", "") in ("", "graspplan.v1.GraspPlannerService"),
+                      tag + "readiness checks '' or graspplan.v1.GraspPlannerService")
         else:
             cmd = p.get("exec", {}).get("command", [])
             pargs = parse_args(cmd[1:])

@@ -306,7 +306,7 @@ class Checker:
         self.server = server
         self.channel = grpc.insecure_channel(server.address)
         grpc.channel_ready_future(self.channel).result(timeout=20)
-        self.stub = pb_grpc.GraspPlannerStub(self.channel)
+        self.stub = pb_grpc.GraspPlannerServiceStub(self.channel)
         self.dxt = baseline_dxt
         self.peak = 0
 
@@ -363,9 +363,9 @@ class Checker:
         return True
 
 
-PLAN = "/graspplan.v1.GraspPlanner/PlanGrasp"
-LIST = "/graspplan.v1.GraspPlanner/ListHands"
-EVALUATE = "/graspplan.v1.GraspPlanner/EvaluateDexterity"
+PLAN = "/graspplan.v1.GraspPlannerService/PlanGrasp"
+LIST = "/graspplan.v1.GraspPlannerService/ListHands"
+EVALUATE = "/graspplan.v1.GraspPlannerService/EvaluateDexterity"
 HEALTH = "/grpc.health.v1.Health/Check"
 REFLECTION = "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo"
 PRINTABLE = re.compile(rb"^[\x20-\x7e]*$")
@@ -720,7 +720,7 @@ def probe_inline_hands(server, checker):
 
     def caller(k):
         ch = grpc.insecure_channel(server.address)
-        stub = pb_grpc.GraspPlannerStub(ch)
+        stub = pb_grpc.GraspPlannerServiceStub(ch)
         for n in range(8):
             pad = "<!-- %s -->" % ("".join(random.choice("abcdefgh") for _ in range(64)) * 15000)
             urdf = tri3_urdf.replace("<robot name=\"tri3\">", "<robot name=\"tri3\">" + pad, 1)
@@ -870,7 +870,7 @@ def probe_sigterm_stream(server, checker):
             time.sleep(0.01)
 
     ch = grpc.insecure_channel(server.address)
-    stub = pb_grpc.GraspPlannerStub(ch)
+    stub = pb_grpc.GraspPlannerServiceStub(ch)
     outcome = []
 
     def run():

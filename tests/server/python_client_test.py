@@ -67,7 +67,7 @@ try:
     health = health_check(health_pb2.HealthCheckRequest(), timeout=10)
     check(health.status == health_pb2.HealthCheckResponse.SERVING, "health SERVING")
 
-    stub = pb_grpc.GraspPlannerStub(channel)
+    stub = pb_grpc.GraspPlannerServiceStub(channel)
     request = json_format.Parse(open(request_file).read(), pb.PlanGraspRequest())
     answer, call = stub.PlanGrasp.with_call(request, timeout=60, metadata=[("x-request-id", "python-1")])
     check(answer.status == pb.PLAN_STATUS_OPTIMAL, "paper scenario OPTIMAL (%s)" % answer.message)
@@ -105,7 +105,7 @@ try:
         response_deserializer=reflection_pb2.ServerReflectionResponse.FromString)
     replies = reflection(iter([reflection_pb2.ServerReflectionRequest(list_services="")]), timeout=10)
     services = [s.name for r in replies for s in r.list_services_response.service]
-    check("graspplan.v1.GraspPlanner" in services and "grpc.health.v1.Health" in services,
+    check("graspplan.v1.GraspPlannerService" in services and "grpc.health.v1.Health" in services,
           "reflection lists the services: %s" % services)
     channel.close()
 finally:

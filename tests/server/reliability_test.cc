@@ -234,7 +234,7 @@ TEST(Faults, CancelledCallsLeaveNothingBehind) {
   GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "0"});
   ASSERT_TRUE(server.serving()) << server.log();
   auto stub =
-      v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+      v1::GraspPlannerService::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
   client::GraspClient probe(server.address());
   const v1::PlanGraspRequest slow = SlowRequest();
   auto round = [&] {

@@ -79,7 +79,7 @@ struct CallTally {
 class Caller {
  public:
   Caller(std::shared_ptr<grpc::Channel> channel, int total, int callers)
-      : stub_(v1::GraspPlanner::NewStub(std::move(channel))), total_(total), callers_(callers) {}
+      : stub_(v1::GraspPlannerService::NewStub(std::move(channel))), total_(total), callers_(callers) {}
 
   // Runs every call; `event` runs once, in its own thread, when `trigger_after` calls have completed.
   CallTally Go(int trigger_after, const std::function<void(Caller&)>& event) {
@@ -127,7 +127,7 @@ class Caller {
     }
   }
 
-  std::unique_ptr<v1::GraspPlanner::Stub> stub_;
+  std::unique_ptr<v1::GraspPlannerService::Stub> stub_;
   const int total_, callers_;
   std::atomic<int> next_{0}, started_{0}, completed_{0}, failed_{0};
   std::mutex mutex_;

@@ -159,7 +159,7 @@ TEST_F(Service, PaperScenarioThroughTheCppClient) {
 TEST_F(Service, ListHandsAndHealth) {
   ExpectHealthy(*client_);
   ServingStatus serving{};
-  ASSERT_TRUE(client_->Health(&serving, "graspplan.v1.GraspPlanner").ok());
+  ASSERT_TRUE(client_->Health(&serving, "graspplan.v1.GraspPlannerService").ok());
   EXPECT_EQ(serving, ::grpc::health::v1::HealthCheckResponse::SERVING);
   v1::ListHandsResponse hands;
   ASSERT_TRUE(client_->ListHands(&hands).ok());
@@ -1473,7 +1473,7 @@ TEST(Graspd, CallsQueueForASlotWithinItsBounds) {
     return false;
   };
   auto stub =
-      v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+      v1::GraspPlannerService::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
   v1::PlanGraspRequest endless = PaperRequest();
   endless.mutable_options()->set_solver(v1::SOLVER_IPOPT);
   endless.mutable_options()->set_num_starts(1000);  // ~100 s of work if nothing stops it
@@ -1572,7 +1572,7 @@ TEST(Graspd, AQueuedCallWaitsAtMostTheQueueWait) {
   GraspdProcess server({"--max-concurrent-solves", "1", "--max-queue-wait", "0.2"}, /*metrics=*/true);
   ASSERT_TRUE(server.serving()) << server.log();
   auto stub =
-      v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+      v1::GraspPlannerService::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
   v1::PlanGraspRequest endless = PaperRequest();
   endless.mutable_options()->set_solver(v1::SOLVER_IPOPT);
   endless.mutable_options()->set_num_starts(1000);
@@ -1604,7 +1604,7 @@ TEST(Graspd, CancelAndDeadlineStopTheSolve) {
   GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "0"});
   ASSERT_TRUE(server.serving()) << server.log();
   auto stub =
-      v1::GraspPlanner::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+      v1::GraspPlannerService::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
   v1::PlanGraspRequest long_request = PaperRequest();
   long_request.mutable_options()->set_solver(v1::SOLVER_IPOPT);
   long_request.mutable_options()->set_num_starts(1000);  // ~100 s of work if nothing stops it

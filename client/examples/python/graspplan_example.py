@@ -50,7 +50,7 @@ def paper_request():
 
 
 channel = grpc.insecure_channel(args.server)
-stub = pb_grpc.GraspPlannerStub(channel)
+stub = pb_grpc.GraspPlannerServiceStub(channel)
 
 # 1. PlanGrasp: the palm pose and joints that put the fingertips on the contacts, DXT maximal.
 answer = stub.PlanGrasp(paper_request(), timeout=30)

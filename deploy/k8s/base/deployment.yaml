@@ -135,7 +135,7 @@ spec:
           readinessProbe:
             grpc:
               port: 50051
-              service: graspplan.v1.GraspPlanner
+              service: graspplan.v1.GraspPlannerService
             periodSeconds: 5
             timeoutSeconds: 2
             failureThreshold: 2

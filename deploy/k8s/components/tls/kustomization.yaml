@@ -18,7 +18,7 @@
 # probes would never succeed. A tcpSocket probe would pass but only sees an open port: it misses a
 # wedged server and the NOT_SERVING of a draining one. So the probes become exec probes running
 # graspctl (in the image beside graspd) over TLS against the pod's own port: a real
-# grpc.health.v1 Check (service "", which graspd flips together with graspplan.v1.GraspPlanner),
+# grpc.health.v1 Check (service "", which graspd flips together with graspplan.v1.GraspPlannerService),
 # with the server certificate verified. Health checks need no bearer token. Consequence: an
 # expired or mismatched certificate fails the probes (restarts, no ready pods), which is what
 # clients would see too. Each probe forks one short-lived graspctl (a few ms of CPU).
