@@ -276,7 +276,7 @@ void HandInfoToProto(const HandModel& model, const std::string& source, v1::Hand
   for (const Joint& j : model.joints()) {
     v1::JointInfo* ji = info->add_joints();
     ji->set_name(j.name);
-    ji->set_type(j.type == JointType::kRevolute ? "revolute" : "prismatic");
+    ji->set_type(j.type == JointType::kRevolute ? v1::JOINT_TYPE_REVOLUTE : v1::JOINT_TYPE_PRISMATIC);
     ji->set_lower(j.lower);
     ji->set_upper(j.upper);
     const Joint& owner = model.joints()[model.variable_joint(j.variable)];
