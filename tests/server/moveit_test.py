@@ -73,7 +73,11 @@ def run(args, stdin=None):
 
 
 def plan_both(name, request, frame_id="world", extra=()):
-    """The JSON response and the MoveIt YAML of one request; None, None on failure."""
+    """The JSON response and the MoveIt YAML of one request; None, None on failure. Every request
+    gets a 50 s budget, so that graspd's 5 s cap on a solve without one (--max-solve-time) never
+    cuts a plan short, however slow the build (a sanitizer's is ~10 times slower)."""
+    request = copy.deepcopy(request)
+    request.setdefault("options", {})["time_budget"] = "50s"
     path = os.path.join(workdir, name + ".json")
     with open(path, "w") as f:
         json.dump(request, f)
@@ -249,6 +253,7 @@ try:
     # UNREACHABLE: an empty list, exit code 4 like the JSON format.
     far = copy.deepcopy(paper)
     far["contacts"][0]["position"]["z"] = 1.0
+    far["options"].update({"solver": "SOLVER_INTERIOR_POINT", "num_starts": 2})  # a short search
     response, grasps = plan_both("unreachable", far)
     if response is not None:
         check(response["status"] == "PLAN_STATUS_UNREACHABLE", "unreachable: UNREACHABLE")

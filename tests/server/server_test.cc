@@ -702,6 +702,11 @@ TEST_F(Service, PalmRegionOverTheWire) {
 
   v1::PlanGraspRequest away = PaperRequest();
   box(0.0, 0.5, away);
+  // Few starts, no Ipopt fallback: the search for what cannot be reached (and which contacts are
+  // at fault) then ends far within graspd's 5 s cap on a solve without a budget, even under a
+  // sanitizer (with the defaults it took 30 starts, 0.3 s here and over 5 s under ASan).
+  away.mutable_options()->set_solver(v1::SOLVER_INTERIOR_POINT);
+  away.mutable_options()->set_num_starts(2);
   v1::PlanGraspResponse unreachable;
   ASSERT_TRUE(client_->PlanGrasp(away, &unreachable).ok());
   EXPECT_EQ(unreachable.status(), v1::PLAN_STATUS_UNREACHABLE) << unreachable.message();
