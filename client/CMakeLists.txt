@@ -13,10 +13,10 @@ target_include_directories(grasp_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(grasp_render PUBLIC grasp::core grasp::proto PRIVATE grasp::wire)
 grasp_target_warnings(grasp_render)
 
-# graspctl plan --format moveit: responses as moveit_msgs/msg/Grasp YAML (the proto alone).
+# graspctl plan --format moveit: responses as moveit_msgs/msg/Grasp YAML (poses read as graspd reads them).
 add_library(grasp_moveit STATIC moveit.cc)
 target_include_directories(grasp_moveit PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(grasp_moveit PUBLIC grasp::proto)
+target_link_libraries(grasp_moveit PUBLIC grasp::proto PRIVATE grasp::wire)
 grasp_target_warnings(grasp_moveit)
 
 add_executable(graspctl graspctl.cc)

@@ -1,5 +1,7 @@
 #include "moveit.h"
 
+#include "conversions.h"
+
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -71,17 +73,10 @@ class Writer {
     const v1::Vector3 zero;
     const v1::Vector3& w = g.pre_grasp != nullptr ? g.pre_grasp->approach_direction() : zero;
     const double d = g.pre_grasp != nullptr ? distance_ : 0.0;
-    // The withdrawal in the palm link frame: Rᵀ w, R the palm's orientation (unit quaternion).
+    // The withdrawal in the palm link frame: Rᵀ w, R the palm's orientation (graspd's own reading
+    // of the pose: the quaternion normalised, identity when unset).
+    const Eigen::Vector3d w_L = wire::FromProto(*g.pose).linear().transpose() * wire::FromProto(w);
     const v1::Quaternion& q = g.pose->orientation();
-    const double n = std::sqrt(q.x() * q.x() + q.y() * q.y() + q.z() * q.z() + q.w() * q.w());
-    const double qx = q.x() / n, qy = q.y() / n, qz = q.z() / n, qw = q.w() / n;
-    const double R[3][3] = {{1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)},
-                            {2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)},
-                            {2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)}};
-    const double wv[3] = {w.x(), w.y(), w.z()};
-    double w_L[3] = {0, 0, 0};
-    for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) w_L[a] += R[b][a] * wv[b];
 
     out_ << "- id: " << Quoted(hand_.id() + "/" + std::to_string(k)) << "\n";
     Posture("pre_grasp_posture", pre, g.pre_grasp != nullptr);

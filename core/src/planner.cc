@@ -913,11 +913,7 @@ void AssembleAnswer(const PlanContext& p, const Candidate& best, Termination sto
                                                           : best.termination;
   const bool all_reached = AllReached(result);
   const bool within_limits = WithinLimits(model, result.theta);
-  Candidate at_answer;
-  at_answer.p_WL = best.p_WL;
-  at_answer.R_WL = best.R_WL;
-  CheckPalm(model, p.options, at_answer);
-  const bool inside = at_answer.inside();
+  const bool inside = best.inside();  // CheckPalm'd where every candidate is made (Consider, StayAtStart)
   const bool cut_short =
       result.termination == Termination::kTimeBudget || result.termination == Termination::kCancelled;
   if (cut_short) {  // no statement about the problem: the search did not end
