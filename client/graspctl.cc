@@ -6,6 +6,7 @@
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <cctype>
 #include <condition_variable>
 #include <fstream>
 #include <iostream>
@@ -153,7 +154,16 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
       std::cerr << "graspctl: --finger-map expects ROBOT=HUMAN, got " << pair << "\n";
       return kUsage;
     }
-    (*base.mutable_human()->mutable_finger_map())[pair.substr(0, eq)] = pair.substr(eq + 1);
+    std::string human = pair.substr(eq + 1);
+    std::transform(human.begin(), human.end(), human.begin(), [](unsigned char c) { return std::toupper(c); });
+    if (human.rfind("HUMAN_FINGER_", 0) != 0) human = "HUMAN_FINGER_" + human;
+    v1::HumanFinger finger = v1::HUMAN_FINGER_UNSPECIFIED;
+    if (!v1::HumanFinger_Parse(human, &finger) || finger == v1::HUMAN_FINGER_UNSPECIFIED) {
+      std::cerr << "graspctl: --finger-map: unknown human finger in " << pair
+                << " (expected thumb, index, middle, ring or pinky)\n";
+      return kUsage;
+    }
+    (*base.mutable_human()->mutable_finger_map())[pair.substr(0, eq)] = finger;
   }
   if (a.max_joint_step > 0.0) base.mutable_options()->set_max_joint_step(a.max_joint_step);
   if (a.frame_budget_s > 0.0) {
@@ -380,7 +390,7 @@ int main(int argc, char** argv) {
                      "a PlanGraspRequest in proto3 JSON for every frame (its landmarks are replaced)");
   stream->add_option("--handedness", stream_args.handedness, "right or left (default: the landmarks')")
       ->check(CLI::IsMember({"right", "left"}));
-  stream->add_option("--finger-map", stream_args.finger_map, "ROBOT=HUMAN (repeatable; default: by name)");
+  stream->add_option("--finger-map", stream_args.finger_map, "ROBOT=HUMAN, HUMAN one of thumb, index, middle, ring, pinky (repeatable; default: by name)");
   stream->add_option("--max-joint-step", stream_args.max_joint_step,
                      "bound on any hand variable's motion per frame (rad or m; 0 = none)")
       ->check(CLI::NonNegativeNumber);

@@ -6,6 +6,16 @@
 #include "grasp/landmarks.h"
 
 namespace grasp::wire {
+std::optional<HumanFinger> HumanFingerFromProto(int finger) {
+  switch (finger) {
+    case v1::HUMAN_FINGER_THUMB: return HumanFinger::kThumb;
+    case v1::HUMAN_FINGER_INDEX: return HumanFinger::kIndex;
+    case v1::HUMAN_FINGER_MIDDLE: return HumanFinger::kMiddle;
+    case v1::HUMAN_FINGER_RING: return HumanFinger::kRing;
+    case v1::HUMAN_FINGER_PINKY: return HumanFinger::kPinky;
+    default: return std::nullopt;  // HUMAN_FINGER_UNSPECIFIED or a value this build does not know
+  }
+}
 
 grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& request) {
   v1::HumanHand& human = *request.mutable_human();
@@ -30,7 +40,7 @@ grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& reques
     for (const auto& [robot, person] : human.finger_map()) {
       const int f = model.FindFinger(robot);
       if (f < 0) return invalid("human.finger_map: hand '" + model.id() + "' has no finger '" + robot + "'");
-      mapping[f] = *HumanFingerFromName(person);  // the name was validated
+      mapping[f] = *HumanFingerFromProto(person);  // the value was validated
     }
   }
 

@@ -5,12 +5,18 @@
 
 #include <grpcpp/support/status.h>
 
+#include <optional>
+
 #include "grasp/hand_model.h"
+#include "grasp/landmarks.h"
 #include "graspplan/v1/grasp_planner.pb.h"
 
 namespace grasp::wire {
 
 namespace v1 = ::graspplan::v1;
+
+/// A finger_map value as the core's human finger; none for HUMAN_FINGER_UNSPECIFIED or an unknown value.
+[[nodiscard]] std::optional<HumanFinger> HumanFingerFromProto(int finger);
 
 /// The robot finger → human finger map of `request` (or the default by finger names) must name
 /// fingers of `model`; INVALID_ARGUMENT naming human.finger_map otherwise. Call after

@@ -8,6 +8,7 @@
 #include "grasp/grasp_quality.h"
 #include "grasp/landmarks.h"
 #include "grasp/planner.h"
+#include "landmark_inputs.h"
 #include "safe_text.h"
 
 namespace grasp::wire {
@@ -258,9 +259,10 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
     const std::string path = "human.finger_map[\"" + SafeText(robot, 64) + "\"]";
     if (!landmarks) return Invalid("human.finger_map", "given without human.landmarks");
     if (robot.empty()) return Invalid("human.finger_map", "empty robot finger name");
-    if (!HumanFingerFromName(person))
-      return Invalid(path, "unknown human finger " + Quote(person) +
-                               " (expected thumb, index, middle, ring or pinky)");
+    if (!HumanFingerFromProto(person))
+      return Invalid(path, person == v1::HUMAN_FINGER_UNSPECIFIED
+                               ? std::string("HUMAN_FINGER_UNSPECIFIED: name the human finger")
+                               : "unknown value " + std::to_string(person));
   }
   if (!landmarks || human.has_palm_pose()) {
     if (!human.has_palm_pose()) return Invalid("human.palm_pose", "missing");

@@ -1,8 +1,9 @@
 #include "penalty_solver.h"
 
 #include <algorithm>
-#include <array>
-#include <numeric>
+#include <stdexcept>
+
+#include <nlopt.hpp>
 
 #include "grasp/dexterity.h"
 
@@ -57,71 +58,60 @@ SolveOutcome SolveWithPenalty(const HandModel& model, const Eigen::Matrix3d& R_W
   SolveOutcome out;
   out.x = start;
   PenaltyObjective F(model, R_WL, targets, start.q);
-  Eigen::Vector3d best = start.p_WL;
-  const double step0 = 0.2 * model.characteristic_length();
+  std::vector<double> best{start.p_WL.x(), start.p_WL.y(), start.p_WL.z()};
   bool converged = false;
+  // NLopt's Nelder–Mead on the palm position, one run per penalty weight from the best point so
+  // far; the objective polls the stop token and the deadline.
+  struct Stage {
+    PenaltyObjective* F;
+    const SolveLimits* limits;
+    nlopt::opt* opt;
+    double mu;
+    Termination stopped_by = Termination::kConverged;
+  };
   for (double mu : {10.0, 100.0, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8}) {
-    // Nelder–Mead on the palm position from the best point so far.
-    std::array<Eigen::Vector3d, 4> s;
-    std::array<double, 4> f{};
-    s[0] = best;
-    for (int a = 0; a < 3; ++a) s[a + 1] = best + step0 * Eigen::Vector3d::Unit(a);
-    for (int i = 0; i < 4; ++i) f[i] = F(s[i], mu);
-    converged = false;
-    for (int it = 0; it < limits.max_iterations; ++it) {
-      out.termination = limits.Check();
-      if (out.termination != Termination::kConverged) break;
-      ++out.iterations;
-      std::array<int, 4> order{0, 1, 2, 3};
-      std::sort(order.begin(), order.end(), [&](int a, int b) { return f[a] < f[b]; });
-      const int lo = order[0], hi = order[3], second = order[2];
-      double size = 0.0;
-      for (int i = 1; i < 4; ++i) size = std::max(size, (s[order[i]] - s[lo]).norm());
-      if (size < 1e-9 || f[hi] - f[lo] < 1e-13) {
-        converged = true;
-        break;
-      }
-      const Eigen::Vector3d centroid = (s[0] + s[1] + s[2] + s[3] - s[hi]) / 3.0;
-      const Eigen::Vector3d xr = centroid + (centroid - s[hi]);
-      const double fr = F(xr, mu);
-      if (fr < f[lo]) {
-        const Eigen::Vector3d xe = centroid + 2.0 * (centroid - s[hi]);
-        const double fe = F(xe, mu);
-        if (fe < fr) {
-          s[hi] = xe, f[hi] = fe;
-        } else {
-          s[hi] = xr, f[hi] = fr;
-        }
-      } else if (fr < f[second]) {
-        s[hi] = xr, f[hi] = fr;
-      } else {
-        const bool outside = fr < f[hi];
-        const Eigen::Vector3d xc =
-            outside ? centroid + 0.5 * (xr - centroid) : centroid + 0.5 * (s[hi] - centroid);
-        const double fc = F(xc, mu);
-        if (fc < std::min(fr, f[hi])) {
-          s[hi] = xc, f[hi] = fc;
-        } else {
-          for (int i = 0; i < 4; ++i) {
-            if (i == lo) continue;
-            s[i] = s[lo] + 0.5 * (s[i] - s[lo]);
-            f[i] = F(s[i], mu);
-          }
-        }
-      }
+    nlopt::opt opt(nlopt::LN_NELDERMEAD, 3);
+    Stage stage{&F, &limits, &opt, mu};
+    opt.set_min_objective(
+        [](unsigned, const double* x, double*, void* data) {
+          auto* st = static_cast<Stage*>(data);
+          st->stopped_by = st->limits->Check();
+          if (st->stopped_by != Termination::kConverged) st->opt->force_stop();
+          return (*st->F)(Eigen::Vector3d(x[0], x[1], x[2]), st->mu);
+        },
+        &stage);
+    opt.set_initial_step(0.2 * model.characteristic_length());
+    opt.set_xtol_abs(1e-9);
+    opt.set_ftol_abs(1e-13);
+    // NLopt counts objective evaluations, not iterations: a Nelder–Mead iteration in 3-D takes one
+    // to four (a shrink re-evaluates three vertices). `iterations` reports evaluations.
+    opt.set_maxeval(4 * limits.max_iterations);
+    std::vector<double> x = best;
+    double f = 0.0;
+    nlopt::result result = nlopt::FAILURE;
+    try {
+      result = opt.optimize(x, f);
+    } catch (const nlopt::forced_stop&) {
+      result = nlopt::FORCED_STOP;
+    } catch (const std::runtime_error&) {  // nlopt's generic failure
+      result = nlopt::FAILURE;
     }
-    const int arg = static_cast<int>(std::min_element(f.begin(), f.end()) - f.begin());
-    best = s[arg];
-    F(best, mu);
+    out.iterations += opt.get_numevals();
+    // NLopt hands back the best point it evaluated, also when stopped early.
+    best = x;
+    F(Eigen::Vector3d(best[0], best[1], best[2]), mu);
     F.Accept();
+    converged = result == nlopt::XTOL_REACHED || result == nlopt::FTOL_REACHED || result == nlopt::SUCCESS;
+    out.termination = result == nlopt::FORCED_STOP       ? stage.stopped_by
+                      : result == nlopt::MAXEVAL_REACHED ? Termination::kIterationLimit
+                      : converged                        ? Termination::kConverged
+                                                         : Termination::kSolverFailure;
     if (out.termination != Termination::kConverged) break;
   }
-  out.x.p_WL = best;
+  out.x.p_WL = Eigen::Vector3d(best[0], best[1], best[2]);
   out.x.q = F.last().q;
   out.x.t = HandDexterity(model, model.JointPositions(out.x.q));
   out.converged = converged && out.termination == Termination::kConverged;
-  if (!converged && out.termination == Termination::kConverged)
-    out.termination = Termination::kIterationLimit;
   return out;
 }
 

@@ -2,7 +2,7 @@
 
 // The paper's baseline (private): the palm position is the only unknown, the joint angles follow
 // from finger inverse kinematics θ = f(x_R, y_R, z_R), and the joint limits and contacts enter as
-// quadratic exterior penalties, minimised by Nelder–Mead for an increasing penalty weight.
+// quadratic exterior penalties, minimised by NLopt's Nelder–Mead (LN_NELDERMEAD) for an increasing penalty weight.
 
 #include <vector>
 

@@ -92,7 +92,7 @@ TEST(Planner, PenaltyBaselineOnThePaperScenario) {
   // The same optimum, found the paper's way (a local method on the palm position alone).
   EXPECT_NEAR(penalty.dexterity, nlp.dexterity, 1e-3);
   EXPECT_LE(penalty.dexterity, nlp.dexterity + 1e-9);
-  std::cout << "penalty: DXT* " << penalty.dexterity << " in " << penalty.stats.iterations << " iterations, "
+  std::cout << "penalty: DXT* " << penalty.dexterity << " in " << penalty.stats.iterations << " evaluations, "
             << penalty.stats.solve_time.count() / 1e6 << " ms; ipopt: DXT* " << nlp.dexterity << " in "
             << nlp.stats.iterations << " iterations, " << nlp.stats.solve_time.count() / 1e6 << " ms\n";
 }

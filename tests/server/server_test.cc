@@ -462,14 +462,21 @@ TEST_F(Service, EveryValidationRule) {
        StatusCode::INVALID_ARGUMENT, "options.warm_start.joints: missing joint 'thumb_flex1'"},
       {"landmarks: not 21", [](auto& r) { r.mutable_human()->add_landmarks(); }, StatusCode::INVALID_ARGUMENT,
        "human.landmarks: expected the 21 MediaPipe hand landmarks, got 1"},
-      {"finger_map: unknown human finger",
+      {"finger_map: unspecified human finger",
        [](auto& r) {
          for (int i = 0; i < 21; ++i) r.mutable_human()->add_landmarks();
-         (*r.mutable_human()->mutable_finger_map())["thumb"] = "toe";
+         (*r.mutable_human()->mutable_finger_map())["thumb"] = v1::HUMAN_FINGER_UNSPECIFIED;
        },
-       StatusCode::INVALID_ARGUMENT, "human.finger_map[\"thumb\"]: unknown human finger 'toe'"},
+       StatusCode::INVALID_ARGUMENT,
+       "human.finger_map[\"thumb\"]: HUMAN_FINGER_UNSPECIFIED: name the human finger"},
+      {"finger_map: unknown human finger value",
+       [](auto& r) {
+         for (int i = 0; i < 21; ++i) r.mutable_human()->add_landmarks();
+         (*r.mutable_human()->mutable_finger_map())["thumb"] = static_cast<v1::HumanFinger>(9);
+       },
+       StatusCode::INVALID_ARGUMENT, "human.finger_map[\"thumb\"]: unknown value 9"},
       {"finger_map without landmarks",
-       [](auto& r) { (*r.mutable_human()->mutable_finger_map())["thumb"] = "thumb"; },
+       [](auto& r) { (*r.mutable_human()->mutable_finger_map())["thumb"] = v1::HUMAN_FINGER_THUMB; },
        StatusCode::INVALID_ARGUMENT, "human.finger_map: given without human.landmarks"},
       {"degenerate landmarks",
        [](auto& r) {

@@ -101,7 +101,7 @@ struct PlanOptions {
   std::optional<std::chrono::steady_clock::time_point> deadline;
   const StopToken* stop = nullptr;  ///< polled every iteration; may be null
   int num_starts = 0;               ///< 0 = the default (kDefaultStarts; the penalty baseline: 1)
-  int max_iterations = 200;         ///< per start
+  int max_iterations = 200;         ///< per start (SLSQP: objective evaluations; penalty: 4× as many per weight)
   std::uint64_t seed = 0x5eed;      ///< for the perturbed starts; same seed, same answer
   /// Tried alone first; the cold multi-start runs only if it does not end converged, on every
   /// contact and within limits.
@@ -189,7 +189,7 @@ struct FingerOutcome {
 
 struct SolveStats {
   std::string solver;  ///< "interior-point", "ipopt", "slsqp", "penalty" or "contact-fit"
-  int iterations = 0;  ///< summed over starts
+  int iterations = 0;  ///< summed over starts (the NLopt back ends, slsqp and penalty: objective evaluations)
   int starts = 0;      ///< every start run (may exceed num_starts: see SolveStats.starts in the proto)
   std::chrono::nanoseconds solve_time{0};
   double scale = 0.0;  ///< k used
