@@ -1,9 +1,13 @@
 set(GRASP_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH
     "The shared read-only folder with the robot hand URDFs and recorded data (tests only)")
 
-# Scenarios and seeded random cases shared by the tests and the benchmarks.
-add_library(grasp_test_support STATIC core/test_util.cc)
-target_include_directories(grasp_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core ${CMAKE_CURRENT_SOURCE_DIR})
+# The test-support library (tests/support), shared by every suite and the benchmarks. Its core
+# layer, free of gRPC and protobuf like the core tests that use it: files, the recorded MediaPipe
+# frames, scenarios, seeded random cases, generated hands, and (header only) the independent
+# object check object_reference.h. manifest_hands.h (header only, needs grasp::wire and
+# GRASP_TEST_DATA_DIR): the real hands from their manifests. The process layer is below.
+add_library(grasp_test_support STATIC support/test_util.cc)
+target_include_directories(grasp_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(grasp_test_support PUBLIC grasp::core)
 target_compile_definitions(grasp_test_support PRIVATE GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")
 grasp_target_warnings(grasp_test_support)
@@ -41,10 +45,18 @@ endif()
 
 # Integration tests: a real graspd on loopback, the C++ client, graspctl and a Python client.
 if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
-  add_executable(server_tests server/process.cc server/server_test.cc server/reliability_test.cc
-                            server/scale_test.cc)
-  target_include_directories(server_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(server_tests PRIVATE grasp::client grasp::core grasp_test_support GTest::gtest_main)
+  # The test-support library's process layer: a real graspd on loopback, one-shot commands, /proc,
+  # HTTP and metrics scrapes, the shared paper request.
+  add_library(grasp_test_process STATIC support/process.cc)
+  target_link_libraries(grasp_test_process PUBLIC grasp_test_support grasp::proto GTest::gtest)
+  target_compile_definitions(grasp_test_process PRIVATE
+    GRASPD_PATH="$<TARGET_FILE:graspd>" GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+    GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")
+  add_dependencies(grasp_test_process graspd)
+  grasp_target_warnings(grasp_test_process)
+
+  add_executable(server_tests server/server_test.cc server/reliability_test.cc server/scale_test.cc)
+  target_link_libraries(server_tests PRIVATE grasp::client grasp::core grasp_test_process GTest::gtest_main)
   target_compile_definitions(server_tests PRIVATE
     GRASPD_PATH="$<TARGET_FILE:graspd>" GRASPCTL_PATH="$<TARGET_FILE:graspctl>"
     GRASPBENCH_PATH="$<TARGET_FILE:graspbench>"
@@ -65,6 +77,12 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   target_link_libraries(server_unit_tests PRIVATE grasp::server GTest::gtest_main)
   grasp_target_warnings(server_unit_tests)
   gtest_discover_tests(server_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE)
+
+  # grasp::wire in process: what the landmarks and the finger map fill into a request.
+  add_executable(wire_tests wire/landmark_inputs_test.cc)
+  target_link_libraries(wire_tests PRIVATE grasp::wire grasp_test_support GTest::gtest_main)
+  grasp_target_warnings(wire_tests)
+  gtest_discover_tests(wire_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
   # The six real hands from their manifests (parsed like graspd does, hence the server library).
   add_executable(hands_tests hands/real_hands_test.cc)

@@ -19,7 +19,7 @@
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
 #include "grasp/pre_grasp.h"
-#include "hands/manifest_hands.h"
+#include "manifest_hands.h"
 #include "test_util.h"
 
 namespace grasp {

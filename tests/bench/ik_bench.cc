@@ -24,7 +24,7 @@
 #include "grasp/builtin_hands.h"
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
-#include "hands/manifest_hands.h"
+#include "manifest_hands.h"
 
 namespace grasp {
 namespace {

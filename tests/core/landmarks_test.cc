@@ -4,42 +4,15 @@
 
 #include <gtest/gtest.h>
 
-#include <cstdlib>
-#include <fstream>
-#include <sstream>
 #include <stdexcept>
+
+#include "test_util.h"
 
 namespace grasp {
 namespace {
 
-// The file is a JSON array [frame][21][x, y, z]: its numbers, in order, are all it holds.
-std::vector<std::vector<Eigen::Vector3d>> LoadFrames() {
-  std::ifstream in(std::string(GRASP_SHARED_DIR) + "/data/mediapipe/asl_hand_3d.full.json");
-  std::stringstream text;
-  text << in.rdbuf();
-  const std::string s = text.str();
-  std::vector<double> numbers;
-  for (const char* p = s.c_str(); *p != '\0';) {
-    if (*p == '-' || (*p >= '0' && *p <= '9')) {
-      char* end = nullptr;
-      numbers.push_back(std::strtod(p, &end));
-      p = end;
-    } else {
-      ++p;
-    }
-  }
-  std::vector<std::vector<Eigen::Vector3d>> frames;
-  for (size_t i = 0; i + 3 * kNumLandmarks <= numbers.size(); i += 3 * kNumLandmarks) {
-    std::vector<Eigen::Vector3d> f;
-    for (int k = 0; k < kNumLandmarks; ++k)
-      f.emplace_back(numbers[i + 3 * k], numbers[i + 3 * k + 1], numbers[i + 3 * k + 2]);
-    frames.push_back(f);
-  }
-  return frames;
-}
-
 TEST(Landmarks, PalmFrameOnEveryRecordedFrame) {
-  const auto frames = LoadFrames();
+  const auto frames = testing::MediaPipeFrames();
   ASSERT_EQ(frames.size(), 325u);
   Eigen::Isometry3d X_WM = Eigen::Isometry3d::Identity();
   X_WM.linear() = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
@@ -66,7 +39,7 @@ TEST(Landmarks, PalmFrameOnEveryRecordedFrame) {
 }
 
 TEST(Landmarks, MirroredLandmarksAreALeftHandWithAPalmarZ) {
-  const auto frames = LoadFrames();
+  const auto frames = testing::MediaPipeFrames();
   std::vector<Eigen::Vector3d> mirrored = frames[100];
   for (Eigen::Vector3d& p : mirrored) p.x() = -p.x();
   const LandmarkHand left = HumanHandFromLandmarks(mirrored, Eigen::Isometry3d::Identity(), Handedness::kUnknown);
@@ -81,7 +54,7 @@ TEST(Landmarks, MirroredLandmarksAreALeftHandWithAPalmarZ) {
 }
 
 TEST(Landmarks, RejectsContradictionsAndBadInput) {
-  const auto frames = LoadFrames();
+  const auto frames = testing::MediaPipeFrames();
   try {
     (void)HumanHandFromLandmarks(frames[0], Eigen::Isometry3d::Identity(), Handedness::kLeft);
     FAIL() << "a right hand declared left was accepted";

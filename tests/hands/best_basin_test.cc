@@ -4,7 +4,7 @@
 // NLopt's SLSQP from 64 starts, every one solved to its end, the best kept, or the generating
 // posture where it is better. On 200 seeded random reachable cases (contacts at the fingertips of a
 // random posture) of each of the six real hands, bh3 and four generated hands of
-// our own (tests/core/test_util.h: 3 to 5 fingers of 3 or 4 joints, couplings, joint offsets,
+// our own (tests/support/test_util.h: 3 to 5 fingers of 3 or 4 joints, couplings, joint offsets,
 // unequal lengths). The ranking was chosen on the first seven; the four generated hands were made
 // after it, so it was never tuned on them.
 //
@@ -25,7 +25,7 @@
 
 #include "grasp/builtin_hands.h"
 #include "grasp/planner.h"
-#include "hands/manifest_hands.h"
+#include "manifest_hands.h"
 #include "sanitized.h"
 #include "test_util.h"
 

@@ -9,7 +9,7 @@
 #include "grasp/dexterity.h"
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
-#include "hands/manifest_hands.h"
+#include "manifest_hands.h"
 #include "object_reference.h"
 #include "sanitized.h"
 #include "test_util.h"

@@ -191,7 +191,7 @@ TEST(Faults, ClientKilledMidCallLeavesNothingBehind) {
   GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "0"});
   ASSERT_TRUE(server.serving()) << server.log();
   const std::string dir = MakeTempDir();
-  WriteText(dir + "/slow.json", ToJson(SlowRequest()));
+  WriteFile(dir + "/slow.json", ToJson(SlowRequest()));
   client::GraspClient probe(server.address());
   auto round = [&] {
     // A few attempts: the slow call is refused if it arrives while a probe holds the only slot.
@@ -385,7 +385,7 @@ TEST(Faults, SigtermDuringGraspbenchLoadDrains) {
   const std::string dir = MakeTempDir();
   v1::PlanGraspRequest ipopt = PaperRequest();
   ipopt.mutable_options()->set_solver(v1::SOLVER_IPOPT);
-  WriteText(dir + "/ipopt.json", ToJson(ipopt));
+  WriteFile(dir + "/ipopt.json", ToJson(ipopt));
   // Bounded: 8 s of load, at most 1,000,000 calls (refused ones take ~20 µs, and after graspd is
   // gone the calls fail at once): enough that the callers go on sending, each again as soon as it
   // is refused, until graspd has gone, so the drain's last step (refusals held while the server
@@ -468,8 +468,8 @@ TEST(Faults, MoreBrokenHandsDirectoriesStopStartUp) {
   }
   for (const Case& c : cases) {
     const std::string dir = MakeTempDir();
-    WriteText(dir + "/a.hand.json", good);
-    WriteText(dir + "/b.hand.json", c.manifest);
+    WriteFile(dir + "/a.hand.json", good);
+    WriteFile(dir + "/b.hand.json", c.manifest);
     GraspdProcess server({"--hands-dir", dir});
     EXPECT_FALSE(server.serving()) << c.name;
     EXPECT_EQ(server.exit_code(), 1) << c.name;

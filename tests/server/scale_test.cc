@@ -287,7 +287,7 @@ TEST(LoadBalancing, PolicyIsChecked) {
 // What the metrics endpoint counts, call by call, against what the calls were answered.
 TEST(Metrics, EndpointCountsCallsSolvesRejectionsAndFrames) {
   const std::string dir = MakeTempDir();
-  WriteText(dir + "/tokens", "metrics-test-token\n");
+  WriteFile(dir + "/tokens", "metrics-test-token\n");
   Replica r({"--auth-tokens", dir + "/tokens", "--max-queued", "0"}, 1);  // refused at once
   ASSERT_TRUE(r.serving()) << r.process().log();
   client::GraspClient c(r.process().address());
@@ -408,7 +408,7 @@ TEST(Metrics, EndpointCountsCallsSolvesRejectionsAndFrames) {
 // The process's own figures by this test's reading of /proc/<pid>: the user + system CPU ticks
 // (stat fields 14 and 15), the descriptors open.
 double CpuSecondsOf(int pid) {
-  const std::string stat = ReadText("/proc/" + std::to_string(pid) + "/stat");
+  const std::string stat = ReadFileIfPresent("/proc/" + std::to_string(pid) + "/stat");
   std::istringstream fields(stat.substr(stat.rfind(')') + 2));
   std::vector<std::string> f;
   for (std::string v; fields >> v;) f.push_back(v);
@@ -450,7 +450,7 @@ TEST(Metrics, ProcessSeriesAndBuildInfo) {
   EXPECT_EQ(MetricValue(scrape, "process_max_fds"), static_cast<double>(limit.rlim_cur));
   // Resident memory: VmRSS of /proc/<pid>/status (kB) read after the scrape, within a factor of 2
   // (the allocator may give pages back between the two readings) and above 1 MiB.
-  const std::string status = ReadText("/proc/" + std::to_string(pid) + "/status");
+  const std::string status = ReadFileIfPresent("/proc/" + std::to_string(pid) + "/status");
   const double rss_kb = std::stod(status.substr(status.find("VmRSS:") + 6));
   const double rss = MetricValue(scrape, "process_resident_memory_bytes");
   EXPECT_GT(rss, 1 << 20);

@@ -94,7 +94,7 @@ class Service : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     hands_dir_ = new std::string(MakeTempDir());
-    WriteText(*hands_dir_ + "/dclaw.hand.json", R"({
+    WriteFile(*hands_dir_ + "/dclaw.hand.json", R"({
       "id": "dclaw",
       "urdf_file": ")" + std::string(GRASP_SHARED_DIR) +
                                                     R"(/hands/dclaw_gripper/dclaw_gripper.urdf",
@@ -196,7 +196,7 @@ TEST_F(Service, InlineHandDescription) {
   v1::PlanGraspRequest request;
   v1::HandDescription* d = request.mutable_hand()->mutable_description();
   d->set_id("dclaw-inline");
-  d->set_urdf(ReadText(std::string(GRASP_SHARED_DIR) + "/hands/dclaw_gripper/dclaw_gripper.urdf"));
+  d->set_urdf(ReadFile(SharedPath("hands/dclaw_gripper/dclaw_gripper.urdf")));
   d->set_palm_link("base_link");
   for (int i = 1; i <= 3; ++i) {
     v1::FingerDescription* f = d->add_fingers();
@@ -1185,7 +1185,7 @@ StreamCounts CheckStreamAnswers(const StreamRun& run) {
 std::string LockStepTemplate() {
   static const std::string file = [] {
     const std::string path = MakeTempDir() + "/lock_step.template.json";
-    WriteText(path, R"({"hand": {"hand_id": "bh3"}, "options": {"solver": "SOLVER_INTERIOR_POINT", "num_starts": 4}})");
+    WriteFile(path, R"({"hand": {"hand_id": "bh3"}, "options": {"solver": "SOLVER_INTERIOR_POINT", "num_starts": 4}})");
     return path;
   }();
   return file;
@@ -1348,7 +1348,7 @@ TEST_F(Service, PaperBh3RequestReproducesThePapersStart) {
   ASSERT_EQ(plan.exit_code, 0) << plan.err;
   const auto answer = ParseJson<v1::PlanGraspResponse>(plan.out);
   v1::PlanGraspRequest request;
-  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(ReadText(file), &request).ok());
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(ReadFile(file), &request).ok());
   EXPECT_EQ(answer.status(), v1::PLAN_STATUS_OPTIMAL) << answer.message();
   ExpectOnContacts(request, answer, MakeBh3PaperHand());
   // Eq. (6) puts the palm at the printed O_R⁰ = (47.5, −28, −16.04) mm.
@@ -1718,11 +1718,11 @@ TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
 
 TEST(Graspd, BrokenHandsDirectoryStopsStartUp) {
   const std::string dir = MakeTempDir();
-  WriteText(dir + "/a_good.hand.json",
+  WriteFile(dir + "/a_good.hand.json",
             R"({"id": "dclaw", "urdf_file": ")" + std::string(GRASP_SHARED_DIR) +
                 R"(/hands/dclaw_gripper/dclaw_gripper.urdf", "palm_link": "base_link",
       "fingers": [{"name": "f1", "tip_link": "link_f1_head"}]})");
-  WriteText(dir + "/b_bad.hand.json",
+  WriteFile(dir + "/b_bad.hand.json",
             R"({"id": "claw2", "urdf_file": ")" + std::string(GRASP_SHARED_DIR) +
                 R"(/hands/dclaw_gripper/dclaw_gripper.urdf", "palm_link": "base_link",
       "fingers": [{"name": "f1", "tip_link": "link_f9_head"}]})");
@@ -1733,7 +1733,7 @@ TEST(Graspd, BrokenHandsDirectoryStopsStartUp) {
             std::string::npos)
       << server.log();
 
-  WriteText(dir + "/b_bad.hand.json", R"({"id": "claw2", "palm_lnk": "x"})");
+  WriteFile(dir + "/b_bad.hand.json", R"({"id": "claw2", "palm_lnk": "x"})");
   GraspdProcess typo({"--hands-dir", dir});
   EXPECT_FALSE(typo.serving());
   EXPECT_NE(typo.log().find("b_bad.hand.json: not a HandDescription in proto3 JSON"), std::string::npos)
@@ -1774,8 +1774,8 @@ TEST(Graspd, InlineHandEqualsHandsDirectoryHand) {
   v1::PlanGraspRequest inline_hand = by_id;
   v1::HandDescription* d = inline_hand.mutable_hand()->mutable_description();
   ASSERT_TRUE(
-      google::protobuf::util::JsonStringToMessage(ReadText(hands_dir + "/allegro_right.hand.json"), d).ok());
-  d->set_urdf(ReadText(hands_dir + "/" + d->urdf_file()));  // replaces urdf_file (a oneof)
+      google::protobuf::util::JsonStringToMessage(ReadFile(hands_dir + "/allegro_right.hand.json"), d).ok());
+  d->set_urdf(ReadFile(hands_dir + "/" + d->urdf_file()));  // replaces urdf_file (a oneof)
 
   client::GraspClient c(server.address());
   v1::PlanGraspResponse a, b;
@@ -1895,7 +1895,7 @@ std::vector<int> ListeningPorts(int pid) {
   }
   std::vector<int> ports;
   for (const char* table : {"tcp", "tcp6"}) {
-    std::istringstream lines(ReadText("/proc/" + std::to_string(pid) + "/net/" + table));
+    std::istringstream lines(ReadFileIfPresent("/proc/" + std::to_string(pid) + "/net/" + table));
     std::string line;
     std::getline(lines, line);  // the header
     while (std::getline(lines, line)) {

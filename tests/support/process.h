@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "graspplan/v1/grasp_planner.pb.h"
+#include "test_util.h"
 
 namespace grasp::testing {
 
@@ -97,9 +98,6 @@ extern const std::string kPaperFile;
 /// A message in proto3 JSON.
 std::string ToJson(const google::protobuf::Message& m);
 
-/// A fresh temporary directory.
-std::string MakeTempDir();
-
 /// The whole HTTP/1.0 response (status line, headers, body) of GET `path` on 127.0.0.1:`port`;
 /// empty if the connection failed.
 std::string HttpGet(int port, const std::string& path,
@@ -109,7 +107,5 @@ std::string ScrapeMetrics(int port);
 /// The value of `series` (a metric name with its labels as exposed, e.g.
 /// `graspd_rpcs_total{code="OK",method="PlanGrasp"}`) in a Prometheus text exposition; NaN if absent.
 double MetricValue(const std::string& exposition, const std::string& series);
-std::string ReadText(const std::string& path);
-void WriteText(const std::string& path, const std::string& text);
 
 }  // namespace grasp::testing

@@ -65,7 +65,7 @@ const std::string kPaperFile = std::string(GRASP_TEST_DATA_DIR) + "/paper_sphere
 
 ::graspplan::v1::PlanGraspRequest PaperRequest() {
   ::graspplan::v1::PlanGraspRequest r;
-  const auto status = google::protobuf::util::JsonStringToMessage(ReadText(kPaperFile), &r);
+  const auto status = google::protobuf::util::JsonStringToMessage(ReadFile(kPaperFile), &r);
   EXPECT_TRUE(status.ok()) << status.message();
   return r;
 }
@@ -76,22 +76,6 @@ std::string ToJson(const google::protobuf::Message& m) {
   return out;
 }
 
-std::string MakeTempDir() {
-  std::string pattern = (std::getenv("TMPDIR") ? std::string(std::getenv("TMPDIR")) : std::string("/tmp")) +
-                        "/graspd-test-XXXXXX";
-  if (mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
-  return pattern;
-}
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-void WriteText(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
-
 GraspdProcess::GraspdProcess(const std::vector<std::string>& extra_args, bool metrics) : dir_(MakeTempDir()) {
   std::vector<std::string> argv = {GRASPD_PATH, "--port-file", dir_ + "/port"};
   if (std::find(extra_args.begin(), extra_args.end(), "--listen") == extra_args.end())
@@ -101,11 +85,11 @@ GraspdProcess::GraspdProcess(const std::vector<std::string>& extra_args, bool me
   pid_ = Spawn(argv, "", "", dir_ + "/stderr");
   const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(30);
   while (std::chrono::steady_clock::now() < end) {
-    const std::string port = ReadText(dir_ + "/port");
+    const std::string port = ReadFileIfPresent(dir_ + "/port");
     if (!port.empty()) {
       port_ = std::stoi(port);
       // graspd writes the metrics port file before it serves.
-      const std::string metrics_port = metrics ? ReadText(dir_ + "/metrics-port") : std::string();
+      const std::string metrics_port = metrics ? ReadFile(dir_ + "/metrics-port") : std::string();
       metrics_port_ = metrics_port.empty() ? 0 : std::stoi(metrics_port);
       return;
     }
@@ -159,7 +143,7 @@ int GraspdProcess::WaitForExit(std::chrono::milliseconds timeout) {
   return exit_code_;
 }
 
-std::string GraspdProcess::log() const { return ReadText(dir_ + "/stderr"); }
+std::string GraspdProcess::log() const { return ReadFileIfPresent(dir_ + "/stderr"); }
 
 BackgroundCommand::BackgroundCommand(const std::vector<std::string>& argv) : dir_(MakeTempDir()) {
   pid_ = Spawn(argv, "", dir_ + "/out", dir_ + "/err");
@@ -185,15 +169,15 @@ CommandResult BackgroundCommand::Wait(std::chrono::milliseconds timeout) {
   }
   CommandResult r;
   r.exit_code = exit_code_;
-  r.out = ReadText(dir_ + "/out");
-  r.err = ReadText(dir_ + "/err");
+  r.out = ReadFileIfPresent(dir_ + "/out");
+  r.err = ReadFileIfPresent(dir_ + "/err");
   return r;
 }
 
 ProcStatus ReadProcStatus(int pid) {
   ProcStatus s;
   if (pid <= 0) return s;
-  std::istringstream lines(ReadText("/proc/" + std::to_string(pid) + "/status"));
+  std::istringstream lines(ReadFileIfPresent("/proc/" + std::to_string(pid) + "/status"));
   std::string line;
   while (std::getline(lines, line)) {
     auto value = [&](const char* key) { return std::strtol(line.c_str() + std::strlen(key), nullptr, 10); };
@@ -213,7 +197,7 @@ ProcStatus ReadProcStatus(int pid) {
 CommandResult RunCommand(const std::vector<std::string>& argv, const std::string& input,
                          std::chrono::seconds timeout) {
   const std::string dir = MakeTempDir();
-  WriteText(dir + "/in", input);
+  WriteFile(dir + "/in", input);
   const int pid = Spawn(argv, dir + "/in", dir + "/out", dir + "/err");
   CommandResult r;
   r.exit_code = WaitFor(pid, timeout);
@@ -221,8 +205,8 @@ CommandResult RunCommand(const std::vector<std::string>& argv, const std::string
     kill(pid, SIGKILL);
     WaitFor(pid, std::chrono::seconds(10));
   }
-  r.out = ReadText(dir + "/out");
-  r.err = ReadText(dir + "/err");
+  r.out = ReadFileIfPresent(dir + "/out");
+  r.err = ReadFileIfPresent(dir + "/err");
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);
   return r;
@@ -232,7 +216,7 @@ CommandResult RunCommand(const std::vector<std::string>& argv, const std::string
   ::graspplan::v1::PlanGraspRequest request = PaperRequest();
   ::graspplan::v1::HandDescription* d = request.mutable_hand()->mutable_description();
   d->set_id("dclaw-inline");
-  d->set_urdf(ReadText(std::string(GRASP_SHARED_DIR) + "/hands/dclaw_gripper/dclaw_gripper.urdf"));
+  d->set_urdf(ReadFile(SharedPath("hands/dclaw_gripper/dclaw_gripper.urdf")));
   d->set_palm_link("base_link");
   d->add_fingers()->set_name("f1");
   d->mutable_fingers(0)->set_tip_link("link_f1_head");

@@ -1,11 +1,14 @@
 #pragma once
 
-// Shared helpers for the core tests: scenarios, seeded random cases, file access.
+// The test-support library's core layer (no gRPC or protobuf): files, recorded data, scenarios,
+// seeded random cases and generated hands, shared by every suite and the benchmarks. Its process
+// layer (process.h) and the manifest hands (manifest_hands.h) build on it.
 
 #include <Eigen/Geometry>
 #include <cstdint>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "grasp/hand_model.h"
 #include "grasp/planner.h"
@@ -15,7 +18,18 @@ namespace grasp::testing {
 
 /// Path of a file under the shared folder (URDFs, data).
 std::string SharedPath(const std::string& relative);
+/// The whole file; throws std::runtime_error naming it when it cannot be read.
 std::string ReadFile(const std::string& path);
+/// The whole file, or "" when it does not exist (yet) or cannot be read.
+std::string ReadFileIfPresent(const std::string& path);
+/// Writes (replaces) the file; throws std::runtime_error naming it on failure.
+void WriteFile(const std::string& path, const std::string& text);
+/// A new empty directory under $TMPDIR (or /tmp).
+std::string MakeTempDir();
+
+/// The 325 recorded MediaPipe frames of the shared folder (data/mediapipe/asl_hand_3d.full.json),
+/// each the 21 hand landmarks (m) in MediaPipe order.
+std::vector<std::vector<Eigen::Vector3d>> MediaPipeFrames();
 
 /// The paper's experiment: sphere r = 40 mm centred at (0, 0, 40 mm), three contacts evenly spaced
 /// on its great circle z = 40 mm (thumb at −90°, middle at 30°, index at 150° about +z), palm

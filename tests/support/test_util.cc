@@ -1,22 +1,67 @@
 #include "test_util.h"
 
+#include <stdlib.h>  // mkdtemp
+
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
 
 #include "grasp/dexterity.h"
 #include "grasp/kinematics.h"
+#include "grasp/landmarks.h"
 
 namespace grasp::testing {
 
 std::string SharedPath(const std::string& relative) { return std::string(GRASP_SHARED_DIR) + "/" + relative; }
 
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error("cannot read " + path + " (is the shared folder beside the repository?)");
+std::string ReadFileIfPresent(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return {};
   std::ostringstream s;
   s << in.rdbuf();
   return s.str();
+}
+
+std::string ReadFile(const std::string& path) {
+  if (!std::ifstream(path)) throw std::runtime_error("cannot read " + path);
+  return ReadFileIfPresent(path);
+}
+
+void WriteFile(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+  if (!out.flush()) throw std::runtime_error("cannot write " + path);
+}
+
+std::string MakeTempDir() {
+  const char* tmp = std::getenv("TMPDIR");
+  std::string pattern = std::string(tmp != nullptr && *tmp != '\0' ? tmp : "/tmp") + "/graspplan-test-XXXXXX";
+  if (mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed under " + pattern);
+  return pattern;
+}
+
+// The file is a JSON array [frame][21][x, y, z]: its numbers, in order, are all it holds.
+std::vector<std::vector<Eigen::Vector3d>> MediaPipeFrames() {
+  const std::string s = ReadFile(SharedPath("data/mediapipe/asl_hand_3d.full.json"));
+  std::vector<double> numbers;
+  for (const char* p = s.c_str(); *p != '\0';) {
+    if (*p == '-' || (*p >= '0' && *p <= '9')) {
+      char* end = nullptr;
+      numbers.push_back(std::strtod(p, &end));
+      p = end;
+    } else {
+      ++p;
+    }
+  }
+  std::vector<std::vector<Eigen::Vector3d>> frames;
+  for (size_t i = 0; i + 3 * kNumLandmarks <= numbers.size(); i += 3 * kNumLandmarks) {
+    std::vector<Eigen::Vector3d> f;
+    for (int k = 0; k < kNumLandmarks; ++k)
+      f.emplace_back(numbers[i + 3 * k], numbers[i + 3 * k + 1], numbers[i + 3 * k + 2]);
+    frames.push_back(f);
+  }
+  return frames;
 }
 
 PlanRequest PaperScenario() {
