@@ -83,9 +83,10 @@ SolveOutcome SolveWithPenalty(const HandModel& model, const Eigen::Matrix3d& R_W
     opt.set_initial_step(0.2 * model.characteristic_length());
     opt.set_xtol_abs(1e-9);
     opt.set_ftol_abs(1e-13);
-    // NLopt counts objective evaluations, not iterations: a Nelder–Mead iteration in 3-D takes one
-    // to four (a shrink re-evaluates three vertices). `iterations` reports evaluations.
-    opt.set_maxeval(4 * limits.max_iterations);
+    // NLopt counts objective evaluations, not iterations (`iterations` reports evaluations); its
+    // Nelder–Mead takes more of them to converge than a hand-written simplex's iterations did, and
+    // with 10 per allowed iteration the baseline ends on the benchmark's random cases as before.
+    opt.set_maxeval(10 * limits.max_iterations);
     std::vector<double> x = best;
     double f = 0.0;
     nlopt::result result = nlopt::FAILURE;

@@ -101,7 +101,7 @@ struct PlanOptions {
   std::optional<std::chrono::steady_clock::time_point> deadline;
   const StopToken* stop = nullptr;  ///< polled every iteration; may be null
   int num_starts = 0;               ///< 0 = the default (kDefaultStarts; the penalty baseline: 1)
-  int max_iterations = 200;         ///< per start (SLSQP: objective evaluations; penalty: 4× as many per weight)
+  int max_iterations = 200;         ///< per start (SLSQP: objective evaluations; penalty: 10× as many per weight)
   std::uint64_t seed = 0x5eed;      ///< for the perturbed starts; same seed, same answer
   /// Tried alone first; the cold multi-start runs only if it does not end converged, on every
   /// contact and within limits.
