@@ -19,12 +19,19 @@ target_include_directories(grasp_moveit PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(grasp_moveit PUBLIC grasp::proto PRIVATE grasp::wire)
 grasp_target_warnings(grasp_moveit)
 
+# graspplan.tools.v1: the messages graspctl stream and graspbench --json print as proto3 JSON.
+add_library(grasp_tool_output STATIC graspplan/tools/v1/tool_output.proto)
+target_link_libraries(grasp_tool_output PUBLIC grasp::proto)
+target_include_directories(grasp_tool_output PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+protobuf_generate(TARGET grasp_tool_output LANGUAGE cpp
+  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/proto PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+
 add_executable(graspctl graspctl.cc)
-target_link_libraries(graspctl PRIVATE grasp::client grasp_render grasp_moveit grasp::wire CLI11::CLI11)
+target_link_libraries(graspctl PRIVATE grasp::client grasp_render grasp_moveit grasp::wire grasp_tool_output CLI11::CLI11)
 grasp_target_warnings(graspctl)
 
 add_executable(graspbench graspbench.cc)
-target_link_libraries(graspbench PRIVATE grasp::client CLI11::CLI11)
+target_link_libraries(graspbench PRIVATE grasp::client grasp_tool_output CLI11::CLI11)
 grasp_target_warnings(graspbench)
 
 # Installed: graspplan::client (its header in include/graspplan), graspctl and graspbench.

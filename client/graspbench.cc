@@ -12,6 +12,8 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
+#include <cstdint>
 #include <condition_variable>
 #include <cstdio>
 #include <cstdlib>
@@ -24,6 +26,7 @@
 #include <thread>
 
 #include "grasp_client.h"
+#include "graspplan/tools/v1/tool_output.pb.h"
 
 namespace {
 
@@ -38,6 +41,28 @@ double Percentile(const std::vector<double>& sorted, double p) {
 
 double MillisecondsSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// To three decimals (µs of a latency, ms of a duration): what the summary's figures resolve.
+double Round(double v) { return std::round(v * 1e3) / 1e3; }
+
+graspplan::tools::v1::LatencyPercentiles Percentiles(const std::vector<double>& sorted_ms) {
+  graspplan::tools::v1::LatencyPercentiles p;
+  p.set_p50(Round(Percentile(sorted_ms, 0.5)));
+  p.set_p90(Round(Percentile(sorted_ms, 0.9)));
+  p.set_p99(Round(Percentile(sorted_ms, 0.99)));
+  p.set_max(Round(sorted_ms.empty() ? 0.0 : sorted_ms.back()));
+  return p;
+}
+
+// One line of proto3 JSON, zeros included.
+void PrintJson(const google::protobuf::Message& message) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.always_print_primitive_fields = true;
+  options.preserve_proto_field_names = true;
+  std::string out;
+  (void)google::protobuf::util::MessageToJsonString(message, &out, options);
+  std::printf("%s\n", out.c_str());
 }
 
 // What the calls got: latencies by status code name ("OK", "RESOURCE_EXHAUSTED", ...).
@@ -69,40 +94,14 @@ struct Tally {
     for (const auto& [code, ms] : latencies_ms) n += code == "OK" ? 0 : static_cast<long long>(ms.size());
     return n;
   }
-  // ,"status_codes":{...},"latency_ms":{"OK":{"p50":..},...} (every code, OK included)
-  [[nodiscard]] std::string JsonByCode() const {
-    std::ostringstream out;
-    out << ",\"status_codes\":{";
-    bool first = true;
+  // status_codes and latency_ms (every code, OK included), error_codes (the others).
+  void FillByCode(graspplan::tools::v1::BenchSummary* summary) const {
     for (const auto& [code, ms] : latencies_ms) {
-      out << (first ? "" : ",") << '"' << code << "\":" << ms.size();
-      first = false;
+      const auto n = static_cast<uint32_t>(ms.size());
+      (*summary->mutable_status_codes())[code] = n;
+      if (code != "OK") (*summary->mutable_error_codes())[code] = n;
+      (*summary->mutable_latency_ms())[code] = Percentiles(ms);
     }
-    out << "},\"latency_ms\":{";
-    first = true;
-    char buf[256];
-    for (const auto& [code, ms] : latencies_ms) {
-      std::snprintf(buf, sizeof buf, "%s\"%s\":{\"p50\":%.3f,\"p90\":%.3f,\"p99\":%.3f,\"max\":%.3f}",
-                    first ? "" : ",", code.c_str(), Percentile(ms, 0.5), Percentile(ms, 0.9),
-                    Percentile(ms, 0.99), ms.empty() ? 0.0 : ms.back());
-      out << buf;
-      first = false;
-    }
-    out << "}";
-    return out.str();
-  }
-  // ,"error_codes":{...} (the codes other than OK)
-  [[nodiscard]] std::string JsonErrorCodes() const {
-    std::ostringstream out;
-    out << ",\"error_codes\":{";
-    bool first = true;
-    for (const auto& [code, ms] : latencies_ms) {
-      if (code == "OK") continue;
-      out << (first ? "" : ",") << '"' << code << "\":" << ms.size();
-      first = false;
-    }
-    out << "}";
-    return out.str();
   }
   void PrintByCode() const {
     for (const auto& [code, ms] : latencies_ms)
@@ -110,6 +109,21 @@ struct Tally {
                   Percentile(ms, 0.5), Percentile(ms, 0.9), Percentile(ms, 0.99), ms.empty() ? 0.0 : ms.back());
   }
 };
+
+// The fields both loops fill alike: OK answers, their rate and latency, errors, per code.
+void FillCommon(const Tally& tally, double rps, graspplan::tools::v1::BenchSummary* summary) {
+  const std::vector<double>& ok = tally.Ok();
+  summary->set_ok(static_cast<uint32_t>(ok.size()));
+  summary->set_not_optimal(static_cast<uint32_t>(tally.not_optimal));
+  summary->set_errors(static_cast<uint32_t>(tally.Errors()));
+  summary->set_requests_per_s(Round(rps));
+  const graspplan::tools::v1::LatencyPercentiles p = Percentiles(ok);
+  summary->set_p50_ms(p.p50());
+  summary->set_p90_ms(p.p90());
+  summary->set_p99_ms(p.p99());
+  summary->set_max_ms(p.max());
+  tally.FillByCode(summary);
+}
 
 struct Settings {
   std::string server;
@@ -154,12 +168,12 @@ int RunClosedLoop(const Settings& o, const v1::PlanGraspRequest& request) {
   const long long error_count = tally.Errors();
   const double rps = static_cast<double>(ok.size()) / elapsed;
   if (o.json) {
-    std::printf(
-        "{\"concurrency\":%d,\"duration_s\":%.3f,\"ok\":%zu,\"not_optimal\":%lld,\"errors\":%lld,"
-        "\"requests_per_s\":%.1f,\"p50_ms\":%.3f,\"p90_ms\":%.3f,\"p99_ms\":%.3f,\"max_ms\":%.3f%s%s}\n",
-        o.concurrency, elapsed, ok.size(), tally.not_optimal, error_count, rps, Percentile(ok, 0.5),
-        Percentile(ok, 0.9), Percentile(ok, 0.99), ok.empty() ? 0.0 : ok.back(), tally.JsonErrorCodes().c_str(),
-        tally.JsonByCode().c_str());
+    graspplan::tools::v1::BenchSummary summary;
+    summary.set_mode("closed");
+    summary.set_concurrency(static_cast<uint32_t>(o.concurrency));
+    summary.set_duration_s(Round(elapsed));
+    FillCommon(tally, rps, &summary);
+    PrintJson(summary);
   } else {
     std::printf("concurrency %d, %.2f s: %zu ok (%lld not OPTIMAL), %lld errors\n", o.concurrency, elapsed,
                 ok.size(), tally.not_optimal, error_count);
@@ -243,15 +257,19 @@ int RunOpenLoop(const Settings& o, const v1::PlanGraspRequest& request) {
   const long long error_count = tally.Errors();
   const double offered = static_cast<double>(issued) / elapsed, rps = static_cast<double>(ok.size()) / elapsed;
   if (o.json) {
-    std::printf(
-        "{\"mode\":\"open\",\"rate\":%.1f,\"channels\":%d,\"duration_s\":%.3f,\"issued\":%lld,\"shed\":%lld,"
-        "\"peak_in_flight\":%d,\"ok\":%zu,\"not_optimal\":%lld,\"errors\":%lld,\"offered_per_s\":%.1f,"
-        "\"requests_per_s\":%.1f,\"p50_ms\":%.3f,\"p90_ms\":%.3f,\"p99_ms\":%.3f,\"max_ms\":%.3f,"
-        "\"send_lag_p99_ms\":%.3f,\"send_lag_max_ms\":%.3f%s%s}\n",
-        o.rate, o.concurrency, elapsed, issued, shed, peak_in_flight, ok.size(), tally.not_optimal, error_count,
-        offered, rps, Percentile(ok, 0.5), Percentile(ok, 0.9), Percentile(ok, 0.99), ok.empty() ? 0.0 : ok.back(),
-        Percentile(lag_ms, 0.99), lag_ms.empty() ? 0.0 : lag_ms.back(), tally.JsonErrorCodes().c_str(),
-        tally.JsonByCode().c_str());
+    graspplan::tools::v1::BenchSummary summary;
+    summary.set_mode("open");
+    summary.set_rate(o.rate);
+    summary.set_concurrency(static_cast<uint32_t>(o.concurrency));
+    summary.set_duration_s(Round(elapsed));
+    summary.set_issued(static_cast<uint32_t>(issued));
+    summary.set_shed(static_cast<uint32_t>(shed));
+    summary.set_peak_in_flight(static_cast<uint32_t>(peak_in_flight));
+    summary.set_offered_per_s(Round(offered));
+    FillCommon(tally, rps, &summary);
+    summary.set_send_lag_p99_ms(Round(Percentile(lag_ms, 0.99)));
+    summary.set_send_lag_max_ms(Round(lag_ms.empty() ? 0.0 : lag_ms.back()));
+    PrintJson(summary);
   } else {
     std::printf("open loop at %.1f/s over %d channels, %.2f s: %lld issued (%.1f/s), %lld shed, peak %d in flight\n",
                 o.rate, o.concurrency, elapsed, issued, offered, shed, peak_in_flight);

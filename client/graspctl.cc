@@ -7,6 +7,7 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <condition_variable>
 #include <fstream>
 #include <iostream>
@@ -18,6 +19,7 @@
 
 #include "conversions.h"
 #include "grasp_client.h"
+#include "graspplan/tools/v1/tool_output.pb.h"
 #include "moveit.h"
 #include "render.h"
 
@@ -118,6 +120,9 @@ bool ReadFrames(const std::string& file, std::vector<std::vector<v1::Vector3>>* 
   }
   return true;
 }
+
+// To three decimals (µs of a latency): what the printed figures resolve.
+double Round(double v) { return std::round(v * 1e3) / 1e3; }
 
 double Percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
@@ -228,7 +233,10 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
       ++outcomes[std::string("error ") + grasp::client::StatusCodeName(static_cast<grpc::StatusCode>(answer.error().code()))];
     else
       ++outcomes[v1::PlanStatus_Name(answer.status())];
-    std::cout << "{\"latency_ms\":" << ms << ",\"answer\":" << OneLine(answer) << "}\n";
+    graspplan::tools::v1::StreamAnswerLine line;
+    line.set_latency_ms(Round(ms));
+    *line.mutable_answer() = answer;
+    std::cout << OneLine(line) << "\n";
   }
   {
     const std::lock_guard<std::mutex> lock(mutex);
@@ -240,19 +248,24 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
   std::cout.flush();
   const int optimal = outcomes.count("PLAN_STATUS_OPTIMAL") ? outcomes["PLAN_STATUS_OPTIMAL"] : 0;
-  std::ostringstream summary;
-  summary << "{\"frames\":" << total << ",\"answered\":" << answered << ",\"skipped\":" << skipped
-          << ",\"optimal_percent\":" << (answered > 0 ? 100.0 * optimal / static_cast<double>(answered) : 0.0)
-          << ",\"latency_ms\":{\"p50\":" << Percentile(latency_ms, 0.5) << ",\"p99\":" << Percentile(latency_ms, 0.99)
-          << ",\"max\":" << Percentile(latency_ms, 1.0) << "},\"answers_per_s\":"
-          << (elapsed > 0.0 ? static_cast<double>(answered) / elapsed : 0.0) << ",\"outcomes\":{";
-  bool first = true;
-  for (const auto& [name, count] : outcomes) {
-    summary << (first ? "" : ",") << "\"" << name << "\":" << count;
-    first = false;
-  }
-  summary << "}}";
-  std::cerr << "summary " << summary.str() << "\n";
+  graspplan::tools::v1::StreamSummary summary;
+  summary.set_frames(static_cast<uint32_t>(total));
+  summary.set_answered(static_cast<uint32_t>(answered));
+  summary.set_skipped(static_cast<uint32_t>(skipped));
+  summary.set_optimal_percent(Round(answered > 0 ? 100.0 * optimal / static_cast<double>(answered) : 0.0));
+  graspplan::tools::v1::LatencyPercentiles& latency = *summary.mutable_latency_ms();
+  latency.set_p50(Round(Percentile(latency_ms, 0.5)));
+  latency.set_p90(Round(Percentile(latency_ms, 0.9)));
+  latency.set_p99(Round(Percentile(latency_ms, 0.99)));
+  latency.set_max(Round(Percentile(latency_ms, 1.0)));
+  summary.set_answers_per_s(Round(elapsed > 0.0 ? static_cast<double>(answered) / elapsed : 0.0));
+  for (const auto& [name, count] : outcomes) (*summary.mutable_outcomes())[name] = static_cast<uint32_t>(count);
+  google::protobuf::util::JsonPrintOptions options;
+  options.always_print_primitive_fields = true;
+  options.preserve_proto_field_names = true;
+  std::string line;
+  (void)google::protobuf::util::MessageToJsonString(summary, &line, options);
+  std::cerr << "summary " << line << "\n";
   if (!status.ok()) return RpcError(status);
   return kOk;
 }

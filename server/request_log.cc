@@ -12,7 +12,12 @@ namespace {
 
 LogFormat g_format = LogFormat::kText;
 
-// Values are SafeText already (printable ASCII only): JSON needs only its two escapes.
+// Written by hand, not by a JSON library, on purpose: every key and value is SafeText already
+// (printable ASCII 0x20-0x7e, cut at kMaxLogValueBytes), so of RFC 8259's escapes only '"' and
+// '\' can occur; the line's keys keep their order (time, level, event, then the fields as added),
+// which protobuf's JSON mapping of a Struct does not (it prints a map), and numbers are printed
+// as they are logged. A JSON writer would be a dependency for these two escapes; the metadata
+// fuzzer checks that no value ends its string early, and the JSON-format test reads the lines back.
 std::string JsonEscape(const std::string& s) {
   std::string out;
   for (const char c : s) {

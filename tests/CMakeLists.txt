@@ -56,7 +56,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   grasp_target_warnings(grasp_test_process)
 
   add_executable(server_tests server/server_test.cc server/reliability_test.cc server/scale_test.cc)
-  target_link_libraries(server_tests PRIVATE grasp::client grasp::core grasp_test_process GTest::gtest_main)
+  target_link_libraries(server_tests PRIVATE grasp::client grasp::core grasp_tool_output grasp_test_process GTest::gtest_main)
   target_compile_definitions(server_tests PRIVATE
     GRASPD_PATH="$<TARGET_FILE:graspd>" GRASPCTL_PATH="$<TARGET_FILE:graspctl>"
     GRASPBENCH_PATH="$<TARGET_FILE:graspbench>"

@@ -1,5 +1,6 @@
 // Integration tests: a real graspd process on a loopback port, the C++ client and graspctl.
 
+#include <google/protobuf/struct.pb.h>
 #include <google/protobuf/util/json_util.h>
 #include <google/protobuf/util/message_differencer.h>
 #include <gtest/gtest.h>
@@ -19,6 +20,7 @@
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
 #include "grasp_client.h"
+#include "graspplan/tools/v1/tool_output.pb.h"
 #include "process.h"
 #include "sanitized.h"
 #include "test_util.h"
@@ -1216,6 +1218,18 @@ TEST_F(Service, StreamRecordedMediaPipeFramesInLockStep) {
   // A little slack for another compiler's rounding (the sanitizer builds are Clang's).
   EXPECT_GE(n.optimal, kSanitized ? 15 : 200);
   EXPECT_EQ(n.optimal + n.limits_violated + n.unreachable, kLockStepFrames);
+  // The summary line (graspplan.tools.v1.StreamSummary) counts what the answers say.
+  const auto summary = ParseJson<graspplan::tools::v1::StreamSummary>(run.summary.substr(run.summary.find('{')));
+  EXPECT_EQ(summary.frames(), static_cast<uint32_t>(kLockStepFrames));
+  EXPECT_EQ(summary.answered(), static_cast<uint32_t>(kLockStepFrames));
+  EXPECT_EQ(summary.skipped(), 0u);
+  const auto outcome = [&](const std::string& name) {
+    return summary.outcomes().count(name) ? static_cast<int>(summary.outcomes().at(name)) : 0;
+  };
+  EXPECT_EQ(outcome("PLAN_STATUS_OPTIMAL"), n.optimal);
+  EXPECT_EQ(outcome("PLAN_STATUS_LIMITS_VIOLATED"), n.limits_violated);
+  EXPECT_EQ(outcome("PLAN_STATUS_UNREACHABLE"), n.unreachable);
+  EXPECT_NEAR(summary.optimal_percent(), 100.0 * n.optimal / kLockStepFrames, 1e-3);
 }
 
 // At 100 Hz (as much slower as a sanitizer build is) with an 8 ms frame budget (scaled alike). How
@@ -1414,10 +1428,27 @@ TEST_F(Service, GraspbenchSmoke) {
       RunCommand({GRASPBENCH_PATH, "--server", server_->address(), "--request", kPaperFile, "--concurrency",
                   "2", "--duration", "1", "--max-requests", "50", "--json"});
   ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
-  EXPECT_NE(r.out.find("\"errors\":0,"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("\"not_optimal\":0,"), std::string::npos) << r.out;
-  EXPECT_EQ(r.out.find("\"ok\":0,"), std::string::npos) << r.out;  // some requests were answered
-  EXPECT_NE(r.out.find("\"p99_ms\":"), std::string::npos) << r.out;
+  // One graspplan.tools.v1.BenchSummary, every field known to the schema.
+  const auto summary = ParseJson<graspplan::tools::v1::BenchSummary>(r.out);
+  EXPECT_EQ(summary.mode(), "closed");
+  EXPECT_EQ(summary.concurrency(), 2u);
+  EXPECT_GT(summary.ok(), 0u);  // some requests were answered
+  EXPECT_LE(summary.ok(), 50u);
+  EXPECT_EQ(summary.errors(), 0u);
+  EXPECT_EQ(summary.not_optimal(), 0u);
+  EXPECT_TRUE(summary.error_codes().empty());
+  EXPECT_FALSE(summary.has_rate());  // an open-loop field
+  ASSERT_EQ(summary.status_codes().count("OK"), 1u) << r.out;
+  EXPECT_EQ(summary.status_codes().at("OK"), summary.ok());
+  ASSERT_EQ(summary.latency_ms().count("OK"), 1u) << r.out;
+  const auto& ok = summary.latency_ms().at("OK");
+  EXPECT_GT(summary.p50_ms(), 0.0);
+  EXPECT_EQ(ok.p99(), summary.p99_ms());
+  EXPECT_LE(summary.p50_ms(), summary.p90_ms());
+  EXPECT_LE(summary.p90_ms(), summary.p99_ms());
+  EXPECT_LE(summary.p99_ms(), summary.max_ms());
+  // Zeros are printed, not left out.
+  EXPECT_NE(r.out.find("\"errors\":0"), std::string::npos) << r.out;
 }
 
 // ---- servers of their own ----
@@ -1796,10 +1827,32 @@ TEST(Graspd, JsonLogLines) {
   client::CallOptions options;
   options.request_id = "json-7";
   ASSERT_TRUE(c.ListHands(&hands, options).ok());
+  // An error message with quotes and a backslash in it (the hand id echoed).
+  v1::PlanGraspRequest bad = PaperRequest();
+  bad.mutable_hand()->set_hand_id(R"(no"such\hand)");
+  v1::PlanGraspResponse response;
+  EXPECT_FALSE(c.PlanGrasp(bad, &response).ok());
   EXPECT_EQ(server.Stop(SIGINT, std::chrono::seconds(30)), 0);
   const std::string log = server.log();
   EXPECT_NE(log.find(R"("event":"rpc","method":"ListHands","request_id":"json-7")"), std::string::npos)
       << log;
+  // Every line is one JSON object with its time, level and event; the failed plan's error
+  // reads back as the text it was, quotes and backslash included.
+  std::istringstream lines(log);
+  int parsed = 0;
+  std::string error;
+  for (std::string line; std::getline(lines, line);) {
+    google::protobuf::Struct object;
+    ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(line, &object).ok()) << line;
+    ++parsed;
+    for (const char* key : {"time", "level", "event"})
+      EXPECT_EQ(object.fields().count(key), 1u) << key << " missing: " << line;
+    const auto& f = object.fields();
+    if (f.count("method") && f.at("method").string_value() == "PlanGrasp" && f.count("error"))
+      error = f.at("error").string_value();
+  }
+  EXPECT_GE(parsed, 4);  // started, two RPCs, stopping
+  EXPECT_NE(error.find(R"(no"such\hand)"), std::string::npos) << error << "\n" << log;
 }
 
 }  // namespace
