@@ -83,6 +83,8 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
   out.object = FromProto(request.object());
   out.options.object_clearance = request.options().object_clearance();
   out.human.X_WH = FromProto(request.human().palm_pose());
+  // The optional fields left unset read 0 here, which the core takes as "its default" (derive
+  // L_H, L_θ, k; no step bound; the solver's starts; the contacts' own length).
   out.human.finger_length = request.human().finger_length();
   out.human.reach = request.human().reach();
   const v1::PlanOptions& o = request.options();
@@ -113,7 +115,7 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
         std::chrono::nanoseconds(google::protobuf::util::TimeUtil::DurationToNanoseconds(o.time_budget()));
   }
   out.options.num_starts = o.num_starts();
-  out.options.max_grasps = o.max_grasps() > 0 ? o.max_grasps() : 1;
+  out.options.max_grasps = o.has_max_grasps() ? o.max_grasps() : 1;
   if (o.has_pre_grasp_distance()) out.options.pre_grasp_distance = o.pre_grasp_distance();
   if (o.min_grasp_separation().has_position())
     out.options.min_grasp_separation_position = o.min_grasp_separation().position();
@@ -291,11 +293,11 @@ void HandInfoToProto(const HandModel& model, const std::string& source, v1::Hand
 GraspQualityOptions FromProto(const v1::QualityOptions& options) {
   GraspQualityOptions o;
   o.friction = options.has_friction_coefficient() ? options.friction_coefficient() : 0.5;
-  if (options.friction_cone_edges() != 0) o.cone_edges = options.friction_cone_edges();
+  if (options.has_friction_cone_edges()) o.cone_edges = options.friction_cone_edges();
   o.model = options.contact_model() == v1::CONTACT_MODEL_SOFT_FINGER ? ContactModel::kSoftFinger
                                                                     : ContactModel::kPointWithFriction;
   o.torsional_friction = options.torsional_friction();
-  o.characteristic_length = options.characteristic_length();
+  o.characteristic_length = options.characteristic_length();  // unset: 0, the contacts' own
   return o;
 }
 

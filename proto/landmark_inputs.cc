@@ -66,8 +66,8 @@ grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& reques
     straight += hand.straight_length[static_cast<size_t>(h)];
     reach += hand.reach[static_cast<size_t>(h)];
   }
-  if (human.finger_length() == 0.0) human.set_finger_length(straight / static_cast<double>(mapping.size()));
-  if (human.reach() == 0.0) human.set_reach(reach / static_cast<double>(mapping.size()));
+  if (!human.has_finger_length()) human.set_finger_length(straight / static_cast<double>(mapping.size()));
+  if (!human.has_reach()) human.set_reach(reach / static_cast<double>(mapping.size()));
   human.set_handedness(hand.handedness == Handedness::kLeft ? v1::HANDEDNESS_LEFT : v1::HANDEDNESS_RIGHT);
   return grpc::Status::OK;
 }

@@ -41,6 +41,17 @@ grpc::Status CheckNonNegative(double value, const std::string& path) {
   return grpc::Status::OK;
 }
 
+// An optional field's value, set: finite and > 0; the message says what leaving it unset does.
+grpc::Status CheckPositive(double value, const std::string& path, const std::string& unset) {
+  GRASP_RETURN_IF_ERROR(CheckFinite(value, path));
+  if (!(value > 0.0)) {
+    std::ostringstream s;
+    s << "expected > 0 (" << unset << "), got " << value;
+    return Invalid(path, s.str());
+  }
+  return grpc::Status::OK;
+}
+
 // A coordinate of a position or direction: finite and at most kMaxCoordinate in magnitude (positions
 // in metres; a hand 1000 km away is a client's mistake, and larger numbers overflow the geometry's
 // products to infinity, which would then be reported against a field derived from this one).
@@ -111,11 +122,13 @@ grpc::Status CheckQualityOptions(const v1::QualityOptions& q, int contacts, cons
   }
   if (!v1::ContactModel_IsValid(q.contact_model()))
     return Invalid(path + ".contact_model", "unknown value " + std::to_string(q.contact_model()));
-  if (q.friction_cone_edges() != 0 && (q.friction_cone_edges() < 3 || q.friction_cone_edges() > 64))
+  if (q.has_friction_cone_edges() && (q.friction_cone_edges() < 3 || q.friction_cone_edges() > 64))
     return Invalid(path + ".friction_cone_edges",
-                   "expected 0 (default 8) or 3 to 64, got " + std::to_string(q.friction_cone_edges()));
+                   "expected 3 to 64 (unset: 8), got " + std::to_string(q.friction_cone_edges()));
   GRASP_RETURN_IF_ERROR(CheckNonNegative(q.torsional_friction(), path + ".torsional_friction"));
-  GRASP_RETURN_IF_ERROR(CheckNonNegative(q.characteristic_length(), path + ".characteristic_length"));
+  if (q.has_characteristic_length())
+    GRASP_RETURN_IF_ERROR(CheckPositive(q.characteristic_length(), path + ".characteristic_length",
+                                        "unset: the contacts' largest distance from their centroid"));
   for (const auto& [value, name] : {std::pair{q.torsional_friction(), ".torsional_friction"},
                                     std::pair{q.characteristic_length(), ".characteristic_length"}}) {
     if (value > 1e3) return Invalid(path + name, "expected at most 1000 m, got " + std::to_string(value));
@@ -268,20 +281,24 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
     if (!human.has_palm_pose()) return Invalid("human.palm_pose", "missing");
     GRASP_RETURN_IF_ERROR(CheckPose(human.palm_pose(), "human.palm_pose"));
   }
-  GRASP_RETURN_IF_ERROR(CheckNonNegative(human.finger_length(), "human.finger_length"));
-  GRASP_RETURN_IF_ERROR(CheckNonNegative(human.reach(), "human.reach"));
+  if (human.has_finger_length())
+    GRASP_RETURN_IF_ERROR(CheckPositive(human.finger_length(), "human.finger_length", "unset: from the landmarks"));
+  if (human.has_reach()) GRASP_RETURN_IF_ERROR(CheckPositive(human.reach(), "human.reach", "unset: from the landmarks"));
   const v1::PlanOptions& o = request.options();
-  GRASP_RETURN_IF_ERROR(CheckNonNegative(o.scale(), "options.scale"));
-  GRASP_RETURN_IF_ERROR(CheckNonNegative(o.max_joint_step(), "options.max_joint_step"));
-  if (o.max_joint_step() > 0.0 && o.max_joint_step() < kMinJointStep) {
-    std::ostringstream s;
-    s << "expected 0 (none) or at least " << kMinJointStep << ", got " << o.max_joint_step();
-    return Invalid("options.max_joint_step", s.str());
+  if (o.has_scale())
+    GRASP_RETURN_IF_ERROR(CheckPositive(o.scale(), "options.scale", "unset: derived from the human hand"));
+  if (o.has_max_joint_step()) {
+    GRASP_RETURN_IF_ERROR(CheckFinite(o.max_joint_step(), "options.max_joint_step"));
+    if (!(o.max_joint_step() >= kMinJointStep)) {
+      std::ostringstream s;
+      s << "expected at least " << kMinJointStep << " (unset: no bound), got " << o.max_joint_step();
+      return Invalid("options.max_joint_step", s.str());
+    }
   }
-  if (o.scale() == 0.0 && !landmarks && !(human.finger_length() > 0.0 && human.reach() > 0.0))
-    return Invalid(
-        "options.scale",
-        "0 means derive k from the human hand: give human.finger_length and human.reach (> 0), or a scale");
+  if (!o.has_scale() && !landmarks && !(human.has_finger_length() && human.has_reach()))
+    return Invalid("options.scale",
+                   "unset, so k is derived from the human hand: give human.finger_length and human.reach, or "
+                   "a scale");
   if (!v1::OrientationMode_IsValid(o.orientation_mode()))
     return Invalid("options.orientation_mode", "unknown value " + std::to_string(o.orientation_mode()));
   GRASP_RETURN_IF_ERROR(CheckNonNegative(o.max_orientation_change(), "options.max_orientation_change"));
@@ -315,9 +332,10 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
                                                       " joints, got " + std::to_string(o.warm_start().joints_size()) +
                                                       " (graspd --max-joints)");
   }
-  if (o.num_starts() < 0 || o.num_starts() > limits.max_starts)
-    return Invalid("options.num_starts", "expected 0 (default) to " + std::to_string(limits.max_starts) +
-                                             ", got " + std::to_string(o.num_starts()) + " (graspd --max-starts)");
+  if (o.has_num_starts() && (o.num_starts() < 1 || o.num_starts() > limits.max_starts))
+    return Invalid("options.num_starts", "expected 1 to " + std::to_string(limits.max_starts) +
+                                             " (unset: the solver's default), got " + std::to_string(o.num_starts()) +
+                                             " (graspd --max-starts)");
   if (o.has_pre_grasp_distance()) {
     GRASP_RETURN_IF_ERROR(CheckFinite(o.pre_grasp_distance(), "options.pre_grasp_distance"));
     if (o.pre_grasp_distance() < 0.0 || o.pre_grasp_distance() > PlanOptions::kMaxPreGraspDistance)
@@ -325,9 +343,9 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
                                                        std::to_string(PlanOptions::kMaxPreGraspDistance) +
                                                        " m, got " + std::to_string(o.pre_grasp_distance()));
   }
-  if (o.max_grasps() < 0 || o.max_grasps() > PlanOptions::kMaxGrasps)
-    return Invalid("options.max_grasps", "expected 0 (one) to " + std::to_string(PlanOptions::kMaxGrasps) +
-                                             ", got " + std::to_string(o.max_grasps()));
+  if (o.has_max_grasps() && (o.max_grasps() < 1 || o.max_grasps() > PlanOptions::kMaxGrasps))
+    return Invalid("options.max_grasps", "expected 1 to " + std::to_string(PlanOptions::kMaxGrasps) +
+                                             " (unset: 1), got " + std::to_string(o.max_grasps()));
   if (o.min_grasp_separation().has_position()) {
     const double v = o.min_grasp_separation().position();
     GRASP_RETURN_IF_ERROR(CheckFinite(v, "options.min_grasp_separation.position"));

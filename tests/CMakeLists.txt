@@ -134,9 +134,15 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
     find_program(BUF_PROGRAM buf)
     if(BUF_PROGRAM)
       add_test(NAME buf_lint COMMAND ${BUF_PROGRAM} lint WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/proto)
+      # The tools' output messages (client/graspplan/tools/v1), which import the contract: linted
+      # with the same rules in one workspace of both folders.
+      add_test(NAME buf_lint_tools WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} COMMAND ${BUF_PROGRAM} lint --config
+        [=[{"version":"v2","modules":[{"path":"proto","excludes":["proto/grpc"]},{"path":"client"}],"lint":{"use":["STANDARD"]}}]=])
     else()
-      add_test(NAME buf_lint COMMAND ${CMAKE_COMMAND} -E echo "buf not found: run deploy/install-deps.sh --lint")
-      set_tests_properties(buf_lint PROPERTIES WILL_FAIL TRUE)
+      foreach(t buf_lint buf_lint_tools)
+        add_test(NAME ${t} COMMAND ${CMAKE_COMMAND} -E echo "buf not found: run deploy/install-deps.sh --lint")
+        set_tests_properties(${t} PROPERTIES WILL_FAIL TRUE)
+      endforeach()
     endif()
   endif()
 

@@ -361,7 +361,14 @@ TEST_F(Service, EveryValidationRule) {
       {"negative friction", [](auto& r) { r.mutable_options()->mutable_quality()->set_friction_coefficient(-0.1); },
        StatusCode::INVALID_ARGUMENT, "options.quality.friction_coefficient: expected >= 0"},
       {"two cone edges", [](auto& r) { r.mutable_options()->mutable_quality()->set_friction_cone_edges(2); },
-       StatusCode::INVALID_ARGUMENT, "options.quality.friction_cone_edges: expected 0 (default 8) or 3 to 64"},
+       StatusCode::INVALID_ARGUMENT, "options.quality.friction_cone_edges: expected 3 to 64 (unset: 8), got 2"},
+      {"zero cone edges", [](auto& r) { r.mutable_options()->mutable_quality()->set_friction_cone_edges(0); },
+       StatusCode::INVALID_ARGUMENT, "options.quality.friction_cone_edges: expected 3 to 64 (unset: 8), got 0"},
+      {"zero characteristic length",
+       [](auto& r) { r.mutable_options()->mutable_quality()->set_characteristic_length(0); },
+       StatusCode::INVALID_ARGUMENT,
+       "options.quality.characteristic_length: expected > 0 (unset: the contacts' largest distance from their "
+       "centroid), got 0"},
       {"unknown contact model",
        [](auto& r) { r.mutable_options()->mutable_quality()->set_contact_model(static_cast<v1::ContactModel>(9)); },
        StatusCode::INVALID_ARGUMENT, "options.quality.contact_model: unknown value 9"},
@@ -402,21 +409,27 @@ TEST_F(Service, EveryValidationRule) {
       {"missing palm pose", [](auto& r) { r.mutable_human()->clear_palm_pose(); },
        StatusCode::INVALID_ARGUMENT, "human.palm_pose: missing"},
       {"negative finger length", [](auto& r) { r.mutable_human()->set_finger_length(-1); },
-       StatusCode::INVALID_ARGUMENT, "human.finger_length: expected >= 0"},
+       StatusCode::INVALID_ARGUMENT, "human.finger_length: expected > 0 (unset: from the landmarks), got -1"},
+      {"zero reach", [](auto& r) { r.mutable_human()->set_reach(0); }, StatusCode::INVALID_ARGUMENT,
+       "human.reach: expected > 0 (unset: from the landmarks), got 0"},
       {"no way to the scale",
        [](auto& r) {
-         r.mutable_options()->set_scale(0);
-         r.mutable_human()->set_reach(0);
+         r.mutable_options()->clear_scale();
+         r.mutable_human()->clear_reach();
        },
-       StatusCode::INVALID_ARGUMENT, "options.scale: 0 means derive"},
+       StatusCode::INVALID_ARGUMENT, "options.scale: unset, so k is derived from the human hand"},
       {"negative scale", [](auto& r) { r.mutable_options()->set_scale(-2); }, StatusCode::INVALID_ARGUMENT,
-       "options.scale: expected >= 0"},
+       "options.scale: expected > 0 (unset: derived from the human hand), got -2"},
+      {"zero scale", [](auto& r) { r.mutable_options()->set_scale(0); }, StatusCode::INVALID_ARGUMENT,
+       "options.scale: expected > 0 (unset: derived from the human hand), got 0"},
       {"unknown solver", [](auto& r) { r.mutable_options()->set_solver(static_cast<v1::Solver>(99)); },
        StatusCode::INVALID_ARGUMENT, "options.solver: unknown value 99"},
       {"negative budget", [](auto& r) { r.mutable_options()->mutable_time_budget()->set_seconds(-1); },
        StatusCode::INVALID_ARGUMENT, "options.time_budget: expected a non-negative duration"},
       {"too many starts", [](auto& r) { r.mutable_options()->set_num_starts(5000); },
-       StatusCode::INVALID_ARGUMENT, "options.num_starts: expected 0 (default) to 1000"},
+       StatusCode::INVALID_ARGUMENT, "options.num_starts: expected 1 to 1000 (unset: the solver's default), got 5000"},
+      {"zero starts", [](auto& r) { r.mutable_options()->set_num_starts(0); }, StatusCode::INVALID_ARGUMENT,
+       "options.num_starts: expected 1 to 1000 (unset: the solver's default), got 0"},
       {"malformed inline URDF",
        [](auto& r) {
          auto* d = r.mutable_hand()->mutable_description();
@@ -490,7 +503,9 @@ TEST_F(Service, EveryValidationRule) {
        StatusCode::INVALID_ARGUMENT, "options.max_joint_step:"},
       // A subnormal bound once made the step rows infinite, and MUMPS corrupt the heap (fuzzing).
       {"max_joint_step tiny", [](auto& r) { r.mutable_options()->set_max_joint_step(1.4e-315); },
-       StatusCode::INVALID_ARGUMENT, "options.max_joint_step: expected 0 (none) or at least 1e-06"},
+       StatusCode::INVALID_ARGUMENT, "options.max_joint_step: expected at least 1e-06 (unset: no bound)"},
+      {"max_joint_step zero", [](auto& r) { r.mutable_options()->set_max_joint_step(0.0); },
+       StatusCode::INVALID_ARGUMENT, "options.max_joint_step: expected at least 1e-06 (unset: no bound), got 0"},
       {"free orientation bound negative",
        [](auto& r) {
          r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE);
@@ -582,9 +597,11 @@ TEST_F(Service, EveryValidationRule) {
       {"pre-grasp distance: NaN", [](auto& r) { r.mutable_options()->set_pre_grasp_distance(NAN); },
        StatusCode::INVALID_ARGUMENT, "options.pre_grasp_distance: not finite"},
       {"max grasps: negative", [](auto& r) { r.mutable_options()->set_max_grasps(-1); },
-       StatusCode::INVALID_ARGUMENT, "options.max_grasps: expected 0 (one) to 32, got -1"},
+       StatusCode::INVALID_ARGUMENT, "options.max_grasps: expected 1 to 32 (unset: 1), got -1"},
+      {"max grasps: 0", [](auto& r) { r.mutable_options()->set_max_grasps(0); },
+       StatusCode::INVALID_ARGUMENT, "options.max_grasps: expected 1 to 32 (unset: 1), got 0"},
       {"max grasps: 33", [](auto& r) { r.mutable_options()->set_max_grasps(33); },
-       StatusCode::INVALID_ARGUMENT, "options.max_grasps: expected 0 (one) to 32, got 33"},
+       StatusCode::INVALID_ARGUMENT, "options.max_grasps: expected 1 to 32 (unset: 1), got 33"},
       {"grasp separation: NaN position",
        [](auto& r) { r.mutable_options()->mutable_min_grasp_separation()->set_position(NAN); },
        StatusCode::INVALID_ARGUMENT, "options.min_grasp_separation.position: not finite"},
@@ -2051,7 +2068,7 @@ TEST(Graspd, RequestLimitsAreFlagsNamedInTheirErrors) {
   two.mutable_contacts()->RemoveLast();
   v1::PlanGraspRequest starts = two;
   starts.mutable_options()->set_num_starts(11);
-  ExpectLimit(c, starts, "options.num_starts: expected 0 (default) to 10, got 11 (graspd --max-starts)");
+  ExpectLimit(c, starts, "options.num_starts: expected 1 to 10 (unset: the solver's default), got 11 (graspd --max-starts)");
   v1::PlanGraspRequest budget = two;
   budget.mutable_options()->mutable_time_budget()->set_seconds(1);
   ExpectLimit(c, budget, "options.time_budget: over the limit of 0.5");
