@@ -1,7 +1,7 @@
 #include "penalty_solver.h"
 
 #include <algorithm>
-#include <stdexcept>
+#include <exception>
 
 #include <nlopt.hpp>
 
@@ -94,7 +94,7 @@ SolveOutcome SolveWithPenalty(const HandModel& model, const Eigen::Matrix3d& R_W
       result = opt.optimize(x, f);
     } catch (const nlopt::forced_stop&) {
       result = nlopt::FORCED_STOP;
-    } catch (const std::runtime_error&) {  // nlopt's generic failure
+    } catch (const std::exception&) {  // nlopt's failure, roundoff_limited or invalid arguments
       result = nlopt::FAILURE;
     }
     out.iterations += opt.get_numevals();
