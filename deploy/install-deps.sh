@@ -11,7 +11,7 @@ packages=(
   libeigen3-dev          # linear algebra (public headers of the core)
   coinor-libipopt-dev    # the general NLP solver (with MUMPS)
   liblapack-dev libblas-dev  # Ipopt's pkg-config file links them, its package does not pull them in
-  libnlopt-cxx-dev       # SLSQP, an alternative dense NLP solver
+  libnlopt-cxx-dev       # SLSQP, an alternative dense NLP solver; Nelder–Mead for the penalty baseline
   liburdfdom-dev         # URDF parsing
   libqhull-dev           # convex hulls: the grasp wrench space of the grasp-quality measure
   libgtest-dev           # unit tests
