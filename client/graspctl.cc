@@ -79,8 +79,10 @@ int RpcError(const grpc::Status& status) {
   return kRpcError;
 }
 
-std::string OneLine(const google::protobuf::Message& message) {
+// One line of proto3 JSON; with `zeros`, fields at their zero value too.
+std::string OneLine(const google::protobuf::Message& message, bool zeros = false) {
   google::protobuf::util::JsonPrintOptions options;
+  options.always_print_primitive_fields = zeros;
   options.preserve_proto_field_names = true;
   std::string out;
   (void)google::protobuf::util::MessageToJsonString(message, &out, options);
@@ -260,12 +262,7 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
   latency.set_max(Round(Percentile(latency_ms, 1.0)));
   summary.set_answers_per_s(Round(elapsed > 0.0 ? static_cast<double>(answered) / elapsed : 0.0));
   for (const auto& [name, count] : outcomes) (*summary.mutable_outcomes())[name] = static_cast<uint32_t>(count);
-  google::protobuf::util::JsonPrintOptions options;
-  options.always_print_primitive_fields = true;
-  options.preserve_proto_field_names = true;
-  std::string line;
-  (void)google::protobuf::util::MessageToJsonString(summary, &line, options);
-  std::cerr << "summary " << line << "\n";
+  std::cerr << "summary " << OneLine(summary, /*zeros=*/true) << "\n";
   if (!status.ok()) return RpcError(status);
   return kOk;
 }

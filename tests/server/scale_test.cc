@@ -434,9 +434,12 @@ TEST(Metrics, ProcessSeriesAndBuildInfo) {
   const int pid = r.process().pid();
   // /proc counts CPU time in clock ticks (10 ms): plan until graspd has used at least one, so that
   // the exported figure has something to be checked against (a bounded count of plans, ~1 ms each).
-  for (int i = 0; i < 1000 && CpuSecondsOf(pid) == 0.0; ++i) ASSERT_TRUE(c.PlanGrasp(PaperRequest(), &response).ok());
-  ASSERT_GT(CpuSecondsOf(pid), 0.0) << "1,000 plans within one clock tick of CPU time";
-  const double cpu_before = CpuSecondsOf(pid);
+  double cpu_before = CpuSecondsOf(pid);
+  for (int i = 0; i < 1000 && cpu_before == 0.0; ++i) {
+    ASSERT_TRUE(c.PlanGrasp(PaperRequest(), &response).ok());
+    cpu_before = CpuSecondsOf(pid);
+  }
+  ASSERT_GT(cpu_before, 0.0) << "1,000 plans within one clock tick of CPU time";
   const int fds_before = OpenFdsOf(pid);
   const std::string scrape = r.Scrape();
   const double cpu_after = CpuSecondsOf(pid);

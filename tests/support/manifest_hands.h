@@ -2,7 +2,7 @@
 
 // The six real robot hands of the shared folder, loaded once from the project's manifests
 // (tests/data/hands/*.hand.json) exactly as graspd --hands-dir loads them. Needs
-// GRASP_TEST_DATA_DIR (tests/data) and the server library.
+// GRASP_TEST_DATA_DIR (tests/data) and grasp::wire.
 
 #include <string>
 

@@ -15,17 +15,29 @@ namespace grasp::testing {
 
 std::string SharedPath(const std::string& relative) { return std::string(GRASP_SHARED_DIR) + "/" + relative; }
 
-std::string ReadFileIfPresent(const std::string& path) {
+namespace {
+
+// The whole file into *text; false when it cannot be opened.
+bool Slurp(const std::string& path, std::string* text) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) return {};
+  if (!in) return false;
   std::ostringstream s;
   s << in.rdbuf();
-  return s.str();
+  *text = s.str();
+  return true;
+}
+
+}  // namespace
+
+std::string ReadFileIfPresent(const std::string& path) {
+  std::string text;
+  return Slurp(path, &text) ? text : std::string();
 }
 
 std::string ReadFile(const std::string& path) {
-  if (!std::ifstream(path)) throw std::runtime_error("cannot read " + path);
-  return ReadFileIfPresent(path);
+  std::string text;
+  if (!Slurp(path, &text)) throw std::runtime_error("cannot read " + path);
+  return text;
 }
 
 void WriteFile(const std::string& path, const std::string& text) {
