@@ -13,6 +13,8 @@ add_library(grasp_core
   src/kinematics.cc
   src/penalty_solver.cc
   src/planner.cc
+  src/search/certified_search.cc
+  src/search/finger_cells.cc
   src/pre_grasp.cc
   src/slsqp_solver.cc
   src/interior_point_solver.cc

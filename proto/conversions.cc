@@ -117,6 +117,9 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
   out.options.num_starts = o.num_starts();
   out.options.max_grasps = o.has_max_grasps() ? o.max_grasps() : 1;
   if (o.has_pre_grasp_distance()) out.options.pre_grasp_distance = o.pre_grasp_distance();
+  out.options.certify = o.certify();
+  if (o.has_optimality_tolerance()) out.options.optimality_tolerance = o.optimality_tolerance();
+  if (o.has_max_bound_boxes()) out.options.max_bound_boxes = o.max_bound_boxes();
   if (o.min_grasp_separation().has_position())
     out.options.min_grasp_separation_position = o.min_grasp_separation().position();
   if (o.min_grasp_separation().has_orientation())
@@ -261,6 +264,14 @@ void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse*
   *stats->mutable_solve_time() =
       google::protobuf::util::TimeUtil::NanosecondsToDuration(r.stats.solve_time.count());
   stats->set_scale(r.stats.scale);
+  if (r.stats.dexterity_bound) {
+    stats->set_dexterity_bound(*r.stats.dexterity_bound);
+    if (std::isfinite(r.stats.optimality_gap)) stats->set_optimality_gap(r.stats.optimality_gap);
+    stats->set_certified(r.stats.certified);
+    stats->set_bound_boxes(r.stats.bound_boxes);
+    for (const std::string& f : r.stats.unreachable_fingers) stats->add_unreachable_fingers(f);
+    stats->set_unreachable_together(r.stats.unreachable_together);
+  }
   response->set_message(r.message);
 }
 

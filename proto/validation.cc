@@ -343,6 +343,16 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
                                                        std::to_string(PlanOptions::kMaxPreGraspDistance) +
                                                        " m, got " + std::to_string(o.pre_grasp_distance()));
   }
+  if (o.has_optimality_tolerance()) {
+    GRASP_RETURN_IF_ERROR(CheckFinite(o.optimality_tolerance(), "options.optimality_tolerance"));
+    if (o.optimality_tolerance() < PlanOptions::kMinOptimalityTolerance || o.optimality_tolerance() > 1.0)
+      return Invalid("options.optimality_tolerance",
+                     "expected 1e-06 to 1 (unset: 0.001), got " + std::to_string(o.optimality_tolerance()));
+  }
+  if (o.has_max_bound_boxes() && (o.max_bound_boxes() < 1 || o.max_bound_boxes() > PlanOptions::kMaxBoundBoxes))
+    return Invalid("options.max_bound_boxes", "expected 1 to " + std::to_string(PlanOptions::kMaxBoundBoxes) +
+                                                  " (unset: " + std::to_string(PlanOptions::kDefaultBoundBoxes) +
+                                                  "), got " + std::to_string(o.max_bound_boxes()));
   if (o.has_max_grasps() && (o.max_grasps() < 1 || o.max_grasps() > PlanOptions::kMaxGrasps))
     return Invalid("options.max_grasps", "expected 1 to " + std::to_string(PlanOptions::kMaxGrasps) +
                                              " (unset: 1), got " + std::to_string(o.max_grasps()));

@@ -3,6 +3,7 @@
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <optional>
 #include <sstream>
 #include <unordered_set>
@@ -15,6 +16,8 @@
 #include "interior_point_solver.h"
 #include "ipopt_solver.h"
 #include "penalty_solver.h"
+#include "search/certified_search.h"
+#include "search/finger_cells.h"
 #include "slsqp_solver.h"
 
 namespace grasp {
@@ -159,6 +162,12 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
                       o.pre_grasp_distance <= PlanOptions::kMaxPreGraspDistance,
                   "options.pre_grasp_distance: expected 0 to " << PlanOptions::kMaxPreGraspDistance << " m, got "
                                                                << o.pre_grasp_distance);
+  GRASP_CHECK_ARG(std::isfinite(o.optimality_tolerance) && o.optimality_tolerance >= PlanOptions::kMinOptimalityTolerance &&
+                      o.optimality_tolerance <= 1.0,
+                  "options.optimality_tolerance: expected " << PlanOptions::kMinOptimalityTolerance << " to 1, got "
+                                                            << o.optimality_tolerance);
+  GRASP_CHECK_ARG(o.max_bound_boxes >= 1 && o.max_bound_boxes <= PlanOptions::kMaxBoundBoxes,
+                  "options.max_bound_boxes: expected 1 to " << PlanOptions::kMaxBoundBoxes << ", got " << o.max_bound_boxes);
   GRASP_CHECK_ARG(o.max_grasps >= 1 && o.max_grasps <= PlanOptions::kMaxGrasps,
                   "options.max_grasps: expected 1 to " << PlanOptions::kMaxGrasps << ", got " << o.max_grasps);
   GRASP_CHECK_ARG(std::isfinite(o.min_grasp_separation_position) && o.min_grasp_separation_position >= 0.0 &&
@@ -386,6 +395,7 @@ struct SearchOutcome {
   Candidate best;
   Termination stopped = Termination::kConverged;
   std::vector<Candidate> good;  // with PlanOptions::max_grasps > 1: every Good answer found
+  bool warm = false;  // the answer is the warm start's own solve
 };
 
 // What one multi-start search runs. `first`, when given, replaces start 0 (a warm start, or the
@@ -790,7 +800,9 @@ SearchOutcome Search(const PlanContext& p, SolveStats& stats) {
     if (p.free && p.options.warm_start->R_WL)
       first.rotation = RotationParameter(p.mapping.X_WL.linear(), *p.options.warm_start->R_WL);
     search = MultiStart(p.Spec(p.targets, 1, p.primary, p.bound, &first, true), stats);
+    search.warm = true;
     if (Good(search.best) || search.stopped != Termination::kConverged) return search;
+    search.warm = false;
   }
   PalmPoint mapped;
   mapped.p_WL = p.mapping.X_WL.translation();
@@ -975,6 +987,77 @@ void AssembleAlternatives(const PlanContext& p, std::vector<Candidate> good, Pla
   }
 }
 
+// Local solves the certificate asks for (promising palm boxes) at most.
+constexpr int kCertifySeeds = 8;
+
+// The certificate of the answer (planner.h, SolveStats::dexterity_bound): a branch-and-bound over
+// palm poses (search/certified_search.h) with the answer's DXT as its lower bound. Where it finds
+// a box whose bound is above the answer, a local solve from there may find a better posture, which
+// then becomes the answer. Returns whether `best` changed.
+bool CertifyAnswer(const PlanContext& p, const PlanResult& result, Candidate& best, SolveStats& stats) {
+  search::CertifyProblem cp;
+  cp.model = &p.model;
+  cp.targets = p.targets;
+  cp.R_ref = p.mapping.X_WL.linear();
+  cp.orientation_bound = p.bound;
+  if (p.options.palm_region) cp.region = Eigen::AlignedBox3d(p.options.palm_region->lower, p.options.palm_region->upper);
+  cp.tolerance = p.options.optimality_tolerance;
+  cp.max_boxes = p.options.max_bound_boxes;
+  for (const FingerTarget& t : p.targets)
+    if (p.model.fingers()[t.finger].variables.size() > static_cast<size_t>(search::kMaxFingerVariables)) return false;
+  const bool answered = result.status == PlanStatus::kOptimal || result.status == PlanStatus::kFeasible;
+  const double lower = answered ? result.dexterity : -std::numeric_limits<double>::infinity();
+  bool changed = false;
+  auto improve = [&](const search::Seed& seed) {
+    PalmPoint first;
+    first.p_WL = seed.p_WL;
+    first.q = seed.q;
+    const double angle = seed.rotation.norm();
+    if (angle > 0.0) first.rotation = std::sin(0.5 * angle) / angle * seed.rotation;
+    const SearchOutcome o = MultiStart(p.Spec(p.targets, 1, Backend::kInteriorPoint, p.bound, &first), stats);
+    if (!Good(o.best)) return -std::numeric_limits<double>::infinity();
+    if (!Good(best) || o.best.dexterity > best.dexterity + 1e-12) {
+      best = o.best;
+      changed = true;
+    }
+    return o.best.dexterity;
+  };
+  const search::Certificate cert = search::Certify(cp, p.limits, lower, improve, kCertifySeeds);
+  stats.dexterity_bound = cert.bound;
+  stats.bound_boxes = cert.boxes;
+  stats.certified = cert.infeasible;
+  return changed;
+}
+
+// The certificate's verdict on the assembled answer: the gap, whether it is certified, and for a
+// proven-empty space the fingers to blame.
+void ApplyCertificate(const PlanContext& p, PlanResult& result) {
+  if (!result.stats.dexterity_bound) return;
+  const double bound = *result.stats.dexterity_bound;
+  const bool answered = result.status == PlanStatus::kOptimal || result.status == PlanStatus::kFeasible;
+  if (bound == -std::numeric_limits<double>::infinity()) {
+    result.stats.optimality_gap = std::numeric_limits<double>::infinity();
+    // No posture at all in the searched space: what the answer is, the certificate proves.
+    if (result.stats.certified && result.status == PlanStatus::kUnreachable) {
+      search::CertifyProblem cp;
+      cp.model = &p.model;
+      cp.targets = p.targets;
+      cp.R_ref = p.mapping.X_WL.linear();
+      cp.orientation_bound = p.bound;
+      if (p.options.palm_region)
+        cp.region = Eigen::AlignedBox3d(p.options.palm_region->lower, p.options.palm_region->upper);
+      const search::Blame blame = search::ExplainInfeasible(cp, p.limits);
+      result.stats.unreachable_fingers = blame.fingers;
+      result.stats.unreachable_together = blame.together;
+    }
+    return;
+  }
+  result.stats.certified = false;
+  if (!answered) return;
+  result.stats.optimality_gap = std::max(0.0, bound - result.dexterity);
+  result.stats.certified = result.status == PlanStatus::kOptimal && bound - result.dexterity <= p.options.optimality_tolerance;
+}
+
 std::string Message(const PlanContext& p, const PlanResult& result) {
   const HandModel& model = p.model;
   std::ostringstream msg;
@@ -1042,6 +1125,23 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
       msg << ": not reachable with the approach axis inside the cone";
     }
   }
+  if (const auto& bound = result.stats.dexterity_bound) {
+    if (std::isinf(*bound) && *bound < 0.0) {
+      msg << "; proven: no posture within limits puts every fingertip on its contact";
+      const auto& names = result.stats.unreachable_fingers;
+      if (result.stats.unreachable_together) {
+        msg << " ('" << names[0] << "' and '" << names[1] << "' cannot both reach theirs)";
+      } else if (!names.empty()) {
+        msg << " (from no palm pose searched can";
+        for (size_t i = 0; i < names.size(); ++i) msg << (i == 0 ? " '" : i + 1 < names.size() ? ", '" : " or '") << names[i] << "'";
+        msg << " reach its contact)";
+      }
+    } else {
+      msg << "; DXT bound " << *bound;
+      if (std::isfinite(result.stats.optimality_gap)) msg << " (gap " << result.stats.optimality_gap << ")";
+      msg << (result.stats.certified ? ", certified" : ", not certified");
+    }
+  }
   msg << "; " << result.stats.starts << " start(s), " << result.stats.iterations << " iterations";
   if (p.options.max_grasps > 1) msg << ", " << result.alternatives.size() << " alternative grasp(s)";
   if (result.termination == Termination::kSolverFailure) {
@@ -1083,6 +1183,20 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     for (const Candidate& c : search.good)
       if (c.dexterity > best.dexterity + 1e-12) best = c;
   AssembleAnswer(p, best, stopped, result);
+  // The certificate, when asked for: not for a stream's warm-started answer (the previous frame's
+  // neighbourhood, kept at its speed), nor for a search cut short.
+  if (p.options.certify && !search.warm && stopped == Termination::kConverged) {
+    SolveStats stats = result.stats;
+    if (CertifyAnswer(p, result, best, stats)) {
+      result = PlanResult{};
+      AssembleStart(p, result);
+      AssembleAnswer(p, best, stopped, result);
+    }
+    const SolveStats assembled = result.stats;
+    result.stats = stats;
+    result.stats.solver = assembled.solver;
+    ApplyCertificate(p, result);
+  }
   if ((result.status == PlanStatus::kOptimal || result.status == PlanStatus::kFeasible) &&
       p.options.pre_grasp_distance > 0.0)
     result.pre_grasp = PreGraspOf(p, result.X_WL, result.q);

@@ -13,6 +13,7 @@
 #include <Eigen/Geometry>
 #include <chrono>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -146,6 +147,21 @@ struct PlanOptions {
   /// from its contact (m, 0 = none, at most kMaxPreGraspDistance).
   double pre_grasp_distance = kDefaultPreGraspDistance;
 
+  /// Compute the certificate (SolveStats::dexterity_bound, optimality_gap, certified) after a cold
+  /// search: a branch-and-bound over palm poses (core/src/search/certified_search.h) that may also
+  /// find a better answer than the search did. Its cost is bounded by max_bound_boxes (and the
+  /// time budget); the bound holds whenever it stops. Not for a warm-started answer.
+  bool certify = false;
+  /// The answer is certified when its DXT is within this of the proven bound (unit-free,
+  /// kMinOptimalityTolerance to 1).
+  double optimality_tolerance = kDefaultOptimalityTolerance;
+  /// The palm boxes the certificate may split (1 to kMaxBoundBoxes).
+  int max_bound_boxes = kDefaultBoundBoxes;
+  static constexpr double kDefaultOptimalityTolerance = 1e-3;
+  static constexpr double kMinOptimalityTolerance = 1e-6;
+  static constexpr int kDefaultBoundBoxes = 4000;
+  static constexpr int kMaxBoundBoxes = 20000;
+
   static constexpr double kDefaultPreGraspDistance = 0.02;  ///< m
   static constexpr double kMaxPreGraspDistance = 0.1;       ///< m
   static constexpr int kMaxGrasps = 32;
@@ -193,6 +209,24 @@ struct SolveStats {
   int starts = 0;      ///< every start run (may exceed num_starts: see SolveStats.starts in the proto)
   std::chrono::nanoseconds solve_time{0};
   double scale = 0.0;  ///< k used
+  /// The certificate (core/src/search/certified_search.h): a proven upper bound on the DXT of any
+  /// posture with every contacting fingertip on its contact (within kContactTolerance), every joint
+  /// within its limits, the palm origin within PlanOptions::palm_region (else the box derived from
+  /// the fingers' reachable sets) and, with Orientation::kFree, the palm orientation within
+  /// max_orientation_change of the human palm's (else the human palm's). It relaxes the object,
+  /// the approach cone and the step bound. −∞: no such posture exists (proven). Unset when no
+  /// bound was computed (a warm-started answer; a finger with more than 8 variables).
+  std::optional<double> dexterity_bound;
+  /// dexterity_bound − DXT of the answer (+∞ when the answer is not on every contact within limits).
+  double optimality_gap = std::numeric_limits<double>::infinity();
+  /// The answer is proven within PlanOptions::optimality_tolerance of the best DXT (gap ≤
+  /// tolerance), or proven UNREACHABLE (no posture, bound −∞).
+  bool certified = false;
+  int bound_boxes = 0;  ///< palm boxes the certificate split
+  /// A proven UNREACHABLE: the fingers whose contact no palm pose of the searched space lets them
+  /// reach (each alone), else the pair that cannot both; empty when not narrowed down.
+  std::vector<std::string> unreachable_fingers;
+  bool unreachable_together = false;  ///< unreachable_fingers is a pair that cannot both reach
 };
 
 /// Another grasp the search found (PlanOptions::max_grasps > 1), with the answer's own fields.
