@@ -98,6 +98,14 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   grasp_target_warnings(basin_tests)
   gtest_discover_tests(basin_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 
+  # The certificate's bound against every posture the test can find, on eleven hands (fixed and
+  # free orientation); GRASP_CERTIFY_FULL=1 for the full run (README).
+  add_executable(certified_tests hands/certified_test.cc)
+  target_link_libraries(certified_tests PRIVATE grasp::wire grasp_test_support GTest::gtest_main)
+  target_compile_definitions(certified_tests PRIVATE GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  grasp_target_warnings(certified_tests)
+  gtest_discover_tests(certified_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+
   add_test(NAME python_client
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/python_client_test.py
             $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl> ${GRASP_PYTHON_STUBS_DIR}

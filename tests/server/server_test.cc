@@ -8,6 +8,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <limits>
 #include <filesystem>
 #include <map>
 #include <set>
@@ -596,6 +597,16 @@ TEST_F(Service, EveryValidationRule) {
        StatusCode::INVALID_ARGUMENT, "options.pre_grasp_distance: expected 0 (none) to 0.1"},
       {"pre-grasp distance: NaN", [](auto& r) { r.mutable_options()->set_pre_grasp_distance(NAN); },
        StatusCode::INVALID_ARGUMENT, "options.pre_grasp_distance: not finite"},
+      {"optimality tolerance: 0", [](auto& r) { r.mutable_options()->set_optimality_tolerance(0); },
+       StatusCode::INVALID_ARGUMENT, "options.optimality_tolerance: expected 1e-06 to 1 (unset: 0.001), got 0"},
+      {"optimality tolerance: NaN", [](auto& r) { r.mutable_options()->set_optimality_tolerance(NAN); },
+       StatusCode::INVALID_ARGUMENT, "options.optimality_tolerance: not finite"},
+      {"optimality tolerance: 2", [](auto& r) { r.mutable_options()->set_optimality_tolerance(2); },
+       StatusCode::INVALID_ARGUMENT, "options.optimality_tolerance: expected 1e-06 to 1"},
+      {"bound boxes: 0", [](auto& r) { r.mutable_options()->set_max_bound_boxes(0); },
+       StatusCode::INVALID_ARGUMENT, "options.max_bound_boxes: expected 1 to 20000 (unset: 4000), got 0"},
+      {"bound boxes: too many", [](auto& r) { r.mutable_options()->set_max_bound_boxes(20001); },
+       StatusCode::INVALID_ARGUMENT, "options.max_bound_boxes: expected 1 to 20000 (unset: 4000), got 20001"},
       {"max grasps: negative", [](auto& r) { r.mutable_options()->set_max_grasps(-1); },
        StatusCode::INVALID_ARGUMENT, "options.max_grasps: expected 1 to 32 (unset: 1), got -1"},
       {"max grasps: 0", [](auto& r) { r.mutable_options()->set_max_grasps(0); },
@@ -694,6 +705,44 @@ TEST_F(Service, EveryValidationRule) {
 // options.palm_region over the wire: a 20 mm box 15 mm beside the paper scenario's answer (so it
 // excludes it) gives an OPTIMAL answer inside the box, on the contacts; a box 0.5 m away answers
 // UNREACHABLE naming the region; the server stays healthy.
+// options.certify over the wire: the bound, gap and box count in stats; a proven-empty space
+// answers UNREACHABLE with the bound −∞ and the fingers named; without the option, no bound.
+TEST_F(Service, CertificateOverTheWire) {
+  v1::PlanGraspResponse plain;
+  ASSERT_TRUE(client_->PlanGrasp(PaperRequest(), &plain).ok());
+  EXPECT_FALSE(plain.stats().has_dexterity_bound());
+  EXPECT_FALSE(plain.stats().certified());
+  v1::PlanGraspRequest request = PaperRequest();
+  request.mutable_options()->set_certify(true);
+  request.mutable_options()->set_max_bound_boxes(300);
+  v1::PlanGraspResponse certified;
+  ASSERT_TRUE(client_->PlanGrasp(request, &certified).ok());
+  ASSERT_EQ(certified.status(), v1::PLAN_STATUS_OPTIMAL) << certified.message();
+  ASSERT_TRUE(certified.stats().has_dexterity_bound());
+  EXPECT_GE(certified.stats().dexterity_bound(), certified.dexterity());
+  ASSERT_TRUE(certified.stats().has_optimality_gap());
+  EXPECT_NEAR(certified.stats().optimality_gap(), certified.stats().dexterity_bound() - certified.dexterity(), 1e-12);
+  EXPECT_EQ(certified.stats().bound_boxes(), 300);  // the paper does not close within 300 boxes
+  EXPECT_FALSE(certified.stats().certified());
+  EXPECT_NE(certified.message().find("not certified"), std::string::npos) << certified.message();
+  v1::PlanGraspRequest far = request;
+  auto* region = far.mutable_options()->mutable_palm_region();
+  region->mutable_lower()->set_x(1.0);
+  region->mutable_lower()->set_y(1.0);
+  region->mutable_lower()->set_z(1.0);
+  region->mutable_upper()->set_x(1.1);
+  region->mutable_upper()->set_y(1.1);
+  region->mutable_upper()->set_z(1.1);
+  v1::PlanGraspResponse none;
+  ASSERT_TRUE(client_->PlanGrasp(far, &none).ok());
+  EXPECT_EQ(none.status(), v1::PLAN_STATUS_UNREACHABLE);
+  EXPECT_TRUE(none.stats().certified());
+  EXPECT_EQ(none.stats().dexterity_bound(), -std::numeric_limits<double>::infinity());
+  EXPECT_FALSE(none.stats().has_optimality_gap());
+  EXPECT_EQ(none.stats().unreachable_fingers_size(), 3);
+  EXPECT_NE(none.message().find("proven: no posture"), std::string::npos) << none.message();
+}
+
 TEST_F(Service, PalmRegionOverTheWire) {
   v1::PlanGraspResponse today;
   ASSERT_TRUE(client_->PlanGrasp(PaperRequest(), &today).ok());
