@@ -59,6 +59,7 @@ bool Full() {
 PlanRequest Certifying(PlanRequest r) {
   r.options.certify = true;
   if (testing::kSanitized) r.options.max_bound_boxes = 400;
+  if (const char* b = std::getenv("GRASP_CERTIFY_BOXES")) r.options.max_bound_boxes = std::atoi(b);
   return r;
 }
 
@@ -285,6 +286,7 @@ TEST(CertificateOnThePaper, KeepsItsDexterityWithABound) {
   ASSERT_TRUE(r.stats.dexterity_bound.has_value());
   EXPECT_GE(*r.stats.dexterity_bound, r.dexterity);
   EXPECT_NEAR(r.stats.optimality_gap, *r.stats.dexterity_bound - r.dexterity, 1e-12);
+  if (!testing::kSanitized) EXPECT_TRUE(r.stats.certified) << r.message;  // within the default 4,000 boxes
   // Without the option: no certificate, the answer as before.
   const PlanResult plain = PlanGrasp(*model, testing::PaperScenario());
   EXPECT_FALSE(plain.stats.dexterity_bound.has_value());

@@ -722,9 +722,11 @@ TEST_F(Service, CertificateOverTheWire) {
   EXPECT_GE(certified.stats().dexterity_bound(), certified.dexterity());
   ASSERT_TRUE(certified.stats().has_optimality_gap());
   EXPECT_NEAR(certified.stats().optimality_gap(), certified.stats().dexterity_bound() - certified.dexterity(), 1e-12);
-  EXPECT_EQ(certified.stats().bound_boxes(), 300);  // the paper does not close within 300 boxes
-  EXPECT_FALSE(certified.stats().certified());
-  EXPECT_NE(certified.message().find("not certified"), std::string::npos) << certified.message();
+  EXPECT_GT(certified.stats().bound_boxes(), 0);
+  EXPECT_LE(certified.stats().bound_boxes(), 300);
+  EXPECT_EQ(certified.stats().certified(), certified.stats().optimality_gap() <= 1e-3);
+  EXPECT_NE(certified.message().find(certified.stats().certified() ? ", certified" : "not certified"), std::string::npos)
+      << certified.message();
   v1::PlanGraspRequest far = request;
   auto* region = far.mutable_options()->mutable_palm_region();
   region->mutable_lower()->set_x(1.0);

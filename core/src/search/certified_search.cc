@@ -11,8 +11,9 @@ namespace grasp::search {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-// A cell answers for a palm box once its enclosure is at most this fraction of the box's size:
-// finer cells are wasted on a box that wide, coarser ones keep its bound loose.
+// A cell answers for a palm box once its fingertip enclosure (world, the palm's turn included) is
+// at most this fraction of the box's size: finer cells are wasted on a box that wide, coarser ones
+// keep its bound loose.
 constexpr double kResolution = 0.5;
 // The reachable sets that give the search box: each finger's joint space cut in this many cells.
 constexpr int kReachCells = 512;
@@ -75,7 +76,8 @@ class Search {
   Search(const CertifyProblem& problem, const SolveLimits& limits)
       : pb_(problem), model_(*problem.model), limits_(limits) {
     const int n = static_cast<int>(pb_.targets.size());
-    for (int k = 0; k < n; ++k) cells_.push_back(std::make_unique<FingerCells>(model_, pb_.targets[k].finger, pb_.max_cells));
+    for (int k = 0; k < n; ++k)
+      cells_.push_back(std::make_unique<FingerCells>(model_, pb_.targets[k].finger, std::max(2 * kReachCells, pb_.max_cells / n)));
     // The joints no contacting finger moves.
     std::vector<bool> moved(model_.num_variables(), false);
     for (const auto& c : cells_)
@@ -253,7 +255,9 @@ class Search {
     const double width = Width(in);
     const Eigen::Vector3d pc = 0.5 * (in.lo + in.hi), pw = 0.5 * (in.hi - in.lo);
     double ub = std::min(in.ub, free_bound_);
-    for (int k = 0; k < n && ub > -kInf; ++k) {
+    // Fingers in turn until one shows the box holds nothing above the best known (then it is
+    // pruned with the bound so far, which holds).
+    for (int k = 0; k < n && ub > lower_; ++k) {
       const double bk = FingerBound(k, in, R0, delta, width, pc, pw, out);
       out.offsets[k + 1] = static_cast<int>(out.frontier.size());
       ub = std::min(ub, bk);
@@ -299,6 +303,7 @@ class Search {
         break;
       }
       const int c = e.cell;
+      double image = 0.0;  // the cell's fingertip enclosure radius (world, largest axis)
       {
         // Can a pose of the box put this cell's tip on the contact? c_W − p − R·y = 0 for some p
         // in the box, R within delta of R0, y in the cell's enclosure.
@@ -306,12 +311,19 @@ class Search {
         const Eigen::Vector3d d = c_W - pc - R0 * cell.p_L;
         const double turn = delta * fc.Reach(c);
         const Eigen::Vector3d rad = fc.WorldRadius(c, R0);
+        image = rad.maxCoeff() + turn;
         const Eigen::Vector3d gap = (d.cwiseAbs() - pw).cwiseMax(0.0);
         if ((gap.array() > rad.array() + turn).any()) continue;
         if (gap.norm() > cell.r1 + kEnclosureMargin + turn) continue;
       }
       bool unique = false;
-      if (!fc.Contract(fc.cell(c), y_c, y_r, lo, hi, unique)) continue;  // no posture of the cell reaches
+      // Interval Newton can only trim a cell whose fingertip image is wider than the targets.
+      if (image <= y_r.maxCoeff()) {
+        lo = fc.cell(c).lo;
+        hi = fc.cell(c).hi;
+      } else if (!fc.Contract(fc.cell(c), y_c, y_r, lo, hi, unique)) {
+        continue;  // no posture of the cell reaches
+      }
       // Interval Newton re-centred on what the contraction left, a few times: a solution set on a
       // cell's face is enclosed without splitting the cell (the re-centred boxes are not kept).
       bool empty = false;
@@ -321,7 +333,13 @@ class Search {
         for (int u = 0; u < fc.num_variables(); ++u)
           shrink = std::max(shrink, (hi[u] - lo[u]) / std::max(1e-300, cell.hi[u] - cell.lo[u]));
         if (shrink > 0.5) break;
-        const Cell t = fc.MakeCell(lo, hi);
+        // The re-centred box a little wider than what is left and not cut to the cell, so that a
+        // solution set on the cell's face can lie strictly inside it (every solution of the cell
+        // is in it; the neighbour cell may enclose the same solutions again, which a maximum
+        // does not mind).
+        const Cell& root = fc.cell(0);
+        const CellVector mid = 0.5 * (lo + hi), half = 0.75 * (hi - lo);
+        const Cell t = fc.MakeCell((mid - half).cwiseMax(root.lo), (mid + half).cwiseMin(root.hi));
         CellVector lo2, hi2;
         if (!fc.Contract(t, y_c, y_r, lo2, hi2, unique)) {
           empty = true;
@@ -334,7 +352,7 @@ class Search {
       const double key = std::min(e.key, fc.DexterityUpper(lo, hi));
       // Fine enough for this box: the solutions enclosed tightly (unique), or the cell as small
       // as the box.
-      if (unique || fc.cell(c).r1 <= kResolution * width || !fc.CanSplit(c)) {
+      if (unique || image <= kResolution * width || !fc.CanSplit(c)) {
         work_.push_back({key, c, true});
         std::push_heap(work_.begin(), work_.end(), before);
         continue;

@@ -45,7 +45,8 @@ struct CertifyProblem {
   std::optional<Eigen::AlignedBox3d> region;
   double tolerance = 1e-3;   ///< stop when the bound is within this of the best posture found
   int max_boxes = 20000;     ///< palm boxes split at most
-  int max_cells = 50000;     ///< joint-space cells per finger at most (~20 MB)
+  /// Joint-space cells of all fingers at most, shared out evenly (~400 bytes each: ~120 MB).
+  int max_cells = 300000;
 };
 
 /// A palm pose worth a local solve: the centre of a promising box and each contacting finger's
