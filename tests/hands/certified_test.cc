@@ -286,7 +286,9 @@ TEST(CertificateOnThePaper, KeepsItsDexterityWithABound) {
   ASSERT_TRUE(r.stats.dexterity_bound.has_value());
   EXPECT_GE(*r.stats.dexterity_bound, r.dexterity);
   EXPECT_NEAR(r.stats.optimality_gap, *r.stats.dexterity_bound - r.dexterity, 1e-12);
-  if (!testing::kSanitized) EXPECT_TRUE(r.stats.certified) << r.message;  // within the default 4,000 boxes
+  if (!testing::kSanitized) {
+    EXPECT_TRUE(r.stats.certified) << r.message;  // within the default 4,000 boxes
+  }
   // Without the option: no certificate, the answer as before.
   const PlanResult plain = PlanGrasp(*model, testing::PaperScenario());
   EXPECT_FALSE(plain.stats.dexterity_bound.has_value());
