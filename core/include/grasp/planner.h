@@ -215,7 +215,8 @@ struct SolveStats {
   /// the fingers' reachable sets) and, with Orientation::kFree, the palm orientation within
   /// max_orientation_change of the human palm's (else the human palm's). It relaxes the object,
   /// the approach cone and the step bound. −∞: no such posture exists (proven). Unset when no
-  /// bound was computed (a warm-started answer; a finger with more than 8 variables).
+  /// bound was computed (PlanOptions::certify false, a warm-started answer, a search cut short, a
+  /// finger with more than 8 variables).
   std::optional<double> dexterity_bound;
   /// dexterity_bound − DXT of the answer (+∞ when the answer is not on every contact within limits).
   double optimality_gap = std::numeric_limits<double>::infinity();

@@ -103,19 +103,6 @@ void FingerCells::Evaluate(Cell& c) const {
   c.r1 = r1 * (1.0 + 1e-12);
   c.r2 = 0.5 * r2 * (1.0 + 1e-12);
   c.dxt_ub = DexterityUpper(c.lo, c.hi);
-  c.dxt_lb = DexterityLower(c.lo, c.hi);
-}
-
-double FingerCells::DexterityLower(const CellVector& lo, const CellVector& hi) const {
-  const auto& joints = model_.joints();
-  double lb = std::numeric_limits<double>::infinity();
-  for (size_t k = 0; k < dxt_joints_.size(); ++k) {
-    const Joint& j = joints[dxt_joints_[k]];
-    const int u = dxt_var_[k];
-    const double a = j.multiplier * lo[u] + j.offset, b = j.multiplier * hi[u] + j.offset;
-    lb = std::min(lb, 1.0 - std::max(std::abs(a - j.mid()), std::abs(b - j.mid())) / j.half_range() - kDexterityRounding);
-  }
-  return lb;
 }
 
 double FingerCells::DexterityUpper(const CellVector& lo, const CellVector& hi) const {

@@ -47,7 +47,6 @@ struct Cell {
   double r2 = 0.0;       ///< second-order remainder bound (m)
   double r1 = 0.0;       ///< first-order (Lipschitz) radius (m)
   double dxt_ub = 0.0;   ///< the largest DXT of the finger's joints over the cell (exact, rounded up)
-  double dxt_lb = 0.0;   ///< the least (a lower bound over the cell)
   std::int32_t child = -1;  ///< index of the first of its two children, -1 while a leaf
   std::int16_t depth = 0;
   std::int16_t split = -1;  ///< the variable split
@@ -79,8 +78,6 @@ class FingerCells {
   /// The largest DXT the finger's joints can have over the box [lo, hi] of its variables (exact,
   /// rounded up): per joint, 1 − dist(mid, θ interval)/half_range, the least over the joints.
   [[nodiscard]] double DexterityUpper(const CellVector& lo, const CellVector& hi) const;
-  /// The least DXT of the finger's joints over the box (rounded down).
-  [[nodiscard]] double DexterityLower(const CellVector& lo, const CellVector& hi) const;
 
   /// Interval Newton (Krawczyk) on cell i for fingertip targets y in the box y_c ± y_r (palm link
   /// frame): every q of the cell with p_LT(q) = y for some such y lies in the returned box
