@@ -989,11 +989,9 @@ void AssembleAlternatives(const PlanContext& p, std::vector<Candidate> good, Pla
 // Local solves the certificate asks for (promising palm boxes) at most.
 constexpr int kCertifySeeds = 8;
 
-// The certificate of the answer (planner.h, SolveStats::dexterity_bound): a branch-and-bound over
-// palm poses (search/certified_search.h) with the answer's DXT as its lower bound. Where it finds
-// a box whose bound is above the answer, a local solve from there may find a better posture, which
-// then becomes the answer. Returns whether `best` changed.
-bool CertifyAnswer(const PlanContext& p, const PlanResult& result, Candidate& best, SolveStats& stats) {
+// The space the certificate searches: the request's contacts, the human palm's orientation (free
+// within the bound or fixed), the palm region, the tolerance.
+search::CertifyProblem CertifyProblemOf(const PlanContext& p) {
   search::CertifyProblem cp;
   cp.model = &p.model;
   cp.targets = p.targets;
@@ -1001,6 +999,15 @@ bool CertifyAnswer(const PlanContext& p, const PlanResult& result, Candidate& be
   cp.orientation_bound = p.bound;
   if (p.options.palm_region) cp.region = Eigen::AlignedBox3d(p.options.palm_region->lower, p.options.palm_region->upper);
   cp.tolerance = p.options.optimality_tolerance;
+  return cp;
+}
+
+// The certificate of the answer (planner.h, SolveStats::dexterity_bound): a branch-and-bound over
+// palm poses (search/certified_search.h) with the answer's DXT as its lower bound. Where it finds
+// a box whose bound is above the answer, a local solve from there may find a better posture, which
+// then becomes the answer. Returns whether `best` changed.
+bool CertifyAnswer(const PlanContext& p, const PlanResult& result, Candidate& best, SolveStats& stats) {
+  search::CertifyProblem cp = CertifyProblemOf(p);
   cp.max_boxes = p.options.max_bound_boxes;
   for (const FingerTarget& t : p.targets)
     if (p.model.fingers()[t.finger].variables.size() > static_cast<size_t>(search::kMaxFingerVariables)) return false;
@@ -1038,14 +1045,7 @@ void ApplyCertificate(const PlanContext& p, PlanResult& result) {
     result.stats.optimality_gap = std::numeric_limits<double>::infinity();
     // No posture at all in the searched space: what the answer is, the certificate proves.
     if (result.stats.certified && result.status == PlanStatus::kUnreachable) {
-      search::CertifyProblem cp;
-      cp.model = &p.model;
-      cp.targets = p.targets;
-      cp.R_ref = p.mapping.X_WL.linear();
-      cp.orientation_bound = p.bound;
-      if (p.options.palm_region)
-        cp.region = Eigen::AlignedBox3d(p.options.palm_region->lower, p.options.palm_region->upper);
-      const search::Blame blame = search::ExplainInfeasible(cp, p.limits);
+      const search::Blame blame = search::ExplainInfeasible(CertifyProblemOf(p), p.limits);
       result.stats.unreachable_fingers = blame.fingers;
       result.stats.unreachable_together = blame.together;
     }
