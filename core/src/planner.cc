@@ -1006,11 +1006,35 @@ search::CertifyProblem CertifyProblemOf(const PlanContext& p) {
 // palm poses (search/certified_search.h) with the answer's DXT as its lower bound. Where it finds
 // a box whose bound is above the answer, a local solve from there may find a better posture, which
 // then becomes the answer. Returns whether `best` changed.
+bool Certifiable(const PlanContext& p) {
+  for (const FingerTarget& t : p.targets)
+    if (p.model.fingers()[t.finger].variables.size() > static_cast<size_t>(search::kMaxFingerVariables)) return false;
+  return true;
+}
+
+// Palm boxes the proof of an empty space gets before the local search: the derived palm box and a
+// few splits, milliseconds (the full search comes after the local one, with the answer's DXT).
+constexpr int kEmptinessBoxes = 16;
+
+// Before the local search: is the searched space proven empty (no posture within limits puts every
+// fingertip on its contact)? Then the answer is UNREACHABLE whatever the local search finds, and
+// it only needs the closest posture, not every start's basin.
+bool ProvenEmpty(const PlanContext& p, SolveStats& stats) {
+  if (!Certifiable(p)) return false;
+  search::CertifyProblem cp = CertifyProblemOf(p);
+  cp.max_boxes = std::min(kEmptinessBoxes, p.options.max_bound_boxes);
+  const search::Certificate cert = search::Certify(cp, p.limits, -std::numeric_limits<double>::infinity());
+  if (!cert.infeasible) return false;
+  stats.dexterity_bound = cert.bound;
+  stats.bound_boxes = cert.boxes;
+  stats.certified = true;
+  return true;
+}
+
 bool CertifyAnswer(const PlanContext& p, const PlanResult& result, Candidate& best, SolveStats& stats) {
   search::CertifyProblem cp = CertifyProblemOf(p);
   cp.max_boxes = p.options.max_bound_boxes;
-  for (const FingerTarget& t : p.targets)
-    if (p.model.fingers()[t.finger].variables.size() > static_cast<size_t>(search::kMaxFingerVariables)) return false;
+  if (!Certifiable(p)) return false;
   const bool answered = result.status == PlanStatus::kOptimal || result.status == PlanStatus::kFeasible;
   const double lower = answered ? result.dexterity : -std::numeric_limits<double>::infinity();
   bool changed = false;
@@ -1043,6 +1067,8 @@ void ApplyCertificate(const PlanContext& p, PlanResult& result) {
   const bool answered = result.status == PlanStatus::kOptimal || result.status == PlanStatus::kFeasible;
   if (bound == -std::numeric_limits<double>::infinity()) {
     result.stats.optimality_gap = std::numeric_limits<double>::infinity();
+    // A posture on every contact within limits contradicts the proof: then it proves nothing.
+    if (answered || result.status == PlanStatus::kColliding) result.stats.certified = false;
     // No posture at all in the searched space: what the answer is, the certificate proves.
     if (result.stats.certified && result.status == PlanStatus::kUnreachable) {
       const search::Blame blame = search::ExplainInfeasible(CertifyProblemOf(p), p.limits);
@@ -1156,9 +1182,13 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
 PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   const Clock::time_point started = Clock::now();
   ValidateRequest(model, request);
-  const PlanContext p = MakeContext(model, request, started);
+  PlanContext p = MakeContext(model, request, started);
   PlanResult result;
   AssembleStart(p, result);
+  // A space proven empty needs no more than the closest posture from the local search.
+  SolveStats proof;
+  const bool empty = p.options.certify && ProvenEmpty(p, proof);
+  if (empty) p.num_starts = std::min(p.num_starts, kBlindStarts);
   const SearchOutcome search = Search(p, result.stats);
   Candidate best = search.best;
   Termination stopped = search.stopped;
@@ -1184,7 +1214,14 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   AssembleAnswer(p, best, stopped, result);
   // The certificate, when asked for: not for a stream's warm-started answer (the previous frame's
   // neighbourhood, kept at its speed), nor for a search cut short.
-  if (p.options.certify && !search.warm && stopped == Termination::kConverged) {
+  if (empty) {
+    result.stats.dexterity_bound = proof.dexterity_bound;
+    result.stats.bound_boxes = proof.bound_boxes;
+    result.stats.certified = proof.certified;
+    // Cut short or not, no search could have found a posture: the proof says so.
+    if (result.status == PlanStatus::kIncomplete) result.status = PlanStatus::kUnreachable;
+    ApplyCertificate(p, result);
+  } else if (p.options.certify && !search.warm && stopped == Termination::kConverged) {
     SolveStats stats = result.stats;
     if (CertifyAnswer(p, result, best, stats)) {
       result = PlanResult{};

@@ -335,6 +335,16 @@ TEST(CertificateOnThePaper, SpreadContactsAreProvenUnreachable) {
   EXPECT_TRUE(far.stats.certified);
   EXPECT_EQ(far.stats.unreachable_fingers.size(), 3u);
   EXPECT_FALSE(far.stats.unreachable_together);
+  // The proof comes before the local search and does not need it: with a time budget too short
+  // for any search, the answer is still the proven UNREACHABLE (not INCOMPLETE).
+  r.options.time_budget = std::chrono::microseconds(1);
+  const PlanResult hurried = PlanGrasp(*model, r);
+  std::cout << "far region, 1 us budget: " << hurried.message << "\n";
+  EXPECT_EQ(hurried.status, PlanStatus::kUnreachable);
+  EXPECT_TRUE(hurried.stats.certified);
+  ASSERT_TRUE(hurried.stats.dexterity_bound.has_value());
+  EXPECT_EQ(*hurried.stats.dexterity_bound, -kInf);
+  EXPECT_NE(hurried.message.find("proven: no posture"), std::string::npos) << hurried.message;
 }
 
 INSTANTIATE_TEST_SUITE_P(ElevenHands, Certificate,
