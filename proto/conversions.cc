@@ -82,11 +82,15 @@ PlanRequest FromProto(const v1::PlanGraspRequest& request, const HandModel& mode
   }
   out.object = FromProto(request.object());
   out.options.object_clearance = request.options().object_clearance();
-  out.human.X_WH = FromProto(request.human().palm_pose());
   // The optional fields left unset read 0 here, which the core takes as "its default" (derive
   // L_H, L_θ, k; no step bound; the solver's starts; the contacts' own length).
-  out.human.finger_length = request.human().finger_length();
-  out.human.reach = request.human().reach();
+  if (request.has_human()) {
+    out.human->X_WH = FromProto(request.human().palm_pose());
+    out.human->finger_length = request.human().finger_length();
+    out.human->reach = request.human().reach();
+  } else {
+    out.human.reset();  // an arm planner's request: the start is fitted to the contacts
+  }
   const v1::PlanOptions& o = request.options();
   out.options.scale = o.scale();
   out.options.max_joint_step = o.max_joint_step();

@@ -277,7 +277,7 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
                                ? std::string("HUMAN_FINGER_UNSPECIFIED: name the human finger")
                                : "unknown value " + std::to_string(person));
   }
-  if (!landmarks || human.has_palm_pose()) {
+  if (request.has_human() && (!landmarks || human.has_palm_pose())) {
     if (!human.has_palm_pose()) return Invalid("human.palm_pose", "missing");
     GRASP_RETURN_IF_ERROR(CheckPose(human.palm_pose(), "human.palm_pose"));
   }
@@ -295,7 +295,18 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
       return Invalid("options.max_joint_step", s.str());
     }
   }
-  if (!o.has_scale() && !landmarks && !(human.has_finger_length() && human.has_reach()))
+  if (!request.has_human()) {
+    // An arm planner's request: no master–slave start, so nothing that belongs to it.
+    const std::string none = ": the request has no human hand (its palm pose is fitted to the contacts and every "
+                             "orientation searched)";
+    if (o.has_scale()) return Invalid("options.scale", "the human-to-robot scale of eq. (4)" + none);
+    if (o.orientation_mode() == v1::ORIENTATION_MODE_FIXED)
+      return Invalid("options.orientation_mode", "ORIENTATION_MODE_FIXED keeps the human palm's orientation" + none);
+    if (o.max_orientation_change() != 0.0)
+      return Invalid("options.max_orientation_change", "bounds the turn from the human palm's orientation" + none);
+    if (o.solver() == v1::SOLVER_PENALTY)
+      return Invalid("options.solver", "SOLVER_PENALTY (the paper's baseline) keeps the human palm's orientation" + none);
+  } else if (!o.has_scale() && !landmarks && !(human.has_finger_length() && human.has_reach()))
     return Invalid("options.scale",
                    "unset, so k is derived from the human hand: give human.finger_length and human.reach, or "
                    "a scale");

@@ -1,5 +1,6 @@
 #include "grasp/planner.h"
 
+#include <Eigen/Geometry>
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
@@ -12,6 +13,7 @@
 #include "fit_solver.h"
 #include "grasp/dexterity.h"
 #include "grasp/inverse_kinematics.h"
+#include "grasp/kinematics.h"
 #include "interior_point_solver.h"
 #include "ipopt_solver.h"
 #include "penalty_solver.h"
@@ -116,11 +118,16 @@ void ValidateRequest(const HandModel& model, const PlanRequest& request) {
     GRASP_CHECK_ARG(Bounded(c.p_WC), where << ".position: more than " << kMaxCoordinate << " m from the origin");
     GRASP_CHECK_ARG(!c.n_W || Bounded(*c.n_W), where << ".normal: a component beyond " << kMaxCoordinate);
   }
-  GRASP_CHECK_ARG(request.human.X_WH.matrix().allFinite(), "human.palm_pose: not finite");
-  GRASP_CHECK_ARG(Bounded(request.human.X_WH.translation()),
-                  "human.palm_pose.position: more than " << kMaxCoordinate << " m from the origin");
-  GRASP_CHECK_ARG(IsRotation(request.human.X_WH.linear()), "human.palm_pose.orientation: not a rotation");
+  if (request.human) {
+    GRASP_CHECK_ARG(request.human->X_WH.matrix().allFinite(), "human.palm_pose: not finite");
+    GRASP_CHECK_ARG(Bounded(request.human->X_WH.translation()),
+                    "human.palm_pose.position: more than " << kMaxCoordinate << " m from the origin");
+    GRASP_CHECK_ARG(IsRotation(request.human->X_WH.linear()), "human.palm_pose.orientation: not a rotation");
+  }
   const PlanOptions& o = request.options;
+  GRASP_CHECK_ARG(request.human || o.solver != Solver::kPenalty,
+                  "options.solver: the penalty baseline needs the human hand (it keeps the human palm's "
+                  "orientation), and the request has none");
   GRASP_CHECK_ARG(o.num_starts >= 0 && o.num_starts <= kMaxStarts,
                   "options.num_starts: expected 0 (default) to " << kMaxStarts << ", got " << o.num_starts);
   GRASP_CHECK_ARG(o.max_iterations >= 1 && o.max_iterations <= 100000,
@@ -415,6 +422,9 @@ struct SearchSpec {
   ObjectCheck object;   // every answer is checked against it
   bool keep_out = true;  // and the NLP keeps the links out of it
   bool alternatives = false;  // collect every Good answer (PlanOptions::max_grasps > 1)
+  // No human hand: the perturbed starts' palms are fitted to the contacts from random postures
+  // (FitPalm) rather than moved about the start's.
+  bool fitted_starts = false;
 };
 
 PalmConstraint MakePalmConstraint(const HandModel& model, const PlanOptions& options) {
@@ -499,9 +509,10 @@ class MultiStartSearch {
       Eigen::Isometry3d X_WL = spec_.X_WL_start;
       Eigen::VectorXd seed = q_seed_;
       if (s > 0) {
-        if (s % 2 == 1) MovePalm(X_WL, start);
+        if (s % 2 == 1 && !spec_.fitted_starts) MovePalm(X_WL, start);
         for (int v = 0; v < model_.num_variables(); ++v)
           if (used_[v] && lo_[v] <= hi_[v]) seed[v] = lo_[v] + (hi_[v] - lo_[v]) * random_.Uniform();
+        if (s % 2 == 1 && spec_.fitted_starts) FitPalm(seed, X_WL, start);
       }
       start.p_WL = X_WL.translation();
       if (!penalty_) {
@@ -524,6 +535,24 @@ class MultiStartSearch {
     const Eigen::Vector3d axis = Eigen::Vector3d(random_.Normal(), random_.Normal(), random_.Normal()).normalized();
     start.rotation = std::sin(0.5 * spec_.orientation_bound * random_.Uniform()) * axis;
     X_WL.linear() = problem_.Orientation(start.rotation);
+  }
+
+  // The palm that best fits the contacting fingertips at posture q onto their contacts (Kabsch;
+  // with the orientation fixed, the translation alone), its turn kept within the bound.
+  void FitPalm(const Eigen::VectorXd& q, Eigen::Isometry3d& X_WL, PalmPoint& start) {
+    const Eigen::VectorXd theta = model_.JointPositions(q);
+    const Eigen::Index n = static_cast<Eigen::Index>(spec_.targets.size());
+    Eigen::Matrix3Xd tips_L(3, n), contacts_W(3, n);
+    for (Eigen::Index k = 0; k < n; ++k) {
+      tips_L.col(k) = FingertipPosition(model_, spec_.targets[k].finger, theta);
+      contacts_W.col(k) = spec_.targets[k].p_WC;
+    }
+    if (problem_.free_orientation() && n >= 2) {
+      const Eigen::Matrix3d R = Eigen::umeyama(tips_L, contacts_W, false).topLeftCorner<3, 3>();
+      start.rotation = problem_.WithinBound(RotationParameter(spec_.X_WL_start.linear(), R));
+      X_WL.linear() = problem_.Orientation(start.rotation);
+    }
+    X_WL.translation() = contacts_W.rowwise().mean() - X_WL.linear() * tips_L.rowwise().mean();
   }
 
   // alternative_only: a solve run for PlanOptions::max_grasps alone, kept out of this search's best.
@@ -684,7 +713,8 @@ struct PlanContext {
   IkResult start_ik;  // the mapping's palm with IK from the rest posture: start 0 of a cold search
   Backend primary = Backend::kInteriorPoint;
   int num_starts = 1;
-  bool free = false;   // Orientation::kFree with a positive bound
+  bool human = true;   // PlanRequest::human given (else the start is FitPalmToContacts)
+  bool free = false;   // Orientation::kFree with a positive bound, or no human hand
   double bound = 0.0;  // the orientation bound when free, else 0
   ObjectCheck object;  // the request's object, when it has one
   bool keep_out = true;  // false: an object-blind search (whose answers are still checked)
@@ -692,8 +722,10 @@ struct PlanContext {
   [[nodiscard]] SearchSpec Spec(const std::vector<FingerTarget>& of, int starts, Backend backend,
                                 double orientation_bound, const PalmPoint* first = nullptr,
                                 bool warm = false) const {
-    return {model,   mapping.X_WL, of,   options, limits, starts, backend, orientation_bound,
-            first,   warm,         object, keep_out};
+    SearchSpec spec{model, mapping.X_WL, of,   options, limits, starts, backend, orientation_bound,
+                    first, warm,         object, keep_out};
+    spec.fitted_starts = !human;
+    return spec;
   }
 };
 
@@ -727,9 +759,35 @@ int StartsFor(const PlanOptions& options, Backend primary) {
   }
 }
 
+// Without a human hand (an arm planner's request): the start's palm pose is the rigid motion that
+// best fits the contacting fingertips at the search's seed posture (the contacting fingers at
+// rest, IkSeed) onto their contacts, in least squares (Umeyama/Kabsch, no scaling). With one or two
+// contacts the fit leaves a rotation free, which the free orientation search then explores.
+MappingResult FitPalmToContacts(const HandModel& model, const std::vector<FingerTarget>& targets) {
+  const Eigen::VectorXd theta = model.JointPositions(IkSeed(model, targets));
+  const Eigen::Index n = static_cast<Eigen::Index>(targets.size());
+  Eigen::Matrix3Xd tips_L(3, n), contacts_W(3, n);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    tips_L.col(k) = FingertipPosition(model, targets[k].finger, theta);
+    contacts_W.col(k) = targets[k].p_WC;
+  }
+  MappingResult m;
+  m.p_WC = contacts_W.rowwise().mean();
+  m.scale = 1.0;
+  if (n >= 2) {
+    const Eigen::Matrix4d T = Eigen::umeyama(tips_L, contacts_W, false);
+    m.X_WL.linear() = T.topLeftCorner<3, 3>();
+    m.X_WL.translation() = T.topRightCorner<3, 1>();
+  } else {
+    m.X_WL.translation() = contacts_W.col(0) - tips_L.col(0);
+  }
+  m.X_WF = m.X_WL * model.X_LF();
+  return m;
+}
+
 PlanContext MakeContext(const HandModel& model, const PlanRequest& request, Clock::time_point started) {
   const PlanOptions& options = request.options;
-  PlanContext p{model, request, options, {}, {}, {}, {}, Backend::kInteriorPoint, 1, false, 0.0, {}};
+  PlanContext p{model, request, options, {}, {}, {}, {}, Backend::kInteriorPoint, 1, true, false, 0.0, {}};
   p.limits.stop = options.stop;
   p.limits.max_iterations = options.max_iterations;
   if (options.deadline) p.limits.deadline = *options.deadline;
@@ -739,12 +797,14 @@ PlanContext MakeContext(const HandModel& model, const PlanRequest& request, Cloc
     p.targets.push_back({model.FindFinger(c.finger), c.p_WC});
     points.push_back(c.p_WC);
   }
-  p.mapping = MapHumanToRobot(model, points, request.human, options.scale);
+  p.mapping = request.human ? MapHumanToRobot(model, points, *request.human, options.scale)
+                            : FitPalmToContacts(model, p.targets);
   p.start_ik = SolveFingerIk(model, p.mapping.X_WL, p.targets, IkSeed(model, p.targets));
   p.primary = PrimaryBackend(options.solver);
   p.num_starts = StartsFor(options, p.primary);
-  p.free = options.orientation == Orientation::kFree && options.max_orientation_change > 0.0;
-  p.bound = p.free ? options.max_orientation_change : 0.0;
+  p.human = request.human.has_value();
+  p.free = !p.human || (options.orientation == Orientation::kFree && options.max_orientation_change > 0.0);
+  p.bound = !p.human ? kMaxOrientationChange : p.free ? options.max_orientation_change : 0.0;
   if (!request.object.empty()) p.object = {&request.object, options.object_clearance};
   return p;
 }
@@ -996,7 +1056,7 @@ search::CertifyProblem CertifyProblemOf(const PlanContext& p) {
   cp.model = &p.model;
   cp.targets = p.targets;
   cp.R_ref = p.mapping.X_WL.linear();
-  cp.orientation_bound = p.bound;
+  cp.orientation_bound = p.human ? p.bound : M_PI;  // without a human hand, every rotation
   if (p.options.palm_region) cp.region = Eigen::AlignedBox3d(p.options.palm_region->lower, p.options.palm_region->upper);
   cp.tolerance = p.options.optimality_tolerance;
   return cp;
@@ -1126,7 +1186,12 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
         msg << "; warning: contacts[" << k << "] is " << off << " m from the object's surface";
     }
   }
-  if (p.free) msg << "; palm turned " << result.orientation_change << " rad from the human palm";
+  if (!p.human) {
+    msg << "; no human hand: palm turned " << result.orientation_change
+        << " rad from the fit of the fingertips onto the contacts (orientation free)";
+  } else if (p.free) {
+    msg << "; palm turned " << result.orientation_change << " rad from the human palm";
+  }
   const PlanOptions& o = p.options;
   if (o.palm_region) {
     const double excess = RegionExcess(*o.palm_region, result.X_WL.translation());

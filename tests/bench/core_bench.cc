@@ -158,7 +158,7 @@ void RunWarm(benchmark::State& state, const HandModel& hand, const PlanRequest& 
     const Eigen::Vector3d offset(0.001 * (k < 20 ? k : 40 - k), 0.0, 0.0);
     for (size_t c = 0; c < request.contacts.size(); ++c)
       request.contacts[c].p_WC = base.contacts[c].p_WC + offset;
-    request.human.X_WH.translation() = base.human.X_WH.translation() + offset;
+    request.human->X_WH.translation() = base.human->X_WH.translation() + offset;
     request.options.warm_start = WarmStart{previous.X_WL.translation(), previous.q, previous.X_WL.linear()};
     previous = PlanGrasp(hand, request);
     optimal += previous.status == PlanStatus::kOptimal;

@@ -51,7 +51,7 @@ TEST(PalmRegion, CartesianHandOptimumIsTheDerivedOneOnEveryNlpBackEnd) {
   const HandModelPtr hand = testing::CartesianHand(a);
   PlanRequest request;
   request.contacts = {{"left", Eigen::Vector3d(-b, 0, h), {}}, {"right", Eigen::Vector3d(b, 0, h), {}}};
-  request.human.X_WH.translation() = Eigen::Vector3d(0.02, -0.03, h + 0.04);
+  request.human->X_WH.translation() = Eigen::Vector3d(0.02, -0.03, h + 0.04);
   request.options.scale = 1.0;
   struct Box {
     PalmRegion region;
@@ -188,8 +188,8 @@ TEST(ApproachCone, AConeExcludingTodaysAxisGivesAnAnswerInsideItOnEveryNlpBackEn
       // Turn the human palm about its own origin.
       Eigen::Isometry3d turn = Eigen::Isometry3d::Identity();
       turn.linear() = Eigen::AngleAxisd(0.6, turn_axis).toRotationMatrix();
-      const Eigen::Vector3d pivot = c.request.human.X_WH.translation();
-      c.request.human.X_WH = Eigen::Translation3d(pivot) * turn * Eigen::Translation3d(-pivot) * c.request.human.X_WH;
+      const Eigen::Vector3d pivot = c.request.human->X_WH.translation();
+      c.request.human->X_WH = Eigen::Translation3d(pivot) * turn * Eigen::Translation3d(-pivot) * c.request.human->X_WH;
       c.request.options.orientation = Orientation::kFree;
       c.request.options.max_orientation_change = 1.5;
       const PlanResult today = PlanGrasp(*hand, c.request);

@@ -272,8 +272,8 @@ TEST(PaperGeometry, FingerWithoutContactIsAtMidRangeNotAtRest) {
   const Eigen::Vector3d centre(kStartPalm.x(), p[0], 0.040);
   PlanRequest request;
   request.contacts = {{"thumb", ContactAt(centre, -90.0), {}}, {"index", ContactAt(centre, 150.0), {}}};
-  request.human.X_WH.linear() << 1, 0, 0, 0, 0, -1, 0, 1, 0;
-  request.human.X_WH.translation() = Eigen::Vector3d(0.0475, -0.0128448, -0.0067);
+  request.human->X_WH.linear() << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+  request.human->X_WH.translation() = Eigen::Vector3d(0.0475, -0.0128448, -0.0067);
   request.options.scale = 1.2;
   const PlanResult r = PlanGrasp(*hand, request);
   EXPECT_EQ(r.status, PlanStatus::kOptimal) << r.message;

@@ -48,7 +48,7 @@ void ExpectSound(const HandModel& hand, const PlanRequest& request, const PlanRe
 PlanRequest CartesianRequest(double b, double h) {
   PlanRequest r;
   r.contacts = {{"left", Eigen::Vector3d(-b, 0, h), {}}, {"right", Eigen::Vector3d(b, 0, h), {}}};
-  r.human.X_WH.translation() = Eigen::Vector3d(0.02, -0.03, h + 0.04);  // a start off the optimum
+  r.human->X_WH.translation() = Eigen::Vector3d(0.02, -0.03, h + 0.04);  // a start off the optimum
   r.options.scale = 1.0;
   return r;
 }
@@ -127,7 +127,7 @@ TEST(Planner, WarmStartFollowsMovingContacts) {
   int warm_only = 0;
   for (int frame = 0; frame < 30; ++frame) {
     for (ContactPoint& c : request.contacts) c.p_WC += Eigen::Vector3d(0.001, 0.0005, 0.0);
-    request.human.X_WH.translation() += Eigen::Vector3d(0.001, 0.0005, 0.0);
+    request.human->X_WH.translation() += Eigen::Vector3d(0.001, 0.0005, 0.0);
     request.options.warm_start = WarmStart{previous.X_WL.translation(), previous.q, previous.X_WL.linear()};
     const PlanResult r = PlanGrasp(*hand, request);
     ASSERT_EQ(r.status, PlanStatus::kOptimal) << "frame " << frame << ": " << r.message;
@@ -183,8 +183,8 @@ TEST(Planner, StraightFingersAreTheUniqueDxtOneOptimum) {
   for (int f = 0; f < 3; ++f)
     request.contacts.push_back(
         {hand->fingers()[f].name, X_WL * FingertipPosition(*hand, f, Eigen::VectorXd::Zero(9)), {}});
-  request.human.X_WH = X_WL;
-  request.human.X_WH.translation() += Eigen::Vector3d(0.02, -0.01, 0.03);
+  request.human->X_WH = X_WL;
+  request.human->X_WH.translation() += Eigen::Vector3d(0.02, -0.01, 0.03);
   request.options.scale = 1.0;
   const PlanResult r = PlanGrasp(*hand, request);
   EXPECT_EQ(r.status, PlanStatus::kOptimal) << r.message;
@@ -407,14 +407,44 @@ TEST(Planner, RejectsMalformedRequests) {
   expect(r, "contacts: expected at least one contact");
   r = testing::PaperScenario();
   r.options.scale = 0.0;
-  r.human.finger_length = 0.0;
+  r.human->finger_length = 0.0;
   expect(r, "human.finger_length");
   r = testing::PaperScenario();
-  r.human.X_WH.linear() *= 2.0;
+  r.human->X_WH.linear() *= 2.0;
   expect(r, "human.palm_pose.orientation");
   r = testing::PaperScenario();
   r.options.time_budget = std::chrono::nanoseconds(-5);
   expect(r, "options.time_budget");
+  r = testing::PaperScenario();
+  r.human.reset();
+  r.options.solver = Solver::kPenalty;
+  expect(r, "options.solver: the penalty baseline needs the human hand");
+}
+
+// An arm planner's request on the paper's contacts: no human hand, so the start is fitted to the
+// contacts and the orientation is free. The answer is on every contact within limits, and at least
+// as dexterous as the teleoperation answers with the paper's human palm, FIXED and FREE (3 rad).
+TEST(Planner, WithoutAHumanHandTheOrientationIsSearched) {
+  const HandModelPtr model = MakeBh3Hand();
+  PlanRequest r = testing::PaperScenario();
+  r.human.reset();
+  r.options.scale = 0.0;
+  const PlanResult arm = PlanGrasp(*model, r);
+  std::cout << "no human hand: " << arm.message << "\n";
+  ASSERT_EQ(arm.status, PlanStatus::kOptimal) << arm.message;
+  for (const FingerOutcome& f : arm.fingers) EXPECT_TRUE(f.reached) << f.name;
+  EXPECT_TRUE(WithinLimits(*model, arm.theta));
+  EXPECT_NE(arm.message.find("no human hand"), std::string::npos);
+  PlanRequest fixed = testing::PaperScenario();
+  PlanRequest free = fixed;
+  free.options.orientation = Orientation::kFree;
+  free.options.max_orientation_change = kMaxOrientationChange;
+  const PlanResult a = PlanGrasp(*model, fixed), b = PlanGrasp(*model, free);
+  std::cout << "FIXED " << a.dexterity << ", FREE " << b.dexterity << ", no human " << arm.dexterity << "\n";
+  EXPECT_GE(arm.dexterity, a.dexterity - 1e-6);
+  EXPECT_GE(arm.dexterity, b.dexterity - 1e-3);
+  // The same request twice: the same answer (the fitted starts are seeded).
+  EXPECT_EQ(PlanGrasp(*model, r).dexterity, arm.dexterity);
 }
 
 }  // namespace
@@ -435,7 +465,7 @@ TEST(Planner, MaxJointStepBoundsTheMotionFromTheWarmStart) {
     request.options.warm_start = WarmStart{first.X_WL.translation(), first.q, first.X_WL.linear()};
     request.options.max_joint_step = 0.05;
     for (ContactPoint& c : request.contacts) c.p_WC += Eigen::Vector3d(0.002, 0.0, 0.0);
-    request.human.X_WH.translation() += Eigen::Vector3d(0.002, 0.0, 0.0);
+    request.human->X_WH.translation() += Eigen::Vector3d(0.002, 0.0, 0.0);
     const PlanResult near = PlanGrasp(*hand, request);
     EXPECT_EQ(near.status, PlanStatus::kOptimal) << ToString(solver) << ": " << near.message;
     EXPECT_LE((near.q - first.q).cwiseAbs().maxCoeff(), 0.05 + 1e-9) << ToString(solver);
@@ -554,7 +584,7 @@ TEST(Planner, FreeOrientationWarmStartKeepsTheAnswersOrientation) {
   ASSERT_GT(first.orientation_change, 0.01);
   PlanRequest next = request;
   for (ContactPoint& c : next.contacts) c.p_WC += Eigen::Vector3d(0.001, 0.0, 0.0);
-  next.human.X_WH.translation() += Eigen::Vector3d(0.001, 0.0, 0.0);
+  next.human->X_WH.translation() += Eigen::Vector3d(0.001, 0.0, 0.0);
   next.options.warm_start = WarmStart{first.X_WL.translation(), first.q, first.X_WL.linear()};
   const PlanResult warm = PlanGrasp(*hand, next);
   EXPECT_EQ(warm.status, PlanStatus::kOptimal) << warm.message;

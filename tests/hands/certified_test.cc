@@ -132,7 +132,7 @@ struct Tally {
 
 // Checks one request's bound against every posture the test finds; returns the best reference DXT.
 double CheckCase(const HandModel& model, const PlanRequest& request, const Posture* generating, std::mt19937_64& rng,
-                 const std::string& label, Tally& tally) {
+                 const std::string& label, Tally& tally, const std::vector<Posture>& more = {}) {
   const auto t0 = std::chrono::steady_clock::now();
   const PlanResult answer = PlanGrasp(model, request);
   tally.times_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
@@ -143,7 +143,8 @@ double CheckCase(const HandModel& model, const PlanRequest& request, const Postu
   EXPECT_TRUE(answer.stats.dexterity_bound.has_value()) << label << ": " << answer.message;
   if (!answer.stats.dexterity_bound) return -kInf;
   const double bound = *answer.stats.dexterity_bound;
-  const bool free = request.options.orientation == Orientation::kFree;
+  // Without a human hand every orientation is in the searched space.
+  const bool free = request.options.orientation == Orientation::kFree || !request.human;
   std::vector<Posture> references;
   auto violates = [&](double dxt, const std::string& what) {
     ++tally.postures;
@@ -160,6 +161,10 @@ double CheckCase(const HandModel& model, const PlanRequest& request, const Postu
   if (generating != nullptr) {
     violates(Dxt(model, generating->q), "the generating posture");
     references.push_back(*generating);
+  }
+  for (const Posture& p : more) {
+    violates(Dxt(model, p.q), "a posture given by the test");
+    references.push_back(p);
   }
   std::vector<Solver> solvers{Solver::kSlsqp};
   if (Full()) solvers.push_back(Solver::kIpopt);
@@ -201,7 +206,8 @@ double CheckCase(const HandModel& model, const PlanRequest& request, const Postu
         const Eigen::Matrix3d R = p.X_WL.linear() * Eigen::AngleAxisd(0.05 * std::abs(u(rng)), axis).toRotationMatrix();
         // Within the bound of the human palm's (the answer's reference).
         const Eigen::Matrix3d R_h = answer.X_WL_initial.linear();
-        if (Eigen::AngleAxisd(Eigen::Matrix3d(R_h.transpose() * R)).angle() > request.options.max_orientation_change)
+        if (request.human &&
+            Eigen::AngleAxisd(Eigen::Matrix3d(R_h.transpose() * R)).angle() > request.options.max_orientation_change)
           continue;
         p.X_WL.linear() = R;
       }
@@ -274,6 +280,44 @@ TEST_P(Certificate, NoPostureAboveTheBoundFree) {
   }
   Print(name + " free", tally);
   EXPECT_EQ(tally.violations, 0);
+}
+
+// An arm planner's request (no human hand): every orientation is searched. The references are the
+// generating posture, SLSQP from 64 starts and the teleoperation answer to the same contacts with
+// the orientation free within 3 rad of the human palm's (each a posture of the searched space);
+// the answer is compared with that teleoperation answer.
+TEST_P(Certificate, NoPostureAboveTheBoundWithoutAHuman) {
+  const std::string name = GetParam();
+  const HandModelPtr model = Hand(name);
+  ASSERT_NE(model, nullptr) << name;
+  std::mt19937_64 rng(49000 + std::hash<std::string>{}(name) % 1000);
+  Tally tally;
+  int below_teleoperation = 0, answered = 0;
+  for (int i = 0; i < std::max(1, Cases() / 2); ++i) {
+    testing::RandomCase c = testing::MakeRandomCase(*model, rng);
+    PlanRequest teleoperation = c.request;
+    teleoperation.options.orientation = Orientation::kFree;
+    teleoperation.options.max_orientation_change = kMaxOrientationChange;
+    const PlanResult human = PlanGrasp(*model, teleoperation);
+    std::vector<Posture> more;
+    if (std::isfinite(Answered(human))) more.push_back({human.X_WL, human.q});
+    PlanRequest arm = Certifying(c.request);
+    arm.human.reset();
+    const Posture generating{c.X_WL, c.q};
+    const std::string label = name + " no-human case " + std::to_string(i);
+    CheckCase(*model, arm, &generating, rng, label, tally, more);
+    const PlanResult answer = PlanGrasp(*model, arm);
+    if (std::isfinite(Answered(answer))) ++answered;
+    if (Answered(answer) < Answered(human) - 1e-3) {
+      ++below_teleoperation;
+      std::cout << "  " << label << ": " << Answered(answer) << ", teleoperation " << Answered(human) << "\n";
+    }
+  }
+  Print(name + " without a human", tally);
+  std::cout << name << " without a human: " << answered << " answered, " << below_teleoperation
+            << " below the teleoperation answer\n";
+  EXPECT_EQ(tally.violations, 0);
+  EXPECT_GT(answered, 0);  // every case is made feasible: some answer must be found
 }
 
 // The paper's experiment keeps its DXT, and its bound is printed.

@@ -216,7 +216,7 @@ TEST_P(RealHand, WarmStartsEndWhereIpoptFromTheSameStartEnds) {
       Eigen::Isometry3d move = Eigen::Isometry3d::Identity();
       move.translate(frame * step * direction + pivot).rotate(Eigen::AngleAxisd(frame * turn, axis)).translate(-pivot);
       for (ContactPoint& c : request.contacts) c.p_WC = move * c.p_WC;
-      request.human.X_WH = move * request.human.X_WH;
+      request.human->X_WH = move * request.human->X_WH;
       request.options.warm_start = WarmStart{previous.X_WL.translation(), previous.q, previous.X_WL.linear()};
       const PlanResult fast = PlanGrasp(*model, request);
       request.options.solver = Solver::kIpopt;

@@ -603,6 +603,32 @@ TEST_F(Service, EveryValidationRule) {
        StatusCode::INVALID_ARGUMENT, "options.optimality_tolerance: not finite"},
       {"optimality tolerance: 2", [](auto& r) { r.mutable_options()->set_optimality_tolerance(2); },
        StatusCode::INVALID_ARGUMENT, "options.optimality_tolerance: expected 1e-06 to 1"},
+      {"no human hand: a scale", [](auto& r) { r.clear_human(); r.mutable_options()->set_scale(1.2); },
+       StatusCode::INVALID_ARGUMENT, "options.scale: the human-to-robot scale of eq. (4): the request has no human hand"},
+      {"no human hand: FIXED",
+       [](auto& r) {
+         r.clear_human();
+         r.mutable_options()->clear_scale();
+         r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FIXED);
+       },
+       StatusCode::INVALID_ARGUMENT,
+       "options.orientation_mode: ORIENTATION_MODE_FIXED keeps the human palm's orientation: the request has no "
+       "human hand"},
+      {"no human hand: an orientation bound",
+       [](auto& r) {
+         r.clear_human();
+         r.mutable_options()->clear_scale();
+         r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE);
+         r.mutable_options()->set_max_orientation_change(0.5);
+       },
+       StatusCode::INVALID_ARGUMENT, "options.max_orientation_change: bounds the turn from the human palm's orientation"},
+      {"no human hand: the penalty baseline",
+       [](auto& r) {
+         r.clear_human();
+         r.mutable_options()->clear_scale();
+         r.mutable_options()->set_solver(v1::SOLVER_PENALTY);
+       },
+       StatusCode::INVALID_ARGUMENT, "options.solver: SOLVER_PENALTY (the paper's baseline) keeps the human palm's"},
       {"bound boxes: 0", [](auto& r) { r.mutable_options()->set_max_bound_boxes(0); },
        StatusCode::INVALID_ARGUMENT, "options.max_bound_boxes: expected 1 to 20000 (unset: 4000), got 0"},
       {"bound boxes: too many", [](auto& r) { r.mutable_options()->set_max_bound_boxes(20001); },
@@ -745,6 +771,31 @@ TEST_F(Service, CertificateOverTheWire) {
   EXPECT_NE(none.message().find("proven: no posture"), std::string::npos) << none.message();
 }
 
+// An arm planner's request: the paper's contacts and no human hand (nor the options that belong to
+// one). The answer is OPTIMAL, every fingertip on its contact, and says there was no human hand;
+// with options.certify it has a bound.
+TEST_F(Service, ArmPlannerRequestWithoutAHumanHand) {
+  v1::PlanGraspRequest request = PaperRequest();
+  request.clear_human();
+  request.mutable_options()->clear_scale();
+  request.mutable_options()->clear_orientation_mode();
+  request.mutable_options()->set_max_orientation_change(0.0);
+  v1::PlanGraspResponse answer;
+  const grpc::Status status = client_->PlanGrasp(request, &answer);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(answer.status(), v1::PLAN_STATUS_OPTIMAL) << answer.message();
+  EXPECT_NE(answer.message().find("no human hand"), std::string::npos) << answer.message();
+  EXPECT_GT(answer.dexterity(), 0.0);
+  for (const auto& f : answer.fingers()) EXPECT_TRUE(f.reached()) << f.name();
+  request.mutable_options()->set_certify(true);
+  request.mutable_options()->set_max_bound_boxes(200);
+  v1::PlanGraspResponse certified;
+  ASSERT_TRUE(client_->PlanGrasp(request, &certified).ok());
+  ASSERT_TRUE(certified.stats().has_dexterity_bound()) << certified.message();
+  EXPECT_GE(certified.stats().dexterity_bound(), certified.dexterity());
+  ExpectHealthy(*client_);
+}
+
 TEST_F(Service, PalmRegionOverTheWire) {
   v1::PlanGraspResponse today;
   ASSERT_TRUE(client_->PlanGrasp(PaperRequest(), &today).ok());
@@ -819,11 +870,11 @@ TEST_F(Service, SeveralGraspsOverTheWire) {
     out->mutable_position()->set_y(c.p_WC.y());
     out->mutable_position()->set_z(c.p_WC.z());
   }
-  const Eigen::Quaterniond h(local.human.X_WH.linear());
+  const Eigen::Quaterniond h(local.human->X_WH.linear());
   v1::Pose* palm = request.mutable_human()->mutable_palm_pose();
-  palm->mutable_position()->set_x(local.human.X_WH.translation().x());
-  palm->mutable_position()->set_y(local.human.X_WH.translation().y());
-  palm->mutable_position()->set_z(local.human.X_WH.translation().z());
+  palm->mutable_position()->set_x(local.human->X_WH.translation().x());
+  palm->mutable_position()->set_y(local.human->X_WH.translation().y());
+  palm->mutable_position()->set_z(local.human->X_WH.translation().z());
   palm->mutable_orientation()->set_w(h.w());
   palm->mutable_orientation()->set_x(h.x());
   palm->mutable_orientation()->set_y(h.y());

@@ -142,7 +142,7 @@ inline RandomCase MakeObjectCase(const HandModel& model, std::mt19937_64& rng, b
       const Eigen::Vector3d o = centre + offset * n.normalized();
       r.object.shapes = {ObjectShape::Sphere(o, (a - o).norm())};
     } else {  // one finger: a sphere of 1-3 cm beyond its tip, away from the human palm
-      const Eigen::Vector3d away = (contacts[0].p_WC - r.human.X_WH.translation()).normalized();
+      const Eigen::Vector3d away = (contacts[0].p_WC - r.human->X_WH.translation()).normalized();
       const double radius = 0.01 + 0.02 * unit(rng);
       r.object.shapes = {ObjectShape::Sphere(contacts[0].p_WC + radius * away, radius)};
     }

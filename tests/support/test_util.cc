@@ -89,10 +89,10 @@ PlanRequest PaperScenario() {
   R << 1, 0, 0, 0, 0, -1, 0, 1, 0;
   const double k = 1.2;
   const Eigen::Vector3d start(0.0475, -0.028, -0.01604);
-  r.human.X_WH.linear() = R;
-  r.human.X_WH.translation() = (start - centre) / k + centre;  // eq. (6) solved for r_H
-  r.human.finger_length = 0.072;                               // L_H (bh3's assumption)
-  r.human.reach = 0.85 * 0.072;                                // k_θ = 0.85
+  r.human->X_WH.linear() = R;
+  r.human->X_WH.translation() = (start - centre) / k + centre;  // eq. (6) solved for r_H
+  r.human->finger_length = 0.072;                               // L_H (bh3's assumption)
+  r.human->reach = 0.85 * 0.072;                                // k_θ = 0.85
   r.options.scale = k;
   return r;
 }
@@ -136,9 +136,9 @@ RandomCase MakeRandomCase(const HandModel& model, std::mt19937_64& rng, double p
     c.request.contacts.push_back({model.fingers()[f].name, c.X_WL * FingertipPosition(model, f, theta), {}});
   std::normal_distribution<double> n(0.0, perturbation);
   const Eigen::Isometry3d X_WF = c.X_WL * model.X_LF();
-  c.request.human.X_WH = X_WF;
+  c.request.human->X_WH = X_WF;
   const double dz = n(rng), dy = n(rng), dx = n(rng);  // in this order (see RandomRotation)
-  c.request.human.X_WH.translation() += Eigen::Vector3d(dx, dy, dz);
+  c.request.human->X_WH.translation() += Eigen::Vector3d(dx, dy, dz);
   c.request.options.scale = 1.0;  // r_R⁰ = r_H
   return c;
 }

@@ -184,7 +184,12 @@ inline constexpr double kClearanceTolerance = 1e-6;
 
 struct PlanRequest {
   std::vector<ContactPoint> contacts;  ///< one per finger in contact, a subset allowed
-  HumanHand human;
+  /// The human hand that chose the contacts (teleoperation: the paper's master–slave start). Unset
+  /// (an arm planner's request, no glove): the start is the palm pose that best fits the hand's rest
+  /// fingertips onto the contacts, and the orientation is free — every rotation within
+  /// kMaxOrientationChange of that fit for the local search, every rotation for the certificate;
+  /// options.orientation, max_orientation_change and scale are not read.
+  std::optional<HumanHand> human = HumanHand{};
   PlanOptions options;
   /// The grasped object (world). Empty: planning ignores the rest of the hand, as the paper does.
   /// Else every link capsule keeps options.object_clearance from it (collision.h) in the NLP back
@@ -213,7 +218,8 @@ struct SolveStats {
   /// posture with every contacting fingertip on its contact (within kContactTolerance), every joint
   /// within its limits, the palm origin within PlanOptions::palm_region (else the box derived from
   /// the fingers' reachable sets) and, with Orientation::kFree, the palm orientation within
-  /// max_orientation_change of the human palm's (else the human palm's). It relaxes the object,
+  /// max_orientation_change of the human palm's (else the human palm's; without PlanRequest::human,
+  /// any orientation). It relaxes the object,
   /// the approach cone and the step bound. −∞: no such posture exists (proven). Unset when no
   /// bound was computed (PlanOptions::certify false, a warm-started answer, a search cut short, a
   /// finger with more than 8 variables).
@@ -255,7 +261,8 @@ struct PlanResult {
   double dexterity = 0.0;          ///< DXT at the answer
   double initial_dexterity = 0.0;  ///< DXT at the start (negative where a joint is outside limits)
   int limiting_joint = -1;         ///< joint whose dxt equals DXT
-  /// Angle between the answer's palm frame orientation and the human palm's (rad; 0 when fixed).
+  /// Angle between the answer's palm frame orientation and the human palm's (rad; 0 when fixed;
+  /// without PlanRequest::human, from the fitted start's).
   double orientation_change = 0.0;
   std::vector<FingerOutcome> fingers;
   /// With an object: every finger's (contacting or not; model order) least clearance and where.
