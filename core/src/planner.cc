@@ -1046,6 +1046,97 @@ void AssembleAlternatives(const PlanContext& p, std::vector<Candidate> good, Pla
   }
 }
 
+// Starts of each local search beside a grasp (BesideTheAnswer), and the grasps searched beside.
+constexpr int kBesideStarts = 4;
+constexpr int kBesideCentres = 3;
+
+bool Distinct(const PlanOptions& o, const Eigen::Isometry3d& a, const Eigen::Isometry3d& b);
+
+// PlanOptions::max_grasps > 1: the best grasp beyond each face of the cube of half-side
+// min_grasp_separation_position about the answer's palm origin. Six local searches, each with the
+// palm region a box there (a slab from the face outwards, 5 separations deep and wide, within the
+// request's own palm region), the first start the grasp moved onto the face; every posture there is
+// distinct from that grasp by position. While fewer distinct grasps than asked for are known, the
+// same beside the best new one (kBesideCentres grasps at most). Their Good answers join `good`.
+void BesideTheAnswer(const PlanContext& p, const PlanResult& result, std::vector<Candidate>& good, SolveStats& stats) {
+  const double sep = p.options.min_grasp_separation_position;
+  if (!(sep > 0.0) || p.options.solver == Solver::kPenalty) return;
+  const double width = 5.0 * std::max(sep, kMinRegionSize);
+  struct Centre {
+    Eigen::Isometry3d X_WL;
+    Eigen::VectorXd q;
+  };
+  std::vector<Centre> centres{{result.X_WL, result.q}};
+  std::vector<Eigen::Isometry3d> taken{result.X_WL};
+  const size_t first_new = good.size();
+  auto pose = [](const Candidate& c) {
+    Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+    X.linear() = c.R_WL;
+    X.translation() = c.p_WL;
+    return X;
+  };
+  for (size_t centre = 0; centre < centres.size() && centre < static_cast<size_t>(kBesideCentres); ++centre) {
+    const Eigen::Vector3d t = centres[centre].X_WL.translation();
+    for (int axis = 0; axis < 3; ++axis) {
+      for (const double side : {1.0, -1.0}) {
+        if (p.limits.Check() != Termination::kConverged) return;
+        PalmRegion box{t.array() - width, t.array() + width};
+        if (side > 0.0) {
+          box.lower[axis] = t[axis] + sep;
+          box.upper[axis] = t[axis] + sep + width;
+        } else {
+          box.lower[axis] = t[axis] - sep - width;
+          box.upper[axis] = t[axis] - sep;
+        }
+        if (p.options.palm_region) {
+          box.lower = box.lower.cwiseMax(p.options.palm_region->lower);
+          box.upper = box.upper.cwiseMin(p.options.palm_region->upper);
+        }
+        if (((box.upper - box.lower).array() < kMinRegionSize).any()) continue;
+        PlanOptions options = p.options;
+        options.palm_region = box;
+        options.max_grasps = 1;
+        options.warm_start.reset();
+        PalmPoint first;
+        first.p_WL = t;
+        first.p_WL[axis] += side * sep;
+        first.q = centres[centre].q;
+        if (p.free) first.rotation = RotationParameter(p.mapping.X_WL.linear(), centres[centre].X_WL.linear());
+        SearchSpec spec{p.model, p.mapping.X_WL, p.targets, options, p.limits, kBesideStarts, p.primary, p.bound,
+                        &first, false, p.object, p.keep_out};
+        spec.fitted_starts = !p.human;
+        const SearchOutcome o = MultiStart(spec, stats);
+        if (Good(o.best)) good.push_back(o.best);
+      }
+    }
+    // Distinct grasps known so far (greedy, best first, as the alternatives are taken).
+    std::vector<size_t> order(good.size() - first_new);
+    for (size_t k = 0; k < order.size(); ++k) order[k] = first_new + k;
+    std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return good[a].dexterity > good[b].dexterity; });
+    taken.resize(1);
+    std::vector<size_t> fresh;
+    for (size_t k : order) {
+      const Eigen::Isometry3d X = pose(good[k]);
+      if (!std::all_of(taken.begin(), taken.end(), [&](const Eigen::Isometry3d& o) { return Distinct(p.options, o, X); }))
+        continue;
+      taken.push_back(X);
+      fresh.push_back(k);
+    }
+    if (static_cast<int>(taken.size()) >= p.options.max_grasps) return;
+    // The next centre: the best distinct grasp not searched beside yet.
+    for (size_t k : fresh) {
+      const Eigen::Isometry3d X = pose(good[k]);
+      const bool searched = std::any_of(centres.begin(), centres.end(), [&](const Centre& c) {
+        return (c.X_WL.translation() - X.translation()).norm() < 1e-9;
+      });
+      if (!searched) {
+        centres.push_back({X, good[k].q});
+        break;
+      }
+    }
+  }
+}
+
 // Local solves the certificate asks for (promising palm boxes) at most.
 constexpr int kCertifySeeds = 8;
 
@@ -1277,6 +1368,26 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     for (const Candidate& c : search.good)
       if (c.dexterity > best.dexterity + 1e-12) best = c;
   AssembleAnswer(p, best, stopped, result);
+  // Several grasps: the search's own optima and the best beside the answer, which may be better
+  // than the answer (then it is the answer, and the answer an alternative).
+  std::vector<Candidate> good = search.good;
+  if (p.options.max_grasps > 1 && result.status == PlanStatus::kOptimal && stopped == Termination::kConverged) {
+    const size_t before = good.size();
+    BesideTheAnswer(p, result, good, result.stats);
+    const Candidate answer = best;
+    for (size_t k = before; k < good.size(); ++k)
+      if (good[k].dexterity > best.dexterity + 1e-12) best = good[k];
+    if (best.dexterity > answer.dexterity) {
+      good.push_back(answer);
+      const SolveStats stats = result.stats;
+      result = PlanResult{};
+      AssembleStart(p, result);
+      AssembleAnswer(p, best, stopped, result);
+      const std::string solver = result.stats.solver;
+      result.stats = stats;
+      result.stats.solver = solver;
+    }
+  }
   // The certificate, when asked for: not for a stream's warm-started answer (the previous frame's
   // neighbourhood, kept at its speed), nor for a search cut short.
   if (empty) {
@@ -1301,7 +1412,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   if ((result.status == PlanStatus::kOptimal || result.status == PlanStatus::kFeasible) &&
       p.options.pre_grasp_distance > 0.0)
     result.pre_grasp = PreGraspOf(p, result.X_WL, result.q);
-  if (p.options.max_grasps > 1 && result.status == PlanStatus::kOptimal) AssembleAlternatives(p, search.good, result);
+  if (p.options.max_grasps > 1 && result.status == PlanStatus::kOptimal) AssembleAlternatives(p, std::move(good), result);
   result.stats.solve_time = std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - started);
   result.message = Message(p, result);
   return result;

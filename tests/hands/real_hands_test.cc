@@ -317,6 +317,12 @@ TEST_P(RealHand, SeveralDistinctGraspsAreEachOptimal) {
               << ": max_grasps 5 over " << n.size() << " OPTIMAL cases: median " << n[n.size() / 2]
               << " alternatives, " << std::count(n.begin(), n.end(), 0) << " cases with none, "
               << std::count(n.begin(), n.end(), 4) << " with four\n";
+    // Where the feasible palm set is wider than the separation, the grasps beside the answer
+    // give several (issue figure: a median of at least 3 of the 4 asked for).
+    const std::string name = GetParam();
+    if (!testing::kSanitized && (name == "allegro" || name == "shadow")) {
+      EXPECT_GE(n[n.size() / 2], 3) << name << (free ? " free" : " fixed");
+    }
   }
   std::cout << GetParam() << ": the answer more dexterous than with max_grasps 1 in " << better << " cases\n";
 }

@@ -121,12 +121,14 @@ struct PlanOptions {
   /// kMaxObjectClearance; 0 = it may touch).
   double object_clearance = 0.0;
   /// Up to this many distinct grasps (1 to kMaxGrasps): the answer and up to max_grasps − 1
-  /// PlanResult::alternatives, each a local optimum the search found and OPTIMAL like the answer
-  /// (on every contact, within limits, clear of the object), ranked by DXT. More than 1: the
-  /// interior-point fast path refines every coarse start, not only the best two (more iterations,
-  /// no more starts; the answer is the one of max_grasps 1 unless one of those solves found a more
-  /// dexterous optimum, which is then the answer); the other back ends solve every start to its
-  /// end anyway. With the orientation free, only the free search's optima count.
+  /// PlanResult::alternatives, each OPTIMAL like the answer (on every contact, within limits,
+  /// clear of the object), ranked by DXT. More than 1: the interior-point fast path refines every
+  /// coarse start, not only the best two (with the orientation free, only the free search's optima
+  /// count), and the best grasp beyond each face of the cube of half-side
+  /// min_grasp_separation_position about the answer's palm origin is searched for (six local
+  /// searches with the palm region there; while too few are distinct, the same about the best new
+  /// grasp, three at most). The answer is the one of max_grasps 1 unless one of those found a more
+  /// dexterous grasp, which is then the answer.
   int max_grasps = 1;
   /// Two grasps are distinct when their palm origins are at least min_grasp_separation_position
   /// apart (m) or their palm orientations at least min_grasp_separation_orientation (rad).
