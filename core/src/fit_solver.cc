@@ -1,10 +1,10 @@
 #include "fit_solver.h"
 
-#include <Eigen/Cholesky>
 #include <vector>
 
 #include "check.h"
 #include "grasp/dexterity.h"
+#include "levenberg_marquardt.h"
 
 namespace grasp {
 
@@ -25,7 +25,10 @@ SolveOutcome SolveByContactFit(GraspProblem& problem, const PalmPoint& start, co
     return r.squaredNorm();
   };
   double cost = residual(x);
-  double lambda = 1e-3;
+  MarquardtDamping damping;
+  MarquardtBuffers buffers(n);
+  Eigen::MatrixXd A(n, n);
+  Eigen::VectorXd gradient(n);
   SolveOutcome out;
   for (int it = 0; it < limits.max_iterations && cost > 1e-24; ++it) {
     out.termination = limits.Check();
@@ -34,25 +37,17 @@ SolveOutcome SolveByContactFit(GraspProblem& problem, const PalmPoint& start, co
     problem.JacobianValues(x.data(), values.data());
     J.setZero();
     AddTriplets(rows, cols, values.data(), 0, J);
-    const Eigen::VectorXd gradient = J.transpose() * r;
-    const Eigen::MatrixXd A = J.transpose() * J;
-    bool improved = false;
-    while (lambda < 1e12) {
-      Eigen::MatrixXd M = A;
-      M.diagonal().array() += lambda * (A.diagonal().array() + 1e-9);
-      const Eigen::VectorXd step = M.ldlt().solve(-gradient);
+    gradient.noalias() = J.transpose() * r;
+    A.noalias() = J.transpose() * J;
+    const bool improved = MarquardtStep(A, gradient, damping, buffers, [&](const Eigen::VectorXd& step) {
       trial = x;
-      for (int k = 0; k < n; ++k) trial[k] += step[k];
+      for (int k = 0; k < n; ++k) trial[k] -= step[k];
       const double trial_cost = residual(trial);
-      if (trial_cost < cost) {
-        x = trial;
-        cost = trial_cost;
-        lambda = std::max(lambda / 3.0, 1e-12);
-        improved = true;
-        break;
-      }
-      lambda *= 4.0;
-    }
+      if (!(trial_cost < cost)) return false;
+      x = trial;
+      cost = trial_cost;
+      return true;
+    });
     residual(x);
     if (!improved) break;
   }

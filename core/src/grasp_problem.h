@@ -39,7 +39,7 @@
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
 #include "grasp/object.h"
-#include "grasp/planner.h"
+#include "grasp/palm_constraints.h"
 #include "solver_common.h"
 
 namespace grasp {

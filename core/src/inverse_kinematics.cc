@@ -1,12 +1,13 @@
 #include "grasp/inverse_kinematics.h"
 
-#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <optional>
 
 #include "check.h"
 #include "contact_jacobian.h"
+#include "levenberg_marquardt.h"
 
 namespace grasp {
 namespace {
@@ -24,27 +25,23 @@ struct Group {
     const auto n = static_cast<Eigen::Index>(vars.size());
     Jc.resize(cj.r.size(), n);
     A.resize(n, n);
-    M.resize(n, n);
     g.resize(n);
-    diag.resize(n);
-    step.resize(n);
     trial.resize(model.num_variables());
-    ldlt = Eigen::LDLT<Eigen::MatrixXd>(n);
+    marquardt.emplace(n);
   }
   ContactJacobian cj;
   std::vector<int> vars;
-  Eigen::MatrixXd Jc, A, M;
-  Eigen::VectorXd g, diag, step, trial;
-  Eigen::LDLT<Eigen::MatrixXd> ldlt;
+  Eigen::MatrixXd Jc, A;
+  Eigen::VectorXd g, trial;
+  std::optional<MarquardtBuffers> marquardt;
 };
 
 void LevenbergMarquardt(Group& group, const Eigen::VectorXd& lo, const Eigen::VectorXd& hi, bool project,
                         const IkOptions& options, Eigen::VectorXd& q) {
   ContactJacobian& cj = group.cj;
   const std::vector<int>& vars = group.vars;
-  Eigen::MatrixXd &Jc = group.Jc, &A = group.A, &M = group.M;
-  Eigen::VectorXd &g = group.g, &diag = group.diag, &step = group.step, &trial = group.trial;
-  Eigen::LDLT<Eigen::MatrixXd>& ldlt = group.ldlt;
+  Eigen::MatrixXd &Jc = group.Jc, &A = group.A;
+  Eigen::VectorXd &g = group.g, &trial = group.trial;
   const auto n = static_cast<Eigen::Index>(vars.size());
   const auto clamp = [&](Eigen::VectorXd& v) {
     if (!project) return;
@@ -53,7 +50,7 @@ void LevenbergMarquardt(Group& group, const Eigen::VectorXd& lo, const Eigen::Ve
   clamp(q);
   cj.Evaluate(q);
   double cost = cj.r.squaredNorm();
-  double lambda = 1e-3;
+  MarquardtDamping damping;
   trial = q;
   int stalled = 0;
   for (int it = 0; it < options.max_iterations; ++it) {
@@ -61,32 +58,24 @@ void LevenbergMarquardt(Group& group, const Eigen::VectorXd& lo, const Eigen::Ve
     for (Eigen::Index k = 0; k < n; ++k) Jc.col(k) = cj.J.col(vars[k]);
     A.noalias() = Jc.transpose() * Jc;
     g.noalias() = Jc.transpose() * cj.r;
-    diag = A.diagonal();
     bool improved = false;
-    while (lambda < 1e12) {
-      M = A;
-      M.diagonal() += lambda * (diag.array() + 1e-9).matrix();
-      ldlt.compute(M);
-      step = ldlt.solve(g);
+    const bool stepped = MarquardtStep(A, g, damping, *group.marquardt, [&](const Eigen::VectorXd& step) {
       trial = q;
       for (Eigen::Index k = 0; k < n; ++k) trial[vars[k]] -= step[k];
       clamp(trial);
       cj.Evaluate(trial);
       const double trial_cost = cj.r.squaredNorm();
-      if (trial_cost < cost) {
-        double moved = 0.0;
-        for (int k : vars) moved = std::max(moved, std::abs(trial[k] - q[k]));
-        // Creeping along the limits: the free phase takes over from here.
-        stalled = project && cost - trial_cost < 1e-2 * cost ? stalled + 1 : 0;
-        q = trial;
-        cost = trial_cost;
-        lambda = std::max(lambda / 3.0, 1e-12);
-        improved = moved > 1e-15 && stalled < 3;
-        break;
-      }
-      lambda *= 4.0;
-    }
-    if (!improved) break;
+      if (!(trial_cost < cost)) return false;
+      double moved = 0.0;
+      for (int k : vars) moved = std::max(moved, std::abs(trial[k] - q[k]));
+      // Creeping along the limits: the free phase takes over from here.
+      stalled = project && cost - trial_cost < 1e-2 * cost ? stalled + 1 : 0;
+      q = trial;
+      cost = trial_cost;
+      improved = moved > 1e-15 && stalled < 3;
+      return true;
+    });
+    if (!stepped || !improved) break;
   }
   cj.Evaluate(q);
 }
