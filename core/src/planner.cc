@@ -447,6 +447,31 @@ void ClampIntoRegion(const PlanOptions& options, Eigen::Vector3d& p) {
   p = p.cwiseMax(centre - half).cwiseMin(centre + half);
 }
 
+// The contacting fingertips at joint positions theta (palm frame) against their contacts (world):
+// their means, and the rotation that best turns the one set onto the other in least squares
+// (Umeyama/Kabsch, no scaling; identity with fewer than two contacts, which leave it free).
+struct TipFit {
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d tips_L = Eigen::Vector3d::Zero();
+  Eigen::Vector3d contacts_W = Eigen::Vector3d::Zero();
+  /// The palm origin that puts the tips' mean on the contacts' with the palm turned by R_WL.
+  [[nodiscard]] Eigen::Vector3d Origin(const Eigen::Matrix3d& R_WL) const { return contacts_W - R_WL * tips_L; }
+};
+
+TipFit FitTips(const HandModel& model, const std::vector<FingerTarget>& targets, const Eigen::VectorXd& theta) {
+  const Eigen::Index n = static_cast<Eigen::Index>(targets.size());
+  Eigen::Matrix3Xd tips_L(3, n), contacts_W(3, n);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    tips_L.col(k) = FingertipPosition(model, targets[k].finger, theta);
+    contacts_W.col(k) = targets[k].p_WC;
+  }
+  TipFit fit;
+  fit.tips_L = tips_L.rowwise().mean();
+  fit.contacts_W = contacts_W.rowwise().mean();
+  if (n >= 2) fit.R = Eigen::umeyama(tips_L, contacts_W, false).topLeftCorner<3, 3>();
+  return fit;
+}
+
 class MultiStartSearch {
  public:
   MultiStartSearch(const SearchSpec& spec, SolveStats& stats)
@@ -540,19 +565,12 @@ class MultiStartSearch {
   // The palm that best fits the contacting fingertips at posture q onto their contacts (Kabsch;
   // with the orientation fixed, the translation alone), its turn kept within the bound.
   void FitPalm(const Eigen::VectorXd& q, Eigen::Isometry3d& X_WL, PalmPoint& start) {
-    const Eigen::VectorXd theta = model_.JointPositions(q);
-    const Eigen::Index n = static_cast<Eigen::Index>(spec_.targets.size());
-    Eigen::Matrix3Xd tips_L(3, n), contacts_W(3, n);
-    for (Eigen::Index k = 0; k < n; ++k) {
-      tips_L.col(k) = FingertipPosition(model_, spec_.targets[k].finger, theta);
-      contacts_W.col(k) = spec_.targets[k].p_WC;
-    }
-    if (problem_.free_orientation() && n >= 2) {
-      const Eigen::Matrix3d R = Eigen::umeyama(tips_L, contacts_W, false).topLeftCorner<3, 3>();
-      start.rotation = problem_.WithinBound(RotationParameter(spec_.X_WL_start.linear(), R));
+    const TipFit fit = FitTips(model_, spec_.targets, model_.JointPositions(q));
+    if (problem_.free_orientation() && spec_.targets.size() >= 2) {
+      start.rotation = problem_.WithinBound(RotationParameter(spec_.X_WL_start.linear(), fit.R));
       X_WL.linear() = problem_.Orientation(start.rotation);
     }
-    X_WL.translation() = contacts_W.rowwise().mean() - X_WL.linear() * tips_L.rowwise().mean();
+    X_WL.translation() = fit.Origin(X_WL.linear());
   }
 
   // alternative_only: a solve run for PlanOptions::max_grasps alone, kept out of this search's best.
@@ -764,23 +782,12 @@ int StartsFor(const PlanOptions& options, Backend primary) {
 // rest, IkSeed) onto their contacts, in least squares (Umeyama/Kabsch, no scaling). With one or two
 // contacts the fit leaves a rotation free, which the free orientation search then explores.
 MappingResult FitPalmToContacts(const HandModel& model, const std::vector<FingerTarget>& targets) {
-  const Eigen::VectorXd theta = model.JointPositions(IkSeed(model, targets));
-  const Eigen::Index n = static_cast<Eigen::Index>(targets.size());
-  Eigen::Matrix3Xd tips_L(3, n), contacts_W(3, n);
-  for (Eigen::Index k = 0; k < n; ++k) {
-    tips_L.col(k) = FingertipPosition(model, targets[k].finger, theta);
-    contacts_W.col(k) = targets[k].p_WC;
-  }
+  const TipFit fit = FitTips(model, targets, model.JointPositions(IkSeed(model, targets)));
   MappingResult m;
-  m.p_WC = contacts_W.rowwise().mean();
+  m.p_WC = fit.contacts_W;
   m.scale = 1.0;
-  if (n >= 2) {
-    const Eigen::Matrix4d T = Eigen::umeyama(tips_L, contacts_W, false);
-    m.X_WL.linear() = T.topLeftCorner<3, 3>();
-    m.X_WL.translation() = T.topRightCorner<3, 1>();
-  } else {
-    m.X_WL.translation() = contacts_W.col(0) - tips_L.col(0);
-  }
+  m.X_WL.linear() = fit.R;
+  m.X_WL.translation() = fit.Origin(fit.R);
   m.X_WF = m.X_WL * model.X_LF();
   return m;
 }
