@@ -737,10 +737,11 @@ struct PlanContext {
   ObjectCheck object;  // the request's object, when it has one
   bool keep_out = true;  // false: an object-blind search (whose answers are still checked)
 
+  // `with`: options other than the request's (they must outlive the spec).
   [[nodiscard]] SearchSpec Spec(const std::vector<FingerTarget>& of, int starts, Backend backend,
                                 double orientation_bound, const PalmPoint* first = nullptr,
-                                bool warm = false) const {
-    SearchSpec spec{model, mapping.X_WL, of,   options, limits, starts, backend, orientation_bound,
+                                bool warm = false, const PlanOptions* with = nullptr) const {
+    SearchSpec spec{model, mapping.X_WL, of,   with != nullptr ? *with : options, limits, starts, backend, orientation_bound,
                     first, warm,         object, keep_out};
     spec.fitted_starts = !human;
     return spec;
@@ -1109,10 +1110,8 @@ void BesideTheAnswer(const PlanContext& p, const PlanResult& result, std::vector
         first.p_WL[axis] += side * sep;
         first.q = centres[centre].q;
         if (p.free) first.rotation = RotationParameter(p.mapping.X_WL.linear(), centres[centre].X_WL.linear());
-        SearchSpec spec{p.model, p.mapping.X_WL, p.targets, options, p.limits, kBesideStarts, p.primary, p.bound,
-                        &first, false, p.object, p.keep_out};
-        spec.fitted_starts = !p.human;
-        const SearchOutcome o = MultiStart(spec, stats);
+        const SearchOutcome o =
+            MultiStart(p.Spec(p.targets, kBesideStarts, p.primary, p.bound, &first, false, &options), stats);
         if (Good(o.best)) good.push_back(o.best);
       }
     }
@@ -1340,6 +1339,18 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
   return msg.str();
 }
 
+// The answer assembled anew from a better candidate found after the first assembly (beside the
+// answer, or by the certificate's local solves), keeping `stats` (the counts of every solve so far)
+// but the back end that found it.
+void Reassemble(const PlanContext& p, const Candidate& best, Termination stopped, SolveStats stats,
+                PlanResult& result) {
+  result = PlanResult{};
+  AssembleStart(p, result);
+  AssembleAnswer(p, best, stopped, result);
+  stats.solver = std::move(result.stats.solver);
+  result.stats = std::move(stats);
+}
+
 }  // namespace
 
 PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
@@ -1386,13 +1397,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
       if (good[k].dexterity > best.dexterity + 1e-12) best = good[k];
     if (best.dexterity > answer.dexterity) {
       good.push_back(answer);
-      const SolveStats stats = result.stats;
-      result = PlanResult{};
-      AssembleStart(p, result);
-      AssembleAnswer(p, best, stopped, result);
-      const std::string solver = result.stats.solver;
-      result.stats = stats;
-      result.stats.solver = solver;
+      Reassemble(p, best, stopped, SolveStats(result.stats), result);
     }
   }
   // The certificate, when asked for: not for a stream's warm-started answer (the previous frame's
@@ -1407,13 +1412,11 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   } else if (p.options.certify && !search.warm && stopped == Termination::kConverged) {
     SolveStats stats = result.stats;
     if (CertifyAnswer(p, result, best, stats)) {
-      result = PlanResult{};
-      AssembleStart(p, result);
-      AssembleAnswer(p, best, stopped, result);
+      Reassemble(p, best, stopped, std::move(stats), result);
+    } else {
+      stats.solver = result.stats.solver;
+      result.stats = std::move(stats);
     }
-    const SolveStats assembled = result.stats;
-    result.stats = stats;
-    result.stats.solver = assembled.solver;
     ApplyCertificate(p, result);
   }
   if ((result.status == PlanStatus::kOptimal || result.status == PlanStatus::kFeasible) &&
