@@ -10,8 +10,10 @@ add_library(grasp::server ALIAS grasp_server)
 target_include_directories(grasp_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # prometheus-cpp: the metrics registry (core) in the library, its HTTP endpoint (pull) in graspd.
 find_package(prometheus-cpp CONFIG REQUIRED)
+# OpenSSL (gRPC's own): the TLS key pair is checked at start-up (security.cc).
+find_package(OpenSSL REQUIRED)
 target_link_libraries(grasp_server PUBLIC grasp::wire grasp::core grasp::proto gRPC::grpc++ spdlog::spdlog
-                      PRIVATE prometheus-cpp::core)
+                      PRIVATE prometheus-cpp::core OpenSSL::SSL)
 # graspd_build_info's labels.
 set_source_files_properties(metrics.cc PROPERTIES COMPILE_DEFINITIONS
   "GRASPPLAN_VERSION=\"${PROJECT_VERSION}\";GRASPPLAN_BUILD_TYPE=\"$<IF:$<CONFIG:>,none,$<CONFIG>>\"")

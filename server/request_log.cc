@@ -2,6 +2,7 @@
 
 #include <spdlog/sinks/stdout_sinks.h>
 #include <spdlog/spdlog.h>
+#include <grpc/support/log.h>
 
 #include <cstdio>
 #include <stdexcept>
@@ -32,6 +33,23 @@ std::string TextValue(const std::string& v) {
   return plain ? v : "\"" + JsonEscape(v) + "\"";
 }
 
+// gRPC's own log lines (what GRPC_VERBOSITY lets through: errors by default), as graspd's events.
+void LogFromGrpc(gpr_log_func_args* args) {
+  LogLine line("grpc");
+  line.Add("message", args->message != nullptr ? args->message : "");
+  if (args->file != nullptr) line.Add("source", std::string(args->file) + ":" + std::to_string(args->line));
+  switch (args->severity) {
+    case GPR_LOG_SEVERITY_ERROR:
+      line.Error();
+      break;
+    case GPR_LOG_SEVERITY_INFO:
+      line.Info();
+      break;
+    default:  // debug
+      spdlog::debug("{}", line.Render(g_format));
+  }
+}
+
 }  // namespace
 
 bool ValidRequestId(std::string_view id) {
@@ -60,6 +78,7 @@ void ConfigureLogging(const std::string& level, LogFormat format) {
   }
   spdlog::set_default_logger(logger);
   g_format = format;
+  gpr_set_log_function(LogFromGrpc);
 }
 
 LogLine::LogLine(std::string event) : event_(std::move(event)) {}

@@ -27,7 +27,8 @@ inline constexpr std::size_t kMaxRequestIdBytes = 128;
 /// The longest value a log field shows (of its input bytes); longer ones are cut by SafeText.
 inline constexpr std::size_t kMaxLogValueBytes = 1024;
 
-/// Installs the process logger: stderr, the given level ("trace" ... "off") and format.
+/// Installs the process logger: stderr, the given level ("trace" ... "off") and format; gRPC's own
+/// log lines go through it too (event "grpc", its message and source), in the same format.
 /// Throws std::invalid_argument for an unknown level.
 void ConfigureLogging(const std::string& level, LogFormat format);
 

@@ -1,8 +1,14 @@
 #include "security.h"
 
 #include <grpcpp/security/server_credentials.h>
+#include <openssl/bio.h>
+#include <openssl/err.h>
+#include <openssl/evp.h>
+#include <openssl/pem.h>
+#include <openssl/x509.h>
 
 #include <fstream>
+#include <memory>
 #include <sstream>
 #include <stdexcept>
 
@@ -17,7 +23,57 @@ bool ConstantTimeEqual(const std::string& a, const std::string& b) {
   return diff == 0;
 }
 
+struct BioFree {
+  void operator()(BIO* b) const { BIO_free(b); }
+};
+struct X509Free {
+  void operator()(X509* x) const { X509_free(x); }
+};
+struct KeyFree {
+  void operator()(EVP_PKEY* k) const { EVP_PKEY_free(k); }
+};
+using Bio = std::unique_ptr<BIO, BioFree>;
+using Certificate = std::unique_ptr<X509, X509Free>;
+using PrivateKey = std::unique_ptr<EVP_PKEY, KeyFree>;
+
+Bio MemoryBio(const std::string& pem) { return Bio(BIO_new_mem_buf(pem.data(), static_cast<int>(pem.size()))); }
+
+// The PEM certificates of a file, in order; throws naming the flag and the file when it holds none
+// (or a block that does not parse).
+std::vector<Certificate> ReadCertificates(const std::string& flag, const std::string& path, const std::string& pem) {
+  const Bio bio = MemoryBio(pem);
+  std::vector<Certificate> chain;
+  for (;;) {
+    Certificate c(PEM_read_bio_X509(bio.get(), nullptr, nullptr, nullptr));
+    if (!c) break;
+    chain.push_back(std::move(c));
+  }
+  // The loop ends on the first block that is not a certificate: "no start line" after the last one
+  // is the normal end; anything else is a broken certificate.
+  const unsigned long error = ERR_peek_last_error();
+  const bool clean_end = ERR_GET_REASON(error) == PEM_R_NO_START_LINE;
+  ERR_clear_error();
+  if (chain.empty()) throw std::runtime_error(flag + " " + path + ": no PEM certificate in it");
+  if (!clean_end) throw std::runtime_error(flag + " " + path + ": a PEM certificate in it does not parse");
+  return chain;
+}
+
 }  // namespace
+
+void CheckTlsFiles(const std::string& cert_path, const std::string& cert_pem, const std::string& key_path,
+                   const std::string& key_pem, const std::string& ca_path, const std::string& ca_pem) {
+  const std::vector<Certificate> chain = ReadCertificates("--tls-cert", cert_path, cert_pem);
+  const Bio key_bio = MemoryBio(key_pem);
+  // A passphrase callback that gives none: an encrypted key fails here instead of prompting.
+  const PrivateKey key(PEM_read_bio_PrivateKey(key_bio.get(), nullptr, [](char*, int, int, void*) { return 0; }, nullptr));
+  ERR_clear_error();
+  if (!key) throw std::runtime_error("--tls-key " + key_path + ": not an unencrypted PEM private key");
+  if (X509_check_private_key(chain.front().get(), key.get()) != 1) {
+    ERR_clear_error();
+    throw std::runtime_error("--tls-key " + key_path + " does not match the certificate in --tls-cert " + cert_path);
+  }
+  if (!ca_path.empty()) (void)ReadCertificates("--tls-client-ca", ca_path, ca_pem);
+}
 
 std::string ReadSecretFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -37,8 +93,13 @@ std::shared_ptr<grpc::ServerCredentials> MakeServerCredentials(const SecurityOpt
   const bool mutual = !o.tls_client_ca_file.empty();
   grpc::SslServerCredentialsOptions ssl(mutual ? GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY
                                                : GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);
-  ssl.pem_key_cert_pairs.push_back({ReadSecretFile(o.tls_key_file), ReadSecretFile(o.tls_cert_file)});
-  if (mutual) ssl.pem_root_certs = ReadSecretFile(o.tls_client_ca_file);
+  const std::string key = ReadSecretFile(o.tls_key_file), cert = ReadSecretFile(o.tls_cert_file);
+  const std::string ca = mutual ? ReadSecretFile(o.tls_client_ca_file) : std::string();
+  // gRPC only logs a bad key pair ("Invalid private key") and then serves a port on which every
+  // handshake, and so every call, hangs until its deadline: checked here instead.
+  CheckTlsFiles(o.tls_cert_file, cert, o.tls_key_file, key, o.tls_client_ca_file, ca);
+  ssl.pem_key_cert_pairs.push_back({key, cert});
+  if (mutual) ssl.pem_root_certs = ca;
   return grpc::SslServerCredentials(ssl);
 }
 

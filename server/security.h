@@ -20,9 +20,15 @@ struct SecurityOptions {
 /// Reads a whole file; throws std::runtime_error naming it when it cannot.
 [[nodiscard]] std::string ReadSecretFile(const std::string& path);
 
+/// Throws std::runtime_error naming the flag and the file unless `cert_pem` holds PEM certificates
+/// (a chain, the server's first), `key_pem` an unencrypted PEM private key that is the first
+/// certificate's, and (when `ca_path` is not empty) `ca_pem` PEM certificates.
+void CheckTlsFiles(const std::string& cert_path, const std::string& cert_pem, const std::string& key_path,
+                   const std::string& key_pem, const std::string& ca_path, const std::string& ca_pem);
+
 /// Insecure credentials without --tls-cert; TLS (and mTLS with a client CA) otherwise. Throws
-/// std::runtime_error for unreadable files or inconsistent flags (a key without a certificate, a
-/// client CA without TLS).
+/// std::runtime_error for unreadable or malformed files (CheckTlsFiles) or inconsistent flags (a
+/// key without a certificate, a client CA without TLS).
 [[nodiscard]] std::shared_ptr<grpc::ServerCredentials> MakeServerCredentials(const SecurityOptions& o);
 
 /// The tokens of an --auth-tokens file: one per line, surrounding blanks trimmed, empty lines and

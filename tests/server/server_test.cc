@@ -2130,6 +2130,70 @@ TEST(Graspd, TlsFlagsAreChecked) {
   EXPECT_EQ(Ctl(server, {"plan", kPaperFile}).exit_code, 3);  // plaintext refused
 }
 
+// A key pair gRPC cannot use stops start-up (exit 2, the flag and the file named) instead of a
+// server whose every handshake hangs: garbage, a key that is another certificate's, a certificate
+// file holding only a key, an encrypted key, a broken client CA.
+TEST(Graspd, ABadTlsKeyPairStopsStartUp) {
+  const Pki pki = MakePki();
+  ASSERT_TRUE(pki.ok);
+  const std::string d = pki.dir + "/";
+  WriteFile(d + "garbage.pem", "-----BEGIN CERTIFICATE-----\nbm90IGEgY2VydGlmaWNhdGU=\n-----END CERTIFICATE-----\n");
+  WriteFile(d + "text.pem", "hello\n");
+  ASSERT_EQ(RunCommand({"/bin/sh", "-c",
+                        "openssl pkey -in '" + d + "server.key' -aes256 -passout pass:secret -out '" + d +
+                            "encrypted.key'"})
+                .exit_code,
+            0);
+  struct Case {
+    std::vector<std::string> flags;
+    std::string said;
+  };
+  const std::vector<Case> cases = {
+      {{"--tls-cert", d + "garbage.pem", "--tls-key", d + "server.key"}, "--tls-cert " + d + "garbage.pem: no PEM certificate"},
+      {{"--tls-cert", d + "text.pem", "--tls-key", d + "server.key"}, "--tls-cert " + d + "text.pem: no PEM certificate"},
+      {{"--tls-cert", d + "server.key", "--tls-key", d + "server.key"}, "--tls-cert " + d + "server.key: no PEM certificate"},
+      {{"--tls-cert", d + "server.pem", "--tls-key", d + "other.key"},
+       "--tls-key " + d + "other.key does not match the certificate in --tls-cert " + d + "server.pem"},
+      {{"--tls-cert", d + "server.pem", "--tls-key", d + "server.pem"}, "--tls-key " + d + "server.pem: not an unencrypted PEM private key"},
+      {{"--tls-cert", d + "server.pem", "--tls-key", d + "encrypted.key"},
+       "--tls-key " + d + "encrypted.key: not an unencrypted PEM private key"},
+      {{"--tls-cert", d + "server.pem", "--tls-key", d + "server.key", "--tls-client-ca", d + "garbage.pem"},
+       "--tls-client-ca " + d + "garbage.pem: no PEM certificate"},
+  };
+  for (const Case& c : cases) {
+    std::vector<std::string> argv = {GRASPD_PATH, "--listen", "127.0.0.1:0"};
+    argv.insert(argv.end(), c.flags.begin(), c.flags.end());
+    const CommandResult r = RunCommand(argv, "", std::chrono::seconds(30));
+    EXPECT_EQ(r.exit_code, 2) << c.said << "\n" << r.err;
+    EXPECT_NE(r.err.find(c.said), std::string::npos) << r.err;
+    EXPECT_EQ(r.err.find("serving"), std::string::npos) << r.err;
+  }
+  // A chain (server certificate, then the CA's) is a good certificate file.
+  WriteFile(d + "chain.pem", ReadFileIfPresent(d + "server.pem") + ReadFileIfPresent(d + "ca.pem"));
+  GraspdProcess server({"--tls-cert", d + "chain.pem", "--tls-key", d + "server.key"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  EXPECT_EQ(Ctl(server, {"--tls-ca", d + "ca.pem", "health"}).exit_code, 0);
+}
+
+// gRPC's own log lines come out in graspd's format: with --log-format json, every line on stderr is
+// one JSON object, gRPC's as event "grpc" (here its error for a socket it cannot bind).
+TEST(Graspd, GrpcLogLinesAreGraspdsToo) {
+  const std::string socket = MakeTempDir() + "/no-such-dir/graspd.sock";
+  const CommandResult r = RunCommand({GRASPD_PATH, "--log-format", "json", "--listen", "unix:" + socket}, "",
+                                     std::chrono::seconds(30));
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  std::istringstream lines(r.err);
+  int grpc_lines = 0;
+  for (std::string line; std::getline(lines, line);) {
+    if (line.rfind("graspd: ", 0) == 0) continue;  // the one line for a person, after the log
+    google::protobuf::Struct parsed;
+    EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(line, &parsed).ok()) << line;
+    const auto event = parsed.fields().find("event");
+    if (event != parsed.fields().end() && event->second.string_value() == "grpc") ++grpc_lines;
+  }
+  EXPECT_GE(grpc_lines, 1) << r.err;
+}
+
 }  // namespace
 }  // namespace grasp::testing
 
