@@ -6,6 +6,9 @@
 #include <grpcpp/impl/server_builder_option.h>
 #include <grpcpp/impl/server_builder_plugin.h>
 #include <malloc.h>
+#include <netdb.h>
+#include <sys/socket.h>
+#include <unistd.h>
 #include <sys/resource.h>
 #include <signal.h>
 
@@ -14,6 +17,7 @@
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <climits>
 #include <condition_variable>
@@ -74,6 +78,7 @@ struct Options {
 int Milliseconds(double seconds) { return static_cast<int>(seconds * 1000.0 + 0.5); }
 
 constexpr auto kTrimPeriod = std::chrono::seconds(5);
+constexpr const char* kMetricsRequestTimeoutMs = "500";
 
 // A server builder option that takes gRPC's reflection plugin out (it registers itself when linked).
 class WithoutReflection final : public grpc::ServerBuilderOption {
@@ -323,7 +328,11 @@ std::unique_ptr<prometheus::Exposer> StartMetrics(const Options& o, const grasp:
   if (o.metrics_listen.empty()) return nullptr;
   std::unique_ptr<prometheus::Exposer> exposer;
   try {
-    exposer = std::make_unique<prometheus::Exposer>(o.metrics_listen, 2);
+    // civetweb's options: two workers, and a connection gets kMetricsRequestTimeoutMs to send its
+    // request (civetweb's default, 30 s, let an idle connection hold a worker, and graspd's exit,
+    // that long; a scraper sends its request as it connects).
+    exposer = std::make_unique<prometheus::Exposer>(std::vector<std::string>{
+        "listening_ports", o.metrics_listen, "num_threads", "2", "request_timeout_ms", kMetricsRequestTimeoutMs});
   } catch (const std::exception& e) {
     throw std::runtime_error("cannot serve metrics on " + o.metrics_listen + ": " + e.what());
   }
@@ -333,6 +342,42 @@ std::unique_ptr<prometheus::Exposer> StartMetrics(const Options& o, const grasp:
   if (!o.metrics_port_file.empty() && !ports.empty()) WritePortFile(o.metrics_port_file, ports.front());
   grasp::server::LogLine("metrics").Add("listen", o.metrics_listen).Add("port", ports.empty() ? 0 : ports.front()).Info();
   return exposer;
+}
+
+// Stops the metrics endpoint. Its HTTP server (civetweb) notices a stop only when its listener's
+// poll returns, which without a connection takes its 2 s quantum: so while the exposer is being
+// destroyed, a connection to its port every 20 ms wakes it (a wildcard address is reached on
+// loopback).
+void StopMetrics(std::unique_ptr<prometheus::Exposer> exposer, const std::string& listen) {
+  if (!exposer) return;
+  const std::vector<int> ports = exposer->GetListeningPorts();
+  const size_t colon = listen.rfind(':');
+  std::string host = colon == std::string::npos ? "" : listen.substr(0, colon);
+  if (host.size() >= 2 && host.front() == '[') host = host.substr(1, host.size() - 2);
+  if (host.empty() || host == "0.0.0.0") host = "127.0.0.1";
+  if (host == "::") host = "::1";
+  std::atomic<bool> stopped{false};
+  std::thread waker([&] {
+    addrinfo hints{};
+    hints.ai_socktype = SOCK_STREAM;
+    hints.ai_flags = AI_NUMERICSERV;
+    while (!stopped.load()) {
+      for (const int port : ports) {
+        addrinfo* found = nullptr;
+        if (getaddrinfo(host.c_str(), std::to_string(port).c_str(), &hints, &found) != 0) continue;
+        const int fd = socket(found->ai_family, found->ai_socktype | SOCK_CLOEXEC, found->ai_protocol);
+        if (fd >= 0) {
+          (void)connect(fd, found->ai_addr, found->ai_addrlen);
+          close(fd);
+        }
+        freeaddrinfo(found);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
+  exposer.reset();
+  stopped = true;
+  waker.join();
 }
 
 // Where graspd listens: TCP addresses through graspd's connection gate (a bound on connections,
@@ -454,7 +499,13 @@ void DrainOnSignal(const sigset_t& signals, const Options& o, grasp::server::Gra
     service.ReleaseRefusals();
   });
   if (gate) gate->StopAccepting();  // new connections are refused from here (clients retry elsewhere)
-  server.Shutdown(system_end);
+  // Once no call was in progress, only refusals can be (draining answers every new call
+  // UNAVAILABLE at once), so the server needs no more than kAfterIdle to stop: gRPC's graceful
+  // GOAWAY waits for each open connection's client (an idle C++ or Python channel held its
+  // shutdown 5 s), and the deadline ends that wait.
+  constexpr auto kAfterIdle = std::chrono::milliseconds(500);
+  const bool was_idle = idle_since || service.Idle(std::chrono::steady_clock::duration::zero());
+  server.Shutdown(was_idle ? std::min(system_end, std::chrono::system_clock::now() + kAfterIdle) : system_end);
   release.join();
 }
 
@@ -557,6 +608,8 @@ int main(int argc, char** argv) {
   std::thread signal_thread([&] { DrainOnSignal(signals, o, service, health, listener.gate.get(), *server); });
   server->Wait();
   signal_thread.join();
+  server.reset();
+  StopMetrics(std::move(exposer), o.metrics_listen);
   LogLine("stopped").Info();
   return 0;
 }

@@ -4,7 +4,11 @@
 #include <google/protobuf/util/json_util.h>
 #include <google/protobuf/util/message_differencer.h>
 #include <gtest/gtest.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <cstdint>
@@ -1882,6 +1886,45 @@ TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
   EXPECT_EQ(other.load(), 0) << ::testing::PrintToString(others) << "\n" << server.log();
   EXPECT_GE(completed.load(), 1);  // those in flight were finished, not dropped
   EXPECT_NE(server.log().find("draining"), std::string::npos);
+}
+
+// A graspd that served a plan to a client that keeps its channel open, and (with metrics) a scrape
+// and an idle connection left open on its metrics port, exits soon after SIGTERM, whatever its
+// grace (30 s here): gRPC's graceful GOAWAY waited 5 s for such a client, the metrics server held
+// the exit for its 2 s poll quantum (an idle connection a worker for up to 30 s). Timed as the
+// least of three tries, against bounds well above the 0.5 s graspd allows an idle server.
+TEST(Graspd, StopMeansStop) {
+  const auto stop_seconds = [](bool metrics) {
+    GraspdProcess server({"--shutdown-grace", "30"}, metrics);
+    EXPECT_TRUE(server.serving()) << server.log();
+    client::GraspClient c(server.address());
+    v1::PlanGraspResponse answer;
+    EXPECT_TRUE(c.PlanGrasp(PaperRequest(), &answer).ok());
+    int idle = -1;
+    if (metrics) {
+      EXPECT_FALSE(ScrapeMetrics(server.metrics_port()).empty());
+      idle = socket(AF_INET, SOCK_STREAM, 0);
+      sockaddr_in to{};
+      to.sin_family = AF_INET;
+      to.sin_port = htons(static_cast<uint16_t>(server.metrics_port()));
+      to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+      EXPECT_EQ(connect(idle, reinterpret_cast<const sockaddr*>(&to), sizeof to), 0);
+    }
+    const auto start = std::chrono::steady_clock::now();
+    EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(60)), 0) << server.log();
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (idle >= 0) close(idle);
+    return seconds;
+  };
+  double least_plain = std::numeric_limits<double>::infinity(), least_extra = least_plain;
+  for (int attempt = 0; attempt < 3; ++attempt) {
+    const double plain = stop_seconds(false), with_metrics = stop_seconds(true);
+    std::cout << "stop after SIGTERM: " << plain << " s, with the metrics endpoint " << with_metrics << " s\n";
+    least_plain = std::min(least_plain, plain);
+    least_extra = std::min(least_extra, with_metrics - plain);
+  }
+  EXPECT_LT(least_plain, 2.5);
+  EXPECT_LT(least_extra, 0.5);
 }
 
 TEST(Graspd, BrokenHandsDirectoryStopsStartUp) {
