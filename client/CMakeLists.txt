@@ -29,10 +29,12 @@ protobuf_generate(TARGET grasp_tool_output LANGUAGE cpp
 add_executable(graspctl graspctl.cc)
 target_link_libraries(graspctl PRIVATE grasp::client grasp_render grasp_moveit grasp::wire grasp_tool_output CLI11::CLI11)
 grasp_target_warnings(graspctl)
+target_compile_definitions(graspctl PRIVATE GRASPPLAN_VERSION="${PROJECT_VERSION}")
 
 add_executable(graspbench graspbench.cc)
 target_link_libraries(graspbench PRIVATE grasp::client grasp_tool_output CLI11::CLI11)
 grasp_target_warnings(graspbench)
+target_compile_definitions(graspbench PRIVATE GRASPPLAN_VERSION="${PROJECT_VERSION}")
 
 # Installed: graspplan::client (its header in include/graspplan), graspctl and graspbench.
 set_target_properties(grasp_client PROPERTIES EXPORT_NAME client)

@@ -25,6 +25,7 @@
 #include <sstream>
 #include <thread>
 
+#include "exit_codes.h"
 #include "grasp_client.h"
 #include "graspplan/tools/v1/tool_output.pb.h"
 
@@ -182,7 +183,7 @@ int RunClosedLoop(const Settings& o, const v1::PlanGraspRequest& request) {
     for (const auto& [code, ms] : tally.latencies_ms)
       if (code != "OK") std::printf("error %s: %zu\n", code.c_str(), ms.size());
   }
-  return error_count == 0 ? 0 : 3;
+  return error_count == 0 ? grasp::exit_code::kOk : grasp::exit_code::kRpcError;
 }
 
 // One asynchronous call in flight; deleted by its completion callback.
@@ -277,7 +278,7 @@ int RunOpenLoop(const Settings& o, const v1::PlanGraspRequest& request) {
                 tally.not_optimal, rps, error_count, Percentile(lag_ms, 0.99), lag_ms.empty() ? 0.0 : lag_ms.back());
     tally.PrintByCode();
   }
-  return error_count == 0 ? 0 : 3;
+  return error_count == 0 ? grasp::exit_code::kOk : grasp::exit_code::kRpcError;
 }
 
 }  // namespace
@@ -318,19 +319,24 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
   app.add_flag("--json", o.json, "print the summary as one JSON object");
-  CLI11_PARSE(app, argc, argv);
+  app.set_version_flag("--version", "graspbench " GRASPPLAN_VERSION);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? grasp::exit_code::kOk : grasp::exit_code::kUsage;
+  }
 
   std::ifstream in(request_file);
   if (!in) {
     std::cerr << "graspbench: cannot read " << request_file << "\n";
-    return 2;
+    return grasp::exit_code::kUsage;
   }
   std::ostringstream text;
   text << in.rdbuf();
   v1::PlanGraspRequest request;
   if (!google::protobuf::util::JsonStringToMessage(text.str(), &request).ok()) {
     std::cerr << "graspbench: " << request_file << ": not a PlanGraspRequest in proto3 JSON\n";
-    return 2;
+    return grasp::exit_code::kUsage;
   }
   return o.rate > 0 ? RunOpenLoop(o, request) : RunClosedLoop(o, request);
 }

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "conversions.h"
+#include "exit_codes.h"
 #include "grasp_client.h"
 #include "graspplan/tools/v1/tool_output.pb.h"
 #include "moveit.h"
@@ -27,12 +28,11 @@ namespace {
 
 namespace v1 = ::graspplan::v1;
 
-// Exit codes.
-constexpr int kOk = 0;
-constexpr int kUsage = 2;       // bad command line or unreadable / malformed input file
-constexpr int kRpcError = 3;    // the RPC failed (status code and message on stderr)
-constexpr int kNotOptimal = 4;  // plan: the response is printed, but its status is not OPTIMAL;
-                                // health: the server is not SERVING
+// Exit codes: exit_codes.h, shared with graspd and graspbench.
+using grasp::exit_code::kNotOptimal;
+using grasp::exit_code::kOk;
+using grasp::exit_code::kRpcError;
+using grasp::exit_code::kUsage;
 
 bool ReadInput(const std::string& file, std::string* text) {
   std::ostringstream s;
@@ -76,7 +76,7 @@ void Print(const google::protobuf::Message& message) {
 int RpcError(const grpc::Status& status) {
   std::cerr << "graspctl: RPC failed: " << status.error_code() << " ("
             << grasp::client::StatusCodeName(status.error_code()) << "): " << status.error_message() << "\n";
-  return kRpcError;
+  return grasp::exit_code::ForStatus(status.error_code());
 }
 
 // One line of proto3 JSON; with `zeros`, fields at their zero value too.
@@ -217,7 +217,7 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
   std::vector<double> latency_ms;
   std::map<std::string, int> outcomes;
   long long skipped = 0;
-  size_t answered = 0;
+  size_t answered = 0, frame_errors = 0;
   v1::PlanGraspResponse answer;
   while (stream->Read(&answer)) {
     const Clock::time_point now = Clock::now();
@@ -231,6 +231,7 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
     latency_ms.push_back(ms);
     ++answered;
     skipped += answer.skipped_frames();
+    if (answer.has_error()) ++frame_errors;
     if (answer.has_error())
       ++outcomes[std::string("error ") + grasp::client::StatusCodeName(static_cast<grpc::StatusCode>(answer.error().code()))];
     else
@@ -264,7 +265,13 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
   for (const auto& [name, count] : outcomes) (*summary.mutable_outcomes())[name] = static_cast<uint32_t>(count);
   std::cerr << "summary " << OneLine(summary, /*zeros=*/true) << "\n";
   if (!status.ok()) return RpcError(status);
-  return kOk;
+  // As a plan would exit for each frame: an error answered is the call's error, then any answer
+  // not OPTIMAL; skipped frames (newer ones superseded them) count for neither.
+  if (frame_errors > 0) {
+    std::cerr << "graspctl: stream: " << frame_errors << " of " << answered << " answers are errors\n";
+    return kRpcError;
+  }
+  return answered > 0 && optimal == static_cast<int>(answered) ? kOk : kNotOptimal;
 }
 
 struct RenderArgs {
@@ -336,9 +343,11 @@ int main(int argc, char** argv) {
   CLI::App app{
       "graspctl: client of the graspd grasp-planning service (graspplan.v1).\n"
       "Requests and responses are proto3 JSON; FILE may be - for standard input."};
+  app.set_version_flag("--version", "graspctl " GRASPPLAN_VERSION);
   app.footer(
-      "Exit codes: 0 success; 2 usage or input error; 3 RPC error (code and message on stderr);\n"
-      "4 plan answered but not PLAN_STATUS_OPTIMAL, or health not SERVING.\n"
+      "Exit codes: 0 success; 2 usage or input error; 3 the server answered an error (code and message on\n"
+      "stderr; a stream: any frame answered with an error); 4 answered, but a plan (or a stream frame) not\n"
+      "PLAN_STATUS_OPTIMAL, or health not SERVING; 5 no answer (UNAVAILABLE or DEADLINE_EXCEEDED).\n"
       "render reads files only (no server) and exits 0 or 2.\n"
       "stream prints one JSON line per answer on stdout and a summary line on stderr.");
   app.add_option("--server", server,

@@ -22,5 +22,6 @@ grasp_target_warnings(grasp_server)
 add_executable(graspd main.cc)
 target_link_libraries(graspd PRIVATE grasp::server gRPC::grpc++_reflection CLI11::CLI11 prometheus-cpp::pull)
 grasp_target_warnings(graspd)
+target_compile_definitions(graspd PRIVATE GRASPPLAN_VERSION="${PROJECT_VERSION}")
 
 install(TARGETS graspd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

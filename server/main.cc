@@ -29,6 +29,7 @@
 #include <thread>
 
 #include "connection_gate.h"
+#include "exit_codes.h"
 #include "grasp/planner.h"
 #include "grasp/urdf_loader.h"
 #include "hand_registry.h"
@@ -518,7 +519,7 @@ int Fail(int code, const std::string& reason, const std::string& shown) {
 }  // namespace
 
 // Start-up in named steps; exit 2 for a bad command line or configuration, 1 when graspd cannot
-// serve (hands, metrics or listening port), 0 after a drain.
+// serve (hands, metrics or listening port), 0 after a drain (exit_codes.h).
 int main(int argc, char** argv) {
   using grasp::server::LogLine;
   Options o;
@@ -526,20 +527,27 @@ int main(int argc, char** argv) {
       "graspd: plans fingertip grasps for multi-fingered robot hands (graspplan.v1 over gRPC).\n"
       "Serves graspplan.v1.GraspPlannerService, grpc.health.v1.Health and server reflection."};
   AddFlags(app, o);
-  CLI11_PARSE(app, argc, argv);
+  app.set_version_flag("--version", "graspd " GRASPPLAN_VERSION);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // --help and --version exit 0; every other parse error is a usage error (CLI11's own codes, 105
+    // to 109, are not graspd's).
+    return app.exit(e) == 0 ? grasp::exit_code::kOk : grasp::exit_code::kUsage;
+  }
   const int needed_threads = o.max_concurrent_solves + o.max_queued + o.max_streams + 8;
   if (o.max_threads < needed_threads) {
     std::cerr << "graspd: --max-threads " << o.max_threads << " is too few for --max-concurrent-solves "
               << o.max_concurrent_solves << ", --max-queued " << o.max_queued << " and --max-streams "
               << o.max_streams << " (need at least " << needed_threads << ")\n";
-    return 2;
+    return grasp::exit_code::kUsage;
   }
   sigset_t signals;
   try {
     signals = SetUpProcess(o);
   } catch (const std::exception& e) {
     std::cerr << "graspd: " << e.what() << "\n";
-    return 2;
+    return grasp::exit_code::kUsage;
   }
 
   grasp::wire::HandRegistry hands(o.inline_hand_cache);
@@ -550,20 +558,20 @@ int main(int argc, char** argv) {
     if (!o.security.auth_tokens_file.empty())
       config.auth_tokens = grasp::server::LoadTokens(o.security.auth_tokens_file);
   } catch (const std::exception& e) {
-    return Fail(2, e.what(), e.what());
+    return Fail(grasp::exit_code::kUsage, e.what(), e.what());
   }
   if (!o.hands_dir.empty()) {
     try {
       hands.LoadDirectory(o.hands_dir, o.limits.max_urdf_bytes);
     } catch (const std::exception& e) {
-      return Fail(1, e.what(), std::string("hands directory rejected: ") + e.what());
+      return Fail(grasp::exit_code::kCannotServe, e.what(), std::string("hands directory rejected: ") + e.what());
     }
   }
   std::unique_ptr<prometheus::Exposer> exposer;
   try {
     exposer = StartMetrics(o, *config.metrics);
   } catch (const std::exception& e) {
-    return Fail(1, "cannot serve metrics on " + o.metrics_listen, e.what());
+    return Fail(grasp::exit_code::kCannotServe, "cannot serve metrics on " + o.metrics_listen, e.what());
   }
   grasp::server::GraspPlannerService service(hands, config);
 
@@ -578,7 +586,7 @@ int main(int argc, char** argv) {
   try {
     AddListener(builder, o, credentials, config.metrics, listener);
   } catch (const std::exception& e) {
-    return Fail(1, e.what(), e.what());
+    return Fail(grasp::exit_code::kCannotServe, e.what(), e.what());
   }
   grpc::ResourceQuota quota("graspd");
   ConfigureTransport(builder, o, quota);
@@ -589,7 +597,7 @@ int main(int argc, char** argv) {
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server != nullptr && listener.gate) listener.gate->Start(std::move(listener.acceptor));
   if (server == nullptr || listener.port == 0)
-    return Fail(1, "cannot listen on " + o.listen, "cannot listen on " + o.listen);
+    return Fail(grasp::exit_code::kCannotServe, "cannot listen on " + o.listen, "cannot listen on " + o.listen);
   const HeapTrimmer trimmer;
   grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
   health->SetServingStatus(true);
@@ -611,5 +619,5 @@ int main(int argc, char** argv) {
   server.reset();
   StopMetrics(std::move(exposer), o.metrics_listen);
   LogLine("stopped").Info();
-  return 0;
+  return grasp::exit_code::kOk;
 }

@@ -59,7 +59,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   target_link_libraries(server_tests PRIVATE grasp::client grasp::core grasp_tool_output grasp_test_process GTest::gtest_main)
   target_compile_definitions(server_tests PRIVATE
     GRASPD_PATH="$<TARGET_FILE:graspd>" GRASPCTL_PATH="$<TARGET_FILE:graspctl>"
-    GRASPBENCH_PATH="$<TARGET_FILE:graspbench>"
+    GRASPBENCH_PATH="$<TARGET_FILE:graspbench>" GRASPPLAN_VERSION="${PROJECT_VERSION}"
     GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data" GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")
   add_dependencies(server_tests graspd graspctl graspbench)
   grasp_target_warnings(server_tests)

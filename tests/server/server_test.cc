@@ -1234,6 +1234,9 @@ struct StreamRun {
   std::vector<v1::PlanGraspResponse> answers;
   std::string summary;
   int exit_code = -1;
+  /// The exit code graspctl owes these answers (exit_codes.h): 3 if one is an error, else 4 if one
+  /// is not OPTIMAL, else 0.
+  int expected_exit_code = 0;
 };
 
 // rate_hz 0: lock step (each frame sent once the previous is answered); budget_s 0: none.
@@ -1264,6 +1267,11 @@ StreamRun RunStream(const GraspdProcess& server, double rate_hz, double budget_s
     }
     if (answer.skipped_frames() > 0) {
       EXPECT_NE(json.find("\"skipped_frames\":" + std::to_string(answer.skipped_frames())), std::string::npos) << json;
+    }
+    if (answer.has_error()) {
+      run.expected_exit_code = 3;
+    } else if (answer.status() != v1::PLAN_STATUS_OPTIMAL && run.expected_exit_code == 0) {
+      run.expected_exit_code = 4;
     }
     run.answers.push_back(answer);
   }
@@ -1345,7 +1353,7 @@ std::vector<std::string> LockStepArgs() {
 // lock-step stream gets no budget from graspd), the OPTIMAL ones exact on their contacts.
 TEST_F(Service, StreamRecordedMediaPipeFramesInLockStep) {
   const StreamRun run = RunStream(*server_, 0.0, 0.0, LockStepArgs());
-  ASSERT_EQ(run.exit_code, 0) << run.summary;
+  ASSERT_EQ(run.exit_code, run.expected_exit_code) << run.summary;
   std::cout << "asl_hand_3d.full.json through bh3 in lock step: " << run.summary;
   const StreamCounts n = CheckStreamAnswers(run);
   ASSERT_EQ(run.answers.size(), static_cast<size_t>(kLockStepFrames));
@@ -1379,7 +1387,7 @@ TEST_F(Service, StreamRecordedMediaPipeFramesInLockStep) {
 // is always answered.
 TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
   const StreamRun run = RunStream(*server_, 100.0 / kSlowdown, 0.008 * kSlowdown);
-  ASSERT_EQ(run.exit_code, 0) << run.summary;  // never a stream error
+  ASSERT_EQ(run.exit_code, run.expected_exit_code) << run.summary;  // never a stream error
   std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz: " << run.summary;  // quoted in the README
   const StreamCounts n = CheckStreamAnswers(run);
   EXPECT_EQ(n.accounted, 325u);  // every frame answered or counted as skipped
@@ -1395,7 +1403,7 @@ TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
 // frames are dropped. The figures (answered, latency) are printed for the README.
 TEST_F(Service, StreamWithoutOptionsGetsTheFrameBudget) {
   const StreamRun run = RunStream(*server_, 100.0 / kSlowdown, 0.0);
-  ASSERT_EQ(run.exit_code, 0) << run.summary;
+  ASSERT_EQ(run.exit_code, run.expected_exit_code) << run.summary;
   std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz, no options: " << run.summary;  // README
   const StreamCounts n = CheckStreamAnswers(run);
   EXPECT_EQ(n.accounted, 325u);
@@ -1433,7 +1441,7 @@ TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
   std::vector<std::string> args = LockStepArgs();
   args.insert(args.end(), {"--max-joint-step", std::to_string(kStep)});
   const StreamRun run = RunStream(*server_, 0.0, 0.0, args);
-  ASSERT_EQ(run.exit_code, 0) << run.summary;
+  ASSERT_EQ(run.exit_code, run.expected_exit_code) << run.summary;
   std::cout << "with --max-joint-step " << kStep << ": " << run.summary;
   ASSERT_EQ(run.answers.size(), static_cast<size_t>(kLockStepFrames));
   int pairs = 0, optimal_pairs = 0;
@@ -1529,14 +1537,26 @@ TEST_F(Service, PaperBh3RequestReproducesThePapersStart) {
   }
 }
 
+// Every row of the exit-code table (exit_codes.h; client/README.md and server/README.md show it),
+// for graspctl here and for graspd and graspbench in Graspd.ExitCodesOfGraspdAndGraspbench.
 TEST_F(Service, GraspctlExitCodes) {
+  // 2: usage or input.
   EXPECT_EQ(Graspctl(*server_, {}).exit_code, 2);        // no subcommand
   EXPECT_EQ(Graspctl(*server_, {"plan"}).exit_code, 2);  // no file
+  EXPECT_EQ(Graspctl(*server_, {"--bogus", "health"}).exit_code, 2);
   EXPECT_EQ(Graspctl(*server_, {"plan", "/nonexistent.json"}).exit_code, 2);
   EXPECT_EQ(Graspctl(*server_, {"plan", "-"}, "{not json").exit_code, 2);
   EXPECT_EQ(RunCommand({GRASPCTL_PATH, "--help"}).exit_code, 0);
+  const CommandResult version = RunCommand({GRASPCTL_PATH, "--version"});
+  EXPECT_EQ(version.exit_code, 0);
+  EXPECT_EQ(version.out, "graspctl " GRASPPLAN_VERSION "\n");
 
-  // An RPC error: code and message on stderr.
+  // 0: answered as asked.
+  EXPECT_EQ(Graspctl(*server_, {"plan", kPaperFile}).exit_code, 0);
+  EXPECT_EQ(Graspctl(*server_, {"health"}).exit_code, 0);
+  EXPECT_EQ(Graspctl(*server_, {"hands"}).exit_code, 0);
+
+  // 3: the server answered an error: code and message on stderr.
   v1::PlanGraspRequest bad = PaperRequest();
   bad.mutable_contacts(0)->set_finger("ring");
   const CommandResult rpc = Graspctl(*server_, {"plan", "-"}, ToJson(bad));
@@ -1544,12 +1564,30 @@ TEST_F(Service, GraspctlExitCodes) {
   EXPECT_NE(rpc.err.find("INVALID_ARGUMENT"), std::string::npos) << rpc.err;
   EXPECT_NE(rpc.err.find("contacts[0].finger"), std::string::npos) << rpc.err;
 
-  // No server there: an RPC error too.
-  const CommandResult down =
-      RunCommand({GRASPCTL_PATH, "--server", "127.0.0.1:1", "--timeout", "2", "health"});
-  EXPECT_EQ(down.exit_code, 3) << down.err;
+  // 5: no answer — no server there, or a port that never speaks HTTP/2 (a listening socket nobody
+  // accepts on), or the deadline.
+  const CommandResult down = RunCommand({GRASPCTL_PATH, "--server", "127.0.0.1:1", "--timeout", "2", "health"});
+  EXPECT_EQ(down.exit_code, 5) << down.err;
+  EXPECT_NE(down.err.find("UNAVAILABLE"), std::string::npos) << down.err;
+  const int silent = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in at{};
+  at.sin_family = AF_INET;
+  at.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(bind(silent, reinterpret_cast<const sockaddr*>(&at), sizeof at), 0);
+  ASSERT_EQ(listen(silent, 8), 0);
+  socklen_t length = sizeof at;
+  ASSERT_EQ(getsockname(silent, reinterpret_cast<sockaddr*>(&at), &length), 0);
+  const std::string silent_address = "127.0.0.1:" + std::to_string(ntohs(at.sin_port));
+  for (const std::vector<std::string>& command :
+       {std::vector<std::string>{"plan", kPaperFile}, std::vector<std::string>{"hands"}}) {
+    std::vector<std::string> argv = {GRASPCTL_PATH, "--server", silent_address, "--timeout", "1"};
+    argv.insert(argv.end(), command.begin(), command.end());
+    const CommandResult r = RunCommand(argv);
+    EXPECT_EQ(r.exit_code, 5) << command[0] << ": " << r.err;
+  }
+  close(silent);
 
-  // A plan that is answered but not OPTIMAL: the response is printed, the exit code says so.
+  // 4: answered, not OPTIMAL: the response is printed, the exit code says so.
   v1::PlanGraspRequest far = PaperRequest();
   far.mutable_contacts(0)->mutable_position()->set_y(-1.0);
   // A budget of its own, so that graspd's --max-solve-time cap (5 s) does not cut the search short
@@ -1560,6 +1598,29 @@ TEST_F(Service, GraspctlExitCodes) {
   const auto answer = ParseJson<v1::PlanGraspResponse>(unreachable.out);
   EXPECT_EQ(answer.status(), v1::PLAN_STATUS_UNREACHABLE) << answer.message();
   EXPECT_NE(answer.stats().termination(), v1::TERMINATION_TIME_BUDGET) << answer.message();
+
+  // A stream exits as a plan would for its frames: 0 when every answer is OPTIMAL, 4 when one is
+  // not, 3 when one is an error (an unknown hand, the wrong handedness), 5 with no server.
+  const std::string frames = std::string(GRASP_SHARED_DIR) + "/data/mediapipe/asl_hand_3d.full.json";
+  const auto stream = [&](std::vector<std::string> extra) {
+    std::vector<std::string> args = {"--timeout", "60", "stream", frames, "--first", "3"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return Graspctl(*server_, args);
+  };
+  const CommandResult optimal = stream({"--hand", "bh3", "--frame-budget", "30"});
+  EXPECT_EQ(optimal.exit_code, 0) << optimal.err;
+  const CommandResult cut_short = stream({"--hand", "bh3", "--frame-budget", "0.000001"});
+  EXPECT_EQ(cut_short.exit_code, 4) << cut_short.err;
+  EXPECT_NE(cut_short.err.find("PLAN_STATUS_INCOMPLETE"), std::string::npos) << cut_short.err;
+  const CommandResult unknown_hand = stream({"--hand", "no-such-hand"});
+  EXPECT_EQ(unknown_hand.exit_code, 3) << unknown_hand.err;
+  EXPECT_NE(unknown_hand.err.find("3 of 3 answers are errors"), std::string::npos) << unknown_hand.err;
+  const CommandResult wrong_side = stream({"--hand", "bh3", "--handedness", "left"});
+  EXPECT_EQ(wrong_side.exit_code, 3) << wrong_side.err;
+  EXPECT_NE(wrong_side.err.find("INVALID_ARGUMENT"), std::string::npos) << wrong_side.err;
+  const CommandResult no_server =
+      RunCommand({GRASPCTL_PATH, "--server", "127.0.0.1:1", "--timeout", "2", "stream", frames, "--hand", "bh3", "--first", "2"});
+  EXPECT_EQ(no_server.exit_code, 5) << no_server.err;
 }
 
 // The load generator runs against a real server and reports what it saw (figures come from the
@@ -1927,6 +1988,30 @@ TEST(Graspd, StopMeansStop) {
   EXPECT_LT(least_extra, 0.5);
 }
 
+// graspd's and graspbench's rows of the exit-code table (exit_codes.h): 0 (--help, --version; a
+// drain in Graspd.StopMeansStop), 1 cannot serve, 2 usage (CLI11's own codes, 105-109, are not
+// used), 3 graspbench calls not OK.
+TEST(Graspd, ExitCodesOfGraspdAndGraspbench) {
+  for (const char* binary : {GRASPD_PATH, GRASPBENCH_PATH}) {
+    const std::string name = std::filesystem::path(binary).filename().string();
+    const CommandResult version = RunCommand({binary, "--version"});
+    EXPECT_EQ(version.exit_code, 0) << name;
+    EXPECT_EQ(version.out, name + " " GRASPPLAN_VERSION "\n");
+    EXPECT_EQ(RunCommand({binary, "--help"}).exit_code, 0) << name;
+    EXPECT_EQ(RunCommand({binary, "--bogus"}).exit_code, 2) << name;  // CLI11: 109 (extras)
+  }
+  EXPECT_EQ(RunCommand({GRASPD_PATH, "--max-queued", "x"}).exit_code, 2);        // CLI11: 105 (conversion)
+  EXPECT_EQ(RunCommand({GRASPD_PATH, "--max-queued", "99999"}).exit_code, 2);    // CLI11: 105 (validation)
+  EXPECT_EQ(RunCommand({GRASPD_PATH, "--log-level", "loud"}).exit_code, 2);
+  EXPECT_EQ(RunCommand({GRASPD_PATH, "--listen", "unix:" + MakeTempDir() + "/no-dir/s.sock"}).exit_code, 1);
+  EXPECT_EQ(RunCommand({GRASPD_PATH, "--listen", "127.0.0.1:0", "--hands-dir", "/nonexistent-dir"}).exit_code, 1);
+  EXPECT_EQ(RunCommand({GRASPBENCH_PATH, "--request", "/nonexistent.json"}).exit_code, 2);
+  EXPECT_EQ(RunCommand({GRASPBENCH_PATH, "--server", "127.0.0.1:1", "--request", kPaperFile, "--duration", "0.2",
+                        "--timeout", "0.5", "--max-requests", "3"})
+                .exit_code,
+            3);
+}
+
 TEST(Graspd, BrokenHandsDirectoryStopsStartUp) {
   const std::string dir = MakeTempDir();
   WriteFile(dir + "/a_good.hand.json",
@@ -2101,17 +2186,17 @@ TEST(Graspd, MutualTlsAndBearerTokens) {
   EXPECT_NE(wrong.err.find("UNAUTHENTICATED"), std::string::npos) << wrong.err;
   // Plaintext to a TLS server: refused (UNAVAILABLE: no TLS handshake).
   const CommandResult plain = Ctl(server, with({"--token-file", d + "good.token"}, plan));
-  EXPECT_EQ(plain.exit_code, 3);
+  EXPECT_EQ(plain.exit_code, 5);  // no answer
   EXPECT_NE(plain.err.find("UNAVAILABLE"), std::string::npos) << plain.err;
   // TLS without a client certificate: refused by mutual TLS.
   const CommandResult no_cert = Ctl(server, with({"--tls-ca", d + "ca.pem", "--token-file", d + "good.token"}, plan));
-  EXPECT_EQ(no_cert.exit_code, 3) << no_cert.out;
+  EXPECT_EQ(no_cert.exit_code, 5) << no_cert.err;
   // A client that trusts another CA refuses the server.
   const CommandResult other_ca = Ctl(
       server, with({"--tls-ca", d + "other.pem", "--tls-cert", d + "client.pem", "--tls-key", d + "client.key",
                     "--token-file", d + "good.token"},
                    plan));
-  EXPECT_EQ(other_ca.exit_code, 3) << other_ca.out;
+  EXPECT_EQ(other_ca.exit_code, 5) << other_ca.err;
   EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
   EXPECT_NE(server.log().find("tls=mutual auth=bearer"), std::string::npos) << server.log();
 }
@@ -2170,7 +2255,7 @@ TEST(Graspd, TlsFlagsAreChecked) {
   GraspdProcess server({"--tls-cert", d + "server.pem", "--tls-key", d + "server.key"});
   ASSERT_TRUE(server.serving()) << server.log();
   EXPECT_EQ(Ctl(server, {"--tls-ca", d + "ca.pem", "plan", kPaperFile}).exit_code, 0);
-  EXPECT_EQ(Ctl(server, {"plan", kPaperFile}).exit_code, 3);  // plaintext refused
+  EXPECT_EQ(Ctl(server, {"plan", kPaperFile}).exit_code, 5);  // plaintext refused: no answer
 }
 
 // A key pair gRPC cannot use stops start-up (exit 2, the flag and the file named) instead of a
