@@ -4,8 +4,15 @@
 
 #include <google/protobuf/struct.pb.h>
 
+#include <fcntl.h>
+#include <poll.h>
+#include <unistd.h>
+
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <cerrno>
+#include <functional>
+#include <limits>
 #include <cctype>
 #include <cmath>
 #include <condition_variable>
@@ -89,39 +96,152 @@ std::string OneLine(const google::protobuf::Message& message, bool zeros = false
   return out;
 }
 
-// Landmark frames: a JSON array [frame][21][x, y, z] (MediaPipe world landmarks, metres).
-bool ReadFrames(const std::string& file, std::vector<std::vector<v1::Vector3>>* frames) {
-  std::string text;
-  if (!ReadInput(file, &text)) return false;
-  google::protobuf::Value root;
-  const auto status = google::protobuf::util::JsonStringToMessage(text, &root);
-  if (!status.ok() || !root.has_list_value()) {
-    std::cerr << "graspctl: " << file << ": not a JSON array of frames: " << status.message() << "\n";
-    return false;
+// Landmark frames for a stream: a recording (a JSON array [frame][21][x, y, z], MediaPipe world
+// landmarks in metres, read whole) or a live source (JSON lines, one frame [21][x, y, z] per line,
+// each sent as it arrives: a tracker piping into `graspctl stream -`). Read from a descriptor with
+// poll, so that a stream that has ended stops waiting for input that may never come.
+class FrameSource {
+ public:
+  ~FrameSource() {
+    if (fd_ > 0) close(fd_);
   }
-  const google::protobuf::ListValue& list = root.list_value();
-  for (int f = 0; f < list.values_size(); ++f) {
-    const auto& frame = list.values(f);
-    if (!frame.has_list_value()) {
-      std::cerr << "graspctl: " << file << ": frame " << f << " is not an array of landmarks\n";
+
+  /// Opens `file` ("-": standard input) and tells the two forms apart by the first frame's
+  /// nesting; false (with a message on stderr) when it cannot.
+  bool Open(const std::string& file, const std::function<bool()>& stop) {
+    file_ = file;
+    stop_ = stop;
+    fd_ = file == "-" ? 0 : open(file.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd_ < 0) {
+      std::cerr << "graspctl: cannot read " << file << "\n";
       return false;
     }
-    std::vector<v1::Vector3> points;
-    for (const auto& p : frame.list_value().values()) {
+    // The depth of '[' before the first value: 3 for a recording, 2 for a line of one frame.
+    int depth = 0;
+    for (size_t i = 0;;) {
+      if (i == buffer_.size()) {
+        if (!Fill()) break;
+        continue;
+      }
+      const char c = buffer_[i++];
+      if (c == '[') {
+        ++depth;
+      } else if (!std::isspace(static_cast<unsigned char>(c))) {
+        break;
+      }
+    }
+    live_ = depth == 2;
+    if (live_) return true;
+    while (Fill()) {
+    }
+    google::protobuf::Value root;
+    const auto status = google::protobuf::util::JsonStringToMessage(buffer_, &root);
+    if (!status.ok() || !root.has_list_value()) {
+      std::cerr << "graspctl: " << file << ": neither a JSON array of frames [frame][21][x, y, z] nor JSON lines "
+                << "of frames [21][x, y, z]: " << status.message() << "\n";
+      return false;
+    }
+    for (int f = 0; f < root.list_value().values_size(); ++f) {
+      std::vector<v1::Vector3> points;
+      if (!ToFrame(root.list_value().values(f), "frame " + std::to_string(f), &points)) return false;
+      recording_.push_back(std::move(points));
+    }
+    return true;
+  }
+
+  [[nodiscard]] bool live() const { return live_; }
+  [[nodiscard]] size_t recorded() const { return recording_.size(); }
+
+  /// Frame i: of the recording (i modulo its length), or the next line of a live source (blank
+  /// lines skipped). False at the end, when stopped, or for a malformed line (message on stderr,
+  /// malformed() true).
+  bool Next(size_t i, std::vector<v1::Vector3>* frame) {
+    if (!live_) {
+      if (recording_.empty()) return false;
+      *frame = recording_[i % recording_.size()];
+      return true;
+    }
+    for (;;) {
+      const size_t end = buffer_.find('\n');
+      if (end == std::string::npos && !eof_) {
+        if (!Fill() && !eof_) return false;  // stopped
+        continue;
+      }
+      const std::string line = buffer_.substr(0, end);
+      buffer_.erase(0, end == std::string::npos ? buffer_.size() : end + 1);
+      ++line_;
+      if (line.find_first_not_of(" \t\r") == std::string::npos) {
+        if (end == std::string::npos) return false;  // the end
+        continue;
+      }
+      google::protobuf::Value value;
+      const auto parsed = google::protobuf::util::JsonStringToMessage(line, &value);
+      if (!parsed.ok()) std::cerr << "graspctl: " << file_ << ": line " << line_ << ": not JSON: " << parsed.message() << "\n";
+      if (!parsed.ok() || !ToFrame(value, "line " + std::to_string(line_), frame)) {
+        malformed_ = true;
+        return false;
+      }
+      return true;
+    }
+  }
+
+  [[nodiscard]] bool malformed() const { return malformed_; }
+
+ private:
+  // Reads what is there into the buffer, waiting in slices of 50 ms while stop_ says go on; false
+  // at the end of the input or when stopped.
+  bool Fill() {
+    if (eof_) return false;
+    for (;;) {
+      if (stop_ && stop_()) return false;
+      pollfd p{fd_, POLLIN, 0};
+      const int ready = poll(&p, 1, 50);
+      if (ready < 0 && errno != EINTR) {
+        eof_ = true;
+        return false;
+      }
+      if (ready <= 0) continue;
+      char chunk[65536];
+      const ssize_t n = read(fd_, chunk, sizeof chunk);
+      if (n < 0 && (errno == EINTR || errno == EAGAIN)) continue;
+      if (n <= 0) {
+        eof_ = true;
+        return false;
+      }
+      buffer_.append(chunk, static_cast<size_t>(n));
+      return true;
+    }
+  }
+
+  // One frame: a list of [x, y, z].
+  bool ToFrame(const google::protobuf::Value& value, const std::string& where, std::vector<v1::Vector3>* points) {
+    points->clear();
+    if (!value.has_list_value()) {
+      std::cerr << "graspctl: " << file_ << ": " << where << " is not an array of landmarks\n";
+      return false;
+    }
+    for (const auto& p : value.list_value().values()) {
       if (!p.has_list_value() || p.list_value().values_size() != 3) {
-        std::cerr << "graspctl: " << file << ": frame " << f << ": a landmark is not [x, y, z]\n";
+        std::cerr << "graspctl: " << file_ << ": " << where << ": a landmark is not [x, y, z]\n";
         return false;
       }
       v1::Vector3 v;
       v.set_x(p.list_value().values(0).number_value());
       v.set_y(p.list_value().values(1).number_value());
       v.set_z(p.list_value().values(2).number_value());
-      points.push_back(v);
+      points->push_back(v);
     }
-    frames->push_back(std::move(points));
+    return true;
   }
-  return true;
-}
+
+  std::string file_;
+  std::function<bool()> stop_;
+  int fd_ = -1;
+  std::string buffer_;
+  bool eof_ = false, live_ = false, malformed_ = false;
+  size_t line_ = 0;
+  std::vector<std::vector<v1::Vector3>> recording_;
+};
 
 // To three decimals (µs of a latency): what the printed figures resolve.
 double Round(double v) { return std::round(v * 1e3) / 1e3; }
@@ -136,17 +256,31 @@ double Percentile(std::vector<double> v, double q) {
 struct StreamArgs {
   std::string file, template_file, hand = "bh3", handedness;
   double rate = 100.0, max_joint_step = 0.0, frame_budget_s = 0.0;
-  int repeat = 1, first = 0;  // first: only the file's first N frames (0 = all)
+  int repeat = 1, first = 0;  // first: only the first N frames (0 = all)
   std::vector<std::string> finger_map;
 };
 
-// Replays landmark frames through StreamPlanGrasp at a fixed rate: one JSON line per answer on
-// stdout ({"latency_ms": ..., "answer": PlanGraspResponse}), a summary on stderr.
+// Streams landmark frames through StreamPlanGrasp: a recording at --rate (0 = lock step), or a live
+// source's JSON lines as they come (FrameSource). One JSON line per answer on stdout
+// ({"latency_ms": ..., "answer": PlanGraspResponse}); on stderr any error, then the summary as the
+// last line, one JSON object. --timeout is the longest wait for an answer owed (a frame sent and
+// neither answered nor skipped); beyond it the stream is cancelled (exit 5).
 int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeout_s,
            const std::string& request_id, const std::string& token) {
-  std::vector<std::vector<v1::Vector3>> frames;
-  if (!ReadFrames(a.file, &frames)) return kUsage;
-  if (a.first > 0 && frames.size() > static_cast<size_t>(a.first)) frames.resize(static_cast<size_t>(a.first));
+  using Clock = std::chrono::steady_clock;
+  std::mutex mutex;
+  std::condition_variable progressed;
+  bool ended = false;  // the stream has ended (its last answer read, or an error): send no more
+  FrameSource source;
+  if (!source.Open(a.file, [&] {
+        const std::lock_guard<std::mutex> lock(mutex);
+        return ended;
+      }))
+    return kUsage;
+  if (source.live() && a.repeat > 1) {
+    std::cerr << "graspctl: --repeat replays a recording (a JSON array of frames), not JSON lines\n";
+    return kUsage;
+  }
   v1::PlanGraspRequest base;
   if (!a.template_file.empty()) {
     if (!ParseInput(a.template_file, &base)) return kUsage;
@@ -178,42 +312,64 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
     base.mutable_options()->mutable_time_budget()->set_seconds(ns / 1000000000LL);
     base.mutable_options()->mutable_time_budget()->set_nanos(static_cast<int>(ns % 1000000000LL));
   }
-  const size_t total = frames.size() * static_cast<size_t>(std::max(1, a.repeat));
+  // Frames to send at most: the recording (times --repeat), or a live source's lines; --first caps both.
+  size_t limit = source.live() ? std::numeric_limits<size_t>::max()
+                               : source.recorded() * static_cast<size_t>(std::max(1, a.repeat));
+  if (a.first > 0) limit = std::min(limit, static_cast<size_t>(a.first));
 
-  using Clock = std::chrono::steady_clock;
   grpc::ClientContext context;
-  const double duration_s = a.rate > 0.0 ? static_cast<double>(total) / a.rate : 0.0;
-  context.set_deadline(std::chrono::system_clock::now() +
-                       std::chrono::milliseconds(static_cast<long long>((duration_s + timeout_s) * 1000)));
   if (!request_id.empty()) context.AddMetadata("x-request-id", request_id);
   if (!token.empty()) context.AddMetadata("authorization", "Bearer " + token);
-  auto stream = client.StreamPlanGrasp(&context);
-  std::mutex mutex;
-  std::condition_variable progressed;
-  std::vector<Clock::time_point> sent(total);
-  size_t settled = 0;    // frames answered or counted as skipped
-  bool ended = false;    // the stream has ended (its last answer read, or an error): send no more
+  std::vector<Clock::time_point> sent;  // per frame sent
+  size_t settled = 0;                   // frames answered or counted as skipped
+  bool opened = false;                  // the call has started (the server's connection is up)
   const Clock::time_point start = Clock::now();
+  Clock::time_point last_answer = start;
+  bool timed_out = false;
+  // The watchdog: cancels the call when its start, or an answer owed, is later than --timeout.
+  const auto timeout = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(timeout_s));
+  std::thread watchdog([&] {
+    std::unique_lock<std::mutex> lock(mutex);
+    while (!ended) {
+      const bool owed = !opened || settled < sent.size();
+      if (owed && Clock::now() - (!opened ? start : std::max(last_answer, sent[settled])) > timeout) {
+        timed_out = true;
+        context.TryCancel();
+        return;
+      }
+      progressed.wait_for(lock, std::min<Clock::duration>(timeout / 4, std::chrono::milliseconds(50)));
+    }
+  });
+  auto stream = client.StreamPlanGrasp(&context);  // blocks until the connection is up (or fails)
+  {
+    const std::lock_guard<std::mutex> lock(mutex);
+    opened = true;
+  }
   std::thread writer([&] {
-    for (size_t i = 0; i < total; ++i) {
+    std::vector<v1::Vector3> frame;
+    for (size_t i = 0; i < limit; ++i) {
       if (a.rate > 0.0) {
-        std::this_thread::sleep_until(start + std::chrono::nanoseconds(static_cast<long long>(1e9 * i / a.rate)));
+        std::unique_lock<std::mutex> lock(mutex);
+        progressed.wait_until(lock, start + std::chrono::nanoseconds(static_cast<long long>(1e9 * i / a.rate)),
+                              [&] { return ended; });
+        if (ended) break;
       } else {  // lock step: the next frame once the previous one is answered
         std::unique_lock<std::mutex> lock(mutex);
         progressed.wait(lock, [&] { return settled >= i || ended; });
         if (ended) break;
       }
+      if (!source.Next(i, &frame)) break;
       v1::PlanGraspRequest request = base;
-      for (const v1::Vector3& p : frames[i % frames.size()]) *request.mutable_human()->add_landmarks() = p;
+      for (const v1::Vector3& p : frame) *request.mutable_human()->add_landmarks() = p;
       {
         const std::lock_guard<std::mutex> lock(mutex);
-        sent[i] = Clock::now();
+        sent.push_back(Clock::now());
       }
+      progressed.notify_all();
       if (!stream->Write(request)) break;
     }
     stream->WritesDone();
   });
-
   std::vector<double> latency_ms;
   std::map<std::string, int> outcomes;
   long long skipped = 0;
@@ -224,10 +380,11 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
     double ms = 0.0;
     {
       const std::lock_guard<std::mutex> lock(mutex);
-      if (answer.frame() < total) ms = std::chrono::duration<double, std::milli>(now - sent[answer.frame()]).count();
-      settled += 1 + answer.skipped_frames();
+      if (answer.frame() < sent.size()) ms = std::chrono::duration<double, std::milli>(now - sent[answer.frame()]).count();
+      settled = std::max<size_t>(settled, answer.frame() + 1);
+      last_answer = now;
     }
-    progressed.notify_one();
+    progressed.notify_all();
     latency_ms.push_back(ms);
     ++answered;
     skipped += answer.skipped_frames();
@@ -239,20 +396,23 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
     graspplan::tools::v1::StreamAnswerLine line;
     line.set_latency_ms(Round(ms));
     *line.mutable_answer() = answer;
-    std::cout << OneLine(line) << "\n";
+    std::cout << OneLine(line) << std::endl;  // flushed: a consumer reads each answer as it comes
   }
+  size_t frames_sent = 0;
   {
     const std::lock_guard<std::mutex> lock(mutex);
-    ended = true;  // a lock-step writer waiting for an answer that will not come stops waiting
+    ended = true;  // the writer (waiting for an answer, its schedule or input) and the watchdog stop
+    frames_sent = sent.size();
   }
-  progressed.notify_one();
+  progressed.notify_all();
   writer.join();
+  watchdog.join();
   const grpc::Status status = stream->Finish();
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
   std::cout.flush();
   const int optimal = outcomes.count("PLAN_STATUS_OPTIMAL") ? outcomes["PLAN_STATUS_OPTIMAL"] : 0;
   graspplan::tools::v1::StreamSummary summary;
-  summary.set_frames(static_cast<uint32_t>(total));
+  summary.set_frames(static_cast<uint32_t>(frames_sent));
   summary.set_answered(static_cast<uint32_t>(answered));
   summary.set_skipped(static_cast<uint32_t>(skipped));
   summary.set_optimal_percent(Round(answered > 0 ? 100.0 * optimal / static_cast<double>(answered) : 0.0));
@@ -263,15 +423,26 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
   latency.set_max(Round(Percentile(latency_ms, 1.0)));
   summary.set_answers_per_s(Round(elapsed > 0.0 ? static_cast<double>(answered) / elapsed : 0.0));
   for (const auto& [name, count] : outcomes) (*summary.mutable_outcomes())[name] = static_cast<uint32_t>(count);
-  std::cerr << "summary " << OneLine(summary, /*zeros=*/true) << "\n";
-  if (!status.ok()) return RpcError(status);
-  // As a plan would exit for each frame: an error answered is the call's error, then any answer
-  // not OPTIMAL; skipped frames (newer ones superseded them) count for neither.
-  if (frame_errors > 0) {
+  // As a plan would exit for each frame: no answer in time, then the call's error, then an error
+  // answered, then any answer not OPTIMAL; skipped frames (newer ones superseded them) count for
+  // neither. The messages first, the summary last.
+  int code = kOk;
+  if (timed_out) {
+    std::cerr << "graspctl: RPC failed: 4 (DEADLINE_EXCEEDED): stream: no answer within --timeout " << timeout_s
+              << " s of a frame sent\n";
+    code = grasp::exit_code::kNoAnswer;
+  } else if (!status.ok()) {
+    code = RpcError(status);
+  } else if (source.malformed()) {
+    code = kUsage;
+  } else if (frame_errors > 0) {
     std::cerr << "graspctl: stream: " << frame_errors << " of " << answered << " answers are errors\n";
-    return kRpcError;
+    code = kRpcError;
+  } else if (answered == 0 || optimal != static_cast<int>(answered)) {
+    code = kNotOptimal;
   }
-  return answered > 0 && optimal == static_cast<int>(answered) ? kOk : kNotOptimal;
+  std::cerr << OneLine(summary, /*zeros=*/true) << "\n";
+  return code;
 }
 
 struct RenderArgs {
@@ -349,7 +520,7 @@ int main(int argc, char** argv) {
       "stderr; a stream: any frame answered with an error); 4 answered, but a plan (or a stream frame) not\n"
       "PLAN_STATUS_OPTIMAL, or health not SERVING; 5 no answer (UNAVAILABLE or DEADLINE_EXCEEDED).\n"
       "render reads files only (no server) and exits 0 or 2.\n"
-      "stream prints one JSON line per answer on stdout and a summary line on stderr.");
+      "stream prints one JSON line per answer on stdout and, as its last line on stderr, a summary (one JSON object).");
   app.add_option("--server", server,
                  "graspd address: any gRPC target (HOST:PORT, ipv4:ADDR:PORT,ADDR:PORT,..., dns:///NAME:PORT)")
       ->capture_default_str();
@@ -361,7 +532,9 @@ int main(int argc, char** argv) {
                  "attempts per call while it fails UNAVAILABLE (the next address each time); 1 = no retries")
       ->check(CLI::Range(1, 5))
       ->capture_default_str();
-  app.add_option("--timeout", timeout_s, "deadline of the call, seconds")
+  app.add_option("--timeout", timeout_s,
+                 "deadline of the call, seconds (stream: the longest wait for an answer owed, from the frame's "
+                 "sending or the answer before, whichever is later)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   app.add_option("--request-id", request_id, "x-request-id to send (the server echoes it in its log)");
@@ -400,8 +573,11 @@ int main(int argc, char** argv) {
   StreamArgs stream_args;
   CLI::App* stream = app.add_subcommand(
       "stream", "StreamPlanGrasp: replay landmark frames (a JSON array [frame][21][x,y,z]) at a rate");
-  stream->add_option("FILE", stream_args.file, "the frames, or -")->required();
-  stream->add_option("--rate", stream_args.rate, "frames per second; 0 = lock step (each frame once the previous is answered)")
+  stream->add_option("FILE", stream_args.file,
+                     "the frames, or - (standard input): a JSON array [frame][21][x,y,z] (a recording, sent at "
+                     "--rate), or JSON lines of one frame [21][x,y,z] each (a live source, each sent as it is read)")
+      ->required();
+  stream->add_option("--rate", stream_args.rate, "frames per second at most (a live source: as they come, no faster); 0 = lock step (each frame once the previous is answered)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   stream->add_option("--hand", stream_args.hand, "hand_id (without --template)")->capture_default_str();
@@ -415,10 +591,10 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   stream->add_option("--frame-budget", stream_args.frame_budget_s, "time budget per frame, seconds")
       ->check(CLI::NonNegativeNumber);
-  stream->add_option("--repeat", stream_args.repeat, "replay the file this many times")
+  stream->add_option("--repeat", stream_args.repeat, "replay a recording this many times")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  stream->add_option("--first", stream_args.first, "only the file's first N frames (0 = all)")
+  stream->add_option("--first", stream_args.first, "only the first N frames (0 = all)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   RenderArgs render_args;

@@ -112,6 +112,13 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
             ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json)
   set_tests_properties(python_client PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
 
+  # graspctl stream from a live source (server/stream_stdin_test.py): JSON lines on a pipe, each
+  # answered while standard input stays open; the summary pure JSON; malformed lines, idle sources.
+  add_test(NAME graspctl_stream_stdin
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/stream_stdin_test.py
+            $<TARGET_FILE:graspd> $<TARGET_FILE:graspctl> ${GRASP_SHARED_DIR}/data/mediapipe/asl_hand_3d.full.json)
+  set_tests_properties(graspctl_stream_stdin PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
   # graspd against hostile clients (server/hostile_test.py): raw HTTP/2 frames and gRPC messages
   # written by hand (Debian's python3-h2 family), then checks that graspd lives, answers and gives its
   # memory back. Under a sanitizer its memory figures mean nothing (shadow memory, quarantine): they

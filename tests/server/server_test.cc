@@ -1275,8 +1275,10 @@ StreamRun RunStream(const GraspdProcess& server, double rate_hz, double budget_s
     }
     run.answers.push_back(answer);
   }
-  const size_t s = r.err.find("summary ");
-  if (s != std::string::npos) run.summary = r.err.substr(s);
+  std::istringstream err_lines(r.err);  // the summary: stderr's last line, one JSON object
+  for (std::string line; std::getline(err_lines, line);) run.summary = line;
+  graspplan::tools::v1::StreamSummary summary;
+  EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(run.summary, &summary).ok()) << run.summary;
   return run;
 }
 
@@ -1354,7 +1356,7 @@ std::vector<std::string> LockStepArgs() {
 TEST_F(Service, StreamRecordedMediaPipeFramesInLockStep) {
   const StreamRun run = RunStream(*server_, 0.0, 0.0, LockStepArgs());
   ASSERT_EQ(run.exit_code, run.expected_exit_code) << run.summary;
-  std::cout << "asl_hand_3d.full.json through bh3 in lock step: " << run.summary;
+  std::cout << "asl_hand_3d.full.json through bh3 in lock step: " << run.summary << "\n";
   const StreamCounts n = CheckStreamAnswers(run);
   ASSERT_EQ(run.answers.size(), static_cast<size_t>(kLockStepFrames));
   for (size_t i = 0; i < run.answers.size(); ++i) {
@@ -1388,7 +1390,7 @@ TEST_F(Service, StreamRecordedMediaPipeFramesInLockStep) {
 TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
   const StreamRun run = RunStream(*server_, 100.0 / kSlowdown, 0.008 * kSlowdown);
   ASSERT_EQ(run.exit_code, run.expected_exit_code) << run.summary;  // never a stream error
-  std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz: " << run.summary;  // quoted in the README
+  std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz: " << run.summary << "\n";  // quoted in the README
   const StreamCounts n = CheckStreamAnswers(run);
   EXPECT_EQ(n.accounted, 325u);  // every frame answered or counted as skipped
   ASSERT_FALSE(run.answers.empty());
@@ -1404,7 +1406,7 @@ TEST_F(Service, StreamRecordedMediaPipeFramesAt100Hz) {
 TEST_F(Service, StreamWithoutOptionsGetsTheFrameBudget) {
   const StreamRun run = RunStream(*server_, 100.0 / kSlowdown, 0.0);
   ASSERT_EQ(run.exit_code, run.expected_exit_code) << run.summary;
-  std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz, no options: " << run.summary;  // README
+  std::cout << "asl_hand_3d.full.json through bh3 at 100 Hz, no options: " << run.summary << "\n";  // README
   const StreamCounts n = CheckStreamAnswers(run);
   EXPECT_EQ(n.accounted, 325u);
   ASSERT_FALSE(run.answers.empty());
@@ -1419,19 +1421,36 @@ TEST_F(Service, StreamWithoutOptionsGetsTheFrameBudget) {
             << n.cut_short << "\n";
 }
 
-// A lock-step stream whose deadline passes mid-run ends with the deadline's error: graspctl's
-// writer, waiting for an answer that will not come, stops waiting (it once hung there).
-TEST_F(Service, GraspctlLockStepStreamEndsWhenItsDeadlinePasses) {
-  // No options: the hard frames run their full search (64 starts and the Ipopt fallback, ~0.1-0.5 s
-  // each), so the 325 frames take far longer than the 0.3 s deadline.
-  const CommandResult r = RunCommand({GRASPCTL_PATH, "--server", server_->address(), "--timeout", "0.3", "stream",
-                                      std::string(GRASP_SHARED_DIR) + "/data/mediapipe/asl_hand_3d.full.json",
-                                      "--rate", "0"},
-                                     "", std::chrono::seconds(120));
-  EXPECT_NE(r.exit_code, -1) << "graspctl did not end";
-  EXPECT_NE(r.exit_code, 0) << r.err;
-  EXPECT_NE(r.err.find("DEADLINE_EXCEEDED"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("summary "), std::string::npos) << r.err;
+// graspctl stream --timeout is the longest wait for the call to start and for each answer owed.
+// Against a port that never speaks HTTP/2 (a socket that listens and never accepts) the call never
+// starts: it is cancelled after --timeout (not gRPC's 20 s connection timeout), exit 5 (no answer),
+// the summary still the last line of stderr. (An answer owed and late: graspctl_stream_stdin.)
+TEST(Graspd, GraspctlStreamEndsWhenAnAnswerIsOverdue) {
+  const int silent = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in at{};
+  at.sin_family = AF_INET;
+  at.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(bind(silent, reinterpret_cast<const sockaddr*>(&at), sizeof at), 0);
+  ASSERT_EQ(listen(silent, 8), 0);
+  socklen_t length = sizeof at;
+  ASSERT_EQ(getsockname(silent, reinterpret_cast<sockaddr*>(&at), &length), 0);
+  for (const char* rate : {"0", "100"}) {
+    const CommandResult r = RunCommand({GRASPCTL_PATH, "--server", "127.0.0.1:" + std::to_string(ntohs(at.sin_port)),
+                                        "--timeout", "0.3", "stream",
+                                        std::string(GRASP_SHARED_DIR) + "/data/mediapipe/asl_hand_3d.full.json",
+                                        "--rate", rate},
+                                       "", std::chrono::seconds(120));
+    EXPECT_EQ(r.exit_code, 5) << rate << ": " << r.err;
+    EXPECT_NE(r.err.find("DEADLINE_EXCEEDED): stream: no answer within --timeout 0.3 s"), std::string::npos) << r.err;
+    std::string last;
+    std::istringstream lines(r.err);
+    for (std::string line; std::getline(lines, line);) last = line;
+    graspplan::tools::v1::StreamSummary summary;
+    EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(last, &summary).ok()) << last;
+    EXPECT_EQ(summary.frames(), 0u) << last;  // the call never started: no frame was sent
+    EXPECT_EQ(summary.answered(), 0u) << last;
+  }
+  close(silent);
 }
 
 // A joint-step bound, in lock step (the answers decided by the code alone, as above): every answer
@@ -1442,7 +1461,7 @@ TEST_F(Service, StreamWithAJointStepBoundIsContinuous) {
   args.insert(args.end(), {"--max-joint-step", std::to_string(kStep)});
   const StreamRun run = RunStream(*server_, 0.0, 0.0, args);
   ASSERT_EQ(run.exit_code, run.expected_exit_code) << run.summary;
-  std::cout << "with --max-joint-step " << kStep << ": " << run.summary;
+  std::cout << "with --max-joint-step " << kStep << ": " << run.summary << "\n";
   ASSERT_EQ(run.answers.size(), static_cast<size_t>(kLockStepFrames));
   int pairs = 0, optimal_pairs = 0;
   const auto on_contacts = [](const v1::PlanGraspResponse& r) {

@@ -10,9 +10,14 @@ usage: graspplan_example.py [--server HOST:PORT] [--stubs DIR] [--landmarks FRAM
   --stubs      the generated stubs (default: build/proto/python beside this repository's top)
   --landmarks  a JSON array [frame][21][x, y, z] of MediaPipe world landmarks (m) to stream through
                the built-in hand; without it the stream is skipped
-  --frames     how many of the file's frames to stream (default 50)
+  --frames     how many of the file's frames to stream (default 0: all)
 
 Prints one line per step; exits 0 when the plan is OPTIMAL and every streamed frame was answered.
+What to expect from the recorded file (../shared/data/mediapipe/asl_hand_3d.full.json, 325 frames
+of ASL hand shapes, 10 ms per frame): about 223 frames OPTIMAL and 102 INCOMPLETE. The INCOMPLETE
+ones are shapes with the fingertips curled onto the palm, beyond the BH-3's joint ranges: the budget
+ends before any posture within the limits is found (without a budget they answer LIMITS_VIOLATED);
+the file's first 50 frames are mostly such shapes (9 OPTIMAL).
 """
 import argparse
 import json
@@ -24,7 +29,7 @@ parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--server", default="localhost:50051")
 parser.add_argument("--stubs", default=os.path.join(here, "..", "..", "..", "build", "proto", "python"))
 parser.add_argument("--landmarks")
-parser.add_argument("--frames", type=int, default=50)
+parser.add_argument("--frames", type=int, default=0)
 args = parser.parse_args()
 sys.path.insert(0, args.stubs)
 
@@ -74,7 +79,9 @@ ok = ok and abs(evaluated.dexterity - answer.dexterity) < 1e-12 and evaluated.wi
 # 3. StreamPlanGrasp: landmark frames in, one answer per planned frame out (lock step here: the next
 # frame is sent once the previous one is answered, so none is skipped).
 if args.landmarks:
-    frames = json.load(open(args.landmarks))[:args.frames]
+    frames = json.load(open(args.landmarks))
+    if args.frames > 0:
+        frames = frames[:args.frames]
 
     def requests():
         for landmarks in frames:
@@ -98,6 +105,8 @@ if args.landmarks:
         answered.set()
     print("stream: %d frames sent, %d answered: %s" % (len(frames), received, ", ".join(
         "%s %d" % kv for kv in sorted(counts.items()))))
+    if set(counts) - {"PLAN_STATUS_OPTIMAL"}:
+        print("  (not OPTIMAL: hand shapes the BH-3 cannot take within its joint limits, or not within 10 ms)")
     ok = ok and received == len(frames)
 
 sys.exit(0 if ok else 1)
