@@ -6,8 +6,11 @@ add_library(grasp_proto STATIC
   status_code_name.cc)
 add_library(grasp::proto ALIAS grasp_proto)
 target_link_libraries(grasp_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+# Installed, every header is under include/graspplan (see the install rules below): the contract's
+# as graspplan/v1/..., the health protocol's and status_code_name.h inside it.
 target_include_directories(grasp_proto PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}>
-                           $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+                           $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/graspplan>)
 set_target_properties(grasp_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 protobuf_generate(TARGET grasp_proto LANGUAGE cpp
   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
@@ -62,8 +65,13 @@ endif()
 # themselves (share/graspplan/proto) for clients in other languages.
 set_target_properties(grasp_proto PROPERTIES EXPORT_NAME proto)
 install(TARGETS grasp_proto EXPORT graspplanTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
-install(FILES status_code_name.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/graspplan ${CMAKE_CURRENT_BINARY_DIR}/grpc
-        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.pb.h")
+# Headers under include/graspplan only (nothing at the top of include/, nothing in gRPC's own
+# include/grpc): include/graspplan/v1/*.pb.h, include/graspplan/status_code_name.h,
+# include/graspplan/grpc/health/v1/*.pb.h.
+install(FILES status_code_name.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/graspplan)
+install(DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/graspplan DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
+        FILES_MATCHING PATTERN "*.pb.h")
+install(DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/grpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/graspplan
+        FILES_MATCHING PATTERN "*.pb.h")
 install(DIRECTORY graspplan grpc DESTINATION ${CMAKE_INSTALL_DATADIR}/graspplan/proto
         FILES_MATCHING PATTERN "*.proto")

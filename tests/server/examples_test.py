@@ -76,11 +76,16 @@ elif mode == "cpp":
     check(r.returncode == 0, "cmake --install")
     for path in ["bin/graspd", "bin/graspctl", "bin/graspbench", "include/grasp/planner.h",
                  "include/graspplan/grasp_client.h", "include/graspplan/v1/grasp_planner.grpc.pb.h",
-                 "include/status_code_name.h", "lib/libgrasp_core.a", "lib/libgrasp_client.a",
+                 "include/graspplan/status_code_name.h", "include/graspplan/grpc/health/v1/health.grpc.pb.h",
+                 "lib/libgrasp_core.a", "lib/libgrasp_client.a",
                  "lib/libgrasp_proto.a", "share/graspplan/proto/graspplan/v1/grasp_planner.proto",
                  "lib/cmake/graspplan/graspplanConfig.cmake", "lib/cmake/graspplan/graspplanConfigVersion.cmake",
                  "lib/cmake/graspplan/graspplanTargets.cmake"]:
         check(os.path.exists(os.path.join(prefix, path)), "installed " + path)
+    # Every installed header under include/graspplan or include/grasp: none at the top of include/
+    # (where /usr/local/include's other packages are) and none inside gRPC's own include/grpc.
+    top = sorted(os.listdir(os.path.join(prefix, "include")))
+    check(top == ["grasp", "graspplan"], "include/ holds only grasp/ and graspplan/ (%s)" % top)
     example_build = os.path.join(work, "example")
     r = run(["cmake", "-S", os.path.join(source_dir, "client/examples/cpp"), "-B", example_build,
              "-DCMAKE_BUILD_TYPE=Release", "-DCMAKE_PREFIX_PATH=" + prefix], timeout=300)
