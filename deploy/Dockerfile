@@ -81,4 +81,5 @@ HEALTHCHECK --interval=10s --timeout=5s --start-period=5s --retries=3 \
 # graspd handles SIGTERM/SIGINT itself (drains, exits 0) and starts no children: it can be PID 1.
 STOPSIGNAL SIGTERM
 ENTRYPOINT ["/usr/local/bin/graspd"]
-CMD ["--listen", "0.0.0.0:50051"]
+# Serves what it EXPOSEs: gRPC and the metrics endpoint.
+CMD ["--listen", "0.0.0.0:50051", "--metrics-listen", "0.0.0.0:9464"]

@@ -107,7 +107,7 @@ def want(what, got, expected):
         problems.append(f"{what}: {got!r}, expected {expected!r}")
 want("User", c.get("User"), "10001:10001")
 want("Entrypoint", c.get("Entrypoint"), ["/usr/local/bin/graspd"])
-want("Cmd", c.get("Cmd"), ["--listen", "0.0.0.0:50051"])
+want("Cmd", c.get("Cmd"), ["--listen", "0.0.0.0:50051", "--metrics-listen", "0.0.0.0:9464"])
 want("ExposedPorts", sorted(c.get("ExposedPorts") or {}), ["50051/tcp", "9464/tcp"])
 hc = (image.get("Healthcheck") or c.get("Healthcheck") or {}).get("Test") or []  # podman: top level
 want("Healthcheck", hc[1:], ["/usr/local/bin/graspctl", "--server", "127.0.0.1:50051", "--timeout", "2", "health"])

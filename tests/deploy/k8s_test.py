@@ -305,9 +305,38 @@ def check_manifests(objs, tls):
     g = sp.get("grpc", {})
     check(g.get("port") == 50051 and g.get("targetPort") in ("grpc", 50051) and g.get("appProtocol") == "grpc",
           tag + "Service graspd port grpc 50051 -> grpc, appProtocol grpc: %s" % g)
-    mp = sp.get("metrics", {})
-    check(mp.get("port") == 9464 and mp.get("targetPort") in ("metrics", 9464), tag + "Service graspd port metrics 9464: %s" % mp)
+    check(set(sp) == {"grpc"}, tag + "Service graspd carries gRPC only (no metrics port for clients): %s" % sorted(sp))
     hp = {p["name"]: p for p in headless["spec"].get("ports", [])}
+    check(set(hp) == {"grpc"}, tag + "Service graspd-headless carries gRPC only: %s" % sorted(hp))
+    # The metrics port: its own Service, reached only by the scraper (NetworkPolicy).
+    msvc = one(objs, "Service", "graspd-metrics")
+    if check(msvc is not None, tag + "Service graspd-metrics"):
+        mp = {p["name"]: p for p in msvc["spec"].get("ports", [])}
+        check(set(mp) == {"metrics"} and mp["metrics"].get("port") == 9464 and
+              mp["metrics"].get("targetPort") in ("metrics", 9464), tag + "graspd-metrics: port metrics 9464 only: %s" % mp)
+        check(msvc["spec"].get("selector") == sel, tag + "graspd-metrics selects the Deployment's pods")
+        check(msvc["metadata"].get("labels", {}).get("app.kubernetes.io/component") == "metrics",
+              tag + "graspd-metrics labelled component=metrics (what a ServiceMonitor selects)")
+    netpol = one(objs, "NetworkPolicy", "graspd")
+    if check(netpol is not None, tag + "NetworkPolicy graspd"):
+        ns = netpol["spec"]
+        check(matches(ns.get("podSelector", {}).get("matchLabels", {}), pod_labels) and
+              ns.get("podSelector", {}).get("matchLabels"), tag + "NetworkPolicy selects graspd's pods")
+        check("Ingress" in ns.get("policyTypes", []), tag + "NetworkPolicy restricts ingress")
+        open_ports, scraper_ports = set(), set()
+        for rule in ns.get("ingress", []):
+            ports = {p.get("port") for p in rule.get("ports", [])} or {"every port"}
+            sources = rule.get("from")
+            if not sources:
+                open_ports |= ports
+            elif all(f.get("podSelector", {}).get("matchLabels", {}).get("app.kubernetes.io/name") == "prometheus"
+                     for f in sources):
+                scraper_ports |= ports
+            else:
+                open_ports |= ports  # some other source: counted as open
+        check(open_ports == {"grpc"}, tag + "NetworkPolicy: anyone may reach grpc and nothing else: %s" % open_ports)
+        check(scraper_ports == {"metrics"}, tag + "NetworkPolicy: the scraper (app.kubernetes.io/name=prometheus) "
+                                                  "reaches metrics: %s" % scraper_ports)
     check(headless["spec"].get("clusterIP") == "None", tag + "graspd-headless has clusterIP None")
     check(headless["spec"].get("publishNotReadyAddresses", False) is False, tag + "graspd-headless publishes ready pods only")
     check(hp.get("grpc", {}).get("port") == 50051 and hp["grpc"].get("targetPort") in ("grpc", 50051),
@@ -567,6 +596,35 @@ def main():
         tls_tmp = os.path.join(tmp, "tls")
         os.makedirs(tls_tmp)
         serve_check(objs, graspd, graspctl, True, tls_tmp, k8s)
+
+        # The registry overlay: the base with the image from a registry (what a cluster can pull).
+        base_image = one(render(k8s), "Deployment", "graspd")["spec"]["template"]["spec"]["containers"][0]["image"]
+        check(base_image == "localhost/graspplan/graspd:latest", "base image %s" % base_image)
+        reg = render(os.path.join(copy, "overlays", "registry"))
+        reg_dep = one(reg, "Deployment", "graspd")
+        if check(reg_dep is not None, "[registry] Deployment graspd"):
+            image = reg_dep["spec"]["template"]["spec"]["containers"][0]["image"]
+            check(image == "registry.example.com/graspplan/graspd:0.1.0", "[registry] image from the registry: %s" % image)
+        check_manifests(reg, False)
+
+        # The Prometheus Operator component on the base: a ServiceMonitor for graspd-metrics alone.
+        prom = os.path.join(copy, "overlays", "prometheus-operator-test")
+        os.makedirs(prom)
+        with open(os.path.join(prom, "kustomization.yaml"), "w") as f:
+            f.write("apiVersion: kustomize.config.k8s.io/v1beta1\nkind: Kustomization\nresources:\n  - ../../base\n"
+                    "components:\n  - ../../components/prometheus-operator\n")
+        pobjs = render(prom)
+        monitor = one(pobjs, "ServiceMonitor", "graspd")
+        if check(monitor is not None, "[prometheus-operator] ServiceMonitor graspd"):
+            check(monitor["apiVersion"] == "monitoring.coreos.com/v1", "[prometheus-operator] monitoring.coreos.com/v1")
+            wanted = monitor["spec"]["selector"].get("matchLabels", {})
+            selected = [o["metadata"]["name"] for o in by_kind(pobjs, "Service")
+                        if wanted and matches(wanted, o["metadata"].get("labels", {}))]
+            check(selected == ["graspd-metrics"], "[prometheus-operator] selects Service graspd-metrics alone: %s" % selected)
+            endpoints = monitor["spec"].get("endpoints", [])
+            check(len(endpoints) == 1 and endpoints[0].get("port") == "metrics" and
+                  endpoints[0].get("path", "/metrics") == "/metrics",
+                  "[prometheus-operator] scrapes port metrics at /metrics: %s" % endpoints)
 
     if failures:
         print("%d check(s) failed" % len(failures))

@@ -1,4 +1,6 @@
-# Two Services over the same pods.
+# Three Services over the same pods: graspd and graspd-headless for gRPC clients, graspd-metrics
+# (the metrics port only) for the scraper; the NetworkPolicy (networkpolicy.yaml) lets only the
+# scraper reach that port.
 #
 # `graspd` (ClusterIP): the simple address, graspd:50051. kube-proxy balances connections, not
 # calls, and a gRPC client keeps one HTTP/2 connection, so each client sticks to one pod until it
@@ -23,11 +25,6 @@ spec:
       targetPort: grpc
       protocol: TCP
       appProtocol: grpc
-    - name: metrics
-      port: 9464
-      targetPort: metrics
-      protocol: TCP
-      appProtocol: http
 ---
 # `graspd-headless`: DNS answers every ready pod's IP, for client-side balancing per call:
 # target `dns:///graspd-headless:50051` with the round_robin policy (C++:
@@ -53,3 +50,25 @@ spec:
       targetPort: grpc
       protocol: TCP
       appProtocol: grpc
+---
+# `graspd-metrics`: the metrics port (plain HTTP, /metrics) for Prometheus alone — what the
+# Prometheus Operator's ServiceMonitor (components/prometheus-operator) selects; the NetworkPolicy
+# admits only the scraper's pods to it. Headless: the scraper lists every pod's endpoint.
+apiVersion: v1
+kind: Service
+metadata:
+  name: graspd-metrics
+  labels:
+    app.kubernetes.io/name: graspd
+    app.kubernetes.io/component: metrics
+spec:
+  clusterIP: None
+  selector:
+    app.kubernetes.io/name: graspd
+    app.kubernetes.io/component: server
+  ports:
+    - name: metrics
+      port: 9464
+      targetPort: metrics
+      protocol: TCP
+      appProtocol: http
