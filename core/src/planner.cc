@@ -293,6 +293,20 @@ double RegionExcess(const PalmRegion& region, const Eigen::Vector3d& p) {
   return std::max(0.0, std::max((region.lower - p).maxCoeff(), (p - region.upper).maxCoeff()));
 }
 
+// True when the palm at X_WL lies on the boundary of PlanOptions::palm_region (within
+// kBoundaryBand of a face) or has its approach axis on the cone's edge: a constraint of the
+// region or the cone is active there.
+constexpr double kBoundaryBand = 1e-5;
+bool OnTheBoundary(const HandModel& model, const PlanOptions& options, const Eigen::Isometry3d& X_WL) {
+  if (options.palm_region) {
+    const Eigen::Vector3d p = X_WL.translation();
+    const double inner = std::min((p - options.palm_region->lower).minCoeff(), (options.palm_region->upper - p).minCoeff());
+    if (inner <= kBoundaryBand) return true;
+  }
+  return options.approach &&
+         ApproachAngle(model, *options.approach, X_WL.linear()) >= options.approach->max_angle - kBoundaryBand;
+}
+
 // The palm pose's region and approach excesses (PlanOptions::palm_region, approach).
 void CheckPalm(const HandModel& model, const PlanOptions& options, Candidate& c) {
   c.region_excess = options.palm_region ? RegionExcess(*options.palm_region, c.p_WL) : 0.0;
@@ -814,6 +828,24 @@ PlanContext MakeContext(const HandModel& model, const PlanRequest& request, Cloc
   p.free = !p.human || (options.orientation == Orientation::kFree && options.max_orientation_change > 0.0);
   p.bound = !p.human ? kMaxOrientationChange : p.free ? options.max_orientation_change : 0.0;
   if (!request.object.empty()) p.object = {&request.object, options.object_clearance};
+  // The palm's approach axis turns at most p.bound from the human palm's: a cone beyond that is a
+  // contradiction in the request (with the orientation fixed, every finger could reach and the
+  // answer would still be UNREACHABLE), refused before any search.
+  if (options.approach && p.human) {
+    const double angle = ApproachAngle(model, *options.approach, p.mapping.X_WL.linear());
+    std::ostringstream allowed;
+    if (p.free) {
+      allowed << " plus options.max_orientation_change " << p.bound;
+    } else {
+      allowed << " with the orientation fixed";
+    }
+    GRASP_CHECK_ARG(angle <= options.approach->max_angle + p.bound + kRegionTolerance,
+                    "options.approach: the palm's approach axis at the human palm's orientation is "
+                        << angle << " rad from options.approach.direction, beyond max_angle " << options.approach->max_angle
+                        << allowed.str()
+                        << ": no orientation allowed meets the cone (use ORIENTATION_MODE_FREE with a larger "
+                           "max_orientation_change, or widen the cone)");
+  }
   return p;
 }
 
@@ -1003,7 +1035,10 @@ void AssembleAnswer(const PlanContext& p, const Candidate& best, Termination sto
   } else if (!clear) {
     result.status = PlanStatus::kColliding;
   } else if (!within_limits) {
-    result.status = PlanStatus::kLimitsViolated;
+    // On every contact only outside the limits. Where the palm region or the approach cone holds
+    // the palm on its boundary, the region is what keeps the fingers from their contacts within
+    // limits: not reachable from inside (as PlanOptions promises), UNREACHABLE; else the limits.
+    result.status = OnTheBoundary(model, p.options, result.X_WL) ? PlanStatus::kUnreachable : PlanStatus::kLimitsViolated;
   } else {
     result.status = best.converged ? PlanStatus::kOptimal : PlanStatus::kFeasible;  // not cut short: converged
   }
@@ -1014,8 +1049,12 @@ PreGrasp PreGraspOf(const PlanContext& p, const Eigen::Isometry3d& X_WL, const E
   std::vector<PreGraspContact> contacts;
   for (size_t k = 0; k < p.targets.size(); ++k)
     contacts.push_back({p.targets[k].finger, p.targets[k].p_WC, p.request.contacts[k].n_W});
+  // With an approach cone the hand withdraws against the axis the cone constrains (the way it
+  // approached), not from the contacts' centroid.
+  std::optional<Eigen::Vector3d> approach_axis_W;
+  if (p.options.approach) approach_axis_W = X_WL.linear() * ApproachAxisL(p.model, *p.options.approach);
   return ComputePreGrasp(p.model, X_WL, q, contacts, p.options.pre_grasp_distance, p.object.object,
-                         p.object.clearance);
+                         p.object.clearance, approach_axis_W);
 }
 
 // Two palm poses at least the separation apart, in position or in orientation.
@@ -1240,6 +1279,13 @@ void ApplyCertificate(const PlanContext& p, PlanResult& result) {
   result.stats.certified = result.status == PlanStatus::kOptimal && bound - result.dexterity <= p.options.optimality_tolerance;
 }
 
+// A point as "(x, y, z)".
+std::string Point(const Eigen::Vector3d& v) {
+  std::ostringstream out;
+  out << "(" << v.x() << ", " << v.y() << ", " << v.z() << ")";
+  return out.str();
+}
+
 std::string Message(const PlanContext& p, const PlanResult& result) {
   const HandModel& model = p.model;
   std::ostringstream msg;
@@ -1248,19 +1294,22 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
       << "'), start DXT " << result.initial_dexterity;
   if (!AllReached(result)) {
     msg << "; not reached:";
+    const char* separator = " ";
     for (const FingerOutcome& f : result.fingers) {
       if (f.reached) continue;
-      msg << " " << f.name << " by " << f.residual << " m (closest fingertip point " << f.p_WT.transpose()
-          << ");";
+      msg << separator << f.name << " by " << f.residual << " m (closest fingertip point " << Point(f.p_WT) << ")";
+      separator = ", ";
     }
   }
   if (!WithinLimits(model, result.theta)) {
     msg << "; outside limits:";
+    const char* separator = " ";
     for (int i = 0; i < model.num_joints(); ++i) {
       const Joint& j = model.joints()[i];
       const double excess = std::max(result.theta[i] - j.upper, j.lower - result.theta[i]);
-      if (excess > 0.0)
-        msg << " " << j.name << " by " << excess << (j.type == JointType::kRevolute ? " rad;" : " m;");
+      if (excess <= 0.0) continue;
+      msg << separator << j.name << " by " << excess << (j.type == JointType::kRevolute ? " rad" : " m");
+      separator = ", ";
     }
   }
   if (!result.clearances.empty()) {
@@ -1272,15 +1321,17 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
       const LinkCapsule link = LinkCapsules(model)[c.capsule];
       msg << "; " << (c.clearance < 0.0 ? "into" : "nearer") << " the object: " << model.fingers()[deepest].name
           << "'s link from joint '" << model.joints()[model.fingers()[deepest].chain[link.from]].name << "' by "
-          << (p.object.clearance - c.clearance) << " m at (" << c.p_W.transpose() << "), object.shapes["
+          << (p.object.clearance - c.clearance) << " m at " << Point(c.p_W) << ", object.shapes["
           << c.shape << "]";
     } else {
       msg << "; least clearance " << c.clearance << " m (" << model.fingers()[deepest].name << ")";
     }
     for (size_t k = 0; k < p.targets.size(); ++k) {
-      const double off = std::abs(SignedDistance(*p.object.object, p.targets[k].p_WC));
-      if (off > kSurfaceTolerance)
-        msg << "; warning: contacts[" << k << "] is " << off << " m from the object's surface";
+      const double signed_distance = SignedDistance(*p.object.object, p.targets[k].p_WC);
+      if (signed_distance > kSurfaceTolerance)
+        msg << "; warning: contacts[" << k << "] is " << signed_distance << " m outside the object (from its surface)";
+      else if (signed_distance < -kSurfaceTolerance)
+        msg << "; warning: contacts[" << k << "] is inside the object, " << -signed_distance << " m below its surface";
     }
   }
   if (!p.human) {
@@ -1292,15 +1343,15 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
   const PlanOptions& o = p.options;
   if (o.palm_region) {
     const double excess = RegionExcess(*o.palm_region, result.X_WL.translation());
-    const Eigen::IOFormat row(Eigen::StreamPrecision, Eigen::DontAlignCols, ", ", ", ", "", "", "(", ")");
     if (excess > kRegionTolerance) {
       msg << "; palm origin " << excess << " m outside options.palm_region";
     } else if (result.status == PlanStatus::kUnreachable) {
-      msg << "; not reachable with the palm origin inside options.palm_region";
+      msg << (AllReached(result) ? "; not reachable within the joint limits with the palm origin inside options.palm_region"
+                                 : "; not reachable with the palm origin inside options.palm_region");
     } else {
       msg << "; palm origin inside options.palm_region";
     }
-    msg << " " << o.palm_region->lower.format(row) << " to " << o.palm_region->upper.format(row);
+    msg << " " << Point(o.palm_region->lower) << " to " << Point(o.palm_region->upper);
   }
   if (o.approach) {
     const double angle = ApproachAngle(model, *o.approach, result.X_WL.linear());
@@ -1309,7 +1360,8 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
     if (angle - o.approach->max_angle > kRegionTolerance) {
       msg << ": outside the cone" << (p.free ? "" : " (the orientation is fixed at the human palm's)");
     } else if (result.status == PlanStatus::kUnreachable) {
-      msg << ": not reachable with the approach axis inside the cone";
+      msg << (AllReached(result) ? ": not reachable within the joint limits with the approach axis inside the cone"
+                                 : ": not reachable with the approach axis inside the cone");
     }
   }
   if (const auto& bound = result.stats.dexterity_bound) {

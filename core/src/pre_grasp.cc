@@ -125,7 +125,7 @@ bool OpenAlongTheFinger(const HandModel& model, const Eigen::Isometry3d& X_WL, i
 
 PreGrasp ComputePreGrasp(const HandModel& model, const Eigen::Isometry3d& X_WL, const Eigen::VectorXd& q,
                          const std::vector<PreGraspContact>& contacts, double distance, const GraspObject* object,
-                         double clearance) {
+                         double clearance, const std::optional<Eigen::Vector3d>& approach_axis_W) {
   PreGrasp out;
   out.q = q;
   out.theta = model.JointPositions(q);
@@ -186,7 +186,7 @@ PreGrasp ComputePreGrasp(const HandModel& model, const Eigen::Isometry3d& X_WL, 
   out.reached = all_placed;
   for (const PreGraspContact& c : contacts) out.p_WT.push_back(X_WL * FingertipPosition(model, c.finger, out.theta));
 
-  Eigen::Vector3d a0 = X_WL.translation() - centroid;
+  Eigen::Vector3d a0 = approach_axis_W ? Eigen::Vector3d(-*approach_axis_W) : Eigen::Vector3d(X_WL.translation() - centroid);
   a0 = a0.norm() > 1e-9 ? a0.normalized() : Eigen::Vector3d(X_WL.linear().col(2));
   out.approach_direction = a0;
   for (const Eigen::Vector3d& a : Cone(a0)) {

@@ -295,5 +295,23 @@ TEST(ObjectPlanning, GeneratedHandsKeepTheirLinksOutOnRandomCases) {
   }
 }
 
+// Contacts off the object's surface are named in the message, and which side: a sphere that
+// swallows them (radius 0.2 m about their centre, 0.04 m from each) says they are inside, 0.16 m
+// below its surface, not merely "0.16 m from the surface"; one beside them says outside.
+TEST(ObjectPlanning, ContactsOffTheSurfaceAreSaidInsideOrOutside) {
+  const HandModelPtr hand = MakeBh3Hand();
+  PlanRequest inside = testing::PaperScenario();
+  inside.object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.0, 0.0, 0.040), 0.2));
+  const PlanResult swallowed = PlanGrasp(*hand, inside);
+  for (int k = 0; k < 3; ++k)
+    EXPECT_NE(swallowed.message.find("contacts[" + std::to_string(k) + "] is inside the object, 0.16 m below its surface"),
+              std::string::npos)
+        << swallowed.message;
+  PlanRequest beside = testing::PaperScenario();
+  beside.object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.0, 0.0, 0.040), 0.03));
+  const PlanResult apart = PlanGrasp(*hand, beside);
+  EXPECT_NE(apart.message.find("contacts[0] is 0.01 m outside the object"), std::string::npos) << apart.message;
+}
+
 }  // namespace
 }  // namespace grasp

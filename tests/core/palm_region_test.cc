@@ -239,13 +239,93 @@ TEST(ApproachCone, WithTheOrientationFixedTheHumanPalmsAxisDecides) {
   const PlanResult inside = PlanGrasp(*hand, request);
   EXPECT_EQ(inside.status, PlanStatus::kOptimal) << inside.message;
   EXPECT_NEAR(inside.dexterity, without.dexterity, 1e-9);
+  // A cone the fixed orientation misses: a contradiction in the request, refused before any search
+  // (it once answered UNREACHABLE though every finger reached).
   cone.direction = Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitX()) * cone.direction;
   cone.max_angle = 0.2;
   request.options.approach = cone;
-  const PlanResult outside = PlanGrasp(*hand, request);
-  EXPECT_EQ(outside.status, PlanStatus::kUnreachable) << outside.message;
-  EXPECT_NE(outside.message.find("options.approach"), std::string::npos) << outside.message;
-  EXPECT_NE(outside.message.find("orientation is fixed"), std::string::npos) << outside.message;
+  try {
+    (void)PlanGrasp(*hand, request);
+    ADD_FAILURE() << "a cone the fixed orientation misses was accepted";
+  } catch (const std::invalid_argument& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("options.approach: the palm's approach axis at the human palm's orientation is 0.3 rad"),
+              std::string::npos) << what;
+    EXPECT_NE(what.find("with the orientation fixed"), std::string::npos) << what;
+  }
+  // Free within 0.05 rad: still beyond the cone's reach (0.3 > 0.2 + 0.05), refused; within 0.2 rad
+  // it can be met, and is.
+  request.options.orientation = Orientation::kFree;
+  request.options.max_orientation_change = 0.05;
+  EXPECT_THROW((void)PlanGrasp(*hand, request), std::invalid_argument);
+  request.options.max_orientation_change = 0.2;
+  const PlanResult turned = PlanGrasp(*hand, request);
+  EXPECT_EQ(turned.status, PlanStatus::kOptimal) << turned.message;
+  EXPECT_LE(ApproachAngleOf(*hand, cone, turned.X_WL), cone.max_angle + kRegionTolerance) << turned.message;
+}
+
+// The pre-grasp withdraws against the axis the cone holds (the way the hand came in), not from the
+// contacts' centroid (which with the palm turned by the cone was ~90° off): with no object every
+// direction is clear, so exactly −axis.
+TEST(ApproachCone, ThePreGraspWithdrawsAgainstTheConesAxis) {
+  const HandModelPtr hand = MakeBh3Hand();
+  PlanRequest request = testing::PaperScenario();
+  request.options.orientation = Orientation::kFree;
+  request.options.max_orientation_change = 3.0;
+  ApproachCone cone;
+  cone.direction = Eigen::Vector3d::UnitX();
+  cone.max_angle = 0.3;
+  request.options.approach = cone;
+  request.options.pre_grasp_distance = 0.03;
+  const PlanResult r = PlanGrasp(*hand, request);
+  ASSERT_EQ(r.status, PlanStatus::kOptimal) << r.message;
+  ASSERT_TRUE(r.pre_grasp.has_value());
+  const Eigen::Vector3d axis_W = r.X_WL.linear() * hand->X_LF().linear() * cone.palm_axis;
+  EXPECT_LT((r.pre_grasp->approach_direction + axis_W).norm(), 1e-9);
+  EXPECT_LE(std::acos(std::clamp(-r.pre_grasp->approach_direction.dot(cone.direction), -1.0, 1.0)),
+            cone.max_angle + kRegionTolerance);
+  EXPECT_TRUE(r.pre_grasp->approach_clear);
+}
+
+// Where only postures outside the limits reach the contacts: a palm region or cone that holds the
+// palm on its boundary is what keeps them from within limits (UNREACHABLE, as PlanOptions
+// promises: not reachable from inside); one that does not bind leaves LIMITS_VIOLATED.
+TEST(PalmRegion, ReachedOnlyOutsideTheLimitsFromInsideIsUnreachable) {
+  // The Cartesian hand with contacts 20 cm apart: reached only with |d_x| = 0.07 > 0.05, the best
+  // at p_x = 0 (DXT −0.4).
+  const HandModelPtr hand = testing::CartesianHand(0.03);
+  PlanRequest request;
+  request.contacts = {{"left", Eigen::Vector3d(-0.10, 0, 0.1), {}}, {"right", Eigen::Vector3d(0.10, 0, 0.1), {}}};
+  request.human->X_WH.translation() = Eigen::Vector3d(0.02, -0.03, 0.14);
+  request.options.scale = 1.0;
+  request.options.palm_region = PalmRegion{Eigen::Vector3d::Constant(-1.0), Eigen::Vector3d::Constant(1.0)};
+  const PlanResult loose = PlanGrasp(*hand, request);
+  EXPECT_EQ(loose.status, PlanStatus::kLimitsViolated) << loose.message;
+  EXPECT_NEAR(loose.dexterity, -0.4, 1e-6);
+  request.options.palm_region = PalmRegion{Eigen::Vector3d(0.02, -0.01, 0.09), Eigen::Vector3d(0.04, 0.01, 0.11)};
+  const PlanResult binding = PlanGrasp(*hand, request);
+  EXPECT_EQ(binding.status, PlanStatus::kUnreachable) << binding.message;
+  for (const FingerOutcome& f : binding.fingers) EXPECT_TRUE(f.reached) << binding.message;
+  EXPECT_NEAR(binding.X_WL.translation().x(), 0.02, 1e-5) << binding.message;  // on the box's face
+  EXPECT_NE(binding.message.find("not reachable within the joint limits with the palm origin inside "
+                                 "options.palm_region (0.02, -0.01, 0.09) to (0.04, 0.01, 0.11)"),
+            std::string::npos)
+      << binding.message;
+}
+
+// Messages read as sentences: parts joined by "; ", items by ", ", points as "(x, y, z)"; no ";;",
+// no Eigen padding.
+TEST(PalmRegion, MessagesHaveNoDoubledSeparatorsOrPaddedVectors) {
+  const HandModelPtr hand = MakeBh3Hand();
+  PlanRequest request = testing::PaperScenario();
+  request.options.palm_region = PalmRegion{Eigen::Vector3d::Constant(0.1), Eigen::Vector3d::Constant(0.2)};
+  const PlanResult r = PlanGrasp(*hand, request);
+  EXPECT_EQ(r.status, PlanStatus::kUnreachable) << r.message;
+  EXPECT_EQ(r.message.find(";;"), std::string::npos) << r.message;
+  EXPECT_EQ(r.message.find("  "), std::string::npos) << r.message;
+  EXPECT_EQ(r.message.find(";,"), std::string::npos) << r.message;
+  EXPECT_NE(r.message.find("(closest fingertip point ("), std::string::npos) << r.message;
+  EXPECT_NE(r.message.find("outside limits: "), std::string::npos) << r.message;
 }
 
 TEST(PalmRegion, BadRegionsAndConesAreRejectedNamingTheField) {
@@ -297,9 +377,16 @@ TEST(PalmRegion, BadRegionsAndConesAreRejectedNamingTheField) {
               o.approach->palm_axis = Eigen::Vector3d(nan, 0, 1);
             }).find("options.approach.palm_axis"),
             std::string::npos);
+  // A cone the fixed orientation misses (the paper palm's axis is 1.5708 rad from +z): refused.
+  EXPECT_NE(error([&](PlanOptions& o) {
+              o.palm_region = good;
+              o.approach = cone;
+            }).find("options.approach: the palm's approach axis at the human palm's orientation is 1.5708 rad"),
+            std::string::npos);
   EXPECT_EQ(error([&](PlanOptions& o) {
               o.palm_region = good;
               o.approach = cone;
+              o.approach->max_angle = M_PI;
             }),
             "accepted");
 }

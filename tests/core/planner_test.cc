@@ -169,7 +169,7 @@ TEST(Planner, LimitsViolatedWhenOnlyOutsideTheLimitsReaches) {
   EXPECT_NEAR(r.dexterity, -0.4, 1e-6);
   for (const FingerOutcome& f : r.fingers) EXPECT_TRUE(f.reached);
   // The message names the joints outside their limits and by how much (0.07 − 0.05 m).
-  EXPECT_NE(r.message.find("outside limits: lx by 0.02 m; rx by 0.02 m;"), std::string::npos) << r.message;
+  EXPECT_NE(r.message.find("outside limits: lx by 0.02 m, rx by 0.02 m;"), std::string::npos) << r.message;
 }
 
 TEST(Planner, StraightFingersAreTheUniqueDxtOneOptimum) {

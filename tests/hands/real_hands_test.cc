@@ -548,5 +548,27 @@ TEST(RealHands, ManifestsModelWhatTheyClaim) {
             1e-4);
 }
 
+// Every manifest states its palm frame so that +z, the default approach axis of options.approach,
+// is the hand's: the direction from the palm frame's origin to the fingertips' centroid at
+// mid-range (where a grasped object sits; the six hands flex one way), within 45°. (The palm link
+// frames of four of them point +z elsewhere: along the fingers of the Allegro, across the D'Claw,
+// away from the LEAP's palmar side, across the Robotiq's palm.)
+TEST(RealHands, PalmFramesPointTheirApproachAxisAtTheGrasp) {
+  for (const auto& entry : testing::ManifestHands().List()) {
+    const HandModel& hand = *entry.model;
+    if (entry.source.find(".hand.json") == std::string::npos) continue;  // the built-in hands
+    Eigen::VectorXd theta(hand.num_joints());
+    for (int i = 0; i < hand.num_joints(); ++i) theta[i] = 0.5 * (hand.joints()[i].lower + hand.joints()[i].upper);
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (int f = 0; f < static_cast<int>(hand.fingers().size()); ++f) centroid += FingertipPosition(hand, f, theta);
+    centroid /= static_cast<double>(hand.fingers().size());
+    const Eigen::Vector3d towards = (centroid - hand.X_LF().translation()).normalized();
+    const Eigen::Vector3d axis = hand.X_LF().linear().col(2);
+    const double angle = std::acos(std::clamp(towards.dot(axis), -1.0, 1.0));
+    std::cout << hand.id() << ": palm frame +z " << angle * 180.0 / M_PI << " deg from the fingertips' centroid\n";
+    EXPECT_LT(angle, M_PI / 4) << hand.id();
+  }
+}
+
 }  // namespace
 }  // namespace grasp

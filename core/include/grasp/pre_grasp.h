@@ -43,10 +43,13 @@ struct PreGrasp {
 /// and 60° from it that can; failing those, by the finger's own opening (its own variables moved
 /// along the least-squares direction that takes the tip that way, within the limits: an
 /// underactuated finger's tip follows its one curve) until the tip is `distance` from the contact.
-/// The approach direction is from the contacts' centroid towards the palm origin, or the first of
-/// the same cones about it whose path is clear. `object` may be null.
+/// The approach direction (the withdrawal's) is against `approach_axis_W` when given (the palm's
+/// approach axis in world, the axis PlanOptions::approach constrains: the hand approaches along it),
+/// else from the contacts' centroid towards the palm origin; or the first of the same cones about it
+/// whose path is clear. `object` may be null.
 [[nodiscard]] PreGrasp ComputePreGrasp(const HandModel& model, const Eigen::Isometry3d& X_WL, const Eigen::VectorXd& q,
                                        const std::vector<PreGraspContact>& contacts, double distance,
-                                       const GraspObject* object, double clearance);
+                                       const GraspObject* object, double clearance,
+                                       const std::optional<Eigen::Vector3d>& approach_axis_W = std::nullopt);
 
 }  // namespace grasp
