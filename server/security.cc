@@ -1,5 +1,7 @@
 #include "security.h"
 
+#include "connection_gate.h"
+
 #include <grpcpp/security/server_credentials.h>
 #include <openssl/bio.h>
 #include <openssl/err.h>
@@ -116,18 +118,45 @@ std::vector<std::string> LoadTokens(const std::string& path) {
   return tokens;
 }
 
-bool Authorized(const grpc::ServerContext& context, const std::vector<std::string>& tokens) {
-  if (tokens.empty()) return true;
+int MatchingToken(const grpc::ServerContext& context, const std::vector<std::string>& tokens) {
   const auto& md = context.client_metadata();
   const auto it = md.find("authorization");
-  if (it == md.end()) return false;
+  if (it == md.end()) return -1;
   const std::string value(it->second.data(), it->second.size());
   const std::string prefix = "Bearer ";
-  if (value.compare(0, prefix.size(), prefix) != 0) return false;
+  if (value.compare(0, prefix.size(), prefix) != 0) return -1;
   const std::string token = value.substr(prefix.size());
-  bool ok = false;
-  for (const std::string& t : tokens) ok = ConstantTimeEqual(token, t) || ok;  // no early exit
-  return ok;
+  int found = -1;
+  for (size_t i = 0; i < tokens.size(); ++i)  // no early exit
+    if (ConstantTimeEqual(token, tokens[i]) && found < 0) found = static_cast<int>(i);
+  return found;
+}
+
+bool Authorized(const grpc::ServerContext& context, const std::vector<std::string>& tokens) {
+  return tokens.empty() || MatchingToken(context, tokens) >= 0;
+}
+
+std::string PeerHost(const std::string& peer) {
+  for (const std::string scheme : {"ipv4:", "ipv6:"}) {
+    if (peer.rfind(scheme, 0) != 0) continue;
+    const std::string address = peer.substr(scheme.size());
+    if (!address.empty() && address.front() == '[') return address.substr(0, address.find(']') + 1);
+    return address.substr(0, address.rfind(':'));
+  }
+  return peer;
+}
+
+std::string CallerOf(const grpc::ServerContext& context, const std::vector<std::string>& tokens) {
+  if (!tokens.empty()) {
+    const int token = MatchingToken(context, tokens);
+    if (token >= 0) return "token:" + std::to_string(token);
+  }
+  const std::shared_ptr<const grpc::AuthContext> auth = context.auth_context();
+  if (auth && auth->IsPeerAuthenticated()) {
+    const std::vector<grpc::string_ref> names = auth->GetPeerIdentity();
+    if (!names.empty()) return "cert:" + std::string(names.front().data(), names.front().size());
+  }
+  return "peer:" + PeerHost(ConnectionGate::ClientPeer(context.peer()));
 }
 
 }  // namespace grasp::server

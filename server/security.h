@@ -35,8 +35,20 @@ void CheckTlsFiles(const std::string& cert_path, const std::string& cert_pem, co
 /// lines starting with '#' skipped. Throws std::runtime_error when it holds none.
 [[nodiscard]] std::vector<std::string> LoadTokens(const std::string& path);
 
-/// True when `tokens` is empty (no authentication) or the call carries "authorization: Bearer T"
-/// with T one of them (compared in constant time).
+/// The index in `tokens` of the call's "authorization: Bearer T" token (compared in constant time
+/// against every token), or -1 without one of them.
+[[nodiscard]] int MatchingToken(const grpc::ServerContext& context, const std::vector<std::string>& tokens);
+
+/// True when `tokens` is empty (no authentication) or the call carries one of them (MatchingToken).
 [[nodiscard]] bool Authorized(const grpc::ServerContext& context, const std::vector<std::string>& tokens);
+
+/// Who a call is for fairness (the solve queue): "token:I" for the I-th bearer token, else
+/// "cert:NAME" for a verified client certificate's first identity, else "peer:HOST" for the
+/// client's address without its port (every connection from one host is one caller).
+[[nodiscard]] std::string CallerOf(const grpc::ServerContext& context, const std::vector<std::string>& tokens);
+
+/// HOST of a gRPC peer string: "ipv4:10.0.0.5:41234" → "10.0.0.5", "ipv6:[::1]:5" → "[::1]";
+/// anything else (unix:...) whole.
+[[nodiscard]] std::string PeerHost(const std::string& peer);
 
 }  // namespace grasp::server

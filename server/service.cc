@@ -144,7 +144,10 @@ grpc::Status Handle(const char* method, grpc::ServerContext* context, const std:
   bool id_replaced = false;
   const std::string request_id = RequestId(context, &id_replaced);
   LogLine line("rpc");
-  line.Add("method", method).Add("request_id", request_id).Add("peer", ConnectionGate::ClientPeer(context->peer()));
+  line.Add("method", method)
+      .Add("request_id", request_id)
+      .Add("peer", ConnectionGate::ClientPeer(context->peer()))
+      .Add("caller", CallerOf(*context, tokens));
   if (id_replaced) line.Add("client_request_id", "replaced (not 1-128 bytes of [A-Za-z0-9-_.:/+=@])");
   grpc::Status status;
   if (!Authorized(*context, tokens)) {
@@ -215,8 +218,8 @@ class FrameStopToken final : public StopToken {
   std::atomic<std::int64_t> stop_at_ns_{kNever};
 };
 
-CallControl ControlOf(grpc::ServerContext* context, const StopToken& stop) {
-  return {SteadyDeadline(*context), &stop, [context] { return context->IsCancelled(); }};
+CallControl ControlOf(grpc::ServerContext* context, const StopToken& stop, const std::vector<std::string>& tokens) {
+  return {SteadyDeadline(*context), &stop, [context] { return context->IsCancelled(); }, CallerOf(*context, tokens)};
 }
 
 // DEADLINE_EXCEEDED or CANCELLED when the call's deadline has passed or its caller has gone.
@@ -302,9 +305,10 @@ grpc::Status GraspPlannerService::PlanGrasp(grpc::ServerContext* context, const 
     // Every slot busy and the queue full: refused before validation and the hand, so that under
     // overload a refusal costs next to nothing (Plan queues for the slot itself; this early look
     // may let a few more reach the queue, which then refuses them).
-    if (solves_.Full()) return Refused(SolveQueue::Outcome::kQueueFull, {});
     const CallStopToken stop(context);
-    const grpc::Status status = Plan(*request, response, ControlOf(context, stop));
+    const CallControl control = ControlOf(context, stop, config_.auth_tokens);
+    if (solves_.Full(control.caller)) return Refused(SolveQueue::Outcome::kQueueFull, {});
+    const grpc::Status status = Plan(*request, response, control);
     if (status.ok()) {
       line.Add("hand", request->hand().has_description() ? request->hand().description().id()
                                                          : request->hand().hand_id())
@@ -343,7 +347,7 @@ grpc::Status GraspPlannerService::Refused(SolveQueue::Outcome outcome, SolveQueu
 }
 
 SolveQueue::Ticket GraspPlannerService::AcquireSlot(const CallControl& call) {
-  SolveQueue::Ticket ticket = solves_.Acquire(call.deadline, call.cancelled);
+  SolveQueue::Ticket ticket = solves_.Acquire(call.deadline, call.cancelled, call.caller);
   if (ticket.admitted()) metrics_->Queued(std::chrono::duration<double>(ticket.waited()).count());
   return ticket;
 }
@@ -453,7 +457,7 @@ grpc::Status GraspPlannerService::EvaluateDexterity(grpc::ServerContext* context
                                                     v1::EvaluateDexterityResponse* response) {
   return Handle("EvaluateDexterity", context, draining_, activity_, config_.auth_tokens, *metrics_, [&](LogLine& line) {
     const CallStopToken stop(context);
-    const grpc::Status status = Evaluate(*request, response, ControlOf(context, stop));
+    const grpc::Status status = Evaluate(*request, response, ControlOf(context, stop, config_.auth_tokens));
     if (status.ok()) line.Add("dxt", response->dexterity());
     return status;
   });
@@ -643,7 +647,7 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
       arrived.notify_all();
     });
 
-    const CallControl call = ControlOf(context, frame_stop);
+    const CallControl call = ControlOf(context, frame_stop, config_.auth_tokens);
     grpc::Status status = grpc::Status::OK;
     std::uint64_t answered = 0, planned_ok = 0;
     std::optional<v1::PlanGraspResponse> previous;  // the last answer, for warm starts

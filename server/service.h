@@ -52,6 +52,7 @@ struct CallControl {
   std::optional<std::chrono::steady_clock::time_point> deadline;
   const StopToken* stop = nullptr;  ///< polled by the solver; may be null
   std::function<bool()> cancelled;  ///< true once the caller has gone; may be empty
+  std::string caller;               ///< who the call is for the solve queue's fairness (CallerOf)
 };
 
 /// The service's calls in progress and when the last one started (steady clock), for draining;

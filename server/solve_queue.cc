@@ -6,12 +6,12 @@
 namespace grasp::server {
 
 SolveQueue::Ticket::Ticket(Ticket&& other) noexcept
-    : queue_(other.queue_), outcome_(other.outcome_), waited_(other.waited_) {
+    : queue_(other.queue_), outcome_(other.outcome_), waited_(other.waited_), caller_(std::move(other.caller_)) {
   other.queue_ = nullptr;
 }
 
 SolveQueue::Ticket::~Ticket() {
-  if (queue_ != nullptr) queue_->Release();
+  if (queue_ != nullptr) queue_->Release(caller_);
 }
 
 SolveQueue::SolveQueue(Config config) : config_(config) {
@@ -20,26 +20,46 @@ SolveQueue::SolveQueue(Config config) : config_(config) {
 }
 
 SolveQueue::Ticket SolveQueue::Acquire(std::optional<Clock::time_point> deadline,
-                                       const std::function<bool()>& cancelled) {
+                                       const std::function<bool()>& cancelled, const std::string& caller) {
   const Clock::time_point arrived = Clock::now();
   std::unique_lock<std::mutex> lock(mutex_);
   if (busy_ < config_.slots && queue_.empty()) {
-    ++busy_;
-    return Ticket(this, Outcome::kAdmitted, Clock::duration::zero());
+    Admit(caller);
+    return Ticket(this, Outcome::kAdmitted, Clock::duration::zero(), caller);
   }
-  if (NoRoomToWait()) return Ticket(nullptr, Outcome::kQueueFull, Clock::duration::zero());
+  if (config_.max_queued == 0 || config_.max_wait <= Clock::duration::zero())
+    return Ticket(nullptr, Outcome::kQueueFull, Clock::duration::zero());
+  if (NoRoomToWait()) {
+    // A full queue: this call takes the place of the newest of the caller with most waiting, if
+    // that caller has more waiting than this one; else it is refused.
+    Waiter* const displaced = Displaceable(caller);
+    if (displaced == nullptr) return Ticket(nullptr, Outcome::kQueueFull, Clock::duration::zero());
+    displaced->displaced = true;
+    queue_.erase(std::find(queue_.begin(), queue_.end(), displaced));
+    --callers_[displaced->caller].waiting;
+    displaced->wake.notify_one();
+  }
   Waiter self;
+  self.caller = caller;
   queue_.push_back(&self);
+  ++callers_[caller].waiting;
   Changed();
+  WakeNext();  // this call may be the next in line where a slot is free
   Clock::time_point until = arrived + config_.max_wait;
   if (deadline && *deadline < until) until = *deadline;
   for (;;) {
-    if (queue_.front() == &self && busy_ < config_.slots) {
-      queue_.pop_front();
-      ++busy_;
+    if (self.displaced) {  // already out of the queue (and not counted as waiting)
+      Forget(caller);
       Changed();
-      WakeFirst();  // with more than one slot free, the next in line may take one too
-      return Ticket(this, Outcome::kAdmitted, Clock::now() - arrived);
+      return Ticket(nullptr, Outcome::kQueueFull, Clock::now() - arrived);
+    }
+    if (busy_ < config_.slots && Next() == &self) {
+      queue_.erase(std::find(queue_.begin(), queue_.end(), &self));
+      --callers_[caller].waiting;
+      Admit(caller);
+      Changed();
+      WakeNext();  // with more than one slot free, the next in line may take one too
+      return Ticket(this, Outcome::kAdmitted, Clock::now() - arrived, caller);
     }
     const Clock::time_point now = Clock::now();
     Outcome left = Outcome::kAdmitted;
@@ -56,29 +76,78 @@ SolveQueue::Ticket SolveQueue::Acquire(std::optional<Clock::time_point> deadline
   }
 }
 
-void SolveQueue::Leave(Waiter* waiter) {
-  queue_.erase(std::find(queue_.begin(), queue_.end(), waiter));
-  Changed();
-  WakeFirst();  // the one behind may now be first
+void SolveQueue::Admit(const std::string& caller) {
+  ++busy_;
+  CallerState& state = callers_[caller];
+  ++state.held;
+  state.last_admitted = ++admissions_;
 }
 
-void SolveQueue::WakeFirst() {
-  if (!queue_.empty() && busy_ < config_.slots) queue_.front()->wake.notify_one();
+void SolveQueue::Forget(const std::string& caller) {
+  const auto it = callers_.find(caller);
+  if (it != callers_.end() && it->second.held <= 0 && it->second.waiting <= 0) callers_.erase(it);
+}
+
+SolveQueue::Waiter* SolveQueue::Next() const {
+  Waiter* best = nullptr;
+  const CallerState* best_state = nullptr;
+  for (Waiter* w : queue_) {  // oldest first: within a caller (and among equals) the oldest wins
+    const CallerState& state = callers_.at(w->caller);
+    if (best == nullptr || state.held < best_state->held ||
+        (state.held == best_state->held && state.last_admitted < best_state->last_admitted)) {
+      best = w;
+      best_state = &state;
+    }
+  }
+  return best;
+}
+
+SolveQueue::Waiter* SolveQueue::Displaceable(const std::string& caller) const {
+  const std::string* heaviest = nullptr;
+  int most = 0;
+  for (const auto& [who, state] : callers_) {
+    if (state.waiting > most) {
+      most = state.waiting;
+      heaviest = &who;
+    }
+  }
+  const auto mine = callers_.find(caller);
+  const int own = mine == callers_.end() ? 0 : mine->second.waiting;
+  if (heaviest == nullptr || *heaviest == caller || most < own + 2) return nullptr;
+  for (auto it = queue_.rbegin(); it != queue_.rend(); ++it)
+    if ((*it)->caller == *heaviest) return *it;
+  return nullptr;
+}
+
+void SolveQueue::Leave(Waiter* waiter) {
+  queue_.erase(std::find(queue_.begin(), queue_.end(), waiter));
+  --callers_[waiter->caller].waiting;
+  Forget(waiter->caller);
+  Changed();
+  WakeNext();  // the one it was ahead of may now be next
+}
+
+void SolveQueue::WakeNext() {
+  if (busy_ >= config_.slots) return;
+  if (Waiter* next = Next()) next->wake.notify_one();
 }
 
 void SolveQueue::Changed() {
   if (config_.waiting_changed) config_.waiting_changed(static_cast<int>(queue_.size()));
 }
 
-void SolveQueue::Release() {
+void SolveQueue::Release(const std::string& caller) {
   const std::lock_guard<std::mutex> lock(mutex_);
   --busy_;
-  WakeFirst();
+  --callers_[caller].held;
+  Forget(caller);
+  WakeNext();
 }
 
-bool SolveQueue::Full() const {
+bool SolveQueue::Full(const std::string& caller) const {
   const std::lock_guard<std::mutex> lock(mutex_);
-  return busy_ >= config_.slots && NoRoomToWait();
+  return busy_ >= config_.slots && NoRoomToWait() &&
+         (config_.max_queued == 0 || config_.max_wait <= Clock::duration::zero() || Displaceable(caller) == nullptr);
 }
 
 bool SolveQueue::NoRoomToWait() const {

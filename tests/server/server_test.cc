@@ -1832,6 +1832,82 @@ TEST(Graspd, CallsQueueForASlotWithinItsBounds) {
 }
 
 // --max-queue-wait: a call that waited that long without a slot is refused, naming the flag.
+// One client's flood does not refuse another (fairness by caller: SolveQueue). Two bearer tokens,
+// two callers: "flood" holds the one slot and fills the queue (3), and one more of its calls is
+// refused as before; then the operator's call, finding the queue full, takes the place of the
+// flood's newest (which is refused) instead of being refused itself, and is served once the slot
+// frees. Decided by the queue, not by timing: every step is seen (gauges) before the next.
+TEST(Graspd, AFloodingCallerDoesNotRefuseAnother) {
+  const std::string dir = MakeTempDir();
+  WriteFile(dir + "/tokens", "flood-token\noperator-token\n");
+  GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "3", "--max-queue-wait", "60",
+                        "--auth-tokens", dir + "/tokens"},
+                       /*metrics=*/true);
+  ASSERT_TRUE(server.serving()) << server.log();
+  const int metrics_port = server.metrics_port();
+  auto await = [&](const char* name, double value) {  // polls (bounded) until the gauge reads `value`
+    for (int i = 0; i < 3000; ++i) {
+      if (MetricValue(ScrapeMetrics(metrics_port), name) == value) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  };
+  auto stub =
+      v1::GraspPlannerService::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  const auto call = [&](const std::string& token, const v1::PlanGraspRequest& request, grpc::ClientContext& context,
+                        v1::PlanGraspResponse* response) {
+    context.AddMetadata("authorization", "Bearer " + token);
+    return stub->PlanGrasp(&context, request, response);
+  };
+  v1::PlanGraspRequest endless = PaperRequest();
+  endless.mutable_options()->set_solver(v1::SOLVER_IPOPT);
+  endless.mutable_options()->set_num_starts(1000);  // ~100 s of work if nothing stops it
+  endless.mutable_options()->mutable_time_budget()->set_seconds(60);
+  grpc::ClientContext holder_context;
+  std::thread holder([&] {
+    v1::PlanGraspResponse r;
+    (void)call("flood-token", endless, holder_context, &r);
+  });
+  ASSERT_TRUE(await("graspd_solves_in_flight", 1));
+  std::vector<grpc::Status> flood(3);
+  std::vector<std::thread> queued;
+  for (int i = 0; i < 3; ++i) {
+    queued.emplace_back([&, i] {
+      grpc::ClientContext context;
+      v1::PlanGraspResponse r;
+      flood[i] = call("flood-token", PaperRequest(), context, &r);
+    });
+    ASSERT_TRUE(await("graspd_solves_queued", i + 1));
+  }
+  {  // The flood's own next call: refused, the queue is full of its calls.
+    grpc::ClientContext context;
+    v1::PlanGraspResponse r;
+    EXPECT_EQ(call("flood-token", PaperRequest(), context, &r).error_code(), StatusCode::RESOURCE_EXHAUSTED);
+  }
+  // The operator's: queued in the place of the flood's newest, which is refused.
+  grpc::Status operator_status;
+  v1::PlanGraspResponse operator_answer;
+  std::thread operator_call([&] {
+    grpc::ClientContext context;
+    operator_status = call("operator-token", PaperRequest(), context, &operator_answer);
+  });
+  queued[2].join();
+  EXPECT_EQ(flood[2].error_code(), StatusCode::RESOURCE_EXHAUSTED) << flood[2].error_message();
+  ASSERT_TRUE(await("graspd_solves_queued", 3));
+  holder_context.TryCancel();
+  holder.join();
+  operator_call.join();
+  for (int i = 0; i < 2; ++i) queued[i].join();
+  ASSERT_TRUE(operator_status.ok()) << operator_status.error_message();
+  EXPECT_EQ(operator_answer.status(), v1::PLAN_STATUS_OPTIMAL);
+  for (int i = 0; i < 2; ++i) EXPECT_TRUE(flood[i].ok()) << i << ": " << flood[i].error_message();
+  EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
+  // The log names each call's caller by its token's place in the file, never the token.
+  EXPECT_NE(server.log().find("caller=token:0"), std::string::npos);
+  EXPECT_NE(server.log().find("caller=token:1"), std::string::npos);
+  EXPECT_EQ(server.log().find("operator-token"), std::string::npos);
+}
+
 TEST(Graspd, AQueuedCallWaitsAtMostTheQueueWait) {
   GraspdProcess server({"--max-concurrent-solves", "1", "--max-queue-wait", "0.2"}, /*metrics=*/true);
   ASSERT_TRUE(server.serving()) << server.log();
@@ -2084,6 +2160,10 @@ TEST(Graspd, InlineHandEqualsHandsDirectoryHand) {
     c->mutable_position()->set_z(p.z());
   }
   by_id.mutable_human()->mutable_palm_pose()->mutable_position()->set_z(0.01);
+  // The human palm on the manifest's palm frame (90° about y: its +z, the approach axis, is the
+  // palm link's +x), so that the robot's palm link keeps the world's orientation.
+  by_id.mutable_human()->mutable_palm_pose()->mutable_orientation()->set_y(std::sqrt(0.5));
+  by_id.mutable_human()->mutable_palm_pose()->mutable_orientation()->set_w(std::sqrt(0.5));
   by_id.mutable_options()->set_scale(1.0);
 
   v1::PlanGraspRequest inline_hand = by_id;

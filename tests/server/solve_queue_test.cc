@@ -13,6 +13,7 @@
 #include <thread>
 #include <vector>
 
+#include "security.h"
 #include "solve_queue.h"
 
 namespace grasp::server {
@@ -150,6 +151,76 @@ TEST(SolveQueue, RejectsANonsenseConfig) {
   EXPECT_THROW(SolveQueue(Config(0, 1, seconds(1))), std::invalid_argument);
   EXPECT_THROW(SolveQueue(Config(1, -1, seconds(1))), std::invalid_argument);
   EXPECT_THROW(SolveQueue(Config(1, 1, -seconds(1))), std::invalid_argument);
+}
+
+// Fairness across callers: caller A holds the one slot and has four calls waiting; B's call,
+// arriving last, is admitted next (B holds no slot), then A's in their own arrival order.
+TEST(SolveQueue, AFreedSlotGoesToTheCallerHoldingFewest) {
+  SolveQueue q(Config(1, 8, seconds(60)));
+  std::optional<SolveQueue::Ticket> holder(q.Acquire(std::nullopt, {}, "A"));
+  std::mutex mutex;
+  std::vector<std::string> order;
+  std::vector<std::thread> threads;
+  const auto wait_as = [&](const std::string& caller, const std::string& name) {
+    threads.emplace_back([&, caller, name] {
+      const SolveQueue::Ticket t = q.Acquire(std::nullopt, {}, caller);
+      EXPECT_TRUE(t.admitted()) << name;
+      const std::lock_guard<std::mutex> lock(mutex);
+      order.push_back(name);
+    });
+  };
+  for (int i = 0; i < 4; ++i) {
+    wait_as("A", "A" + std::to_string(i));
+    ASSERT_TRUE(AwaitWaiting(q, i + 1));
+  }
+  wait_as("B", "B");
+  ASSERT_TRUE(AwaitWaiting(q, 5));
+  holder.reset();  // each admitted call releases at once, so the slot passes down the line
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(order, (std::vector<std::string>{"B", "A0", "A1", "A2", "A3"}));
+}
+
+// A full queue does not refuse a caller with fewer waiting: its call takes the place of the
+// newest call of the caller with most waiting (refused, kQueueFull); a caller as heavy is refused.
+TEST(SolveQueue, AFullQueueMakesRoomForACallerWithFewerWaiting) {
+  SolveQueue q(Config(1, 3, seconds(60)));
+  std::optional<SolveQueue::Ticket> holder(q.Acquire(std::nullopt, {}, "A"));
+  std::vector<std::atomic<int>> a(3);  // A's calls' outcomes, -1 until decided
+  for (auto& o : a) o = -1;
+  std::atomic<int> b{-1}, c{-1};
+  std::vector<std::thread> threads;
+  const auto decided = [](const std::atomic<int>& o) {  // bounded wait for an outcome
+    for (int i = 0; i < 100000 && o.load() < 0; ++i) std::this_thread::sleep_for(std::chrono::microseconds(100));
+    return static_cast<SolveQueue::Outcome>(o.load());
+  };
+  for (int i = 0; i < 3; ++i) {
+    threads.emplace_back([&, i] { a[i] = static_cast<int>(q.Acquire(std::nullopt, {}, "A").outcome()); });
+    ASSERT_TRUE(AwaitWaiting(q, i + 1));
+  }
+  // A has 3 waiting, B none: B's call displaces A's newest.
+  threads.emplace_back([&] { b = static_cast<int>(q.Acquire(std::nullopt, {}, "B").outcome()); });
+  EXPECT_EQ(decided(a[2]), SolveQueue::Outcome::kQueueFull);
+  ASSERT_TRUE(AwaitWaiting(q, 3));
+  // Now A has 2, B 1: C (none) displaces A's newest again; then A 1, B 1, C 1: D is refused, and
+  // so is A.
+  threads.emplace_back([&] { c = static_cast<int>(q.Acquire(std::nullopt, {}, "C").outcome()); });
+  EXPECT_EQ(decided(a[1]), SolveQueue::Outcome::kQueueFull);
+  ASSERT_TRUE(AwaitWaiting(q, 3));
+  EXPECT_EQ(q.Acquire(std::nullopt, {}, "D").outcome(), SolveQueue::Outcome::kQueueFull);
+  EXPECT_EQ(q.Acquire(std::nullopt, {}, "A").outcome(), SolveQueue::Outcome::kQueueFull);
+  EXPECT_TRUE(q.Full("D"));
+  holder.reset();
+  EXPECT_EQ(decided(a[0]), SolveQueue::Outcome::kAdmitted);
+  EXPECT_EQ(decided(b), SolveQueue::Outcome::kAdmitted);
+  EXPECT_EQ(decided(c), SolveQueue::Outcome::kAdmitted);
+  for (std::thread& t : threads) t.join();
+}
+
+TEST(SolveQueue, PeerHostLeavesThePortOut) {
+  EXPECT_EQ(PeerHost("ipv4:10.0.0.5:41234"), "10.0.0.5");
+  EXPECT_EQ(PeerHost("ipv6:[::1]:5"), "[::1]");
+  EXPECT_EQ(PeerHost("ipv6:[2001:db8::7]:50051"), "[2001:db8::7]");
+  EXPECT_EQ(PeerHost("unix:/run/graspd.sock"), "unix:/run/graspd.sock");
 }
 
 }  // namespace
