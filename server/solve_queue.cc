@@ -27,8 +27,7 @@ SolveQueue::Ticket SolveQueue::Acquire(std::optional<Clock::time_point> deadline
     Admit(caller);
     return Ticket(this, Outcome::kAdmitted, Clock::duration::zero(), caller);
   }
-  if (config_.max_queued == 0 || config_.max_wait <= Clock::duration::zero())
-    return Ticket(nullptr, Outcome::kQueueFull, Clock::duration::zero());
+  if (NoQueue()) return Ticket(nullptr, Outcome::kQueueFull, Clock::duration::zero());
   if (NoRoomToWait()) {
     // A full queue: this call takes the place of the newest of the caller with most waiting, if
     // that caller has more waiting than this one; else it is refused.
@@ -146,13 +145,12 @@ void SolveQueue::Release(const std::string& caller) {
 
 bool SolveQueue::Full(const std::string& caller) const {
   const std::lock_guard<std::mutex> lock(mutex_);
-  return busy_ >= config_.slots && NoRoomToWait() &&
-         (config_.max_queued == 0 || config_.max_wait <= Clock::duration::zero() || Displaceable(caller) == nullptr);
+  return busy_ >= config_.slots && NoRoomToWait() && (NoQueue() || Displaceable(caller) == nullptr);
 }
 
-bool SolveQueue::NoRoomToWait() const {
-  return static_cast<int>(queue_.size()) >= config_.max_queued || config_.max_wait <= Clock::duration::zero();
-}
+bool SolveQueue::NoQueue() const { return config_.max_queued == 0 || config_.max_wait <= Clock::duration::zero(); }
+
+bool SolveQueue::NoRoomToWait() const { return NoQueue() || static_cast<int>(queue_.size()) >= config_.max_queued; }
 
 int SolveQueue::busy() const {
   const std::lock_guard<std::mutex> lock(mutex_);

@@ -100,6 +100,7 @@ class SolveQueue {
   void Leave(Waiter* waiter);  // lock held
   void WakeNext();             // lock held: the next in line may take a free slot
   void Changed();              // lock held: the queue's length changed
+  [[nodiscard]] bool NoQueue() const;       // no queue configured (--max-queued 0 or --max-queue-wait 0)
   [[nodiscard]] bool NoRoomToWait() const;  // lock held: the queue is full, or there is none
   // Lock held: the call a freed slot goes to (fewest slots held by its caller, then the oldest);
   // null with none waiting.
