@@ -1228,6 +1228,30 @@ TEST(Graspd, AStreamSentFasterThanAnsweredIsPacedByItsSender) {
   EXPECT_LT(answers[1].stats().starts(), 1000) << answers[1].message();
 }
 
+// A loopback port that never speaks HTTP/2: a socket that listens and never accepts (the kernel
+// completes the TCP handshake, nothing answers). Closed on destruction.
+class SilentPort {
+ public:
+  SilentPort() : fd_(socket(AF_INET, SOCK_STREAM, 0)) {
+    sockaddr_in at{};
+    at.sin_family = AF_INET;
+    at.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    socklen_t length = sizeof at;
+    if (bind(fd_, reinterpret_cast<const sockaddr*>(&at), sizeof at) == 0 && listen(fd_, 8) == 0 &&
+        getsockname(fd_, reinterpret_cast<sockaddr*>(&at), &length) == 0)
+      address_ = "127.0.0.1:" + std::to_string(ntohs(at.sin_port));
+  }
+  ~SilentPort() { close(fd_); }
+  SilentPort(const SilentPort&) = delete;
+  SilentPort& operator=(const SilentPort&) = delete;
+  /// "127.0.0.1:PORT"; empty if the socket could not listen.
+  [[nodiscard]] const std::string& address() const { return address_; }
+
+ private:
+  int fd_;
+  std::string address_;
+};
+
 // The real recorded MediaPipe frames through graspctl stream, bh3 taking thumb, index and middle
 // (the default finger map by name).
 struct StreamRun {
@@ -1426,17 +1450,10 @@ TEST_F(Service, StreamWithoutOptionsGetsTheFrameBudget) {
 // starts: it is cancelled after --timeout (not gRPC's 20 s connection timeout), exit 5 (no answer),
 // the summary still the last line of stderr. (An answer owed and late: graspctl_stream_stdin.)
 TEST(Graspd, GraspctlStreamEndsWhenAnAnswerIsOverdue) {
-  const int silent = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in at{};
-  at.sin_family = AF_INET;
-  at.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(bind(silent, reinterpret_cast<const sockaddr*>(&at), sizeof at), 0);
-  ASSERT_EQ(listen(silent, 8), 0);
-  socklen_t length = sizeof at;
-  ASSERT_EQ(getsockname(silent, reinterpret_cast<sockaddr*>(&at), &length), 0);
+  const SilentPort silent;
+  ASSERT_FALSE(silent.address().empty());
   for (const char* rate : {"0", "100"}) {
-    const CommandResult r = RunCommand({GRASPCTL_PATH, "--server", "127.0.0.1:" + std::to_string(ntohs(at.sin_port)),
-                                        "--timeout", "0.3", "stream",
+    const CommandResult r = RunCommand({GRASPCTL_PATH, "--server", silent.address(), "--timeout", "0.3", "stream",
                                         std::string(GRASP_SHARED_DIR) + "/data/mediapipe/asl_hand_3d.full.json",
                                         "--rate", rate},
                                        "", std::chrono::seconds(120));
@@ -1450,7 +1467,6 @@ TEST(Graspd, GraspctlStreamEndsWhenAnAnswerIsOverdue) {
     EXPECT_EQ(summary.frames(), 0u) << last;  // the call never started: no frame was sent
     EXPECT_EQ(summary.answered(), 0u) << last;
   }
-  close(silent);
 }
 
 // A joint-step bound, in lock step (the answers decided by the code alone, as above): every answer
@@ -1588,23 +1604,15 @@ TEST_F(Service, GraspctlExitCodes) {
   const CommandResult down = RunCommand({GRASPCTL_PATH, "--server", "127.0.0.1:1", "--timeout", "2", "health"});
   EXPECT_EQ(down.exit_code, 5) << down.err;
   EXPECT_NE(down.err.find("UNAVAILABLE"), std::string::npos) << down.err;
-  const int silent = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in at{};
-  at.sin_family = AF_INET;
-  at.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(bind(silent, reinterpret_cast<const sockaddr*>(&at), sizeof at), 0);
-  ASSERT_EQ(listen(silent, 8), 0);
-  socklen_t length = sizeof at;
-  ASSERT_EQ(getsockname(silent, reinterpret_cast<sockaddr*>(&at), &length), 0);
-  const std::string silent_address = "127.0.0.1:" + std::to_string(ntohs(at.sin_port));
+  const SilentPort silent;
+  ASSERT_FALSE(silent.address().empty());
   for (const std::vector<std::string>& command :
        {std::vector<std::string>{"plan", kPaperFile}, std::vector<std::string>{"hands"}}) {
-    std::vector<std::string> argv = {GRASPCTL_PATH, "--server", silent_address, "--timeout", "1"};
+    std::vector<std::string> argv = {GRASPCTL_PATH, "--server", silent.address(), "--timeout", "1"};
     argv.insert(argv.end(), command.begin(), command.end());
     const CommandResult r = RunCommand(argv);
     EXPECT_EQ(r.exit_code, 5) << command[0] << ": " << r.err;
   }
-  close(silent);
 
   // 4: answered, not OPTIMAL: the response is printed, the exit code says so.
   v1::PlanGraspRequest far = PaperRequest();
