@@ -176,6 +176,7 @@ struct ConnectionGate::Relay {
   Side outer_side{this, true}, inner_side{this, false};
   std::uint32_t outer_events = 0, inner_events = 0;
   std::string peer;
+  std::string host;  // the key of ConnectionGate::per_host_
   Pipe up, down;  // up: client to gRPC
   Scanner up_scan{kPrefaceBytes}, down_scan{0};
   std::unordered_set<std::uint32_t> open_streams;  // opened by the client, not yet ended by gRPC
@@ -251,12 +252,32 @@ const char* ConnectionGate::Name(Reason reason) {
   switch (reason) {
     case Reason::kTooManyConnections:
       return "too_many_connections";
+    case Reason::kTooManyFromPeer:
+      return "too_many_from_peer";
     case Reason::kStreamFlood:
       return "stream_flood";
     case Reason::kRapidReset:
       return "rapid_reset";
   }
   return "other";
+}
+
+std::string ConnectionGate::PeerHostOf(const std::string& peer) {
+  if (peer.rfind("ipv4:", 0) == 0) {
+    const std::size_t port = peer.rfind(':');
+    return port > 4 ? peer.substr(5, port - 5) : peer.substr(5);
+  }
+  if (peer.rfind("ipv6:[", 0) != 0) return peer;
+  const std::size_t close = peer.find(']');
+  if (close == std::string::npos) return peer;
+  const std::string text = peer.substr(6, close - 6);
+  in6_addr address{};
+  if (inet_pton(AF_INET6, text.c_str(), &address) != 1) return peer;
+  // One host is given a /64 (RFC 4291's interface identifier: the rest is the host's to choose).
+  std::memset(&address.s6_addr[8], 0, 8);
+  char prefix[INET6_ADDRSTRLEN] = "";
+  inet_ntop(AF_INET6, &address, prefix, sizeof prefix);
+  return std::string(prefix) + "/64";
 }
 
 std::string ConnectionGate::ClientPeer(const std::string& grpc_peer) {
@@ -340,7 +361,8 @@ void ConnectionGate::AcceptWaiting() {
     const int fd =
         accept4(listener_, reinterpret_cast<sockaddr*>(&address), &length, SOCK_CLOEXEC | SOCK_NONBLOCK);
     if (fd >= 0) {
-      Accept(fd, PeerName(address));
+      const std::string peer = PeerName(address);
+      Accept(fd, peer, PeerHostOf(peer));
       continue;
     }
     if (errno == EINTR || errno == ECONNABORTED) continue;
@@ -360,11 +382,20 @@ void ConnectionGate::AcceptWaiting() {
   }
 }
 
-void ConnectionGate::Accept(int fd, const std::string& peer) {
+void ConnectionGate::Accept(int fd, const std::string& peer, const std::string& host) {
   int pair[2] = {-1, -1};
-  if (relays_.size() >= limits_.max_connections ||
-      socketpair(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0, pair) != 0) {
-    if (closed_) closed_(Reason::kTooManyConnections, peer);  // before the client can see the close
+  std::optional<Reason> refused;
+  if (relays_.size() >= limits_.max_connections) {
+    refused = Reason::kTooManyConnections;
+  } else if (limits_.max_connections_per_peer > 0) {
+    const auto held = per_host_.find(host);
+    if (held != per_host_.end() && held->second >= limits_.max_connections_per_peer)
+      refused = Reason::kTooManyFromPeer;
+  }
+  if (!refused && socketpair(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0, pair) != 0)
+    refused = Reason::kTooManyConnections;
+  if (refused) {
+    if (closed_) closed_(*refused, peer);  // before the client can see the close
     close(fd);
     return;
   }
@@ -385,6 +416,7 @@ void ConnectionGate::Accept(int fd, const std::string& peer) {
   r.outer = fd;
   r.inner = pair[0];
   r.peer = peer;
+  r.host = host;
   r.reset_tokens = limits_.reset_burst;
   r.refilled = std::chrono::steady_clock::now();
   epoll_event e{};
@@ -399,6 +431,7 @@ void ConnectionGate::Accept(int fd, const std::string& peer) {
     return;
   }
   relays_.emplace(&r, std::move(relay));
+  ++per_host_[host];
   grpc::experimental::ExternalConnectionAcceptor::NewConnectionParameters p;
   p.listener_fd = listener_;
   p.fd = pair[1];
@@ -519,6 +552,8 @@ void ConnectionGate::Drop(Relay& r, std::optional<Reason> reason) {
     *fd = -1;
   }
   r.dropped = true;
+  const auto held = per_host_.find(r.host);
+  if (held != per_host_.end() && --held->second == 0) per_host_.erase(held);
   const auto found = relays_.find(&r);
   dropped_.push_back(std::move(found->second));  // freed once this batch of events is handled
   relays_.erase(found);

@@ -9,9 +9,11 @@
 // RST_STREAM, thousands a second): a client that never acknowledges SETTINGS opens streams without
 // bound, and either flood grows graspd by hundreds of MiB.
 //
-// So the gate accepts every TCP connection itself: at most `max_connections` at once (one beyond
-// is closed at once: the client sees it reset and may retry elsewhere; running out of descriptors
-// closes the connection that could not be taken, never the listener). Each connection is relayed
+// So the gate accepts every TCP connection itself: at most `max_connections` at once, and at most
+// `max_connections_per_peer` of them from one client host (an IPv4 address, or an IPv6 /64: one
+// host is given a whole /64), so one client cannot take every connection from the others. One
+// beyond either is closed at once: the client sees it reset and may retry elsewhere; running out of
+// descriptors closes the connection that could not be taken, never the listener. Each connection is relayed
 // to gRPC through a socket pair (gRPC's external-connection acceptor: TLS, HTTP/2 and everything
 // after stay gRPC's). On plaintext connections the relay reads the 9-byte frame headers going both
 // ways (never a payload): it counts the streams the client opened that gRPC has not ended, and the
@@ -40,14 +42,15 @@ class ConnectionGate {
  public:
   struct Limits {
     std::size_t max_connections = 512;
+    std::size_t max_connections_per_peer = 128;  // 0: no bound but max_connections
     bool inspect_frames = true;  // false for TLS
     std::size_t max_open_streams = 128;
     double reset_burst = 1000;
     double resets_per_second = 200;
   };
   /// Why the gate closed a connection.
-  enum class Reason { kTooManyConnections, kStreamFlood, kRapidReset };
-  /// "too_many_connections", "stream_flood", "rapid_reset".
+  enum class Reason { kTooManyConnections, kTooManyFromPeer, kStreamFlood, kRapidReset };
+  /// "too_many_connections", "too_many_from_peer", "stream_flood", "rapid_reset".
   [[nodiscard]] static const char* Name(Reason reason);
   /// Called from the gate's thread with the client's address ("ipv4:1.2.3.4:5678").
   using Closed = std::function<void(Reason reason, const std::string& peer)>;
@@ -70,6 +73,10 @@ class ConnectionGate {
   /// The client's address for gRPC's name of a relayed connection (ServerContext::peer());
   /// any other name is returned as it is.
   static std::string ClientPeer(const std::string& grpc_peer);
+  /// The client host whose connections max_connections_per_peer counts, for a gRPC peer name:
+  /// "ipv4:10.0.0.7:4242" -> "10.0.0.7", "ipv6:[2001:db8:1:2:3::4]:99" -> "2001:db8:1:2::/64".
+  /// Any other name is returned as it is.
+  static std::string PeerHostOf(const std::string& peer);
 
   struct Relay;
 
@@ -77,7 +84,7 @@ class ConnectionGate {
   void Run();
   void Wake();
   void AcceptWaiting();
-  void Accept(int fd, const std::string& peer);
+  void Accept(int fd, const std::string& peer, const std::string& host);
   // Each returns false when the relay was dropped.
   bool Pump(Relay& r, bool from_outer);  // reads one end
   bool Flush(Relay& r, bool to_inner);   // writes what waits for one end
@@ -104,6 +111,7 @@ class ConnectionGate {
   std::promise<void> listener_closed_;
   // The gate thread's only: the relays open, and those dropped while their events are handled.
   std::unordered_map<Relay*, std::unique_ptr<Relay>> relays_;
+  std::unordered_map<std::string, std::size_t> per_host_;  // relays open by client host (no zeros)
   std::vector<std::unique_ptr<Relay>> dropped_;
 };
 

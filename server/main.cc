@@ -64,6 +64,7 @@ struct Options {
   int max_memory_mib = 128;
   int max_streams_per_connection = 32;
   int max_connections = 512;
+  int max_connections_per_peer = 128;
   std::size_t inline_hand_cache = grasp::wire::HandRegistry::kDefaultInlineCacheSize;
   grasp::wire::RequestLimits limits;
   // Connection management (seconds; 0 turns a timer off).
@@ -209,6 +210,11 @@ void AddFlags(CLI::App& app, Options& o) {
   app.add_option("--max-connections", o.max_connections,
                  "client connections open at once; one more is closed as soon as it is accepted")
       ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  app.add_option("--max-connections-per-peer", o.max_connections_per_peer,
+                 "client connections open at once from one host (an IPv4 address, an IPv6 /64); one "
+                 "more is closed as soon as it is accepted; 0 = no bound but --max-connections")
+      ->check(CLI::Range(0, 1000000))
       ->capture_default_str();
   app.add_option("--max-threads", o.max_threads,
                  "server threads at most (one per call in progress); calls beyond get RESOURCE_EXHAUSTED")
@@ -400,6 +406,7 @@ void AddListener(grpc::ServerBuilder& builder, const Options& o,
   }
   grasp::server::ConnectionGate::Limits gate_limits;
   gate_limits.max_connections = static_cast<std::size_t>(o.max_connections);
+  gate_limits.max_connections_per_peer = static_cast<std::size_t>(o.max_connections_per_peer);
   gate_limits.inspect_frames = o.security.tls_cert_file.empty();
   gate_limits.max_open_streams = 4 * static_cast<std::size_t>(o.max_streams_per_connection);
   listener.gate = std::make_unique<grasp::server::ConnectionGate>(
@@ -407,9 +414,10 @@ void AddListener(grpc::ServerBuilder& builder, const Options& o,
                                                         const std::string& peer) mutable {
         using Gate = grasp::server::ConnectionGate;
         using R = grasp::server::Metrics::Rejection;
-        metrics->Rejected(reason == Gate::Reason::kStreamFlood  ? R::kStreamFlood
-                          : reason == Gate::Reason::kRapidReset ? R::kRapidReset
-                                                                : R::kTooManyConnections);
+        metrics->Rejected(reason == Gate::Reason::kStreamFlood       ? R::kStreamFlood
+                          : reason == Gate::Reason::kRapidReset      ? R::kRapidReset
+                          : reason == Gate::Reason::kTooManyFromPeer ? R::kTooManyFromPeer
+                                                                     : R::kTooManyConnections);
         log(Gate::Name(reason), peer);
       });
   listener.acceptor = builder.experimental().AddExternalConnectionAcceptor(

@@ -38,6 +38,7 @@ const char* RejectionName(Metrics::Rejection r) {
     case Metrics::Rejection::kDraining: return "draining";
     case Metrics::Rejection::kUnauthenticated: return "unauthenticated";
     case Metrics::Rejection::kTooManyConnections: return "too_many_connections";
+    case Metrics::Rejection::kTooManyFromPeer: return "too_many_from_peer";
     case Metrics::Rejection::kStreamFlood: return "stream_flood";
     case Metrics::Rejection::kRapidReset: return "rapid_reset";
   }
@@ -178,7 +179,8 @@ Metrics::Metrics(int solve_slots)
                     .Help("Calls refused before any work: saturated (every solve slot busy and "
                           "--max-queued calls waiting), queue_timeout (no slot within --max-queue-wait), "
                           "too_many_streams (--max-streams), draining, unauthenticated; and connections closed by "
-                          "graspd: too_many_connections (--max-connections), stream_flood (more open streams than "
+                          "graspd: too_many_connections (--max-connections), too_many_from_peer "
+                          "(--max-connections-per-peer), stream_flood (more open streams than "
                           "4 x --max-streams-per-connection), rapid_reset (client stream resets too fast)")
                     .Register(*registry_)),
       solve_seconds_(prometheus::BuildHistogram()
@@ -235,7 +237,7 @@ Metrics::Metrics(int solve_slots)
   // The refusal reasons and frame outcomes exist from the start (at 0), so rates need no absent
   // series.
   for (Rejection r : {Rejection::kSaturated, Rejection::kQueueTimeout, Rejection::kTooManyStreams, Rejection::kDraining,
-                      Rejection::kUnauthenticated, Rejection::kTooManyConnections,
+                      Rejection::kUnauthenticated, Rejection::kTooManyConnections, Rejection::kTooManyFromPeer,
                       Rejection::kStreamFlood, Rejection::kRapidReset})
     rejected_.Add({{"reason", RejectionName(r)}});
   for (FrameOutcome o : {FrameOutcome::kPlanned, FrameOutcome::kError, FrameOutcome::kSkipped})

@@ -9,7 +9,8 @@
 //                                                    queue_timeout, too_many_streams, draining,
 //                                                    unauthenticated;
 //                                                    connections closed by the gate:
-//                                                    too_many_connections, stream_flood, rapid_reset
+//                                                    too_many_connections, too_many_from_peer,
+//                                                    stream_flood, rapid_reset
 //   graspd_solves_in_flight                          solves in progress now
 //   graspd_solve_slots                               --max-concurrent-solves
 //   graspd_queue_wait_seconds                        time admitted calls waited for a slot (histogram)
@@ -60,6 +61,7 @@ class Metrics {
     kDraining,
     kUnauthenticated,
     kTooManyConnections,
+    kTooManyFromPeer,
     kStreamFlood,
     kRapidReset
   };

@@ -136,16 +136,6 @@ bool Authorized(const grpc::ServerContext& context, const std::vector<std::strin
   return tokens.empty() || MatchingToken(context, tokens) >= 0;
 }
 
-std::string PeerHost(const std::string& peer) {
-  for (const std::string scheme : {"ipv4:", "ipv6:"}) {
-    if (peer.rfind(scheme, 0) != 0) continue;
-    const std::string address = peer.substr(scheme.size());
-    if (!address.empty() && address.front() == '[') return address.substr(0, address.find(']') + 1);
-    return address.substr(0, address.rfind(':'));
-  }
-  return peer;
-}
-
 std::string CallerOf(const grpc::ServerContext& context, const std::vector<std::string>& tokens) {
   if (!tokens.empty()) {
     const int token = MatchingToken(context, tokens);
@@ -156,7 +146,7 @@ std::string CallerOf(const grpc::ServerContext& context, const std::vector<std::
     const std::vector<grpc::string_ref> names = auth->GetPeerIdentity();
     if (!names.empty()) return "cert:" + std::string(names.front().data(), names.front().size());
   }
-  return "peer:" + PeerHost(ConnectionGate::ClientPeer(context.peer()));
+  return "peer:" + ConnectionGate::PeerHostOf(ConnectionGate::ClientPeer(context.peer()));
 }
 
 }  // namespace grasp::server

@@ -44,11 +44,8 @@ void CheckTlsFiles(const std::string& cert_path, const std::string& cert_pem, co
 
 /// Who a call is for fairness (the solve queue): "token:I" for the I-th bearer token, else
 /// "cert:NAME" for a verified client certificate's first identity, else "peer:HOST" for the
-/// client's address without its port (every connection from one host is one caller).
+/// client's host as the connection gate counts it (ConnectionGate::PeerHostOf: the IPv4 address,
+/// or the IPv6 /64; every connection from one host is one caller).
 [[nodiscard]] std::string CallerOf(const grpc::ServerContext& context, const std::vector<std::string>& tokens);
-
-/// HOST of a gRPC peer string: "ipv4:10.0.0.5:41234" → "10.0.0.5", "ipv6:[::1]:5" → "[::1]";
-/// anything else (unix:...) whole.
-[[nodiscard]] std::string PeerHost(const std::string& peer);
 
 }  // namespace grasp::server

@@ -65,10 +65,16 @@ class Serving final : public grpc::health::v1::Health::Service {
   }
 };
 
+ConnectionGate::Limits LimitsOf(std::size_t max_connections) {
+  ConnectionGate::Limits limits;
+  limits.max_connections = max_connections;
+  return limits;
+}
+
 struct GatedServer {
-  explicit GatedServer(const std::string& listen, std::size_t max_connections = 512) {
-    ConnectionGate::Limits limits;
-    limits.max_connections = max_connections;
+  explicit GatedServer(const std::string& listen, std::size_t max_connections = 512)
+      : GatedServer(listen, LimitsOf(max_connections)) {}
+  GatedServer(const std::string& listen, const ConnectionGate::Limits& limits) {
     gate = std::make_unique<ConnectionGate>(listen, limits, [this](ConnectionGate::Reason reason, const std::string&) {
       const std::lock_guard<std::mutex> lock(mutex);
       closed.emplace_back(ConnectionGate::Name(reason));
@@ -144,6 +150,17 @@ TEST(ConnectionGate, OtherPeerNamesAreLeftAsTheyAre) {
   EXPECT_EQ(ConnectionGate::ClientPeer(""), "");
 }
 
+TEST(ConnectionGate, APeersHostIsItsAddressOrItsIpv6Slash64) {
+  EXPECT_EQ(ConnectionGate::PeerHostOf("ipv4:10.0.0.5:41234"), "10.0.0.5");
+  EXPECT_EQ(ConnectionGate::PeerHostOf("ipv4:10.0.0.5"), "10.0.0.5");
+  EXPECT_EQ(ConnectionGate::PeerHostOf("ipv6:[2001:db8:1:2:3:4:5:6]:50051"), "2001:db8:1:2::/64");
+  EXPECT_EQ(ConnectionGate::PeerHostOf("ipv6:[2001:db8:1:2::99]:7"), "2001:db8:1:2::/64");
+  EXPECT_EQ(ConnectionGate::PeerHostOf("ipv6:[::1]:5"), "::/64");
+  EXPECT_NE(ConnectionGate::PeerHostOf("ipv6:[2001:db8:1:3::1]:7"), ConnectionGate::PeerHostOf("ipv6:[2001:db8:1:2::1]:7"));
+  EXPECT_EQ(ConnectionGate::PeerHostOf("ipv6:[not an address]:7"), "ipv6:[not an address]:7");
+  EXPECT_EQ(ConnectionGate::PeerHostOf("unix:/run/graspd.sock"), "unix:/run/graspd.sock");
+}
+
 TEST(ConnectionGate, AConnectionOverTheLimitIsClosedAndTheOthersServed) {
   GatedServer s("127.0.0.1:0", 2);
   const int port = s.gate->port();
@@ -175,6 +192,89 @@ TEST(ConnectionGate, AConnectionOverTheLimitIsClosedAndTheOthersServed) {
   }
   EXPECT_TRUE(status.ok()) << status.error_message();
   close(held[0]);
+}
+
+// A TCP connection to 127.0.0.1:port from the loopback address `from` (127.0.0.0/8 is all
+// loopback on Linux: each address is another client host to the gate), which sends the HTTP/2
+// preface and an empty SETTINGS frame. -1 when it cannot connect.
+int ConnectFrom(const char* from, int port) {
+  const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) return -1;
+  sockaddr_in source{};
+  source.sin_family = AF_INET;
+  inet_pton(AF_INET, from, &source.sin_addr);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(static_cast<uint16_t>(port));
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  static const char kHello[] = "PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n\0\0\0\x04\0\0\0\0\0";
+  if (bind(fd, reinterpret_cast<sockaddr*>(&source), sizeof source) != 0 ||
+      connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof to) != 0 ||
+      send(fd, kHello, sizeof kHello - 1, MSG_NOSIGNAL) != static_cast<ssize_t>(sizeof kHello - 1)) {
+    close(fd);
+    return -1;
+  }
+  return fd;
+}
+
+// Whether the server behind the gate answered the connection (gRPC's SETTINGS arrive) rather than
+// the gate closing it (end of file or a reset), within a generous bound.
+bool Served(int fd) {
+  pollfd p{fd, POLLIN, 0};
+  if (poll(&p, 1, 30000) != 1) return false;
+  char bytes[64];
+  return recv(fd, bytes, sizeof bytes, 0) > 0;
+}
+
+TEST(ConnectionGate, OneHostHoldsAtMostItsShareOfTheConnections) {
+  ConnectionGate::Limits limits = LimitsOf(512);
+  limits.max_connections_per_peer = 2;
+  GatedServer s("127.0.0.1:0", limits);
+  const int port = s.gate->port();
+  const int a = ConnectFrom("127.0.0.2", port), b = ConnectFrom("127.0.0.2", port);
+  ASSERT_GE(a, 0);
+  ASSERT_GE(b, 0);
+  EXPECT_TRUE(Served(a));
+  EXPECT_TRUE(Served(b));
+  const int c = ConnectFrom("127.0.0.2", port);  // a third from that host: closed at once
+  ASSERT_GE(c, 0);
+  EXPECT_FALSE(Served(c));
+  EXPECT_EQ(s.Closed(), std::vector<std::string>{"too_many_from_peer"});
+  close(c);
+  // Another host is served beside them, and so is a call (from 127.0.0.1).
+  const int d = ConnectFrom("127.0.0.3", port);
+  ASSERT_GE(d, 0);
+  EXPECT_TRUE(Served(d));
+  const grpc::Status status = Check("127.0.0.1:" + std::to_string(port));
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  // Once one of the host's two closes, the host has a connection again (tried again while the
+  // gate may not have seen the close yet: each refusal is one more too_many_from_peer).
+  close(a);
+  bool served = false;
+  for (int attempt = 0; attempt < 50 && !served; ++attempt) {
+    const int e = ConnectFrom("127.0.0.2", port);
+    ASSERT_GE(e, 0);
+    served = Served(e);
+    close(e);
+  }
+  EXPECT_TRUE(served);
+  for (const std::string& reason : s.Closed()) EXPECT_EQ(reason, "too_many_from_peer");
+  close(b);
+  close(d);
+}
+
+TEST(ConnectionGate, ZeroConnectionsPerPeerMeansOnlyTheOverallBound) {
+  ConnectionGate::Limits limits = LimitsOf(512);
+  limits.max_connections_per_peer = 0;
+  GatedServer s("127.0.0.1:0", limits);
+  std::vector<int> held;
+  for (int i = 0; i < 200; ++i) {
+    held.push_back(ConnectFrom("127.0.0.2", s.gate->port()));
+    ASSERT_GE(held.back(), 0);
+  }
+  for (int fd : held) EXPECT_TRUE(Served(fd));
+  EXPECT_TRUE(s.Closed().empty());
+  for (int fd : held) close(fd);
 }
 
 }  // namespace

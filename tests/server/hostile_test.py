@@ -666,13 +666,19 @@ def probe_rapid_reset(server, checker):
     h2.close()
 
 
-def probe_connection_flood(server, checker, count, max_connections):
-    """`count` TCP connections that send the preface and a SETTINGS frame, then nothing."""
+def probe_connection_flood(server, checker, count, max_connections, hosts, reason):
+    """`count` TCP connections that send the preface and a SETTINGS frame, then nothing, from
+    `hosts` loopback addresses in turn (127.0.0.3, 127.0.0.4, ...: on Linux all of 127/8 is
+    loopback, each address another client host to graspd; the checker calls from 127.0.0.1).
+    At most `max_connections` are held, every other closed at once with `reason` logged."""
     socks = []
     refused = 0
-    for _ in range(count):
+    for k in range(count):
         try:
-            s = socket.create_connection(("127.0.0.1", server.port), timeout=5)
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            s.settimeout(5)
+            s.bind(("127.0.0.%d" % (3 + k % hosts), 0))
+            s.connect(("127.0.0.1", server.port))
             s.sendall(PREFACE + SettingsFrame(0).serialize())
             socks.append(s)
         except OSError:
@@ -700,13 +706,15 @@ def probe_connection_flood(server, checker, count, max_connections):
         waiting = still
         time.sleep(0.1)
     s = server.status()
-    print("     connection flood: %d opened, %d refused, %d closed by graspd; graspd fds %d, rss %.1f MiB" % (
-        len(socks), refused, closed, s["fds"], s["rss"] / MiB))
+    what = "connection flood from %d host%s" % (hosts, "s" if hosts > 1 else "")
+    print("     %s: %d opened, %d refused, %d closed by graspd; graspd fds %d, rss %.1f MiB" % (
+        what, len(socks), refused, closed, s["fds"], s["rss"] / MiB))
     # Three descriptors a connection: the client's socket and the two ends of its relay to gRPC.
-    check(s["fds"] <= 3 * max_connections + 32, "connection flood: graspd holds at most --max-connections %d "
-          "connections (fds %d)" % (max_connections, s["fds"]))
-    check(closed >= len(socks) - max_connections - 8, "connection flood: the connections over the limit are "
-          "closed at once (%d of %d)" % (closed, len(socks)))
+    check(s["fds"] <= 3 * max_connections + 32, "%s: graspd holds at most %d connections (fds %d)" % (
+        what, max_connections, s["fds"]))
+    check(closed >= len(socks) - max_connections - 8, "%s: the connections over the limit are "
+          "closed at once (%d of %d)" % (what, closed, len(socks)))
+    check(gate_closed(server, reason)[0] >= 1, "%s: graspd logged connection_closed reason=%s" % (what, reason))
     checker_ok = checker.valid_plan("with %d idle connections open" % len(socks))
     for sock in socks:
         sock.close()
@@ -926,7 +934,9 @@ def main():
         print("     idle: rss %.1f MiB, threads %d, fds %d" % (idle["rss"] / MiB, idle["threads"], idle["fds"]))
         probes = [("request ids", probe_request_ids), ("entity urdf", probe_entity_urdf),
                   ("compression bomb", probe_compression_bomb), ("length lie", probe_length_lie),
-                  ("connection flood", lambda s, c: probe_connection_flood(s, c, 1500, 512)),
+                  # --max-connections 512 from many hosts; --max-connections-per-peer 128 from one
+                  ("connection flood", lambda s, c: probe_connection_flood(s, c, 1500, 512, 12, "too_many_connections")),
+                  ("peer connection flood", lambda s, c: probe_connection_flood(s, c, 600, 128, 1, "too_many_from_peer")),
                   ("inline hands", probe_inline_hands), ("unbounded work", probe_unbounded_work),
                   ("timeouts", probe_timeouts), ("text fields", probe_text_fields),
                   ("garbage body", probe_garbage_body),

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -1692,7 +1693,7 @@ TEST(Graspd, HelpDocumentsEveryFlag) {
                            "--max-urdf-bytes", "--max-starts", "--max-time-budget", "--inline-hand-cache",
                            "--keepalive-time", "--keepalive-timeout", "--min-ping-interval",
                            "--max-ping-strikes", "--max-connection-idle", "--max-connection-age",
-                           "--metrics-listen", "--metrics-port-file"})
+                           "--max-connections-per-peer", "--metrics-listen", "--metrics-port-file"})
     EXPECT_NE(help.out.find(flag), std::string::npos) << flag;
 }
 
@@ -2541,6 +2542,42 @@ TEST(Graspd, IdleConnectionsAreClosed) {
       << "graspd kept an idle connection open past --max-connection-idle";
   // The client reconnects when it next needs to.
   EXPECT_TRUE(c.ListHands(&hands).ok());
+}
+
+// --max-connections-per-peer reaches the gate: with 2, a third connection from one host
+// (127.0.0.2; all of 127/8 is loopback) is closed as it is accepted, counted and logged, while a
+// call from another host (127.0.0.1) is served; out of range is a usage error.
+TEST(Graspd, MaxConnectionsPerPeerIsWired) {
+  GraspdProcess server({"--max-connections-per-peer", "2"}, /*metrics=*/true);
+  ASSERT_TRUE(server.serving()) << server.log();
+  auto connect_from = [&](const char* host) {
+    const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_in source{}, to{};
+    source.sin_family = to.sin_family = AF_INET;
+    inet_pton(AF_INET, host, &source.sin_addr);
+    to.sin_port = htons(static_cast<uint16_t>(server.port()));
+    to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    EXPECT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&source), sizeof source), 0);
+    EXPECT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof to), 0);
+    return fd;
+  };
+  const int held[2] = {connect_from("127.0.0.2"), connect_from("127.0.0.2")};
+  const int third = connect_from("127.0.0.2");
+  pollfd p{third, POLLIN, 0};
+  ASSERT_EQ(poll(&p, 1, 30000), 1);  // the close arrives (a bound on the wait)
+  char byte = 0;
+  EXPECT_LE(recv(third, &byte, 1, 0), 0) << "the third connection from one host was kept";
+  EXPECT_EQ(MetricValue(ScrapeMetrics(server.metrics_port()), R"(graspd_rejected_requests_total{reason="too_many_from_peer"})"), 1);
+  client::GraspClient c(server.address());
+  v1::ListHandsResponse hands;
+  EXPECT_TRUE(c.ListHands(&hands).ok());
+  EXPECT_EQ(MetricValue(ScrapeMetrics(server.metrics_port()), R"(graspd_rejected_requests_total{reason="too_many_from_peer"})"), 1);
+  for (int fd : {held[0], held[1], third}) close(fd);
+  EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
+  EXPECT_NE(server.log().find("reason=too_many_from_peer"), std::string::npos) << server.log();
+  const CommandResult bad = RunCommand({GRASPD_PATH, "--max-connections-per-peer", "-1"});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE((bad.out + bad.err).find("--max-connections-per-peer"), std::string::npos) << bad.out << bad.err;
 }
 
 // A client that pings an idle connection every 200 ms: a graspd that allows one ping per 10 s

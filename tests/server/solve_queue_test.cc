@@ -13,7 +13,6 @@
 #include <thread>
 #include <vector>
 
-#include "security.h"
 #include "solve_queue.h"
 
 namespace grasp::server {
@@ -214,13 +213,6 @@ TEST(SolveQueue, AFullQueueMakesRoomForACallerWithFewerWaiting) {
   EXPECT_EQ(decided(b), SolveQueue::Outcome::kAdmitted);
   EXPECT_EQ(decided(c), SolveQueue::Outcome::kAdmitted);
   for (std::thread& t : threads) t.join();
-}
-
-TEST(SolveQueue, PeerHostLeavesThePortOut) {
-  EXPECT_EQ(PeerHost("ipv4:10.0.0.5:41234"), "10.0.0.5");
-  EXPECT_EQ(PeerHost("ipv6:[::1]:5"), "[::1]");
-  EXPECT_EQ(PeerHost("ipv6:[2001:db8::7]:50051"), "[2001:db8::7]");
-  EXPECT_EQ(PeerHost("unix:/run/graspd.sock"), "unix:/run/graspd.sock");
 }
 
 }  // namespace
