@@ -21,6 +21,7 @@ packages=(
   libcli11-dev           # command lines of graspd and graspctl
   prometheus-cpp-dev     # graspd's metrics and their /metrics endpoint
   python3-grpcio python3-protobuf  # the independent Python client of the integration tests
+  python3-pip python3-venv         # pip install client/python into a venv (the python_package test)
   python3-h2                       # HTTP/2 frames (hyperframe, hpack) written by hand: the hostile-client suite
   openssl                          # certificates made at test time for the TLS tests
   python3-yaml                     # YAML read back: kubectl kustomize's output (manifest test), graspctl's MoveIt grasps

@@ -112,6 +112,14 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
             ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json)
   set_tests_properties(python_client PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
 
+  # The Python client package (server/python_package_test.py): client/python pip-installed offline
+  # into a fresh venv (--system-site-packages, --no-index), its wheel and sdist, then
+  # graspplan_client against a real graspd (plaintext, and TLS with a bearer token).
+  add_test(NAME python_package
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/python_package_test.py
+            $<TARGET_FILE:graspd> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/data/paper_sphere.request.json)
+  set_tests_properties(python_package PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
   # graspctl stream from a live source (server/stream_stdin_test.py): JSON lines on a pipe, each
   # answered while standard input stays open; the summary pure JSON; malformed lines, idle sources.
   add_test(NAME graspctl_stream_stdin
