@@ -11,6 +11,12 @@
 # Any sanitizer report fails the test that caused it. ctest runs one job per core: the in-process
 # tests side by side, every test that starts a process or a server alone (tests/CMakeLists.txt).
 #
+# Nothing drops out silently: a stage that selects no test fails (--no-tests=error), so does each
+# name pattern of the TSan selection that matches none, and so does a skipped test (a tool it needs
+# is missing: exit 77, GTEST_SKIP) unless GRASP_ALLOWED_SKIPS names it (comma-separated ctest
+# names; "all" for any): the environment's word that the tool is not expected there. Each stage
+# ends with its list of skipped tests ("0 skipped" when none).
+#
 # Usage: tests/run.sh [--stages plain,asan,tsan] [extra ctest arguments]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -39,11 +45,34 @@ stage() {
 }
 passed() { echo "=== tests/run.sh: $stage_name passed in $((SECONDS - stage_start)) s ===" >&2; }
 
+# ctest with the stage's arguments: fails on a failed test, on no test selected, and on a skipped
+# test GRASP_ALLOWED_SKIPS does not name; says which tests were skipped.
+allowed_skips=",${GRASP_ALLOWED_SKIPS:-},"
+run_ctest() {
+  local log
+  log="$(mktemp)"
+  local rc=0
+  ctest --no-tests=error "$@" 2>&1 | tee "$log" || rc=$?
+  # ctest's summary: "The following tests did not run:" then "  12 - name (Skipped)" (or Disabled).
+  local skipped=() unexpected=()
+  mapfile -t skipped < <(sed -n 's/^[[:space:]]*[0-9][0-9]* - \(.*\) (\(Skipped\|Disabled\))$/\1/p' "$log")
+  rm -f "$log"
+  for t in "${skipped[@]}"; do
+    [[ "$allowed_skips" == *",all,"* || "$allowed_skips" == *",$t,"* ]] || unexpected+=("$t")
+  done
+  echo "=== tests/run.sh: $stage_name: ${#skipped[@]} skipped${skipped:+: ${skipped[*]}} ===" >&2
+  if [ ${#unexpected[@]} -gt 0 ]; then
+    echo "=== tests/run.sh: $stage_name: skipped, and GRASP_ALLOWED_SKIPS does not name them: ${unexpected[*]} (install what they need: deploy/install-deps.sh) ===" >&2
+    return 1
+  fi
+  return "$rc"
+}
+
 if [[ ",$stages," == *,plain,* ]]; then
   stage "plain (Release)"
   cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release
   cmake --build "$build" -j "$jobs"
-  ctest --test-dir "$build" --output-on-failure -j "$jobs" "$@"
+  run_ctest --test-dir "$build" --output-on-failure -j "$jobs" "$@"
   passed
 fi
 
@@ -57,7 +86,7 @@ if [[ ",$stages," == *,asan,* ]]; then
   stage "asan (AddressSanitizer + UndefinedBehaviorSanitizer, Clang 14, with the fuzzers)"
   cmake -S "$root" -B "$build-asan" "${clang[@]}" -DGRASP_SANITIZE="address;undefined" -DGRASP_BUILD_FUZZERS=ON
   cmake --build "$build-asan" -j "$jobs"
-  ctest --test-dir "$build-asan" --output-on-failure -j "$jobs" -LE soak "$@"
+  run_ctest --test-dir "$build-asan" --output-on-failure -j "$jobs" -LE soak "$@"
   passed
 fi
 
@@ -65,8 +94,24 @@ if [[ ",$stages," == *,tsan,* ]]; then
   stage "tsan (ThreadSanitizer, Clang 14: the concurrency tests)"
   cmake -S "$root" -B "$build-tsan" "${clang[@]}" -DGRASP_SANITIZE=thread
   cmake --build "$build-tsan" -j "$jobs" --target core_tests server_tests server_unit_tests graspd graspctl graspbench
-  concurrency='^(Planner\.(EightThreads|StopTokenFromAnotherThread)|Service\.(SixteenConcurrent|StreamAnswersInOrder|StreamNewestFrameWins)|Graspd\.(AStreamSentFaster|CallsQueueForASlot|AQueuedCallWaits|WithoutAQueue|ABurstAgainstTheDefaults|CancelAndDeadline|SigtermWith|OpenStreamsAreBounded)|SolveQueue\.|Faults\.|LoadBalancing\.AReplicaKilled|Metrics\.EndpointCounts|ConnectionGate\.)'
-  ctest --test-dir "$build-tsan" --output-on-failure -R "$concurrency" "$@"
+  # The concurrency tests, by name: every pattern must match at least one test (a renamed test
+  # must not leave the stage quietly).
+  concurrency=(
+    'Planner\.EightThreads' 'Planner\.StopTokenFromAnotherThread'
+    'Service\.SixteenConcurrent' 'Service\.StreamAnswersInOrder' 'Service\.StreamNewestFrameWins'
+    'Graspd\.AStreamSentFaster' 'Graspd\.CallsQueueForASlot' 'Graspd\.AQueuedCallWaits' 'Graspd\.WithoutAQueue'
+    'Graspd\.ABurstAgainstTheDefaults' 'Graspd\.CancelAndDeadline' 'Graspd\.SigtermWith'
+    'Graspd\.OpenStreamsAreBounded' 'SolveQueue\.' 'Faults\.' 'LoadBalancing\.AReplicaKilled'
+    'Metrics\.EndpointCounts' 'ConnectionGate\.'
+  )
+  for pattern in "${concurrency[@]}"; do
+    if ! ctest --test-dir "$build-tsan" -N -R "^$pattern" | grep -q "Test *#"; then
+      echo "=== tests/run.sh: tsan: no test matches '^$pattern' (renamed? update tests/run.sh) ===" >&2
+      exit 1
+    fi
+  done
+  selection="^($(IFS='|'; echo "${concurrency[*]}"))"
+  run_ctest --test-dir "$build-tsan" --output-on-failure -R "$selection" "$@"
   passed
 fi
 echo "=== tests/run.sh: every stage passed in $SECONDS s (set-up included) ===" >&2

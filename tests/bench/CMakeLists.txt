@@ -9,17 +9,13 @@ grasp_target_warnings(graspplan_bench)
 add_test(NAME bench_smoke COMMAND graspplan_bench --benchmark_min_time=0.01 --benchmark_filter=bh3/.*/paper|FingerKinematics|GraspQuality/3contacts)
 set_tests_properties(bench_smoke PROPERTIES TIMEOUT 300)
 
-# One finger's IK against KDL's (benchmark only; built where Debian's liborocos-kdl-dev is installed).
-find_package(orocos_kdl QUIET)
-if(orocos_kdl_FOUND)
-  add_executable(graspplan_ik_bench ik_bench.cc)
-  target_include_directories(graspplan_ik_bench PRIVATE ${orocos_kdl_INCLUDE_DIRS})
-  target_link_libraries(graspplan_ik_bench PRIVATE grasp::core grasp::wire grasp_test_support benchmark::benchmark
-                                                   ${orocos_kdl_LIBRARIES})
-  target_compile_definitions(graspplan_ik_bench PRIVATE GRASP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
-  grasp_target_warnings(graspplan_ik_bench)
-  add_test(NAME ik_bench_smoke COMMAND graspplan_ik_bench --benchmark_min_time=0.01)
-  set_tests_properties(ik_bench_smoke PROPERTIES TIMEOUT 300)
-else()
-  message(STATUS "orocos_kdl not found: graspplan_ik_bench (IK against KDL's) not built")
-endif()
+# One finger's IK against KDL's (Debian's liborocos-kdl-dev, which deploy/install-deps.sh installs).
+find_package(orocos_kdl REQUIRED)
+add_executable(graspplan_ik_bench ik_bench.cc)
+target_include_directories(graspplan_ik_bench PRIVATE ${orocos_kdl_INCLUDE_DIRS})
+target_link_libraries(graspplan_ik_bench PRIVATE grasp::core grasp::wire grasp_test_support benchmark::benchmark
+                                                 ${orocos_kdl_LIBRARIES})
+target_compile_definitions(graspplan_ik_bench PRIVATE GRASP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+grasp_target_warnings(graspplan_ik_bench)
+add_test(NAME ik_bench_smoke COMMAND graspplan_ik_bench --benchmark_min_time=0.01)
+set_tests_properties(ik_bench_smoke PROPERTIES TIMEOUT 300)
