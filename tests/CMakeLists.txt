@@ -55,8 +55,17 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   add_dependencies(grasp_test_process graspd)
   grasp_target_warnings(grasp_test_process)
 
+  # The reference the answers are checked against (support/urdf_reference.h): the URDF read with
+  # urdfdom, its chains and forward kinematics KDL's (Debian's liborocos-kdl-dev), no core code.
+  find_package(orocos_kdl REQUIRED)
+  add_library(grasp_urdf_reference STATIC support/urdf_reference.cc)
+  target_include_directories(grasp_urdf_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support ${orocos_kdl_INCLUDE_DIRS})
+  target_link_libraries(grasp_urdf_reference PUBLIC Eigen3::Eigen PRIVATE grasp::wire PkgConfig::URDFDOM ${orocos_kdl_LIBRARIES})
+  grasp_target_warnings(grasp_urdf_reference)
+
   add_executable(server_tests server/server_test.cc server/reliability_test.cc server/scale_test.cc)
-  target_link_libraries(server_tests PRIVATE grasp::client grasp::core grasp_tool_output grasp_test_process GTest::gtest_main)
+  target_link_libraries(server_tests PRIVATE grasp::client grasp::core grasp_tool_output grasp_test_process grasp_urdf_reference
+                                             GTest::gtest_main)
   target_compile_definitions(server_tests PRIVATE
     GRASPD_PATH="$<TARGET_FILE:graspd>" GRASPCTL_PATH="$<TARGET_FILE:graspctl>"
     GRASPBENCH_PATH="$<TARGET_FILE:graspbench>" GRASPPLAN_VERSION="${PROJECT_VERSION}"
@@ -86,7 +95,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
 
   # The six real hands from their manifests (parsed like graspd does, hence the server library).
   add_executable(hands_tests hands/real_hands_test.cc)
-  target_link_libraries(hands_tests PRIVATE grasp::wire grasp_test_support GTest::gtest_main)
+  target_link_libraries(hands_tests PRIVATE grasp::wire grasp_test_support grasp_urdf_reference GTest::gtest_main)
   target_compile_definitions(hands_tests PRIVATE GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
   grasp_target_warnings(hands_tests)
   gtest_discover_tests(hands_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)

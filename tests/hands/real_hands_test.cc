@@ -4,8 +4,10 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <map>
 #include <random>
 
+#include "grasp/builtin_hands.h"
 #include "grasp/dexterity.h"
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
@@ -13,9 +15,36 @@
 #include "object_reference.h"
 #include "sanitized.h"
 #include "test_util.h"
+#include "urdf_reference.h"
 
 namespace grasp {
 namespace {
+
+const testing::UrdfReference& Reference(const char* id) {
+  return testing::ManifestReference(std::string(GRASP_TEST_DATA_DIR) + "/hands", id);
+}
+
+std::map<std::string, double> ByName(const HandModel& model, const Eigen::VectorXd& theta) {
+  std::map<std::string, double> q;
+  for (int j = 0; j < model.num_joints(); ++j) q[model.joints()[j].name] = theta[j];
+  return q;
+}
+
+// An answer checked against the URDF reference (none of the core's code): every contact within
+// 1e-6 m of its finger's tip by KDL's forward kinematics, every joint within the URDF's limits,
+// and the DXT the answer states equal to the one recomputed from those limits.
+void ExpectSoundByTheUrdf(const char* id, const HandModel& model, const PlanRequest& request, const PlanResult& r,
+                          const std::string& what) {
+  const testing::UrdfReference& ref = Reference(id);
+  const std::map<std::string, double> q = ByName(model, r.theta);
+  for (const ContactPoint& c : request.contacts) {
+    const int f = ref.FindFinger(c.finger);
+    ASSERT_GE(f, 0) << what << ": " << c.finger;
+    EXPECT_LE((ref.Fingertip(r.X_WL, f, q) - c.p_WC).norm(), 1e-6) << what << ": " << c.finger << " by the URDF";
+  }
+  EXPECT_LE(ref.LimitViolation(q), 1e-9) << what << ": outside the URDF's limits";
+  EXPECT_NEAR(r.dexterity, ref.Dexterity(q), 1e-9) << what << ": DXT by the URDF's limits";
+}
 
 class RealHand : public ::testing::TestWithParam<const char*> {
  protected:
@@ -44,15 +73,7 @@ TEST_P(RealHand, InvariantOnTwoHundredRandomCases) {
       continue;
     }
     ++optimal;
-    for (size_t k = 0; k < c.request.contacts.size(); ++k) {
-      const int f = model->FindFinger(c.request.contacts[k].finger);
-      const Eigen::Vector3d tip = r.X_WL * FingertipPosition(*model, f, r.theta);
-      EXPECT_LE((tip - c.request.contacts[k].p_WC).norm(), 1e-6) << GetParam() << " case " << i;
-    }
-    for (int j = 0; j < model->num_joints(); ++j) {
-      EXPECT_GE(r.theta[j], model->joints()[j].lower) << model->joints()[j].name;
-      EXPECT_LE(r.theta[j], model->joints()[j].upper) << model->joints()[j].name;
-    }
+    ExpectSoundByTheUrdf(GetParam(), *model, c.request, r, std::string(GetParam()) + " case " + std::to_string(i));
     if (r.dexterity < c.dexterity - 1e-6) {
       ++short_of_start;
       std::cout << GetParam() << " case " << i << ": DXT " << r.dexterity << " below the generating posture's "
@@ -511,6 +532,70 @@ INSTANTIATE_TEST_SUITE_P(SixHands, RealHand,
                          [](const ::testing::TestParamInfo<const char*>& param_info) {
                            return std::string(param_info.param);
                          });
+
+// The core's model of each hand against the URDF reference: the same joints with the same limits,
+// and the same fingertips at 100 random postures within them (KDL's forward kinematics), so the
+// core's loader and kinematics are checked by something that is not themselves.
+TEST_P(RealHand, TheCoreAgreesWithTheUrdfReference) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  const testing::UrdfReference& ref = Reference(GetParam());
+  std::vector<std::string> core_joints;
+  for (const auto& j : model->joints()) {
+    core_joints.push_back(j.name);
+    EXPECT_EQ(ref.Limits(j.name), std::make_pair(j.lower, j.upper)) << j.name;
+  }
+  std::vector<std::string> ref_joints = ref.joints();
+  std::sort(core_joints.begin(), core_joints.end());
+  std::sort(ref_joints.begin(), ref_joints.end());
+  EXPECT_EQ(core_joints, ref_joints);
+  std::mt19937_64 rng(77);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  for (int n = 0; n < 100; ++n) {
+    Eigen::VectorXd theta(model->num_joints());
+    for (int j = 0; j < model->num_joints(); ++j)
+      theta[j] = model->joints()[j].lower + unit(rng) * (model->joints()[j].upper - model->joints()[j].lower);
+    Eigen::Isometry3d X_WP = Eigen::Isometry3d::Identity();
+    X_WP.linear() = testing::RandomRotation(rng);
+    X_WP.translation() = Eigen::Vector3d(unit(rng), unit(rng), unit(rng)) - Eigen::Vector3d::Constant(0.5);
+    for (int f = 0; f < static_cast<int>(model->fingers().size()); ++f) {
+      const int rf = ref.FindFinger(model->fingers()[f].name);
+      ASSERT_GE(rf, 0) << model->fingers()[f].name;
+      EXPECT_LE((X_WP * FingertipPosition(*model, f, theta) - ref.Fingertip(X_WP, rf, ByName(*model, theta))).norm(), 1e-9)
+          << GetParam() << " posture " << n << " finger " << model->fingers()[f].name;
+    }
+    EXPECT_NEAR(EvaluateDexterity(*model, theta).dexterity, ref.Dexterity(ByName(*model, theta)), 1e-12);
+  }
+}
+
+// The built-in hands against their URDFs written by the test from the documented geometry (the
+// reference the server tests check bh3's answers with).
+TEST(BuiltinHands, TheCoreAgreesWithTheirUrdfReferences) {
+  const std::pair<HandModelPtr, const testing::UrdfReference*> hands[] = {
+      {MakeBh3Hand(), &testing::Bh3Reference()}, {MakeBh3PaperHand(), &testing::Bh3PaperReference()}};
+  std::mt19937_64 rng(78);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  for (const auto& [model, ref] : hands) {
+    std::vector<std::string> names;
+    for (const auto& j : model->joints()) {
+      names.push_back(j.name);
+      EXPECT_NEAR(ref->Limits(j.name).first, j.lower, 1e-15) << model->id() << " " << j.name;
+      EXPECT_NEAR(ref->Limits(j.name).second, j.upper, 1e-15) << model->id() << " " << j.name;
+    }
+    EXPECT_EQ(names, ref->joints()) << model->id();
+    for (int n = 0; n < 100; ++n) {
+      Eigen::VectorXd theta(model->num_joints());
+      for (int j = 0; j < model->num_joints(); ++j)
+        theta[j] = model->joints()[j].lower + unit(rng) * (model->joints()[j].upper - model->joints()[j].lower);
+      for (int f = 0; f < static_cast<int>(model->fingers().size()); ++f)
+        EXPECT_LE((FingertipPosition(*model, f, theta) -
+                   ref->Fingertip(Eigen::Isometry3d::Identity(), ref->FindFinger(model->fingers()[f].name), ByName(*model, theta)))
+                      .norm(),
+                  1e-12)
+            << model->id() << " posture " << n << " finger " << model->fingers()[f].name;
+    }
+  }
+}
 
 TEST(RealHands, ManifestsModelWhatTheyClaim) {
   // Barrett: fingers 1 and 2 share one spread motor, every distal joint follows its middle joint.

@@ -58,7 +58,22 @@ TEST(InlineHandCache, TheSameDescriptionIsParsedOnce) {
   EXPECT_EQ(registry.InlineCacheStats().size, 2u);
 }
 
+std::string Hex(const std::string& bytes) {
+  static const char kDigits[] = "0123456789abcdef";
+  std::string hex;
+  for (const unsigned char b : bytes) hex += {kDigits[b >> 4], kDigits[b & 15]};
+  return hex;
+}
+
 TEST(InlineHandCache, ContentHashIsSha256OfTheDescription) {
+  // Known vectors: SHA-256 of the deterministic serialization, for the empty description (no
+  // bytes: FIPS 180-2's empty-message digest) and for id "abc" (bytes 0a 03 61 62 63; digest from
+  // Python's hashlib and `openssl dgst -sha256`).
+  EXPECT_EQ(Hex(HandRegistry::ContentHash(v1::HandDescription())),
+            "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  v1::HandDescription abc;
+  abc.set_id("abc");
+  EXPECT_EQ(Hex(HandRegistry::ContentHash(abc)), "8ab7a6c5e74737878ac73863cb76739d15d4666de44e5756bf55a2f9e9ab5f44");
   const std::string a = HandRegistry::ContentHash(Finger("a").description());
   EXPECT_EQ(a.size(), 32u);
   v1::HandSource copy;

@@ -20,6 +20,9 @@ sys.path.insert(0, stubs)
 
 import importlib.util  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bh3_reference  # noqa: E402
+
 import grpc  # noqa: E402
 from google.protobuf import json_format  # noqa: E402
 from graspplan.v1 import grasp_planner_pb2 as pb  # noqa: E402
@@ -74,6 +77,8 @@ try:
     check(dict(call.initial_metadata()).get("x-request-id") == "python-1", "x-request-id echoed")
     check(all(f.reached and f.residual <= 1e-6 for f in answer.fingers), "every fingertip on its contact")
     check(all(j.lower <= j.position <= j.upper for j in answer.joints), "every joint within limits")
+    problems = bh3_reference.check_answer(request, answer)
+    check(not problems, "by the independent bh3 reference (bh3_reference.py): contacts, limits, DXT %s" % problems)
 
     evaluate = pb.EvaluateDexterityRequest(hand=pb.HandSource(hand_id="bh3"))
     for j in answer.joints:

@@ -27,6 +27,9 @@ import tempfile
 import time
 import zipfile
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bh3_reference  # noqa: E402
+
 failures = []
 passes = []
 
@@ -194,6 +197,8 @@ def inside(graspd, request_file, version, work):
             check([f.name for f in answer.fingers] == ["thumb", "middle", "index"] and
                   all(f.reached and f.residual <= 1e-6 for f in answer.fingers), "every fingertip on its contact")
             check(all(j.lower <= j.position <= j.upper for j in answer.joints), "every joint within limits")
+            problems = bh3_reference.check_answer(gc.paper_request(), answer)
+            check(not problems, "by the independent bh3 reference (bh3_reference.py): contacts, limits, DXT %s" % problems)
             check(gc.from_json(gc.to_json(answer), pb.PlanGraspResponse) == answer and
                   '"palm_pose"' in gc.to_json(answer) and '"skipped_frames": 0' in gc.to_json(answer),
                   "to_json / from_json: graspctl's field names, defaults printed, read back equal")

@@ -31,6 +31,7 @@
 #include "process.h"
 #include "sanitized.h"
 #include "test_util.h"
+#include "urdf_reference.h"
 
 namespace grasp::testing {
 namespace {
@@ -63,28 +64,33 @@ void ExpectHealthy(client::GraspClient& client) {
   EXPECT_EQ(serving, ::grpc::health::v1::HealthCheckResponse::SERVING);
 }
 
-// Fingertips of the answer, recomputed with the core's own kinematics from the returned joints.
+// The answer checked against a reference that shares no code with graspd (urdf_reference.h: the
+// hand as a URDF written by the test, urdfdom and KDL): every joint reported once and within its
+// limits, every fingertip by KDL's forward kinematics within 1e-6 m of its contact, and the
+// answer's DXT equal to the one recomputed from the joints and the limits.
 void ExpectOnContacts(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse& response,
-                      const HandModelPtr& hand = MakeBh3Hand()) {
-  ASSERT_EQ(response.joints_size(), hand->num_joints());
-  Eigen::VectorXd theta(hand->num_joints());
+                      const testing::UrdfReference& hand = testing::Bh3Reference()) {
+  ASSERT_EQ(response.joints_size(), static_cast<int>(hand.joints().size()));
+  std::map<std::string, double> q;
   for (const v1::JointState& j : response.joints()) {
-    const int i = hand->FindJoint(j.name());
-    ASSERT_GE(i, 0) << j.name();
-    theta[i] = j.position();
-    EXPECT_GE(j.position(), hand->joints()[i].lower) << j.name();
-    EXPECT_LE(j.position(), hand->joints()[i].upper) << j.name();
+    ASSERT_TRUE(q.emplace(j.name(), j.position()).second) << "twice: " << j.name();
+    ASSERT_NE(std::find(hand.joints().begin(), hand.joints().end(), j.name()), hand.joints().end()) << j.name();
+    EXPECT_GE(j.position(), hand.Limits(j.name()).first) << j.name();
+    EXPECT_LE(j.position(), hand.Limits(j.name()).second) << j.name();
   }
   const auto& p = response.palm_pose().position();
-  const auto& q = response.palm_pose().orientation();
+  const auto& o = response.palm_pose().orientation();
   Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
-  X_WL.linear() = Eigen::Quaterniond(q.w(), q.x(), q.y(), q.z()).normalized().toRotationMatrix();
+  X_WL.linear() = Eigen::Quaterniond(o.w(), o.x(), o.y(), o.z()).normalized().toRotationMatrix();
   X_WL.translation() << p.x(), p.y(), p.z();
   for (const v1::Contact& c : request.contacts()) {
-    const Eigen::Vector3d tip = X_WL * FingertipPosition(*hand, hand->FindFinger(c.finger()), theta);
-    EXPECT_LE((tip - Eigen::Vector3d(c.position().x(), c.position().y(), c.position().z())).norm(), 1e-6)
+    const int f = hand.FindFinger(c.finger());
+    ASSERT_GE(f, 0) << c.finger();
+    EXPECT_LE((hand.Fingertip(X_WL, f, q) - Eigen::Vector3d(c.position().x(), c.position().y(), c.position().z())).norm(),
+              1e-6)
         << c.finger();
   }
+  EXPECT_NEAR(response.dexterity(), hand.Dexterity(q), 1e-9) << "DXT from the joints and the limits";
 }
 
 v1::EvaluateDexterityRequest EvaluateAnswer(const v1::PlanGraspResponse& answer) {
@@ -910,7 +916,8 @@ TEST_F(Service, SeveralGraspsOverTheWire) {
     v1::PlanGraspResponse as_answer;  // the alternative's joints and palm in an answer's fields
     *as_answer.mutable_palm_pose() = g.palm_pose();
     *as_answer.mutable_joints() = g.joints();
-    ExpectOnContacts(request, as_answer, bh3);
+    as_answer.set_dexterity(g.dexterity());
+    ExpectOnContacts(request, as_answer);
     EXPECT_EQ(g.fingers_size(), 3);
     ASSERT_TRUE(g.has_pre_grasp()) << "alternative " << a;
     EXPECT_EQ(g.pre_grasp().reached(), expected.alternatives[a].pre_grasp->reached);
@@ -1549,7 +1556,7 @@ TEST_F(Service, PaperBh3RequestReproducesThePapersStart) {
   v1::PlanGraspRequest request;
   ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(ReadFile(file), &request).ok());
   EXPECT_EQ(answer.status(), v1::PLAN_STATUS_OPTIMAL) << answer.message();
-  ExpectOnContacts(request, answer, MakeBh3PaperHand());
+  ExpectOnContacts(request, answer, testing::Bh3PaperReference());
   // Eq. (6) puts the palm at the printed O_R⁰ = (47.5, −28, −16.04) mm.
   const auto& start = answer.initial_palm_pose().position();
   EXPECT_NEAR(start.x(), 0.0475, 1e-9);
