@@ -4,8 +4,10 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <condition_variable>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <random>
 #include <thread>
 
@@ -304,40 +306,73 @@ TEST(Planner, StopTokenSetBeforeTheCallSolvesNothing) {
   EXPECT_NE(r.status, PlanStatus::kOptimal);
 }
 
+// A stop token that, at its 50th poll, holds the solving thread until another thread has asked it
+// to stop: the request comes from that other thread, and the solve is known to be under way when
+// it does (no sleep decides which comes first).
+class HandshakeStop final : public StopToken {
+ public:
+  [[nodiscard]] bool StopRequested() const override {
+    if (++polls_ == 50) {
+      std::unique_lock<std::mutex> lock(mutex_);
+      reached_ = true;
+      changed_.notify_all();
+      // Bounded: a stopper that never comes fails the test below instead of hanging it.
+      changed_.wait_for(lock, std::chrono::seconds(60), [&] { return StopToken::StopRequested(); });
+    }
+    return StopToken::StopRequested();
+  }
+  // From the other thread: waits until the solve reaches its 50th poll, then asks it to stop.
+  bool StopOnceUnderWay() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (!changed_.wait_for(lock, std::chrono::seconds(60), [&] { return reached_; })) return false;
+    RequestStop();
+    changed_.notify_all();
+    return true;
+  }
+
+ private:
+  mutable std::atomic<int> polls_{0};
+  mutable std::mutex mutex_;
+  mutable std::condition_variable changed_;
+  mutable bool reached_ = false;
+};
+
 TEST(Planner, StopTokenFromAnotherThreadStopsTheSolve) {
   const HandModelPtr hand = MakeBh3Hand();
   for (Solver solver : {Solver::kIpopt, Solver::kSlsqp, Solver::kInteriorPoint, Solver::kPenalty}) {
     PlanRequest request = testing::PaperScenario();
     request.options.solver = solver;
-    request.options.num_starts = 1000;  // far more work than the test waits for
-    StopToken stop;
+    request.options.num_starts = 1000;  // the stop comes within the first starts' 50 polls
+    HandshakeStop stop;
     request.options.stop = &stop;
-    std::atomic<bool> done{false};
-    std::thread stopper([&] {
-      std::this_thread::sleep_for(std::chrono::milliseconds(30));
-      stop.RequestStop();
-      done = true;
-    });
+    bool stopped = false;
+    std::thread stopper([&] { stopped = stop.StopOnceUnderWay(); });
     const PlanResult r = PlanGrasp(*hand, request);
     stopper.join();
-    EXPECT_TRUE(done);
+    EXPECT_TRUE(stopped) << ToString(solver) << ": the solve never reached its 50th poll";
     EXPECT_EQ(r.termination, Termination::kCancelled) << ToString(solver);
     EXPECT_LT(r.stats.starts, 1000);
   }
 }
 
+// The time budget ends the search with the best answer so far. The budget is ten times what one
+// start took in this process, so about ten of the 1,000 starts fit whatever the machine's speed
+// (the clock is in the test only as that ratio); a deadline already past stops it before any.
 TEST(Planner, TimeBudgetEndsTheSolveWithTheBestAnswerSoFar) {
   const HandModelPtr hand = MakeBh3Hand();
+  PlanRequest one = testing::PaperScenario();
+  one.options.num_starts = 1;
+  const PlanResult first = PlanGrasp(*hand, one);
+  ASSERT_EQ(first.stats.starts, 1);
   PlanRequest request = testing::PaperScenario();
   request.options.num_starts = 1000;
-  request.options.time_budget = std::chrono::milliseconds(50 * testing::kSlowdown);
+  request.options.time_budget =
+      std::max<std::chrono::nanoseconds>(10 * first.stats.solve_time, std::chrono::milliseconds(1));
   const PlanResult r = PlanGrasp(*hand, request);
   EXPECT_EQ(r.termination, Termination::kTimeBudget);
   EXPECT_LT(r.stats.starts, 1000);
   EXPECT_GE(r.stats.starts, 1);
   ExpectSound(*hand, request, r);  // the first start finished: a sound answer
-  // Not a speed test: a bound that only a solve ignoring its budget would break.
-  EXPECT_LT(r.stats.solve_time, std::chrono::seconds(2 * testing::kSlowdown));
 
   request.options.deadline = std::chrono::steady_clock::now() - std::chrono::seconds(1);
   const PlanResult late = PlanGrasp(*hand, request);

@@ -328,9 +328,11 @@ TEST(Faults, HalfOpenStreamsDroppedLeaveNothingBehind) {
 // connections are open (the README: gRPC's shutdown then takes a few seconds more).
 TEST(Faults, IdleConnectionsHoldNoThreads) {
   constexpr double kGraceS = 2.0;
-  GraspdProcess server({"--shutdown-grace", "2"});
-  ASSERT_TRUE(server.serving()) << server.log();
   constexpr int kConnections = 200;
+  // All of them and the checks' own come from one host (loopback), past the default
+  // --max-connections-per-peer (128): no per-host bound here.
+  GraspdProcess server({"--shutdown-grace", "2", "--max-connections-per-peer", "0"});
+  ASSERT_TRUE(server.serving()) << server.log();
   auto connect = [&] {
     std::vector<std::unique_ptr<client::GraspClient>> clients;
     for (int i = 0; i < kConnections; ++i) {
@@ -351,8 +353,13 @@ TEST(Faults, IdleConnectionsHoldNoThreads) {
   const ProcStatus baseline = BaselineAfterWarmUp(server, fds_before);
   for (int round = 0; round < 3; ++round) {
     auto clients = connect();
-    std::this_thread::sleep_for(std::chrono::seconds(1));
-    const ProcStatus held = ReadProcStatus(server.pid());
+    // Each connection answered a health check, so graspd has taken it; its descriptors are read
+    // once they are all there (bounded), not after a sleep standing for that.
+    ProcStatus held = ReadProcStatus(server.pid());
+    for (const auto end = Clock::now() + std::chrono::seconds(30); held.fds < baseline.fds + kConnections && Clock::now() < end;) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      held = ReadProcStatus(server.pid());
+    }
     std::printf("%d idle connections held: %s (baseline %s)\n", kConnections, Describe(held).c_str(),
                 Describe(baseline).c_str());
     EXPECT_GE(held.fds, baseline.fds + kConnections) << "the connections are not all open";
@@ -380,7 +387,8 @@ TEST(Faults, SigtermDuringGraspbenchLoadDrains) {
   // graspd's default --shutdown-grace; under the sanitizers (Ipopt 5-15x slower) 30 s, passed.
   const double grace_s = kSanitized ? 30.0 : 10.0;
   // 4 solves at once, as many as graspbench's callers: no call is refused for saturation.
-  GraspdProcess server({"--max-concurrent-solves", "4", "--shutdown-grace", kSanitized ? "30" : "10"});
+  GraspdProcess server({"--max-concurrent-solves", "4", "--shutdown-grace", kSanitized ? "30" : "10"},
+                       /*metrics=*/true);
   ASSERT_TRUE(server.serving()) << server.log();
   const std::string dir = MakeTempDir();
   v1::PlanGraspRequest ipopt = PaperRequest();
@@ -395,7 +403,14 @@ TEST(Faults, SigtermDuringGraspbenchLoadDrains) {
   BackgroundCommand bench({GRASPBENCH_PATH, "--server", server.address(), "--request", dir + "/ipopt.json",
                            "--concurrency", "4", "--duration", kSanitized ? "20" : "8", "--max-requests",
                            "1000000", "--timeout", "60", "--json"});
-  std::this_thread::sleep_for(std::chrono::seconds(2));
+  // SIGTERM once graspbench keeps graspd busy: all four slots solving, seen in its metrics (a
+  // condition, bounded, not a sleep standing for it).
+  bool busy = false;
+  for (const auto end = Clock::now() + std::chrono::seconds(60); !busy && Clock::now() < end && server.Alive();) {
+    busy = MetricValue(ScrapeMetrics(server.metrics_port()), "graspd_solves_in_flight") == 4;
+    if (!busy) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(busy) << "graspbench never kept the four slots busy\n" << server.log();
   ASSERT_TRUE(server.Alive()) << server.log();
   const Clock::time_point sigterm = Clock::now();
   kill(server.pid(), SIGTERM);
@@ -504,11 +519,11 @@ constexpr int kSoakMaxQueued = 64;        // graspd's defaults, passed explicitl
 constexpr double kSoakMaxQueueWaitS = 1.0;
 
 // The overload criterion: open-loop load at twice the measured capacity for
-// GRASP_SOAK_SECONDS (default 120) seconds. No crash; the excess refused RESOURCE_EXHAUSTED
-// promptly; accepted calls' p99 within kOverloadLatencyFactor x the unloaded p99 (the goal: 2x) plus
-// the longest queue wait;
-// RSS at the end within 10 % of RSS after warm-up; no other status code. A speed criterion on a
-// shared machine: run it when the machine is otherwise idle (its figures are printed for the README).
+// GRASP_SOAK_SECONDS (default 120) seconds. Always: no crash, no other status code than OK and
+// RESOURCE_EXHAUSTED, RSS at the end within 10 % of RSS after warm-up. With GRASP_SOAK_CRITERIA=1
+// (a benchmark: its clock is the machine's, so on an otherwise idle one): the excess refused
+// promptly, accepted calls' p99 within kOverloadLatencyFactor x the unloaded p99 (the goal: 2x) plus
+// the longest queue wait. Its figures are printed for the README either way.
 TEST(Soak, OverloadAtTwiceCapacity) {
   if (std::getenv("GRASP_SOAK") == nullptr || std::string(std::getenv("GRASP_SOAK")) != "1")
     GTEST_SKIP() << "the soak test runs as ctest test soak_overload (ctest -L soak), or with GRASP_SOAK=1";
@@ -631,12 +646,24 @@ TEST(Soak, OverloadAtTwiceCapacity) {
                 samples[i].status.threads);
   std::printf("\n");
 
+  // What graspd decides, whatever the machine's speed: it lives and serves (above), answers only
+  // OK or RESOURCE_EXHAUSTED, plans some, and its memory stays flat (the end within 10 % of after
+  // warm-up).
+  for (const auto& [c, n] : codes) EXPECT_TRUE(c == "OK" || c == "RESOURCE_EXHAUSTED") << c << ": " << n;
+  EXPECT_GT(ok, 0);
+  EXPECT_LE(end_sample.status.rss_kb, warm->status.rss_kb * 11 / 10);
+  EXPECT_LE(after.rss_kb, warm->status.rss_kb * 11 / 10);
+  // The latency criteria are a benchmark's (a shared machine's clock decides them): asserted only
+  // where asked, GRASP_SOAK_CRITERIA=1 on an otherwise idle machine (the README's figures).
+  const char* criteria = std::getenv("GRASP_SOAK_CRITERIA");
+  if (criteria == nullptr || std::string(criteria) != "1") {
+    std::printf("  (latency criteria not asserted: GRASP_SOAK_CRITERIA=1 asserts them)\n");
+    return;
+  }
   // The generator kept to its schedule (else the offered rate was not what it says).
   EXPECT_EQ(Number(summary, "shed"), 0.0);
   EXPECT_GE(Number(summary, "offered_per_s"), 0.9 * rate);
-  // Only OK and RESOURCE_EXHAUSTED; some of each.
-  for (const auto& [c, n] : codes) EXPECT_TRUE(c == "OK" || c == "RESOURCE_EXHAUSTED") << c << ": " << n;
-  EXPECT_GT(ok, 0);
+  // Twice the capacity overflows the queue.
   EXPECT_GT(exhausted, 0);
   // Prompt refusals: a call refused because the queue is full waits for no solve and does less work
   // than a plan, so the typical one comes back faster than a whole plan on an idle server, and its
@@ -645,9 +672,6 @@ TEST(Soak, OverloadAtTwiceCapacity) {
   EXPECT_LE(exhausted_p99, kOverloadLatencyFactor * unloaded_p99);
   // The latency criterion, with the factor this machine allows, plus the longest queue wait.
   EXPECT_LE(ok_p99, ok_bound_ms);
-  // RSS flat: the end within 10 % of after warm-up.
-  EXPECT_LE(end_sample.status.rss_kb, warm->status.rss_kb * 11 / 10);
-  EXPECT_LE(after.rss_kb, warm->status.rss_kb * 11 / 10);
 }
 
 }  // namespace

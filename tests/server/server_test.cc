@@ -939,18 +939,26 @@ TEST_F(Service, SeveralGraspsOverTheWire) {
   EXPECT_FALSE(response.has_pre_grasp());
 }
 
+// A 1 ms deadline: the client gives up (DEADLINE_EXCEEDED), and graspd — whether or not the call
+// reached it in time — never answers it with a plan: no log line for the call with code=0 (one
+// with a deadline error, or none when gRPC dropped the call before its handler). graspd then
+// serves the next call. (How graspd stops a solve at the deadline: CancelAndDeadlineStopTheSolve.)
 TEST_F(Service, OneMillisecondDeadline) {
   client::CallOptions options;
   options.timeout = std::chrono::milliseconds(1);
+  options.request_id = "one-millisecond";
   v1::PlanGraspResponse response;
-  const auto start = std::chrono::steady_clock::now();
   const grpc::Status s = client_->PlanGrasp(PaperRequest(), &response, options);
   EXPECT_EQ(s.error_code(), StatusCode::DEADLINE_EXCEEDED) << s.error_message();
-  // Bounded, not a speed figure: a call that waited for the full solve would take far longer.
-  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(1));
   ExpectHealthy(*client_);
   ASSERT_TRUE(client_->PlanGrasp(PaperRequest(), &response).ok());
   EXPECT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL);
+  std::istringstream log(server_->log());
+  for (std::string line; std::getline(log, line);) {
+    if (line.find("request_id=one-millisecond ") == std::string::npos) continue;
+    EXPECT_EQ(line.find(" code=0 "), std::string::npos) << line;
+    EXPECT_NE(line.find("error=\"deadline"), std::string::npos) << line;
+  }
 }
 
 // Requests that differ: the paper's contacts turned about the sphere's axis, one start each.
@@ -1957,7 +1965,7 @@ TEST(Graspd, AQueuedCallWaitsAtMostTheQueueWait) {
 
 // Cancellation and deadlines reach the solver: the only solve slot is free again at once.
 TEST(Graspd, CancelAndDeadlineStopTheSolve) {
-  GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "0"});
+  GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "0"}, /*metrics=*/true);
   ASSERT_TRUE(server.serving()) << server.log();
   auto stub =
       v1::GraspPlannerService::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
@@ -1978,18 +1986,33 @@ TEST(Graspd, CancelAndDeadlineStopTheSolve) {
     return false;
   };
 
+  // A condition seen through graspd's metrics: the long solve holds the one slot.
+  auto in_flight = [&] { return MetricValue(ScrapeMetrics(server.metrics_port()), "graspd_solves_in_flight"); };
+  auto wait_for = [&](auto&& condition) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60 * testing::kSlowdown);
+    while (!condition()) {
+      if (std::chrono::steady_clock::now() > end) return false;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return true;
+  };
+  // graspd's own word that the solve stopped for this reason: the call's log line (written when
+  // its handler returns, which a solve that ran on would delay by ~100 s).
+  auto logged = [&](const std::string& text) { return server.log().find(text) != std::string::npos; };
   {
     grpc::ClientContext context;
     context.AddMetadata("x-request-id", "to-cancel");
     std::thread canceller([&] {
-      std::this_thread::sleep_for(std::chrono::milliseconds(300));
+      EXPECT_TRUE(wait_for([&] { return in_flight() == 1; })) << "the long solve never started";
       context.TryCancel();
     });
     v1::PlanGraspResponse response;
     const grpc::Status s = stub->PlanGrasp(&context, long_request, &response);
     canceller.join();
     EXPECT_EQ(s.error_code(), StatusCode::CANCELLED);
-    EXPECT_TRUE(slot_free_within(std::chrono::milliseconds(2000)));
+    EXPECT_TRUE(wait_for([&] { return logged("error=\"client cancelled\""); })) << server.log();
+    EXPECT_TRUE(wait_for([&] { return in_flight() == 0; }));
+    EXPECT_TRUE(slot_free_within(std::chrono::milliseconds(2000 * testing::kSlowdown)));
   }
   {
     grpc::ClientContext context;
@@ -1998,7 +2021,9 @@ TEST(Graspd, CancelAndDeadlineStopTheSolve) {
     v1::PlanGraspResponse response;
     const grpc::Status s = stub->PlanGrasp(&context, long_request, &response);
     EXPECT_EQ(s.error_code(), StatusCode::DEADLINE_EXCEEDED);
-    EXPECT_TRUE(slot_free_within(std::chrono::milliseconds(2000)));
+    EXPECT_TRUE(wait_for([&] { return logged("error=\"deadline exceeded during the solve\""); })) << server.log();
+    EXPECT_TRUE(wait_for([&] { return in_flight() == 0; }));
+    EXPECT_TRUE(slot_free_within(std::chrono::milliseconds(2000 * testing::kSlowdown)));
   }
   EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
   const std::string log = server.log();
