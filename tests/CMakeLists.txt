@@ -69,7 +69,8 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   target_compile_definitions(server_tests PRIVATE
     GRASPD_PATH="$<TARGET_FILE:graspd>" GRASPCTL_PATH="$<TARGET_FILE:graspctl>"
     GRASPBENCH_PATH="$<TARGET_FILE:graspbench>" GRASPPLAN_VERSION="${PROJECT_VERSION}"
-    GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data" GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")
+    GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data" GRASP_SHARED_DIR="${GRASP_SHARED_DIR}"
+    GRASP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(server_tests graspd graspctl graspbench)
   grasp_target_warnings(server_tests)
   gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE

@@ -725,6 +725,7 @@ def probe_inline_hands(server, checker):
     """Six callers at once, each sending distinct ~1 MiB inline hands (the URDF padded with a comment),
     many times: parsed only once admitted."""
     errors = []
+    planned, refused = [], []
 
     def caller(k):
         ch = grpc.insecure_channel(server.address)
@@ -736,9 +737,15 @@ def probe_inline_hands(server, checker):
             request.CopyFrom(paper)
             request.hand.CopyFrom(tri3_hand(urdf, hand_id="big-%d-%d" % (k, n)))
             try:
-                stub.PlanGrasp(request, timeout=60)
+                answer = stub.PlanGrasp(request, timeout=60)
+                if answer.status == pb.PLAN_STATUS_OPTIMAL:
+                    planned.append(k)
+                else:
+                    errors.append("answered %s" % pb.PlanStatus.Name(answer.status))
             except grpc.RpcError as e:
-                if e.code() not in (grpc.StatusCode.RESOURCE_EXHAUSTED, grpc.StatusCode.INVALID_ARGUMENT):
+                if e.code() == grpc.StatusCode.RESOURCE_EXHAUSTED:  # the queue full: a refusal, not a failure
+                    refused.append(k)
+                else:  # the hands are under --max-urdf-bytes: nothing else is expected
                     errors.append("%s %s" % (e.code(), e.details()))
         ch.close()
 
@@ -747,7 +754,12 @@ def probe_inline_hands(server, checker):
         t.start()
     for t in threads:
         t.join(timeout=300)
-    check(not errors, "six callers of 1 MiB inline hands: every call answered OK, refused or rejected (%s)" % errors[:3])
+    print("     inline hands: %d planned, %d refused RESOURCE_EXHAUSTED, %d otherwise" % (
+        len(planned), len(refused), len(errors)))
+    check(not errors, "six callers of 1 MiB inline hands: every call planned OPTIMAL or refused RESOURCE_EXHAUSTED (%s)"
+          % errors[:3])
+    check(len(set(planned)) == 6, "six callers of 1 MiB inline hands: each caller's hands planned (%d planned, "
+          "callers %s)" % (len(planned), sorted(set(planned))))
 
 
 def probe_unbounded_work(server, checker):
@@ -806,10 +818,12 @@ def probe_text_fields(server, checker):
     request = pb.PlanGraspRequest()
     request.CopyFrom(paper)
     request.hand.CopyFrom(tri3_hand(hand_id="evil\r\n2026-01-01 info rpc code=0\x1b[2J"))
+    # An id is a name: graspd plans with it (what must hold is the log below, escaped).
     try:
-        checker.stub.PlanGrasp(request, timeout=30)
-    except grpc.RpcError:
-        pass
+        answer = checker.stub.PlanGrasp(request, timeout=30)
+        check(answer.status == pb.PLAN_STATUS_OPTIMAL, "a hand id with CR LF and ESC: planned (%s)" % answer.message)
+    except grpc.RpcError as e:
+        check(False, "a hand id with CR LF and ESC: planned, not %s %s" % (e.code(), e.details()))
     huge = "f" * (3 * MiB)
     request = pb.PlanGraspRequest()
     request.CopyFrom(paper)
@@ -826,8 +840,12 @@ def probe_text_fields(server, checker):
     request.contacts[0].finger = "th\x1bumb\r\n"
     try:
         checker.stub.PlanGrasp(request, timeout=30)
+        check(False, "a finger name with control bytes: refused")
     except grpc.RpcError as e:
-        check(e.code() == grpc.StatusCode.INVALID_ARGUMENT, "a finger name with control bytes: %s" % e.code())
+        # Refused naming the field, the name quoted with its bytes escaped.
+        check(e.code() == grpc.StatusCode.INVALID_ARGUMENT and
+              e.details().startswith("contacts[0].finger: unknown finger 'th\\x1bumb\\x0d\\x0a'"),
+              "a finger name with control bytes: INVALID_ARGUMENT, escaped (%s %s)" % (e.code(), e.details()))
     # Landmarks whose pose is absurd: the error names the pose, not a derived contact.
     request = pb.PlanGraspRequest(hand=pb.HandSource(hand_id="bh3"))
     for k in range(21):

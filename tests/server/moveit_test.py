@@ -237,7 +237,10 @@ try:
     inline = copy.deepcopy(request)
     inline["hand"] = {"description": manifest}
     response, grasps = plan_both("inline", inline)
+    check(response is not None, "inline: planned")
     if response is not None:
+        check(response["status"] == "PLAN_STATUS_OPTIMAL" and len(grasps) >= 1,
+              "inline: OPTIMAL, at least one grasp (%s, %d)" % (response["status"], len(grasps or [])))
         inline_hand = copy.deepcopy(barrett)
         inline_hand["id"] = "barrett-inline"
         check_grasps("inline", inline, response, grasps, inline_hand)
@@ -246,7 +249,10 @@ try:
     none = copy.deepcopy(paper)
     none["options"]["pre_grasp_distance"] = 0.0
     response, grasps = plan_both("no-pre-grasp", none)
+    check(response is not None, "no-pre-grasp: planned")
     if response is not None:
+        check(response["status"] == "PLAN_STATUS_OPTIMAL" and len(grasps) >= 1,
+              "no-pre-grasp: OPTIMAL, at least one grasp (%s, %d)" % (response["status"], len(grasps or [])))
         check("pre_grasp" not in response, "no-pre-grasp: the response has none")
         check_grasps("no-pre-grasp", none, response, grasps, hands["bh3"])
 

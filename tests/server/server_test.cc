@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cctype>
 #include <cstdint>
 #include <cmath>
 #include <limits>
@@ -156,7 +157,31 @@ TEST_F(Service, PaperScenarioThroughTheCppClient) {
   EXPECT_TRUE(evaluated.within_limits());
   EXPECT_EQ(evaluated.limiting_joint(), response.limiting_joint());
   ASSERT_EQ(evaluated.fingers_size(), 3);
-  EXPECT_GE(evaluated.fingers(0).manipulability(), 0.0);
+  // Each finger's manipulability (Yoshikawa: sqrt(det(J Jᵀ)), J = ∂p/∂θ of its three joints)
+  // recomputed from the reference's fingertip by central differences, and one finger that is not
+  // singular there (the thumb's ~1e-4 m³; a measure stuck at 0 would pass the others).
+  std::map<std::string, double> q;
+  for (const v1::JointState& j : response.joints()) q[j.name()] = j.position();
+  for (const v1::FingerResult& m : evaluated.fingers()) {
+    const testing::UrdfReference& ref = testing::Bh3Reference();
+    const int f = ref.FindFinger(m.name());
+    ASSERT_GE(f, 0) << m.name();
+    Eigen::Matrix3d J;
+    const char* joints[] = {"_lateral", "_flex1", "_flex2"};
+    for (int c = 0; c < 3; ++c) {
+      std::map<std::string, double> plus = q, minus = q;
+      plus[m.name() + joints[c]] += 1e-6;
+      minus[m.name() + joints[c]] -= 1e-6;
+      J.col(c) = (ref.Fingertip(Eigen::Isometry3d::Identity(), f, plus) -
+                  ref.Fingertip(Eigen::Isometry3d::Identity(), f, minus)) / 2e-6;
+    }
+    // (A straight finger, as DXT's mid-range makes bh3's, is singular: det ≈ 0, rounding either way.)
+    const double yoshikawa = std::sqrt(std::max(0.0, (J * J.transpose()).determinant()));
+    EXPECT_NEAR(m.manipulability(), yoshikawa, 1e-6 * yoshikawa + 1e-9) << m.name();
+    if (m.name() == "thumb") {
+      EXPECT_GT(yoshikawa, 1e-6);
+    }
+  }
 
   // And at the answer's palm pose, finger IK finds every contact.
   v1::EvaluateDexterityRequest by_pose;
@@ -1698,9 +1723,26 @@ TEST_F(Service, GraspbenchSmoke) {
 
 // ---- servers of their own ----
 
+// The flags (whole words "--name" in a text).
+std::set<std::string> FlagsIn(const std::string& text) {
+  std::set<std::string> flags;
+  for (size_t at = text.find("--"); at != std::string::npos; at = text.find("--", at + 2)) {
+    if (at > 0 && (std::isalnum(static_cast<unsigned char>(text[at - 1])) || text[at - 1] == '-')) continue;
+    size_t end = at + 2;
+    while (end < text.size() && (std::islower(static_cast<unsigned char>(text[end])) ||
+                                 std::isdigit(static_cast<unsigned char>(text[end])) || text[end] == '-'))
+      ++end;
+    if (end > at + 2 && std::islower(static_cast<unsigned char>(text[at + 2]))) flags.insert(text.substr(at, end - at));
+  }
+  return flags;
+}
+
+// --help lists every flag this test knows graspd has, and server/README documents every flag
+// --help lists (a flag added without its documentation fails here).
 TEST(Graspd, HelpDocumentsEveryFlag) {
   const CommandResult help = RunCommand({GRASPD_PATH, "--help"});
   EXPECT_EQ(help.exit_code, 0);
+  const std::set<std::string> in_help = FlagsIn(help.out);
   for (const char* flag : {"--listen", "--hands-dir", "--max-concurrent-solves", "--max-queued", "--max-queue-wait", "--log-level",
                            "--log-format", "--shutdown-grace", "--max-message-bytes", "--port-file",
                            "--tls-cert", "--tls-key", "--tls-client-ca", "--auth-tokens", "--max-streams",
@@ -1708,8 +1750,12 @@ TEST(Graspd, HelpDocumentsEveryFlag) {
                            "--max-urdf-bytes", "--max-starts", "--max-time-budget", "--inline-hand-cache",
                            "--keepalive-time", "--keepalive-timeout", "--min-ping-interval",
                            "--max-ping-strikes", "--max-connection-idle", "--max-connection-age",
-                           "--max-connections-per-peer", "--metrics-listen", "--metrics-port-file"})
-    EXPECT_NE(help.out.find(flag), std::string::npos) << flag;
+                           "--max-connections", "--max-connections-per-peer", "--max-streams-per-connection",
+                           "--max-memory", "--max-solve-time", "--metrics-listen", "--metrics-port-file",
+                           "--version", "--help"})
+    EXPECT_EQ(in_help.count(flag), 1u) << flag << " is not in --help";
+  const std::set<std::string> in_readme = FlagsIn(ReadFile(std::string(GRASP_SOURCE_DIR) + "/server/README.md"));
+  for (const std::string& flag : in_help) EXPECT_EQ(in_readme.count(flag), 1u) << flag << " is not in server/README.md";
 }
 
 // Without a queue (--max-queued 0), a call that finds the one slot busy is refused at once.
