@@ -2136,6 +2136,53 @@ TEST(Graspd, SigtermWithTwentyRequestsInFlight) {
 // grace (30 s here): gRPC's graceful GOAWAY waited 5 s for such a client, the metrics server held
 // the exit for its 2 s poll quantum (an idle connection a worker for up to 30 s). Timed as the
 // least of three tries, against bounds well above the 0.5 s graspd allows an idle server.
+// SIGTERM with a call in flight that would run for a minute: on a channel opened before, health
+// says NOT_SERVING while graspd drains (seen, not inferred from a failed check), and when
+// --shutdown-grace (1 s) ends the call is cut (not OK: left alone it would have been answered
+// OK after its 60 s budget) and graspd exits 0.
+TEST(Graspd, DrainingSaysNotServingAndTheGraceCutsTheCallsLeft) {
+  GraspdProcess server({"--max-concurrent-solves", "1", "--shutdown-grace", "1"}, /*metrics=*/true);
+  ASSERT_TRUE(server.serving()) << server.log();
+  auto channel = grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials());
+  client::GraspClient health(channel);
+  ServingStatus serving{};
+  ASSERT_TRUE(health.Health(&serving).ok());
+  ASSERT_EQ(serving, ::grpc::health::v1::HealthCheckResponse::SERVING);
+  v1::PlanGraspRequest minute = PaperRequest();
+  minute.mutable_options()->set_solver(v1::SOLVER_IPOPT);
+  minute.mutable_options()->set_num_starts(1000);
+  minute.mutable_options()->mutable_time_budget()->set_seconds(60);
+  grpc::Status long_status;
+  std::thread caller([&] {
+    client::GraspClient c(server.address());
+    client::CallOptions options;
+    options.timeout = std::chrono::seconds(120);
+    v1::PlanGraspResponse r;
+    long_status = c.PlanGrasp(minute, &r, options);
+  });
+  bool solving = false;
+  for (const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60 * testing::kSlowdown);
+       !solving && std::chrono::steady_clock::now() < end;) {
+    solving = MetricValue(ScrapeMetrics(server.metrics_port()), "graspd_solves_in_flight") == 1;
+    if (!solving) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(solving);
+  kill(server.pid(), SIGTERM);
+  bool not_serving = false;
+  for (const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(30 * testing::kSlowdown);
+       !not_serving && std::chrono::steady_clock::now() < end;) {
+    if (!health.Health(&serving).ok()) break;  // gone already: the loop ends without having seen it
+    not_serving = serving == ::grpc::health::v1::HealthCheckResponse::NOT_SERVING;
+    if (!not_serving) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  EXPECT_TRUE(not_serving) << "health never said NOT_SERVING while draining";
+  caller.join();
+  EXPECT_FALSE(long_status.ok()) << "the call outlived --shutdown-grace and was answered";
+  EXPECT_TRUE(long_status.error_code() == StatusCode::CANCELLED || long_status.error_code() == StatusCode::UNAVAILABLE)
+      << long_status.error_code() << " " << long_status.error_message();
+  EXPECT_EQ(server.WaitForExit(std::chrono::seconds(60)), 0) << server.log();
+}
+
 TEST(Graspd, StopMeansStop) {
   const auto stop_seconds = [](bool metrics) {
     GraspdProcess server({"--shutdown-grace", "30"}, metrics);
@@ -2584,6 +2631,20 @@ TEST(Graspd, RequestLimitsAreFlagsNamedInTheirErrors) {
   ASSERT_TRUE(few_joints.serving()) << few_joints.log();
   client::GraspClient c3(few_joints.address());
   ExpectLimit(c3, InlineDclawRequest(), "hand.description.urdf: 3 joints, over the limit of 2 (graspd --max-joints)");
+  // So does the finger limit: the D'Claw described with its three fingers is refused by a graspd
+  // allowing two, and served with one.
+  GraspdProcess few_fingers({"--max-fingers", "2"});
+  ASSERT_TRUE(few_fingers.serving()) << few_fingers.log();
+  client::GraspClient c4(few_fingers.address());
+  v1::PlanGraspRequest three = InlineDclawRequest();
+  for (const char* f : {"f2", "f3"}) {
+    v1::FingerDescription* finger = three.mutable_hand()->mutable_description()->add_fingers();
+    finger->set_name(f);
+    finger->set_tip_link(std::string("link_") + f + "_head");
+  }
+  ExpectLimit(c4, three, "hand.description.fingers: at most 2 fingers, got 3 (graspd --max-fingers)");
+  const grpc::Status one_finger = c4.PlanGrasp(InlineDclawRequest(), &response);
+  EXPECT_TRUE(one_finger.ok()) << one_finger.error_message();
 
   // Limits that cannot work together stop start-up.
   const CommandResult threads = RunCommand({GRASPD_PATH, "--listen", "127.0.0.1:0", "--max-threads", "8"});
