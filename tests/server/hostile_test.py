@@ -824,6 +824,18 @@ def probe_text_fields(server, checker):
         check(answer.status == pb.PLAN_STATUS_OPTIMAL, "a hand id with CR LF and ESC: planned (%s)" % answer.message)
     except grpc.RpcError as e:
         check(False, "a hand id with CR LF and ESC: planned, not %s %s" % (e.code(), e.details()))
+    # A 5,000-byte hand id reaches the log (the rpc line's hand field): cut at 1 KiB of its bytes,
+    # with the length said.
+    request = pb.PlanGraspRequest()
+    request.CopyFrom(paper)
+    request.hand.CopyFrom(tri3_hand(hand_id="h" * 5000))
+    try:
+        checker.stub.PlanGrasp(request, timeout=30)
+    except grpc.RpcError as e:
+        check(False, "a 5,000-byte hand id: planned, not %s" % e.code())
+    fields = re.findall(rb"hand=\"?(h+)(\.\.\.\(\d+ bytes\))?", server.log_bytes())
+    check(fields and all(len(f[0]) == 1024 and f[1] == b"...(5000 bytes)" for f in fields),
+          "a 5,000-byte hand id: logged cut at 1,024 bytes, its length said (%s)" % [(len(f[0]), f[1]) for f in fields])
     huge = "f" * (3 * MiB)
     request = pb.PlanGraspRequest()
     request.CopyFrom(paper)

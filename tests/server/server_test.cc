@@ -1792,6 +1792,59 @@ TEST(Graspd, WithoutAQueueACallBeyondTheSlotsIsRefused) {
 // clock: one slot held by a call that runs until cancelled; calls behind it wait, first come first
 // served, behind at most --max-queued others and for at most --max-queue-wait; a deadline or the
 // caller leaving ends a wait; a queued call is served once the slot frees and says how long it waited.
+// EvaluateDexterity takes a solve slot as PlanGrasp does (its hull and IK are work): with the one
+// slot held by a plan (seen in the metrics) and no queue, it is refused naming --max-queued; once
+// the slot is free it is answered.
+TEST(Graspd, EvaluateDexterityTakesASolveSlot) {
+  GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "0"}, /*metrics=*/true);
+  ASSERT_TRUE(server.serving()) << server.log();
+  auto stub =
+      v1::GraspPlannerService::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  v1::PlanGraspRequest endless = PaperRequest();
+  endless.mutable_options()->set_solver(v1::SOLVER_IPOPT);
+  endless.mutable_options()->set_num_starts(1000);
+  endless.mutable_options()->mutable_time_budget()->set_seconds(60);
+  grpc::ClientContext holder_context;
+  std::thread holder([&] {
+    v1::PlanGraspResponse r;
+    (void)stub->PlanGrasp(&holder_context, endless, &r);
+  });
+  bool held = false;
+  for (const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60 * testing::kSlowdown);
+       !held && std::chrono::steady_clock::now() < end;) {
+    held = MetricValue(ScrapeMetrics(server.metrics_port()), "graspd_solves_in_flight") == 1;
+    if (!held) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(held);
+  client::GraspClient c(server.address());
+  v1::PlanGraspResponse plan;
+  ASSERT_FALSE(c.PlanGrasp(PaperRequest(), &plan).ok());  // the slot is taken
+  v1::EvaluateDexterityResponse evaluated;
+  v1::EvaluateDexterityRequest request;
+  request.mutable_hand()->set_hand_id("bh3");
+  for (const char* f : {"thumb", "index", "middle"})
+    for (const char* j : {"_lateral", "_flex1", "_flex2"}) {
+      v1::JointState* state = request.add_joints();
+      state->set_name(std::string(f) + j);
+      state->set_position(0.1);
+    }
+  const grpc::Status refused = c.EvaluateDexterity(request, &evaluated);
+  EXPECT_EQ(refused.error_code(), StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
+  EXPECT_NE(refused.error_message().find("--max-queued"), std::string::npos) << refused.error_message();
+  holder_context.TryCancel();
+  holder.join();
+  grpc::Status answered;
+  for (const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60 * testing::kSlowdown);
+       std::chrono::steady_clock::now() < end;) {  // the slot frees once the cancelled solve stops
+    answered = c.EvaluateDexterity(request, &evaluated);
+    if (answered.ok()) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_TRUE(answered.ok()) << answered.error_message();
+  EXPECT_NEAR(evaluated.dexterity(), 1.0 - 0.1 / (20.0 * M_PI / 180.0), 1e-12);  // a lateral joint, by Def. 1
+  EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
+}
+
 TEST(Graspd, CallsQueueForASlotWithinItsBounds) {
   GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "3", "--max-queue-wait", "30"},
                        /*metrics=*/true);
