@@ -721,6 +721,11 @@ def probe_connection_flood(server, checker, count, max_connections, hosts, reaso
     return checker_ok
 
 
+# A plan's answer (graspd's --max-solve-time 0.5 may stop a sanitizer build's solve short of
+# OPTIMAL: still an answer with a plan, not an error).
+ANSWERED = (pb.PLAN_STATUS_OPTIMAL, pb.PLAN_STATUS_FEASIBLE, pb.PLAN_STATUS_INCOMPLETE)
+
+
 def probe_inline_hands(server, checker):
     """Six callers at once, each sending distinct ~1 MiB inline hands (the URDF padded with a comment),
     many times: parsed only once admitted."""
@@ -738,7 +743,7 @@ def probe_inline_hands(server, checker):
             request.hand.CopyFrom(tri3_hand(urdf, hand_id="big-%d-%d" % (k, n)))
             try:
                 answer = stub.PlanGrasp(request, timeout=60)
-                if answer.status == pb.PLAN_STATUS_OPTIMAL:
+                if answer.status in ANSWERED:
                     planned.append(k)
                 else:
                     errors.append("answered %s" % pb.PlanStatus.Name(answer.status))
@@ -756,7 +761,7 @@ def probe_inline_hands(server, checker):
         t.join(timeout=300)
     print("     inline hands: %d planned, %d refused RESOURCE_EXHAUSTED, %d otherwise" % (
         len(planned), len(refused), len(errors)))
-    check(not errors, "six callers of 1 MiB inline hands: every call planned OPTIMAL or refused RESOURCE_EXHAUSTED (%s)"
+    check(not errors, "six callers of 1 MiB inline hands: every call planned or refused RESOURCE_EXHAUSTED (%s)"
           % errors[:3])
     check(len(set(planned)) == 6, "six callers of 1 MiB inline hands: each caller's hands planned (%d planned, "
           "callers %s)" % (len(planned), sorted(set(planned))))
@@ -821,7 +826,7 @@ def probe_text_fields(server, checker):
     # An id is a name: graspd plans with it (what must hold is the log below, escaped).
     try:
         answer = checker.stub.PlanGrasp(request, timeout=30)
-        check(answer.status == pb.PLAN_STATUS_OPTIMAL, "a hand id with CR LF and ESC: planned (%s)" % answer.message)
+        check(answer.status in ANSWERED, "a hand id with CR LF and ESC: planned (%s)" % answer.message)
     except grpc.RpcError as e:
         check(False, "a hand id with CR LF and ESC: planned, not %s %s" % (e.code(), e.details()))
     # A 5,000-byte hand id reaches the log (the rpc line's hand field): cut at 1 KiB of its bytes,

@@ -239,8 +239,8 @@ try:
     response, grasps = plan_both("inline", inline)
     check(response is not None, "inline: planned")
     if response is not None:
-        check(response["status"] == "PLAN_STATUS_OPTIMAL" and len(grasps) >= 1,
-              "inline: OPTIMAL, at least one grasp (%s, %d)" % (response["status"], len(grasps or [])))
+        check(response["status"] in ("PLAN_STATUS_OPTIMAL", "PLAN_STATUS_FEASIBLE") and len(grasps or []) >= 1,
+              "inline: planned, at least one grasp (%s, %d)" % (response["status"], len(grasps or [])))
         inline_hand = copy.deepcopy(barrett)
         inline_hand["id"] = "barrett-inline"
         check_grasps("inline", inline, response, grasps, inline_hand)
@@ -251,8 +251,8 @@ try:
     response, grasps = plan_both("no-pre-grasp", none)
     check(response is not None, "no-pre-grasp: planned")
     if response is not None:
-        check(response["status"] == "PLAN_STATUS_OPTIMAL" and len(grasps) >= 1,
-              "no-pre-grasp: OPTIMAL, at least one grasp (%s, %d)" % (response["status"], len(grasps or [])))
+        check(response["status"] in ("PLAN_STATUS_OPTIMAL", "PLAN_STATUS_FEASIBLE") and len(grasps or []) >= 1,
+              "no-pre-grasp: planned, at least one grasp (%s, %d)" % (response["status"], len(grasps or [])))
         check("pre_grasp" not in response, "no-pre-grasp: the response has none")
         check_grasps("no-pre-grasp", none, response, grasps, hands["bh3"])
 
