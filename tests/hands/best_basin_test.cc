@@ -94,11 +94,7 @@ TEST_P(BestBasin, DefaultAgainstSixtyFourSlsqpStarts) {
   std::cout << name << ": default missed the reference's basin in " << missed << " of " << cases
             << " cases (largest shortfall " << worst << "); " << optimal << " OPTIMAL; SLSQP answered "
             << references << "\n";
-  // The allowance is of 200 cases; for the sanitizers' first 5 it is scaled to them, plus one for
-  // their other compiler's rounding (so 5 cases can still fail it: LEAP's 12 of 200 allow 2 of 5).
-  const int allowed = cases == 200 ? GetParam().allowed_misses
-                                   : static_cast<int>(std::ceil(GetParam().allowed_misses * cases / 200.0)) + 1;
-  EXPECT_LE(missed, allowed) << name;
+  EXPECT_LE(missed, GetParam().allowed_misses) << name;
 }
 
 INSTANTIATE_TEST_SUITE_P(ElevenHands, BestBasin,
