@@ -234,12 +234,13 @@ def inside(graspd, request_file, version, work):
                   answers[3].error.message.startswith("contacts[0].finger: unknown finger 'ring'"),
                   "lock step: the bad frame answered with INVALID_ARGUMENT naming the field, the stream goes on")
             answers = list(client.stream(frames(20), timeout=120))
-            # A solve that a newer frame overtakes is stopped (FEASIBLE or INCOMPLETE, its best so far); the
-            # last frame has nothing after it and is planned to the end.
+            # A stream paced by its sender gives each frame half the frames' arrival interval (2-50 ms;
+            # server/README): a solve a newer frame overtakes stops there, and so may the last one in a
+            # slow (sanitizer) build, so each answer is a plan (OPTIMAL, FEASIBLE or INCOMPLETE), the
+            # newest frame answered.
             check(answers and answers[-1].frame == 19 and sum(1 + a.skipped_frames for a in answers) == 20 and
-                  answers[-1].status == pb.PLAN_STATUS_OPTIMAL and
                   all(a.status in (pb.PLAN_STATUS_OPTIMAL, pb.PLAN_STATUS_FEASIBLE, pb.PLAN_STATUS_INCOMPLETE) for a in answers),
-                  "free-running: the newest answered OPTIMAL, answered + skipped = 20 (%s)" %
+                  "free-running: the newest answered with a plan, answered + skipped = 20 (%s)" %
                   [(a.frame, a.skipped_frames, pb.PlanStatus.Name(a.status)) for a in answers])
 
             for request, field in [(pb.PlanGraspRequest(), "hand: missing"),
