@@ -105,7 +105,9 @@ if [[ ",$stages," == *,tsan,* ]]; then
     'Metrics\.EndpointCounts' 'ConnectionGate\.'
   )
   for pattern in "${concurrency[@]}"; do
-    if ! ctest --test-dir "$build-tsan" -N -R "^$pattern" | grep -q "Test *#"; then
+    # (grep reads all of ctest's list: with -q it would stop early, and under pipefail ctest's
+    # SIGPIPE would read as no match)
+    if ! ctest --test-dir "$build-tsan" -N -R "^$pattern" | grep "Test *#" > /dev/null; then
       echo "=== tests/run.sh: tsan: no test matches '^$pattern' (renamed? update tests/run.sh) ===" >&2
       exit 1
     fi
