@@ -405,12 +405,8 @@ TEST(Faults, SigtermDuringGraspbenchLoadDrains) {
                            "1000000", "--timeout", "60", "--json"});
   // SIGTERM once graspbench keeps graspd busy: all four slots solving, seen in its metrics (a
   // condition, bounded, not a sleep standing for it).
-  bool busy = false;
-  for (const auto end = Clock::now() + std::chrono::seconds(60); !busy && Clock::now() < end && server.Alive();) {
-    busy = MetricValue(ScrapeMetrics(server.metrics_port()), "graspd_solves_in_flight") == 4;
-    if (!busy) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  ASSERT_TRUE(busy) << "graspbench never kept the four slots busy\n" << server.log();
+  ASSERT_TRUE(AwaitMetric(server.metrics_port(), "graspd_solves_in_flight", 4, std::chrono::seconds(60)))
+      << "graspbench never kept the four slots busy\n" << server.log();
   ASSERT_TRUE(server.Alive()) << server.log();
   const Clock::time_point sigterm = Clock::now();
   kill(server.pid(), SIGTERM);

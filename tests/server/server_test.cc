@@ -1788,34 +1788,49 @@ TEST(Graspd, WithoutAQueueACallBeyondTheSlotsIsRefused) {
   EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
 }
 
-// The wait queue, step by step, each step decided by what graspd reports (its gauges), not by a
-// clock: one slot held by a call that runs until cancelled; calls behind it wait, first come first
-// served, behind at most --max-queued others and for at most --max-queue-wait; a deadline or the
-// caller leaving ends a wait; a queued call is served once the slot frees and says how long it waited.
+// Holds graspd's one solve slot with an Ipopt plan of 1,000 starts and a 60 s budget (answered OK
+// only if nothing stops it) until destroyed (then cancelled); held() once graspd's metrics show it
+// solving.
+class SlotHolder {
+ public:
+  explicit SlotHolder(const GraspdProcess& server)
+      : stub_(v1::GraspPlannerService::NewStub(
+            grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()))) {
+    v1::PlanGraspRequest endless = PaperRequest();
+    endless.mutable_options()->set_solver(v1::SOLVER_IPOPT);
+    endless.mutable_options()->set_num_starts(1000);
+    endless.mutable_options()->mutable_time_budget()->set_seconds(60);
+    thread_ = std::thread([this, endless] {
+      v1::PlanGraspResponse r;
+      (void)stub_->PlanGrasp(&context_, endless, &r);
+    });
+    held_ = AwaitMetric(server.metrics_port(), "graspd_solves_in_flight", 1,
+                        std::chrono::seconds(60 * testing::kSlowdown));
+  }
+  ~SlotHolder() { Release(); }
+  SlotHolder(const SlotHolder&) = delete;
+  SlotHolder& operator=(const SlotHolder&) = delete;
+  [[nodiscard]] bool held() const { return held_; }
+  void Release() {
+    context_.TryCancel();
+    if (thread_.joinable()) thread_.join();
+  }
+
+ private:
+  std::unique_ptr<v1::GraspPlannerService::Stub> stub_;
+  grpc::ClientContext context_;
+  std::thread thread_;
+  bool held_ = false;
+};
+
 // EvaluateDexterity takes a solve slot as PlanGrasp does (its hull and IK are work): with the one
 // slot held by a plan (seen in the metrics) and no queue, it is refused naming --max-queued; once
 // the slot is free it is answered.
 TEST(Graspd, EvaluateDexterityTakesASolveSlot) {
   GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "0"}, /*metrics=*/true);
   ASSERT_TRUE(server.serving()) << server.log();
-  auto stub =
-      v1::GraspPlannerService::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
-  v1::PlanGraspRequest endless = PaperRequest();
-  endless.mutable_options()->set_solver(v1::SOLVER_IPOPT);
-  endless.mutable_options()->set_num_starts(1000);
-  endless.mutable_options()->mutable_time_budget()->set_seconds(60);
-  grpc::ClientContext holder_context;
-  std::thread holder([&] {
-    v1::PlanGraspResponse r;
-    (void)stub->PlanGrasp(&holder_context, endless, &r);
-  });
-  bool held = false;
-  for (const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60 * testing::kSlowdown);
-       !held && std::chrono::steady_clock::now() < end;) {
-    held = MetricValue(ScrapeMetrics(server.metrics_port()), "graspd_solves_in_flight") == 1;
-    if (!held) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  ASSERT_TRUE(held);
+  SlotHolder holder(server);
+  ASSERT_TRUE(holder.held());
   client::GraspClient c(server.address());
   v1::PlanGraspResponse plan;
   ASSERT_FALSE(c.PlanGrasp(PaperRequest(), &plan).ok());  // the slot is taken
@@ -1831,8 +1846,7 @@ TEST(Graspd, EvaluateDexterityTakesASolveSlot) {
   const grpc::Status refused = c.EvaluateDexterity(request, &evaluated);
   EXPECT_EQ(refused.error_code(), StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
   EXPECT_NE(refused.error_message().find("--max-queued"), std::string::npos) << refused.error_message();
-  holder_context.TryCancel();
-  holder.join();
+  holder.Release();
   grpc::Status answered;
   for (const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60 * testing::kSlowdown);
        std::chrono::steady_clock::now() < end;) {  // the slot frees once the cancelled solve stops
@@ -1845,6 +1859,10 @@ TEST(Graspd, EvaluateDexterityTakesASolveSlot) {
   EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
 }
 
+// The wait queue, step by step, each step decided by what graspd reports (its gauges), not by a
+// clock: one slot held by a call that runs until cancelled; calls behind it wait, first come first
+// served, behind at most --max-queued others and for at most --max-queue-wait; a deadline or the
+// caller leaving ends a wait; a queued call is served once the slot frees and says how long it waited.
 TEST(Graspd, CallsQueueForASlotWithinItsBounds) {
   GraspdProcess server({"--max-concurrent-solves", "1", "--max-queued", "3", "--max-queue-wait", "30"},
                        /*metrics=*/true);
@@ -2034,31 +2052,15 @@ TEST(Graspd, AFloodingCallerDoesNotRefuseAnother) {
 TEST(Graspd, AQueuedCallWaitsAtMostTheQueueWait) {
   GraspdProcess server({"--max-concurrent-solves", "1", "--max-queue-wait", "0.2"}, /*metrics=*/true);
   ASSERT_TRUE(server.serving()) << server.log();
-  auto stub =
-      v1::GraspPlannerService::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
-  v1::PlanGraspRequest endless = PaperRequest();
-  endless.mutable_options()->set_solver(v1::SOLVER_IPOPT);
-  endless.mutable_options()->set_num_starts(1000);
-  endless.mutable_options()->mutable_time_budget()->set_seconds(60);
-  grpc::ClientContext holder_context;
-  std::thread holder([&] {
-    v1::PlanGraspResponse r;
-    (void)stub->PlanGrasp(&holder_context, endless, &r);
-  });
-  bool held = false;
-  for (int i = 0; i < 3000 && !held; ++i) {
-    held = MetricValue(ScrapeMetrics(server.metrics_port()), "graspd_solves_in_flight") == 1;
-    if (!held) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  ASSERT_TRUE(held);
+  SlotHolder holder(server);
+  ASSERT_TRUE(holder.held());
   client::GraspClient c(server.address());
   v1::PlanGraspResponse r;
   const grpc::Status s = c.PlanGrasp(PaperRequest(), &r);
   EXPECT_EQ(s.error_code(), StatusCode::RESOURCE_EXHAUSTED);
   EXPECT_NE(s.error_message().find("--max-queue-wait"), std::string::npos) << s.error_message();
   EXPECT_EQ(MetricValue(ScrapeMetrics(server.metrics_port()), R"(graspd_rejected_requests_total{reason="queue_timeout"})"), 1);
-  holder_context.TryCancel();
-  holder.join();
+  holder.Release();
   EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
 }
 
@@ -2213,13 +2215,8 @@ TEST(Graspd, DrainingSaysNotServingAndTheGraceCutsTheCallsLeft) {
     v1::PlanGraspResponse r;
     long_status = c.PlanGrasp(minute, &r, options);
   });
-  bool solving = false;
-  for (const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60 * testing::kSlowdown);
-       !solving && std::chrono::steady_clock::now() < end;) {
-    solving = MetricValue(ScrapeMetrics(server.metrics_port()), "graspd_solves_in_flight") == 1;
-    if (!solving) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  ASSERT_TRUE(solving);
+  ASSERT_TRUE(AwaitMetric(server.metrics_port(), "graspd_solves_in_flight", 1,
+                          std::chrono::seconds(60 * testing::kSlowdown)));
   kill(server.pid(), SIGTERM);
   bool not_serving = false;
   for (const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(30 * testing::kSlowdown);

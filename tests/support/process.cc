@@ -268,4 +268,13 @@ double MetricValue(const std::string& exposition, const std::string& series) {
   return std::nan("");
 }
 
+bool AwaitMetric(int port, const std::string& series, double value, std::chrono::milliseconds bound) {
+  const auto end = std::chrono::steady_clock::now() + bound;
+  while (MetricValue(ScrapeMetrics(port), series) != value) {
+    if (std::chrono::steady_clock::now() > end) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return true;
+}
+
 }  // namespace grasp::testing

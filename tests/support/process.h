@@ -107,5 +107,8 @@ std::string ScrapeMetrics(int port);
 /// The value of `series` (a metric name with its labels as exposed, e.g.
 /// `graspd_rpcs_total{code="OK",method="PlanGrasp"}`) in a Prometheus text exposition; NaN if absent.
 double MetricValue(const std::string& exposition, const std::string& series);
+/// Polls graspd's /metrics on `port` (every 10 ms) until `series` has `value`; false if it has not
+/// within `bound` (a bound only a hang reaches: callers scale it under a sanitizer).
+bool AwaitMetric(int port, const std::string& series, double value, std::chrono::milliseconds bound);
 
 }  // namespace grasp::testing
