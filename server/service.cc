@@ -434,7 +434,10 @@ grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, con
     return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   if (!AllFinite(result)) throw std::logic_error("solver returned a non-finite answer: " + result.message);
   ToProto(hand, result, response);
-  if (capped && result.termination == Termination::kTimeBudget) {
+  if (request.options().max_grasps() > 1 && result.status == PlanStatus::kOptimal)
+    response->mutable_stats()->set_alternatives_termination(ToProto(result.stats.alternatives_stopped));
+  if (capped && (result.termination == Termination::kTimeBudget ||
+                 result.stats.alternatives_stopped == Termination::kTimeBudget)) {
     response->set_message(response->message() + " (graspd --max-solve-time " +
                           FormatSeconds(config_.max_solve_time) +
                           ": the cap on a solve without options.time_budget)");

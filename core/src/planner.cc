@@ -683,7 +683,11 @@ class MultiStartSearch {
   void RefineAlternatives(std::vector<Coarse>& ranked) {
     for (size_t k = kRefined; k < ranked.size(); ++k) {
       if (!ranked[k].state.valid && !ranked[k].outcome.converged) return;  // failed early: ranked last
-      if (spec_.limits.Check() != Termination::kConverged) return;
+      const Termination limit = spec_.limits.Check();
+      if (limit != Termination::kConverged) {
+        stats_.alternatives_stopped = limit;
+        return;
+      }
       Consider(ranked[k].outcome.converged
                    ? ranked[k].outcome
                    : SolveWithInteriorPoint(problem_, ranked[k].outcome.x, spec_.limits, InteriorPointOptions{},
@@ -1126,7 +1130,11 @@ void BesideTheAnswer(const PlanContext& p, const PlanResult& result, std::vector
     const Eigen::Vector3d t = centres[centre].X_WL.translation();
     for (int axis = 0; axis < 3; ++axis) {
       for (const double side : {1.0, -1.0}) {
-        if (p.limits.Check() != Termination::kConverged) return;
+        const Termination limit = p.limits.Check();
+        if (limit != Termination::kConverged) {
+          stats.alternatives_stopped = limit;
+          return;
+        }
         PalmRegion box{t.array() - width, t.array() + width};
         if (side > 0.0) {
           box.lower[axis] = t[axis] + sep;
@@ -1152,6 +1160,10 @@ void BesideTheAnswer(const PlanContext& p, const PlanResult& result, std::vector
         const SearchOutcome o =
             MultiStart(p.Spec(p.targets, kBesideStarts, p.primary, p.bound, &first, false, &options), stats);
         if (Good(o.best)) good.push_back(o.best);
+        if (o.stopped != Termination::kConverged) {
+          stats.alternatives_stopped = o.stopped;
+          return;
+        }
       }
     }
     // Distinct grasps known so far (greedy, best first, as the alternatives are taken).
@@ -1382,7 +1394,11 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
     }
   }
   msg << "; " << result.stats.starts << " start(s), " << result.stats.iterations << " iterations";
-  if (p.options.max_grasps > 1) msg << ", " << result.alternatives.size() << " alternative grasp(s)";
+  if (p.options.max_grasps > 1) {
+    msg << ", " << result.alternatives.size() << " alternative grasp(s)";
+    if (result.stats.alternatives_stopped != Termination::kConverged)
+      msg << " (the search for more stopped: " << ToString(result.stats.alternatives_stopped) << ")";
+  }
   if (result.termination == Termination::kSolverFailure) {
     msg << ", the best start's solver failed";
   } else if (result.termination != Termination::kConverged) {

@@ -152,6 +152,70 @@ TEST(Outcome, RandomCasesStoppedAnywhereKeepTheirLabels) {
   }
 }
 
+// Counts its polls and never says stop.
+class CountPolls final : public StopToken {
+ public:
+  [[nodiscard]] bool StopRequested() const override {
+    polls_.fetch_add(1);
+    return false;
+  }
+  [[nodiscard]] long long polls() const { return polls_.load(); }
+
+ private:
+  mutable std::atomic<long long> polls_{0};
+};
+
+// options.max_grasps: a stop that ends the search for alternatives after the answer is OPTIMAL
+// leaves fewer alternatives, and the answer says so (stats.alternatives_stopped, the message); an
+// answer that says the search ran to its end lists the alternatives of the search never stopped.
+// The stops sweep the whole search of a seeded bh3 case with alternatives, by polls counted.
+TEST(Outcome, AlternativesCutShortSaySo) {
+  const HandModelPtr hand = MakeBh3Hand();
+  std::mt19937_64 rng(31);
+  PlanRequest request;
+  PlanResult full;
+  for (int i = 0; i < 40 && full.alternatives.empty(); ++i) {
+    request = testing::MakeRandomCase(*hand, rng).request;
+    request.options.orientation = Orientation::kFree;
+    request.options.max_orientation_change = 0.3;
+    request.options.max_grasps = 5;
+    full = PlanGrasp(*hand, request);
+  }
+  ASSERT_FALSE(full.alternatives.empty()) << "no seeded case with alternatives";
+  ASSERT_EQ(full.status, PlanStatus::kOptimal) << full.message;
+  EXPECT_EQ(full.stats.alternatives_stopped, Termination::kConverged) << full.message;
+  EXPECT_EQ(full.message.find("the search for more stopped"), std::string::npos) << full.message;
+  CountPolls count;
+  request.options.stop = &count;
+  const PlanResult counted = PlanGrasp(*hand, request);
+  ASSERT_EQ(counted.alternatives.size(), full.alternatives.size());
+  const long long total = count.polls();
+  ASSERT_GT(total, 100);
+  int optimal_cut = 0, optimal_whole = 0;
+  for (int k = 1; k <= 24; ++k) {
+    StopAfter stop(total * k / 24);  // k = 24: the poll after the last
+    request.options.stop = &stop;
+    const PlanResult r = PlanGrasp(*hand, request);
+    const std::string what = "stopped at poll " + std::to_string(total * k / 24) + " of " + std::to_string(total);
+    ExpectHonest(*hand, r, what);
+    if (r.status != PlanStatus::kOptimal) continue;
+    if (r.stats.alternatives_stopped == Termination::kConverged) {
+      ++optimal_whole;
+      EXPECT_EQ(r.message.find("the search for more stopped"), std::string::npos) << what << ": " << r.message;
+      ASSERT_EQ(r.alternatives.size(), full.alternatives.size()) << what << ": " << r.message;
+      for (size_t a = 0; a < r.alternatives.size(); ++a)
+        EXPECT_EQ(r.alternatives[a].dexterity, full.alternatives[a].dexterity) << what << ", alternative " << a;
+    } else {
+      ++optimal_cut;
+      EXPECT_EQ(r.stats.alternatives_stopped, Termination::kCancelled) << what;
+      EXPECT_NE(r.message.find("alternative grasp(s) (the search for more stopped: cancelled)"), std::string::npos)
+          << what << ": " << r.message;
+    }
+  }
+  EXPECT_GE(optimal_cut, 1) << "no stop fell between the OPTIMAL answer and the end of the alternatives";
+  EXPECT_GE(optimal_whole, 1);  // the last: the search ran to its end
+}
+
 TEST(Outcome, AnIterationLimitIsNeverOptimal) {
   const HandModelPtr hand = MakeBh3Hand();
   for (Solver solver : kSolvers) {

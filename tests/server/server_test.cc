@@ -27,6 +27,7 @@
 #include "grasp/builtin_hands.h"
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
+#include "conversions.h"
 #include "grasp_client.h"
 #include "graspplan/tools/v1/tool_output.pb.h"
 #include "process.h"
@@ -881,10 +882,13 @@ TEST_F(Service, PalmRegionOverTheWire) {
 
 // options.max_grasps over the wire: the first of seeded random bh3 cases (the orientation free
 // within 0.3 rad) for which the core in this process finds alternatives is sent to graspd; its
-// answer and every alternative must be the in-process ones (to 1e-9: the human palm crosses the
-// wire as a quaternion, so the last bits may differ, and do in the Clang build), each OPTIMAL, on
-// its contacts by this test's own kinematics and within limits. The default (max_grasps unset)
-// sends none.
+// answer and every alternative must be those the core in this process finds for the request as it
+// crosses the wire (the human palm as a quaternion: the last bits of its rotation differ from the
+// case's, and where an optimum is near the separation between grasps, so may the alternatives),
+// each OPTIMAL, on its contacts by this test's own kinematics and within limits, the search for
+// them run to its end. A budget of its own (graspd's largest): --max-solve-time's 5 s cap would
+// end the search for alternatives early under a sanitizer. The default (max_grasps unset) sends
+// none.
 TEST_F(Service, SeveralGraspsOverTheWire) {
   const HandModelPtr bh3 = MakeBh3Hand();
   std::mt19937_64 rng(31);
@@ -919,15 +923,20 @@ TEST_F(Service, SeveralGraspsOverTheWire) {
   request.mutable_options()->set_scale(local.options.scale);
   request.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE);
   request.mutable_options()->set_max_orientation_change(0.3);
+  request.mutable_options()->mutable_time_budget()->set_seconds(60);
 
   v1::PlanGraspResponse one;
   ASSERT_TRUE(client_->PlanGrasp(request, &one).ok());
   EXPECT_EQ(one.alternatives_size(), 0);
+  EXPECT_EQ(one.stats().alternatives_termination(), v1::TERMINATION_UNSPECIFIED);
   request.mutable_options()->set_max_grasps(5);
+  expected = PlanGrasp(*bh3, grasp::wire::FromProto(request, *bh3));
+  ASSERT_EQ(expected.stats.alternatives_stopped, Termination::kConverged) << expected.message;
   v1::PlanGraspResponse response;
   const grpc::Status s = client_->PlanGrasp(request, &response);
   ASSERT_TRUE(s.ok()) << s.error_message();
   ASSERT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL) << response.message();
+  EXPECT_EQ(response.stats().alternatives_termination(), v1::TERMINATION_CONVERGED) << response.message();
   EXPECT_GE(response.dexterity(), one.dexterity());
   EXPECT_NEAR(response.dexterity(), expected.dexterity, 1e-9);
   ASSERT_EQ(response.alternatives_size(), static_cast<int>(expected.alternatives.size())) << response.message();

@@ -210,6 +210,10 @@ struct SolveStats {
   /// reach (each alone), else the pair that cannot both; empty when not narrowed down.
   std::vector<std::string> unreachable_fingers;
   bool unreachable_together = false;  ///< unreachable_fingers is a pair that cannot both reach
+  /// PlanOptions::max_grasps > 1: kConverged when the search for alternatives ran to its end; the
+  /// limit (time budget, deadline, cancellation) that ended it early otherwise: fewer alternatives
+  /// may then be listed than the search would have found.
+  Termination alternatives_stopped = Termination::kConverged;
 };
 
 /// Another grasp the search found (PlanOptions::max_grasps > 1), with the answer's own fields.
