@@ -233,7 +233,8 @@ TEST_F(Service, RequestIdIsEchoed) {
   EXPECT_NE(server_->log().find("request_id=test-1234"), std::string::npos);
 }
 
-TEST_F(Service, InlineHandDescription) {
+// The D'Claw described inline, its three fingers on contacts at their mid-range fingertips.
+v1::PlanGraspRequest DclawThreeFingers() {
   v1::PlanGraspRequest request;
   v1::HandDescription* d = request.mutable_hand()->mutable_description();
   d->set_id("dclaw-inline");
@@ -255,11 +256,81 @@ TEST_F(Service, InlineHandDescription) {
   }
   request.mutable_human()->mutable_palm_pose()->mutable_position()->set_x(0.01);
   request.mutable_options()->set_scale(1.0);
+  return request;
+}
+
+TEST_F(Service, InlineHandDescription) {
+  const v1::PlanGraspRequest request = DclawThreeFingers();
   v1::PlanGraspResponse response;
   const grpc::Status s = client_->PlanGrasp(request, &response);
   ASSERT_TRUE(s.ok()) << s.error_message();
   EXPECT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL) << response.message();
   EXPECT_GT(response.dexterity(), 0.99);
+}
+
+// HandDescription.palm_frame over the wire: the paper's palm frame F at X_LF in palm_link. The
+// master-slave mapping places F (not the link) at the human palm, so with X_LF the start palm pose
+// is the one without it times X_LF⁻¹, and, the orientation fixed, so is the answer's orientation;
+// options.approach.palm_axis is read in F: a cone about F's z at the answer is met, one as tight
+// about the link's z (0.4 rad away) is refused as one no fixed orientation can meet. By this test's own arithmetic on the poses.
+TEST_F(Service, PalmFrameOverTheWire) {
+  const auto pose = [](const v1::Pose& p) {
+    Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+    const auto& q = p.orientation();
+    X.linear() = Eigen::Quaterniond(q.w(), q.x(), q.y(), q.z()).normalized().toRotationMatrix();
+    X.translation() = Eigen::Vector3d(p.position().x(), p.position().y(), p.position().z());
+    return X;
+  };
+  Eigen::Isometry3d X_LF = Eigen::Isometry3d::Identity();
+  X_LF.linear() = Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  X_LF.translation() = Eigen::Vector3d(0.004, -0.003, 0.006);
+  const v1::PlanGraspRequest plain = DclawThreeFingers();
+  v1::PlanGraspRequest framed = plain;
+  v1::Pose* f = framed.mutable_hand()->mutable_description()->mutable_palm_frame();
+  const Eigen::Quaterniond q_LF(X_LF.linear());
+  f->mutable_position()->set_x(X_LF.translation().x());
+  f->mutable_position()->set_y(X_LF.translation().y());
+  f->mutable_position()->set_z(X_LF.translation().z());
+  f->mutable_orientation()->set_w(q_LF.w());
+  f->mutable_orientation()->set_x(q_LF.x());
+  f->mutable_orientation()->set_y(q_LF.y());
+  f->mutable_orientation()->set_z(q_LF.z());
+  v1::PlanGraspResponse a, b;
+  ASSERT_TRUE(client_->PlanGrasp(plain, &a).ok());
+  ASSERT_TRUE(client_->PlanGrasp(framed, &b).ok());
+  const Eigen::Isometry3d start_a = pose(a.initial_palm_pose()), start_b = pose(b.initial_palm_pose());
+  EXPECT_LE((start_b.matrix() - (start_a * X_LF.inverse()).matrix()).norm(), 1e-9)
+      << "start without palm_frame:\n" << start_a.matrix() << "\nwith:\n" << start_b.matrix();
+  ASSERT_EQ(b.status(), v1::PLAN_STATUS_OPTIMAL) << b.message();
+  const testing::UrdfReference dclaw(framed.hand().description().urdf(), "base_link",
+                                     {{"f1", "link_f1_head"}, {"f2", "link_f2_head"}, {"f3", "link_f3_head"}});
+  ExpectOnContacts(framed, b, dclaw);
+  const Eigen::Matrix3d R_WL = pose(b.palm_pose()).linear();
+  EXPECT_LE((R_WL - start_b.linear()).norm(), 1e-9);  // the orientation fixed: the start's
+  EXPECT_GT((R_WL - pose(a.palm_pose()).linear()).norm(), 0.1);
+
+  v1::PlanGraspResponse cone_answer;
+  const auto with_cone = [&](const Eigen::Vector3d& direction) {
+    v1::PlanGraspRequest r = framed;
+    v1::ApproachCone* cone = r.mutable_options()->mutable_approach();
+    cone->mutable_direction()->set_x(direction.x());
+    cone->mutable_direction()->set_y(direction.y());
+    cone->mutable_direction()->set_z(direction.z());
+    cone->set_max_angle(0.1);
+    cone_answer.Clear();
+    return client_->PlanGrasp(r, &cone_answer);
+  };
+  const grpc::Status about_f = with_cone(R_WL * X_LF.linear() * Eigen::Vector3d::UnitZ());
+  ASSERT_TRUE(about_f.ok()) << about_f.error_message();
+  EXPECT_EQ(cone_answer.status(), v1::PLAN_STATUS_OPTIMAL) << cone_answer.message();
+  EXPECT_NEAR(cone_answer.dexterity(), b.dexterity(), 1e-6);
+  // About the link's z: the fixed orientation's axis (F's z) is 0.4 rad away, and graspd says so.
+  const grpc::Status about_l = with_cone(R_WL * Eigen::Vector3d::UnitZ());
+  EXPECT_EQ(about_l.error_code(), StatusCode::INVALID_ARGUMENT) << about_l.error_message();
+  EXPECT_NE(about_l.error_message().find("options.approach: the palm's approach axis at the human palm's "
+                                         "orientation is 0.4 rad from options.approach.direction"),
+            std::string::npos)
+      << about_l.error_message();
 }
 
 // The paper's contacts lie 120 degrees apart on the equator of a sphere (centre (0, 0, 0.04),
