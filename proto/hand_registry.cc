@@ -133,7 +133,8 @@ std::vector<HandRegistry::Entry> HandRegistry::List() const {
   return out;
 }
 
-grpc::Status HandRegistry::Resolve(const v1::HandSource& source, HandModelPtr* model) {
+grpc::Status HandRegistry::Resolve(const v1::HandSource& source, HandModelPtr* model, bool* cached) {
+  if (cached != nullptr) *cached = false;
   if (source.source_case() == v1::HandSource::kHandId) {
     *model = Find(source.hand_id());
     if (*model == nullptr) {
@@ -152,6 +153,7 @@ grpc::Status HandRegistry::Resolve(const v1::HandSource& source, HandModelPtr* m
       inline_lru_.splice(inline_lru_.begin(), inline_lru_, it->second);
       *model = it->second->second;
       ++hits_;
+      if (cached != nullptr) *cached = true;
       return grpc::Status::OK;
     }
     ++misses_;

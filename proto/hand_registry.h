@@ -44,7 +44,8 @@ class HandRegistry {
 
   /// Resolves a request's hand: NOT_FOUND for an unknown id, INVALID_ARGUMENT ("hand.description.<field>:
   /// ...") for a description the loader rejects. `source` must have passed ValidateHandSource.
-  [[nodiscard]] grpc::Status Resolve(const v1::HandSource& source, HandModelPtr* model);
+  /// `cached`, when given: set to whether an inline description was found parsed in the cache.
+  [[nodiscard]] grpc::Status Resolve(const v1::HandSource& source, HandModelPtr* model, bool* cached = nullptr);
 
   /// Inline hands parsed so far, and how many requests found theirs in the cache.
   struct CacheStats {

@@ -202,6 +202,11 @@ Metrics::Metrics(int solve_slots)
                   .Help("StreamPlanGrasp frames: planned (answered with a plan), error (answered with "
                         "an error), skipped (replaced by a newer frame before being planned)")
                   .Register(*registry_)),
+      inline_hands_(prometheus::BuildCounter()
+                        .Name("graspd_inline_hands_total")
+                        .Help("Hands sent in requests (hand.description), by outcome: cached (found parsed "
+                              "among the last --inline-hand-cache), parsed, refused (the description)")
+                        .Register(*registry_)),
       solves_in_flight_(prometheus::BuildGauge()
                             .Name("graspd_solves_in_flight")
                             .Help("Solves in progress")
@@ -242,6 +247,7 @@ Metrics::Metrics(int solve_slots)
     rejected_.Add({{"reason", RejectionName(r)}});
   for (FrameOutcome o : {FrameOutcome::kPlanned, FrameOutcome::kError, FrameOutcome::kSkipped})
     frames_.Add({{"outcome", FrameOutcomeName(o)}});
+  for (const char* o : {"cached", "parsed", "refused"}) inline_hands_.Add({{"outcome", o}});
 }
 
 Metrics::~Metrics() = default;
@@ -285,6 +291,8 @@ void Metrics::Frames(FrameOutcome outcome, double count) {
   const char* name = FrameOutcomeName(outcome);
   Get(frames_, name, {{"outcome", name}}).Increment(count);
 }
+
+void Metrics::InlineHand(const char* outcome) { Get(inline_hands_, outcome, {{"outcome", outcome}}).Increment(); }
 
 Metrics::InFlight::InFlight(prometheus::Gauge& gauge) : gauge_(gauge) { gauge_.Increment(); }
 Metrics::InFlight::~InFlight() { gauge_.Decrement(); }

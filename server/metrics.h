@@ -84,6 +84,8 @@ class Metrics {
   void Queued(double seconds);
   void Waiting(int calls);
   void Frames(FrameOutcome outcome, double count = 1);
+  /// An inline hand resolved: "cached" (found parsed), "parsed" or "refused" (its description).
+  void InlineHand(const char* outcome);
 
   /// One more in a gauge for as long as it lives.
   class InFlight {
@@ -117,6 +119,7 @@ class Metrics {
   prometheus::Histogram& queue_seconds_;
   prometheus::Family<prometheus::Counter>& plans_;
   prometheus::Family<prometheus::Counter>& frames_;
+  prometheus::Family<prometheus::Counter>& inline_hands_;
   prometheus::Gauge& solves_in_flight_;
   prometheus::Gauge& streams_open_;
   prometheus::Gauge& solves_queued_;

@@ -2813,6 +2813,43 @@ TEST(Graspd, IdleConnectionsAreClosed) {
   EXPECT_TRUE(c.ListHands(&hands).ok());
 }
 
+// --inline-hand-cache reaches the hand registry: two inline hands A and B planned A, B, A, A are
+// parsed 4 times with a cache of 0, 3 with 1 (B pushes A out, A then B), 2 with the default;
+// graspd_inline_hands_total counts each outcome, a description the loader refuses as "refused";
+// out of range is a usage error.
+TEST(Graspd, InlineHandCacheIsWired) {
+  const v1::PlanGraspRequest a = DclawThreeFingers();
+  const v1::PlanGraspRequest b = InlineDclawRequest();
+  v1::PlanGraspRequest bad = b;
+  bad.mutable_hand()->mutable_description()->set_palm_link("no_such_link");
+  struct Case {
+    std::vector<std::string> flags;
+    double parsed, cached;
+  };
+  for (const Case& c : {Case{{"--inline-hand-cache", "0"}, 4, 0}, Case{{"--inline-hand-cache", "1"}, 3, 1},
+                        Case{{}, 2, 2}}) {
+    const std::string what = c.flags.empty() ? "the default" : "--inline-hand-cache " + c.flags[1];
+    GraspdProcess server(c.flags, /*metrics=*/true);
+    ASSERT_TRUE(server.serving()) << server.log();
+    client::GraspClient client(server.address());
+    for (const v1::PlanGraspRequest* r : {&a, &b, &a, &a}) {
+      v1::PlanGraspResponse response;
+      const grpc::Status s = client.PlanGrasp(*r, &response);
+      ASSERT_TRUE(s.ok()) << what << ": " << s.error_message();
+      EXPECT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL) << what << ": " << response.message();
+    }
+    v1::PlanGraspResponse refused;
+    EXPECT_EQ(client.PlanGrasp(bad, &refused).error_code(), StatusCode::INVALID_ARGUMENT) << what;
+    const std::string metrics = ScrapeMetrics(server.metrics_port());
+    EXPECT_EQ(MetricValue(metrics, R"(graspd_inline_hands_total{outcome="parsed"})"), c.parsed) << what;
+    EXPECT_EQ(MetricValue(metrics, R"(graspd_inline_hands_total{outcome="cached"})"), c.cached) << what;
+    EXPECT_EQ(MetricValue(metrics, R"(graspd_inline_hands_total{outcome="refused"})"), 1) << what;
+  }
+  const CommandResult over = RunCommand({GRASPD_PATH, "--listen", "127.0.0.1:0", "--inline-hand-cache", "4097"});
+  EXPECT_EQ(over.exit_code, 2) << over.err;
+  EXPECT_NE(over.err.find("--inline-hand-cache"), std::string::npos) << over.err;
+}
+
 // --max-connections-per-peer reaches the gate: with 2, a third connection from one host
 // (127.0.0.2; all of 127/8 is loopback) is closed as it is accepted, counted and logged, while a
 // call from another host (127.0.0.1) is served; out of range is a usage error.
