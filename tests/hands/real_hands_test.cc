@@ -1,16 +1,23 @@
 // The six real robot hands of the shared folder, loaded from the project's manifests
 // (tests/data/hands/*.hand.json) exactly as graspd --hands-dir loads them.
 
+#include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <filesystem>
 #include <map>
 #include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
 
+#include "conversions.h"
 #include "grasp/builtin_hands.h"
 #include "grasp/dexterity.h"
 #include "grasp/kinematics.h"
 #include "grasp/planner.h"
+#include "grasp/urdf_loader.h"
 #include "manifest_hands.h"
 #include "object_reference.h"
 #include "sanitized.h"
@@ -566,6 +573,158 @@ TEST_P(RealHand, TheCoreAgreesWithTheUrdfReference) {
     }
     EXPECT_NEAR(EvaluateDexterity(*model, theta).dexterity, ref.Dexterity(ByName(*model, theta)), 1e-12);
   }
+}
+
+// The anchor table: the tip link origin of every finger of the six manifests in its palm link's
+// frame (m, rounded to 0.1 mm) at two postures of the URDF's own, every movable joint at 0 and
+// every one at the middle of its URDF <limit>: the shared folder's hands/FK_TIPS.md, each row
+// recomputed from the URDF text by a forward kinematics that shares no code with the core or the
+// URDF reference. None of the six URDFs states a <mimic>, so each posture sets every joint by
+// itself; the manifests' couplings (Barrett, Shadow) and joint_limits (Robotiq) play no part.
+enum class Posture { kZero, kMid };
+struct AnchorRow {
+  const char* hand;
+  const char* tip_link;
+  Posture posture;
+  double x, y, z;
+};
+constexpr AnchorRow kAnchorTable[] = {
+    // allegro_hand/allegro_hand_right.urdf, q = zero
+    {"allegro", "link_3.0_tip", Posture::kZero, +0.0000, +0.0564, +0.1454},
+    {"allegro", "link_7.0_tip", Posture::kZero, +0.0000, +0.0000, +0.1482},
+    {"allegro", "link_11.0_tip", Posture::kZero, +0.0000, -0.0564, +0.1454},
+    {"allegro", "link_15.0_tip", Posture::kZero, -0.0132, +0.1797, -0.0871},
+    // allegro_hand/allegro_hand_right.urdf, q = mid
+    {"allegro", "link_3.0_tip", Posture::kMid, +0.1053, +0.0469, +0.0376},
+    {"allegro", "link_7.0_tip", Posture::kMid, +0.1053, +0.0000, +0.0400},
+    {"allegro", "link_11.0_tip", Posture::kMid, +0.1053, -0.0469, +0.0376},
+    {"allegro", "link_15.0_tip", Posture::kMid, +0.0887, +0.0541, +0.0004},
+    // leap_hand/leap_hand_right.urdf, q = zero
+    {"leap", "index_tip_head", Posture::kZero, +0.1302, +0.0076, -0.0195},
+    {"leap", "middle_tip_head", Posture::kZero, +0.1301, -0.0378, -0.0195},
+    {"leap", "ring_tip_head", Posture::kZero, +0.1301, -0.0832, -0.0195},
+    {"leap", "thumb_tip_head", Posture::kZero, -0.0823, +0.1367, -0.0219},
+    // leap_hand/leap_hand_right.urdf, q = mid
+    {"leap", "index_tip_head", Posture::kMid, -0.0179, +0.0076, -0.1279},
+    {"leap", "middle_tip_head", Posture::kMid, -0.0180, -0.0378, -0.1279},
+    {"leap", "ring_tip_head", Posture::kMid, -0.0180, -0.0832, -0.1279},
+    {"leap", "thumb_tip_head", Posture::kMid, -0.0545, +0.0459, -0.1439},
+    // shadow_hand/shadow_hand_right.urdf, q = zero
+    {"shadow", "fftip", Posture::kZero, +0.0330, +0.0000, +0.1910},
+    {"shadow", "mftip", Posture::kZero, +0.0110, +0.0000, +0.1950},
+    {"shadow", "rftip", Posture::kZero, -0.0110, +0.0000, +0.1910},
+    {"shadow", "lftip", Posture::kZero, -0.0330, +0.0000, +0.1826},
+    {"shadow", "thtip", Posture::kZero, +0.1029, -0.0086, +0.0979},
+    // shadow_hand/shadow_hand_right.urdf, q = mid
+    {"shadow", "fftip", Posture::kMid, +0.0330, -0.0728, +0.1181},
+    {"shadow", "mftip", Posture::kMid, +0.0110, -0.0728, +0.1221},
+    {"shadow", "rftip", Posture::kMid, -0.0110, -0.0728, +0.1181},
+    {"shadow", "lftip", Posture::kMid, -0.0070, -0.0868, +0.0915},
+    {"shadow", "thtip", Posture::kMid, +0.0753, -0.0612, +0.0940},
+    // barrett_hand/bhand_model.urdf, q = zero
+    {"barrett", "finger_1_dist_link", Posture::kZero, +0.0250, +0.1199, +0.0784},
+    {"barrett", "finger_2_dist_link", Posture::kZero, -0.0250, +0.1199, +0.0788},
+    {"barrett", "finger_3_dist_link", Posture::kZero, +0.0000, -0.1199, +0.0784},
+    // barrett_hand/bhand_model.urdf, q = mid
+    {"barrett", "finger_1_dist_link", Posture::kMid, +0.0962, +0.0001, +0.1421},
+    {"barrett", "finger_2_dist_link", Posture::kMid, -0.0958, +0.0001, +0.1422},
+    {"barrett", "finger_3_dist_link", Posture::kMid, +0.0000, -0.0712, +0.1421},
+    // dclaw_gripper/dclaw_gripper.urdf, q = zero
+    {"dclaw", "link_f1_head", Posture::kZero, +0.2348, +0.0306, +0.0536},
+    {"dclaw", "link_f2_head", Posture::kZero, +0.2348, +0.0292, -0.0531},
+    {"dclaw", "link_f3_head", Posture::kZero, +0.2348, -0.0597, +0.0017},
+    // dclaw_gripper/dclaw_gripper.urdf, q = mid
+    {"dclaw", "link_f1_head", Posture::kMid, +0.2160, +0.1045, +0.0109},
+    {"dclaw", "link_f2_head", Posture::kMid, +0.2158, -0.0447, -0.0956},
+    {"dclaw", "link_f3_head", Posture::kMid, +0.2170, -0.0595, +0.0872},
+    // robotiq_3f/robotiq-3f-gripper_articulated.urdf, q = zero
+    {"robotiq3f", "finger_1_link_3", Posture::kZero, -0.0930, +0.1252, +0.0360},
+    {"robotiq3f", "finger_2_link_3", Posture::kZero, -0.0930, +0.1252, -0.0360},
+    {"robotiq3f", "finger_middle_link_3", Posture::kZero, +0.0930, +0.1252, +0.0000},
+    // robotiq_3f/robotiq-3f-gripper_articulated.urdf, q = mid
+    {"robotiq3f", "finger_1_link_3", Posture::kMid, +0.0239, +0.0356, +0.0366},
+    {"robotiq3f", "finger_2_link_3", Posture::kMid, +0.0239, +0.0356, -0.0366},
+    {"robotiq3f", "finger_middle_link_3", Posture::kMid, -0.0239, +0.0356, +0.0000},
+};
+
+// The manifest with that id (tests/data/hands/*.hand.json) as the core's HandDescription, with the
+// URDF text of its urdf_file (relative to the manifest), read as HandRegistry::LoadDirectory does.
+HandDescription ManifestDescription(const std::string& id) {
+  const std::filesystem::path dir = std::filesystem::path(GRASP_TEST_DATA_DIR) / "hands";
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    if (name.size() < 10 || name.substr(name.size() - 10) != ".hand.json") continue;
+    graspplan::v1::HandDescription d;
+    if (!google::protobuf::util::JsonStringToMessage(testing::ReadFile(entry.path().string()), &d).ok())
+      throw std::runtime_error(entry.path().string() + ": not a HandDescription in proto3 JSON");
+    if (d.id() != id) continue;
+    return wire::FromProto(d, testing::ReadFile((entry.path().parent_path() / d.urdf_file()).string()));
+  }
+  throw std::runtime_error("no manifest has id '" + id + "'");
+}
+
+// Each manifest finger's tip link origin at q = zero and q = mid against the anchor table, palm at
+// identity, within 1e-4 m (the table's rounding), by both sides: the core's forward kinematics
+// (LoadHand of the manifest with every tip_offset zero, so its fingertips are the tip link origins,
+// and without its couplings and joint_limits, so the mid-range variables are the URDF's mid-range)
+// and the URDF reference (KDL, on the same tip links with the URDF's limits). The model served
+// from the manifest as it is has each fingertip at its tip_offset's length from that origin.
+TEST_P(RealHand, TipLinksMatchTheAnchorTable) {
+  const HandModelPtr served = hand();
+  ASSERT_NE(served, nullptr);
+  HandDescription d = ManifestDescription(GetParam());
+  std::vector<testing::UrdfReference::Finger> tips;
+  std::map<std::string, double> offset;  // |tip_offset| by finger
+  for (FingerDescription& f : d.fingers) {
+    offset[f.name] = f.tip_offset.norm();
+    f.tip_offset.setZero();
+    tips.push_back({f.name, f.tip_link});
+  }
+  d.couplings.clear();
+  d.joint_limits.clear();
+  const HandModelPtr core = LoadHand(d);
+  const testing::UrdfReference ref(d.urdf, d.palm_link, tips);
+  // No <mimic>: every movable joint is a variable of its own, as the reference's postures assume.
+  ASSERT_EQ(core->num_variables(), core->num_joints()) << GetParam() << ": a <mimic> in the URDF";
+  int rows = 0;
+  for (const Posture posture : {Posture::kZero, Posture::kMid}) {
+    const bool mid = posture == Posture::kMid;
+    const Eigen::VectorXd theta =
+        core->JointPositions(mid ? core->MidRangeVariables() : Eigen::VectorXd::Zero(core->num_variables()));
+    std::map<std::string, double> q;
+    for (const std::string& j : ref.joints())
+      q[j] = mid ? 0.5 * (ref.Limits(j).first + ref.Limits(j).second) : 0.0;
+    Eigen::VectorXd served_theta(served->num_joints());
+    for (int j = 0; j < served->num_joints(); ++j) {
+      const int c = core->FindJoint(served->joints()[j].name);
+      ASSERT_GE(c, 0) << served->joints()[j].name;
+      served_theta[j] = theta[c];
+    }
+    for (const FingerDescription& f : d.fingers) {
+      const std::string where =
+          std::string(GetParam()) + " " + f.tip_link + (mid ? " at q = mid" : " at q = zero");
+      const AnchorRow* row = nullptr;
+      for (const AnchorRow& r : kAnchorTable)
+        if (r.hand == std::string(GetParam()) && r.tip_link == f.tip_link && r.posture == posture) row = &r;
+      if (row == nullptr) {
+        ADD_FAILURE() << where << ": no row in the anchor table";
+        continue;
+      }
+      ++rows;
+      const Eigen::Vector3d anchor(row->x, row->y, row->z);
+      const Eigen::Vector3d by_core = FingertipPosition(*core, core->FindFinger(f.name), theta);
+      const Eigen::Vector3d by_ref = ref.Fingertip(Eigen::Isometry3d::Identity(), ref.FindFinger(f.name), q);
+      const Eigen::Vector3d by_served = FingertipPosition(*served, served->FindFinger(f.name), served_theta);
+      EXPECT_LE((by_core - anchor).norm(), 1e-4) << where << " by the core: " << by_core.transpose();
+      EXPECT_LE((by_ref - anchor).norm(), 1e-4) << where << " by the URDF reference: " << by_ref.transpose();
+      EXPECT_NEAR((by_served - anchor).norm(), offset[f.name], 1e-4) << where << " by the served model";
+    }
+  }
+  EXPECT_EQ(rows, 2 * static_cast<int>(d.fingers.size())) << GetParam();
+  EXPECT_EQ(std::count_if(std::begin(kAnchorTable), std::end(kAnchorTable),
+                          [this](const AnchorRow& r) { return r.hand == std::string(GetParam()); }),
+            rows)
+      << GetParam() << ": rows of no manifest finger";
 }
 
 // The built-in hands against their URDFs written by the test from the documented geometry (the
