@@ -94,9 +94,12 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   grasp_target_warnings(wire_tests)
   gtest_discover_tests(wire_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
-  # The six real hands from their manifests (parsed like graspd does, hence the server library).
-  add_executable(hands_tests hands/real_hands_test.cc)
-  target_link_libraries(hands_tests PRIVATE grasp::wire grasp_test_support grasp_urdf_reference GTest::gtest_main)
+  # The six real hands from their manifests (parsed like graspd does, hence the server library), and
+  # the planner's optimum against the raw problem solved by NLopt on the URDF reference
+  # (hands/reference_optimum_test.cc).
+  add_executable(hands_tests hands/real_hands_test.cc hands/reference_optimum_test.cc)
+  target_link_libraries(hands_tests PRIVATE grasp::wire grasp_test_support grasp_urdf_reference PkgConfig::NLOPT
+                                            GTest::gtest_main)
   target_compile_definitions(hands_tests PRIVATE GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
   grasp_target_warnings(hands_tests)
   gtest_discover_tests(hands_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)

@@ -101,6 +101,10 @@ int UrdfReference::FindFinger(const std::string& name) const {
   return -1;
 }
 
+const std::vector<std::string>& UrdfReference::FingerJoints(int finger) const {
+  return chains_->joints.at(static_cast<size_t>(finger));
+}
+
 std::pair<double, double> UrdfReference::Limits(const std::string& joint) const { return limits_.at(joint); }
 
 void UrdfReference::SetLimits(const std::string& joint, double lower, double upper) {

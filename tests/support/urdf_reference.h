@@ -32,6 +32,8 @@ class UrdfReference {
   /// The movable joints on the fingers' chains, palm to tip, finger by finger, each once.
   [[nodiscard]] const std::vector<std::string>& joints() const { return joints_; }
   [[nodiscard]] int FindFinger(const std::string& name) const;
+  /// The movable joints on finger `finger`'s chain, palm to tip (those Fingertip reads).
+  [[nodiscard]] const std::vector<std::string>& FingerJoints(int finger) const;
   /// The URDF's <limit lower upper> of a movable joint (or what SetLimits made them).
   [[nodiscard]] std::pair<double, double> Limits(const std::string& joint) const;
   /// Replaces a joint's limits (a manifest's joint_limits). Throws std::out_of_range for a joint
