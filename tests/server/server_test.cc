@@ -2799,6 +2799,103 @@ grpc_connectivity_state WaitWhileReady(grpc::Channel& channel, std::chrono::mill
   return state;
 }
 
+// A raw HTTP/2 client on one connection to graspd: the preface and an empty SETTINGS, graspd's
+// SETTINGS acknowledged; then it reads frames, answering graspd's PINGs or not.
+class RawHttp2 {
+ public:
+  enum class Event { kPing, kGoaway, kClosed, kNothing };
+  friend std::ostream& operator<<(std::ostream& out, Event e) {
+    return out << (e == Event::kPing ? "PING" : e == Event::kGoaway ? "GOAWAY" : e == Event::kClosed ? "closed" : "nothing");
+  }
+  explicit RawHttp2(int port) : fd_(socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0)) {
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_port = htons(static_cast<uint16_t>(port));
+    to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    static const char kHello[] = "PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n\0\0\0\x04\0\0\0\0\0";
+    connected_ = connect(fd_, reinterpret_cast<sockaddr*>(&to), sizeof to) == 0 && Send(kHello, sizeof kHello - 1);
+  }
+  ~RawHttp2() { close(fd_); }
+  RawHttp2(const RawHttp2&) = delete;
+  RawHttp2& operator=(const RawHttp2&) = delete;
+  [[nodiscard]] bool connected() const { return connected_; }
+
+  // The next PING (not an acknowledgement), GOAWAY or end of the connection, reading for at most
+  // `bound`; graspd's PINGs acknowledged when `answer_pings`.
+  Event Next(bool answer_pings, std::chrono::milliseconds bound) {
+    const auto end = std::chrono::steady_clock::now() + bound;
+    for (;;) {
+      unsigned char header[9];
+      const int got = Read(header, sizeof header, end);
+      if (got <= 0) return got == 0 ? Event::kClosed : Event::kNothing;
+      const std::size_t length = (std::size_t{header[0]} << 16) | (std::size_t{header[1]} << 8) | header[2];
+      std::string payload(length, '\0');
+      if (length > 0) {
+        const int body = Read(reinterpret_cast<unsigned char*>(payload.data()), length, end);
+        if (body <= 0) return body == 0 ? Event::kClosed : Event::kNothing;
+      }
+      const unsigned char type = header[3], flags = header[4];
+      if (type == 4 && (flags & 1) == 0) {  // SETTINGS: acknowledge
+        static const char kAck[] = "\0\0\0\x04\x01\0\0\0\0";
+        Send(kAck, sizeof kAck - 1);
+      } else if (type == 6 && (flags & 1) == 0) {  // PING
+        if (answer_pings) {
+          std::string ack("\0\0\x08\x06\x01\0\0\0\0", 9);
+          Send((ack + payload).data(), ack.size() + payload.size());
+        }
+        return Event::kPing;
+      } else if (type == 7) {
+        return Event::kGoaway;
+      }
+    }
+  }
+
+ private:
+  bool Send(const char* bytes, std::size_t n) { return send(fd_, bytes, n, MSG_NOSIGNAL) == static_cast<ssize_t>(n); }
+  // n bytes: 1 when read, 0 at the end of the connection (or a reset), -1 when the bound passed.
+  int Read(unsigned char* out, std::size_t n, std::chrono::steady_clock::time_point end) {
+    for (std::size_t have = 0; have < n;) {
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(end - std::chrono::steady_clock::now());
+      pollfd p{fd_, POLLIN, 0};
+      if (left.count() <= 0 || poll(&p, 1, static_cast<int>(left.count())) != 1) return -1;
+      const ssize_t r = recv(fd_, out + have, n - have, 0);
+      if (r <= 0) return 0;
+      have += static_cast<std::size_t>(r);
+    }
+    return 1;
+  }
+  int fd_;
+  bool connected_ = false;
+};
+
+// --keepalive-time and --keepalive-timeout, by what graspd does on a connection without calls
+// (bounds only for the waits): it PINGs a client that stays silent and then closes the connection
+// after the unanswered PING; a client that answers gets a second PING on the same connection;
+// with --keepalive-time 0 no PING comes before the GOAWAY of --max-connection-idle.
+TEST(Graspd, KeepalivePingsFindDeadPeers) {
+  constexpr auto kBound = std::chrono::seconds(30);
+  using Event = RawHttp2::Event;
+  {
+    GraspdProcess server({"--keepalive-time", "0.3", "--keepalive-timeout", "0.3"});
+    ASSERT_TRUE(server.serving()) << server.log();
+    RawHttp2 silent(server.port());
+    ASSERT_TRUE(silent.connected());
+    EXPECT_EQ(silent.Next(false, kBound), Event::kPing);
+    Event after = silent.Next(false, kBound);
+    while (after == Event::kPing) after = silent.Next(false, kBound);
+    EXPECT_TRUE(after == Event::kClosed || after == Event::kGoaway) << "an unanswered PING left the connection open";
+    RawHttp2 answering(server.port());
+    ASSERT_TRUE(answering.connected());
+    EXPECT_EQ(answering.Next(true, kBound), Event::kPing);
+    EXPECT_EQ(answering.Next(true, kBound), Event::kPing) << "an answered PING did not keep the connection";
+  }
+  GraspdProcess off({"--keepalive-time", "0", "--max-connection-idle", "0.5"});
+  ASSERT_TRUE(off.serving()) << off.log();
+  RawHttp2 client(off.port());
+  ASSERT_TRUE(client.connected());
+  EXPECT_EQ(client.Next(false, kBound), Event::kGoaway) << "a PING with --keepalive-time 0";
+}
+
 TEST(Graspd, IdleConnectionsAreClosed) {
   GraspdProcess server({"--max-connection-idle", "0.5"});
   ASSERT_TRUE(server.serving()) << server.log();
