@@ -2896,6 +2896,41 @@ TEST(Graspd, KeepalivePingsFindDeadPeers) {
   EXPECT_EQ(client.Next(false, kBound), Event::kGoaway) << "a PING with --keepalive-time 0";
 }
 
+// --max-connection-age: graspd ends every connection after that long, busy or not, and lets its
+// calls finish. A connection without calls (--max-connection-idle and keepalive off, so nothing
+// else would end it) gets a GOAWAY; a stream open across the age goes on answering on its old
+// connection after the client saw the GOAWAY (the channel leaves READY), ends OK, and the next call
+// is served on a new connection. Bounds only for the waits.
+TEST(Graspd, MaxConnectionAgeEndsConnectionsAndLetsTheirCallsFinish) {
+  GraspdProcess server({"--max-connection-age", "0.5", "--max-connection-idle", "0", "--keepalive-time", "0",
+                        "--shutdown-grace", "60"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  RawHttp2 raw(server.port());
+  ASSERT_TRUE(raw.connected());
+  EXPECT_EQ(raw.Next(false, std::chrono::seconds(30)), RawHttp2::Event::kGoaway);
+
+  auto channel = grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials());
+  client::GraspClient c(channel);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+  auto stream = c.StreamPlanGrasp(&context);
+  v1::PlanGraspResponse answer;
+  ASSERT_TRUE(stream->Write(PaperRequest()));
+  ASSERT_TRUE(stream->Read(&answer));
+  EXPECT_EQ(answer.status(), v1::PLAN_STATUS_OPTIMAL) << answer.message();
+  EXPECT_NE(WaitWhileReady(*channel, std::chrono::seconds(30)), GRPC_CHANNEL_READY)
+      << "graspd kept a connection past --max-connection-age";
+  ASSERT_TRUE(stream->Write(PaperRequest()));
+  ASSERT_TRUE(stream->Read(&answer));
+  EXPECT_EQ(answer.status(), v1::PLAN_STATUS_OPTIMAL) << answer.message();
+  EXPECT_EQ(answer.frame(), 1u);
+  stream->WritesDone();
+  const grpc::Status finished = stream->Finish();
+  EXPECT_TRUE(finished.ok()) << finished.error_message();
+  v1::ListHandsResponse hands;
+  EXPECT_TRUE(c.ListHands(&hands).ok());
+}
+
 TEST(Graspd, IdleConnectionsAreClosed) {
   GraspdProcess server({"--max-connection-idle", "0.5"});
   ASSERT_TRUE(server.serving()) << server.log();
