@@ -37,6 +37,18 @@ find_package(OpenSSL REQUIRED)
 target_link_libraries(grasp_wire PUBLIC grasp::core grasp::proto gRPC::grpc++ PRIVATE OpenSSL::Crypto)
 grasp_target_warnings(grasp_wire)
 
+# The server reflection protocol in C++, for graspd's own reflection service alone (kept out of
+# grasp::proto: a client that links gRPC's reflection library would register its messages twice).
+add_library(grasp_reflection_proto STATIC grpc/reflection/v1alpha/reflection.proto)
+target_link_libraries(grasp_reflection_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+target_include_directories(grasp_reflection_proto PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}>)
+protobuf_generate(TARGET grasp_reflection_proto LANGUAGE cpp
+  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+protobuf_generate(TARGET grasp_reflection_proto LANGUAGE grpc
+  GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
+  PLUGIN "protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>"
+  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+
 # Python stubs for the independent Python client of the integration tests (grpcio), generated
 # from the same files, plus the reflection protocol to list services.
 set(GRASP_PYTHON_STUBS_DIR ${CMAKE_CURRENT_BINARY_DIR}/python CACHE INTERNAL "")

@@ -2,6 +2,7 @@
 add_library(grasp_server STATIC
   connection_gate.cc
   metrics.cc
+  reflection.cc
   request_log.cc
   security.cc
   service.cc
@@ -12,7 +13,8 @@ target_include_directories(grasp_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 find_package(prometheus-cpp CONFIG REQUIRED)
 # OpenSSL (gRPC's own): the TLS key pair is checked at start-up (security.cc).
 find_package(OpenSSL REQUIRED)
-target_link_libraries(grasp_server PUBLIC grasp::wire grasp::core grasp::proto gRPC::grpc++ spdlog::spdlog
+target_link_libraries(grasp_server PUBLIC grasp::wire grasp::core grasp::proto grasp_reflection_proto gRPC::grpc++
+                      spdlog::spdlog
                       PRIVATE prometheus-cpp::core OpenSSL::SSL)
 # graspd_build_info's labels.
 set_source_files_properties(metrics.cc PROPERTIES COMPILE_DEFINITIONS
@@ -20,7 +22,7 @@ set_source_files_properties(metrics.cc PROPERTIES COMPILE_DEFINITIONS
 grasp_target_warnings(grasp_server)
 
 add_executable(graspd main.cc)
-target_link_libraries(graspd PRIVATE grasp::server gRPC::grpc++_reflection CLI11::CLI11 prometheus-cpp::pull)
+target_link_libraries(graspd PRIVATE grasp::server CLI11::CLI11 prometheus-cpp::pull)
 grasp_target_warnings(graspd)
 target_compile_definitions(graspd PRIVATE GRASPPLAN_VERSION="${PROJECT_VERSION}")
 

@@ -1,6 +1,5 @@
 // graspd: the grasp-planning gRPC server.
 
-#include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/impl/server_builder_option.h>
@@ -34,6 +33,7 @@
 #include "grasp/urdf_loader.h"
 #include "hand_registry.h"
 #include "metrics.h"
+#include "reflection.h"
 #include "request_log.h"
 #include "security.h"
 #include "service.h"
@@ -81,17 +81,6 @@ int Milliseconds(double seconds) { return static_cast<int>(seconds * 1000.0 + 0.
 
 constexpr auto kTrimPeriod = std::chrono::seconds(5);
 constexpr const char* kMetricsRequestTimeoutMs = "500";
-
-// A server builder option that takes gRPC's reflection plugin out (it registers itself when linked).
-class WithoutReflection final : public grpc::ServerBuilderOption {
- public:
-  void UpdateArguments(grpc::ChannelArguments*) override {}
-  void UpdatePlugins(std::vector<std::unique_ptr<grpc::ServerBuilderPlugin>>* plugins) override {
-    plugins->erase(std::remove_if(plugins->begin(), plugins->end(),
-                                  [](const auto& p) { return p->name() == "proto_server_reflection"; }),
-                   plugins->end());
-  }
-};
 
 // Logs the connections the gate closed: the first of each reason at once, then at most one line a
 // second with how many were closed since (a flood must not flood the log too). Called from the
@@ -584,12 +573,13 @@ int main(int argc, char** argv) {
   grasp::server::GraspPlannerService service(hands, config);
 
   grpc::EnableDefaultHealthCheckService(true);
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  // gRPC's reflection service cannot ask for graspd's bearer token: with --auth-tokens it is not
-  // served (UNIMPLEMENTED; the proto ships with graspplan, so an authenticated client builds its
-  // stubs from it).
-  if (!config.auth_tokens.empty()) builder.SetOption(std::make_unique<WithoutReflection>());
+  // Server reflection asks for no bearer token: with --auth-tokens it is not served
+  // (UNIMPLEMENTED; the proto ships with graspplan, so an authenticated client builds its stubs
+  // from it).
+  grasp::server::ReflectionService reflection(
+      {graspplan::v1::GraspPlannerService::service_full_name(), "grpc.health.v1.Health"});
+  if (config.auth_tokens.empty()) builder.RegisterService(&reflection);
   Listener listener;
   try {
     AddListener(builder, o, credentials, config.metrics, listener);

@@ -64,7 +64,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   grasp_target_warnings(grasp_urdf_reference)
 
   add_executable(server_tests server/server_test.cc server/reliability_test.cc server/scale_test.cc)
-  target_link_libraries(server_tests PRIVATE grasp::client grasp::core grasp::wire grasp_tool_output grasp_test_process grasp_urdf_reference
+  target_link_libraries(server_tests PRIVATE grasp::client grasp::core grasp::wire grasp_reflection_proto grasp_tool_output grasp_test_process grasp_urdf_reference
                                              GTest::gtest_main)
   target_compile_definitions(server_tests PRIVATE
     GRASPD_PATH="$<TARGET_FILE:graspd>" GRASPCTL_PATH="$<TARGET_FILE:graspctl>"

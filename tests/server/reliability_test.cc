@@ -7,6 +7,7 @@
 // descriptors are the baseline; more rounds of the same fault must bring them back to that baseline
 // (within a stated slack) within a bounded wait once the clients are gone.
 
+#include <google/protobuf/descriptor.pb.h>
 #include <google/protobuf/struct.pb.h>
 #include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
@@ -21,6 +22,7 @@
 #include <thread>
 
 #include "grasp_client.h"
+#include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
 #include "process.h"
 #include "sanitized.h"
 
@@ -320,6 +322,99 @@ TEST(Faults, HalfOpenStreamsDroppedLeaveNothingBehind) {
   EXPECT_EQ(server.Stop(SIGTERM, std::chrono::seconds(30)), 0);
   const std::string log = server.log();
   EXPECT_EQ(log.find("too many streams"), std::string::npos) << log;
+}
+
+// Server reflection streams hold no thread and are bounded: on a graspd with the fewest threads
+// its limits allow (--max-threads 11 for 1 solve, 1 queued, 1 stream), one client opens 40
+// reflection streams; 16 are answered and kept open, the others refused RESOURCE_EXHAUSTED at
+// once, and with the 16 open a plan is still served (a synchronous reflection service, gRPC's own,
+// held a thread per open stream: 11 streams left no thread for PlanGrasp). Once they are closed a
+// new stream is served. The answers: the three services; the contract's file with its imports
+// before it; NOT_FOUND for an unknown symbol.
+TEST(Faults, ReflectionStreamsHoldNoThreadsAndAreBounded) {
+  namespace rv1 = ::grpc::reflection::v1alpha;
+  GraspdProcess server(
+      {"--max-threads", "11", "--max-concurrent-solves", "1", "--max-queued", "1", "--max-streams", "1"});
+  ASSERT_TRUE(server.serving()) << server.log();
+  auto channel = grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials());
+  auto stub = rv1::ServerReflection::NewStub(channel);
+  struct Open {
+    std::unique_ptr<grpc::ClientContext> context = std::make_unique<grpc::ClientContext>();
+    std::unique_ptr<grpc::ClientReaderWriter<rv1::ServerReflectionRequest, rv1::ServerReflectionResponse>> stream;
+  };
+  rv1::ServerReflectionRequest list;
+  list.set_list_services("");
+  std::vector<Open> open;
+  int answered = 0, refused = 0;
+  for (int i = 0; i < 40; ++i) {
+    Open o;
+    o.context->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+    o.stream = stub->ServerReflectionInfo(o.context.get());
+    rv1::ServerReflectionResponse answer;
+    if (o.stream->Write(list) && o.stream->Read(&answer)) {
+      ++answered;
+      std::vector<std::string> names;
+      for (const rv1::ServiceResponse& s : answer.list_services_response().service()) names.push_back(s.name());
+      EXPECT_EQ(names, (std::vector<std::string>{"graspplan.v1.GraspPlannerService", "grpc.health.v1.Health",
+                                                 "grpc.reflection.v1alpha.ServerReflection"}));
+      open.push_back(std::move(o));
+    } else {
+      const grpc::Status s = o.stream->Finish();
+      EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
+      EXPECT_EQ(s.error_message(), "server reflection: 16 streams open already");
+      ++refused;
+    }
+  }
+  EXPECT_EQ(answered, 16);
+  EXPECT_EQ(refused, 24);
+  client::GraspClient c(server.address());
+  v1::PlanGraspResponse plan;
+  const grpc::Status planned = c.PlanGrasp(PaperRequest(), &plan);
+  ASSERT_TRUE(planned.ok()) << planned.error_message();
+  EXPECT_EQ(plan.status(), v1::PLAN_STATUS_OPTIMAL) << plan.message();
+
+  // The answers of one open stream.
+  ASSERT_FALSE(open.empty());
+  rv1::ServerReflectionRequest symbol;
+  symbol.set_file_containing_symbol("graspplan.v1.GraspPlannerService");
+  rv1::ServerReflectionResponse files;
+  ASSERT_TRUE(open[0].stream->Write(symbol) && open[0].stream->Read(&files));
+  const auto& protos = files.file_descriptor_response().file_descriptor_proto();
+  ASSERT_GE(protos.size(), 2);
+  std::vector<std::string> file_names;
+  for (const std::string& bytes : protos) {
+    google::protobuf::FileDescriptorProto f;
+    ASSERT_TRUE(f.ParseFromString(bytes));
+    file_names.push_back(f.name());
+  }
+  EXPECT_EQ(file_names.back(), "graspplan/v1/grasp_planner.proto");
+  EXPECT_NE(std::find(file_names.begin(), file_names.end(), "google/protobuf/duration.proto"), file_names.end());
+  symbol.set_file_containing_symbol("graspplan.v1.NoSuchThing");
+  rv1::ServerReflectionResponse missing;
+  ASSERT_TRUE(open[0].stream->Write(symbol) && open[0].stream->Read(&missing));
+  EXPECT_EQ(missing.error_response().error_code(), static_cast<int>(grpc::StatusCode::NOT_FOUND));
+  EXPECT_EQ(missing.original_request().file_containing_symbol(), "graspplan.v1.NoSuchThing");
+
+  for (Open& o : open) {
+    o.stream->WritesDone();
+    const grpc::Status s = o.stream->Finish();
+    EXPECT_TRUE(s.ok()) << s.error_message();
+  }
+  open.clear();
+  // The server lets go of each stream as it ends (after the client saw it end): a new one is served
+  // within a bounded number of tries.
+  bool served = false;
+  for (int attempt = 0; attempt < 200 && !served; ++attempt) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    auto stream = stub->ServerReflectionInfo(&context);
+    rv1::ServerReflectionResponse answer;
+    served = stream->Write(list) && stream->Read(&answer);
+    stream->WritesDone();
+    (void)stream->Finish();
+  }
+  EXPECT_TRUE(served);
+  ExpectServing(server);
 }
 
 // 200 idle client connections (each channel its own connection, one health check on each, then
