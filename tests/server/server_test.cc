@@ -2982,6 +2982,37 @@ TEST(Graspd, InlineHandCacheIsWired) {
   EXPECT_NE(over.err.find("--inline-hand-cache"), std::string::npos) << over.err;
 }
 
+// --max-memory reaches gRPC's memory quota: a 40 MB request (under --max-message-bytes 64 MiB)
+// is reset by the transport (RESOURCE_EXHAUSTED) on a graspd with 16 MiB, and reaches graspd's own
+// checks (INVALID_ARGUMENT: the URDF over --max-urdf-bytes) with the default 128 MiB; both serve
+// the next call. Out of range is a usage error.
+TEST(Graspd, MaxMemoryIsWired) {
+  v1::PlanGraspRequest big = PaperRequest();
+  big.mutable_hand()->mutable_description()->set_id("big");
+  big.mutable_hand()->mutable_description()->set_urdf("<!--" + std::string(40'000'000, 'a') + "-->");
+  for (const bool small_quota : {true, false}) {
+    std::vector<std::string> flags = {"--max-message-bytes", "67108864"};
+    if (small_quota) flags.insert(flags.end(), {"--max-memory", "16"});
+    GraspdProcess server(flags);
+    ASSERT_TRUE(server.serving()) << server.log();
+    client::GraspClient c(server.address());
+    v1::PlanGraspResponse response;
+    const grpc::Status s = c.PlanGrasp(big, &response);
+    if (small_quota) {
+      EXPECT_EQ(s.error_code(), StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
+    } else {
+      EXPECT_EQ(s.error_code(), StatusCode::INVALID_ARGUMENT) << s.error_message();
+      EXPECT_NE(s.error_message().find("(graspd --max-urdf-bytes)"), std::string::npos) << s.error_message();
+    }
+    const grpc::Status next = c.PlanGrasp(PaperRequest(), &response);
+    ASSERT_TRUE(next.ok()) << next.error_message();
+    EXPECT_EQ(response.status(), v1::PLAN_STATUS_OPTIMAL);
+  }
+  const CommandResult low = RunCommand({GRASPD_PATH, "--listen", "127.0.0.1:0", "--max-memory", "15"});
+  EXPECT_EQ(low.exit_code, 2) << low.err;
+  EXPECT_NE(low.err.find("--max-memory"), std::string::npos) << low.err;
+}
+
 // --max-connections-per-peer reaches the gate: with 2, a third connection from one host
 // (127.0.0.2; all of 127/8 is loopback) is closed as it is accepted, counted and logged, while a
 // call from another host (127.0.0.1) is served; out of range is a usage error.
