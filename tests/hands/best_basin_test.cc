@@ -94,7 +94,10 @@ TEST_P(BestBasin, DefaultAgainstSixtyFourSlsqpStarts) {
   std::cout << name << ": default missed the reference's basin in " << missed << " of " << cases
             << " cases (largest shortfall " << worst << "); " << optimal << " OPTIMAL; SLSQP answered "
             << references << "\n";
-  EXPECT_LE(missed, GetParam().allowed_misses) << name;
+  // Under a sanitizer, the allowance at the same rate on its 5 cases, rounded up (1 where the 200
+  // allow any, 0 where they allow none): 5 cases against the 200's allowance could not fail.
+  const int allowed = (GetParam().allowed_misses * cases + 199) / 200;
+  EXPECT_LE(missed, allowed) << name << ": " << missed << " of " << cases << " missed";
 }
 
 INSTANTIATE_TEST_SUITE_P(ElevenHands, BestBasin,
