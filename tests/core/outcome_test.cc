@@ -20,6 +20,7 @@
 #include "interior_point_solver.h"
 #include "ipopt_solver.h"
 #include "penalty_solver.h"
+#include "sanitized.h"
 #include "slsqp_solver.h"
 #include "test_util.h"
 
@@ -192,11 +193,12 @@ TEST(Outcome, AlternativesCutShortSaySo) {
   const long long total = count.polls();
   ASSERT_GT(total, 100);
   int optimal_cut = 0, optimal_whole = 0;
-  for (int k = 1; k <= 24; ++k) {
-    StopAfter stop(total * k / 24);  // k = 24: the poll after the last
+  const int stops = testing::kSanitized ? 8 : 24;  // fewer under a sanitizer (each plan ~100 x slower)
+  for (int k = 1; k <= stops; ++k) {
+    StopAfter stop(total * k / stops);  // k = stops: the poll after the last
     request.options.stop = &stop;
     const PlanResult r = PlanGrasp(*hand, request);
-    const std::string what = "stopped at poll " + std::to_string(total * k / 24) + " of " + std::to_string(total);
+    const std::string what = "stopped at poll " + std::to_string(total * k / stops) + " of " + std::to_string(total);
     ExpectHonest(*hand, r, what);
     if (r.status != PlanStatus::kOptimal) continue;
     if (r.stats.alternatives_stopped == Termination::kConverged) {
