@@ -532,11 +532,15 @@ int main(int argc, char** argv) {
     // to 109, are not graspd's).
     return app.exit(e) == 0 ? grasp::exit_code::kOk : grasp::exit_code::kUsage;
   }
-  const int needed_threads = o.max_concurrent_solves + o.max_queued + o.max_streams + 8;
+  // Every call that holds a thread is bounded by a limit: solves, queued calls, streams and
+  // reflection streams; 8 more for the rest (ListHands, refusals on their way out).
+  const int needed_threads = o.max_concurrent_solves + o.max_queued + o.max_streams +
+                             grasp::server::ReflectionService::kMaxOpenStreams + 8;
   if (o.max_threads < needed_threads) {
     std::cerr << "graspd: --max-threads " << o.max_threads << " is too few for --max-concurrent-solves "
-              << o.max_concurrent_solves << ", --max-queued " << o.max_queued << " and --max-streams "
-              << o.max_streams << " (need at least " << needed_threads << ")\n";
+              << o.max_concurrent_solves << ", --max-queued " << o.max_queued << ", --max-streams "
+              << o.max_streams << " and " << grasp::server::ReflectionService::kMaxOpenStreams
+              << " reflection streams (need at least " << needed_threads << ")\n";
     return grasp::exit_code::kUsage;
   }
   sigset_t signals;

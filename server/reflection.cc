@@ -81,48 +81,22 @@ void ReflectionService::Answer(const rv1::ServerReflectionRequest& request,
   Error(response, grpc::StatusCode::INVALID_ARGUMENT, "no request");
 }
 
-// One stream: read a request, write its answer, until the client is done. Deletes itself.
-class ReflectionService::Stream final
-    : public grpc::ServerBidiReactor<rv1::ServerReflectionRequest, rv1::ServerReflectionResponse> {
- public:
-  explicit Stream(ReflectionService& service) : service_(service) {
-    if (service_.open_.fetch_add(1) >= kMaxOpenStreams) {
-      Finish(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                          "server reflection: " + std::to_string(kMaxOpenStreams) + " streams open already"));
-      return;
-    }
-    StartRead(&request_);
+grpc::Status ReflectionService::ServerReflectionInfo(
+    grpc::ServerContext*, grpc::ServerReaderWriter<rv1::ServerReflectionResponse, rv1::ServerReflectionRequest>* stream) {
+  struct Held {
+    std::atomic<int>& open;
+    ~Held() { open.fetch_sub(1); }
+  } held{open_};
+  if (open_.fetch_add(1) >= kMaxOpenStreams)
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        "server reflection: " + std::to_string(kMaxOpenStreams) + " streams open already");
+  rv1::ServerReflectionRequest request;
+  while (stream->Read(&request)) {
+    rv1::ServerReflectionResponse response;
+    Answer(request, &response);
+    if (!stream->Write(response)) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the answer could not be written");
   }
-  void OnReadDone(bool ok) override {
-    if (!ok) {  // the client is done (or gone)
-      Finish(grpc::Status::OK);
-      return;
-    }
-    response_.Clear();
-    service_.Answer(request_, &response_);
-    StartWrite(&response_);
-  }
-  void OnWriteDone(bool ok) override {
-    if (!ok) {
-      Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "the answer could not be written"));
-      return;
-    }
-    StartRead(&request_);
-  }
-  void OnDone() override {
-    service_.open_.fetch_sub(1);
-    delete this;
-  }
-
- private:
-  ReflectionService& service_;
-  rv1::ServerReflectionRequest request_;
-  rv1::ServerReflectionResponse response_;
-};
-
-grpc::ServerBidiReactor<rv1::ServerReflectionRequest, rv1::ServerReflectionResponse>*
-ReflectionService::ServerReflectionInfo(grpc::CallbackServerContext*) {
-  return new Stream(*this);
+  return grpc::Status::OK;
 }
 
 }  // namespace grasp::server

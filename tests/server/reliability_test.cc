@@ -324,17 +324,17 @@ TEST(Faults, HalfOpenStreamsDroppedLeaveNothingBehind) {
   EXPECT_EQ(log.find("too many streams"), std::string::npos) << log;
 }
 
-// Server reflection streams hold no thread and are bounded: on a graspd with the fewest threads
-// its limits allow (--max-threads 11 for 1 solve, 1 queued, 1 stream), one client opens 40
-// reflection streams; 16 are answered and kept open, the others refused RESOURCE_EXHAUSTED at
-// once, and with the 16 open a plan is still served (a synchronous reflection service, gRPC's own,
-// held a thread per open stream: 11 streams left no thread for PlanGrasp). Once they are closed a
-// new stream is served. The answers: the three services; the contract's file with its imports
-// before it; NOT_FOUND for an unknown symbol.
-TEST(Faults, ReflectionStreamsHoldNoThreadsAndAreBounded) {
+// Server reflection streams are bounded, and counted in the threads: on a graspd with the fewest
+// threads its limits allow (--max-threads 27 for 1 solve, 1 queued, 1 stream, 16 reflection
+// streams and 8), one client opens 40 reflection streams; 16 are answered and kept open, the
+// others refused RESOURCE_EXHAUSTED at once, and with the 16 open a plan is still served (gRPC's
+// own reflection library bounded nothing: a client's 10 streams on --max-threads 11 left no thread
+// for PlanGrasp). Once they are closed a new stream is served. The answers: the three services;
+// the contract's file with its imports before it; NOT_FOUND for an unknown symbol.
+TEST(Faults, ReflectionStreamsAreBoundedAndLeaveThreadsForPlans) {
   namespace rv1 = ::grpc::reflection::v1alpha;
   GraspdProcess server(
-      {"--max-threads", "11", "--max-concurrent-solves", "1", "--max-queued", "1", "--max-streams", "1"});
+      {"--max-threads", "27", "--max-concurrent-solves", "1", "--max-queued", "1", "--max-streams", "1"});
   ASSERT_TRUE(server.serving()) << server.log();
   auto channel = grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials());
   auto stub = rv1::ServerReflection::NewStub(channel);
@@ -415,6 +415,11 @@ TEST(Faults, ReflectionStreamsHoldNoThreadsAndAreBounded) {
   }
   EXPECT_TRUE(served);
   ExpectServing(server);
+  // One thread fewer is refused at start-up, the reflection streams named.
+  const CommandResult fewer = RunCommand({GRASPD_PATH, "--listen", "127.0.0.1:0", "--max-threads", "26",
+                                          "--max-concurrent-solves", "1", "--max-queued", "1", "--max-streams", "1"});
+  EXPECT_EQ(fewer.exit_code, 2) << fewer.err;
+  EXPECT_NE(fewer.err.find("and 16 reflection streams (need at least 27)"), std::string::npos) << fewer.err;
 }
 
 // 200 idle client connections (each channel its own connection, one health check on each, then
