@@ -172,16 +172,9 @@ class CountPolls final : public StopToken {
 // The stops sweep the whole search of a seeded bh3 case with alternatives, by polls counted.
 TEST(Outcome, AlternativesCutShortSaySo) {
   const HandModelPtr hand = MakeBh3Hand();
-  std::mt19937_64 rng(31);
-  PlanRequest request;
-  PlanResult full;
-  for (int i = 0; i < 40 && full.alternatives.empty(); ++i) {
-    request = testing::MakeRandomCase(*hand, rng).request;
-    request.options.orientation = Orientation::kFree;
-    request.options.max_orientation_change = 0.3;
-    request.options.max_grasps = 5;
-    full = PlanGrasp(*hand, request);
-  }
+  testing::CaseWithAlternatives c = testing::FirstCaseWithAlternatives(*hand, 31);
+  PlanRequest& request = c.request;
+  const PlanResult& full = c.result;
   ASSERT_FALSE(full.alternatives.empty()) << "no seeded case with alternatives";
   ASSERT_EQ(full.status, PlanStatus::kOptimal) << full.message;
   EXPECT_EQ(full.stats.alternatives_stopped, Termination::kConverged) << full.message;

@@ -962,16 +962,9 @@ TEST_F(Service, PalmRegionOverTheWire) {
 // none.
 TEST_F(Service, SeveralGraspsOverTheWire) {
   const HandModelPtr bh3 = MakeBh3Hand();
-  std::mt19937_64 rng(31);
-  PlanRequest local;
-  PlanResult expected;
-  for (int i = 0; i < 40 && expected.alternatives.empty(); ++i) {
-    local = testing::MakeRandomCase(*bh3, rng).request;
-    local.options.orientation = Orientation::kFree;
-    local.options.max_orientation_change = 0.3;
-    local.options.max_grasps = 5;
-    expected = PlanGrasp(*bh3, local);
-  }
+  const testing::CaseWithAlternatives found = testing::FirstCaseWithAlternatives(*bh3, 31);
+  const PlanRequest& local = found.request;
+  PlanResult expected = found.result;
   ASSERT_FALSE(expected.alternatives.empty()) << "no seeded case with alternatives";
   v1::PlanGraspRequest request;
   request.mutable_hand()->set_hand_id("bh3");

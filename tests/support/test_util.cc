@@ -97,6 +97,19 @@ PlanRequest PaperScenario() {
   return r;
 }
 
+CaseWithAlternatives FirstCaseWithAlternatives(const HandModel& model, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  CaseWithAlternatives c;
+  for (int i = 0; i < 40 && c.result.alternatives.empty(); ++i) {
+    c.request = MakeRandomCase(model, rng).request;
+    c.request.options.orientation = Orientation::kFree;
+    c.request.options.max_orientation_change = 0.3;
+    c.request.options.max_grasps = 5;
+    c.result = PlanGrasp(model, c.request);
+  }
+  return c;
+}
+
 std::string PlanError(const HandModel& model, const PlanRequest& request) {
   try {
     (void)PlanGrasp(model, request);

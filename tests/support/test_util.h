@@ -48,6 +48,15 @@ struct RandomCase {
 };
 RandomCase MakeRandomCase(const HandModel& model, std::mt19937_64& rng, double perturbation = 0.02);
 
+/// The first of up to 40 seeded bh3-style random cases of `model` (rng seeded `seed`; the orientation
+/// free within 0.3 rad, max_grasps 5) whose answer lists alternatives, with that answer; the last
+/// case tried, and its answer, when none does.
+struct CaseWithAlternatives {
+  PlanRequest request;
+  PlanResult result;
+};
+CaseWithAlternatives FirstCaseWithAlternatives(const HandModel& model, std::uint64_t seed);
+
 /// The std::invalid_argument message PlanGrasp throws for the request, or "accepted".
 std::string PlanError(const HandModel& model, const PlanRequest& request);
 
