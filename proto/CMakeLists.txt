@@ -1,3 +1,13 @@
+# A target's .proto sources: C++ messages and gRPC stubs, generated into this binary directory.
+function(grasp_generate_cpp_and_grpc target)
+  protobuf_generate(TARGET ${target} LANGUAGE cpp
+    IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+  protobuf_generate(TARGET ${target} LANGUAGE grpc
+    GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
+    PLUGIN "protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>"
+    IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+endfunction()
+
 # grasp::proto: the graspplan.v1 contract and the standard health protocol, C++ messages and gRPC stubs;
 # the names of gRPC status codes.
 add_library(grasp_proto STATIC
@@ -12,12 +22,7 @@ target_include_directories(grasp_proto PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_
                            $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
                            $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/graspplan>)
 set_target_properties(grasp_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
-protobuf_generate(TARGET grasp_proto LANGUAGE cpp
-  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
-protobuf_generate(TARGET grasp_proto LANGUAGE grpc
-  GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
-  PLUGIN "protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>"
-  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+grasp_generate_cpp_and_grpc(grasp_proto)
 
 # grasp::wire: the contract's messages and the core's types, one to the other (conversions), the
 # checks of a request's fields (validation, INVALID_ARGUMENT naming the field), the hands by id or
@@ -42,12 +47,7 @@ grasp_target_warnings(grasp_wire)
 add_library(grasp_reflection_proto STATIC grpc/reflection/v1alpha/reflection.proto)
 target_link_libraries(grasp_reflection_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 target_include_directories(grasp_reflection_proto PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}>)
-protobuf_generate(TARGET grasp_reflection_proto LANGUAGE cpp
-  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
-protobuf_generate(TARGET grasp_reflection_proto LANGUAGE grpc
-  GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
-  PLUGIN "protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>"
-  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+grasp_generate_cpp_and_grpc(grasp_reflection_proto)
 
 # Python stubs for the independent Python client of the integration tests (grpcio), generated
 # from the same files, plus the reflection protocol to list services.
