@@ -19,3 +19,10 @@ target_compile_definitions(graspplan_ik_bench PRIVATE GRASP_TEST_DATA_DIR="${PRO
 grasp_target_warnings(graspplan_ik_bench)
 add_test(NAME ik_bench_smoke COMMAND graspplan_ik_bench --benchmark_min_time=0.01)
 set_tests_properties(ik_bench_smoke PROPERTIES TIMEOUT 300)
+
+# Every answer of a fixed set of requests to the bit (tests/bench/compare_answers.sh compares two
+# builds with it); its smoke run keeps it building and running.
+add_executable(graspplan_answer_digest answer_digest.cc)
+target_link_libraries(graspplan_answer_digest PRIVATE grasp::core grasp::wire grasp_test_support)
+target_compile_definitions(graspplan_answer_digest PRIVATE GRASP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+grasp_target_warnings(graspplan_answer_digest)
