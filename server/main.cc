@@ -513,13 +513,9 @@ int Fail(int code, const std::string& reason, const std::string& shown) {
   return code;
 }
 
-}  // namespace
-
-// Start-up in named steps; exit 2 for a bad command line or configuration, 1 when graspd cannot
-// serve (hands, metrics or listening port), 0 after a drain (exit_codes.h).
-int main(int argc, char** argv) {
-  using grasp::server::LogLine;
-  Options o;
+// The command line into `o`: an exit code when graspd must not go on (--help, --version, a usage
+// error), none to serve.
+std::optional<int> ParseCommandLine(int argc, char** argv, Options& o) {
   CLI::App app{
       "graspd: plans fingertip grasps for multi-fingered robot hands (graspplan.v1 over gRPC).\n"
       "Serves graspplan.v1.GraspPlannerService, grpc.health.v1.Health and server reflection."};
@@ -543,19 +539,22 @@ int main(int argc, char** argv) {
               << " reflection streams (need at least " << needed_threads << ")\n";
     return grasp::exit_code::kUsage;
   }
-  sigset_t signals;
-  try {
-    signals = SetUpProcess(o);
-  } catch (const std::exception& e) {
-    std::cerr << "graspd: " << e.what() << "\n";
-    return grasp::exit_code::kUsage;
-  }
+  return std::nullopt;
+}
 
-  grasp::wire::HandRegistry hands(o.inline_hand_cache);
-  grasp::server::ServiceConfig config = MakeServiceConfig(o);
+// What graspd serves with, read before it listens: the credentials and tokens, the hands and the
+// metrics endpoint.
+struct Resources {
   std::shared_ptr<grpc::ServerCredentials> credentials;
+  std::unique_ptr<prometheus::Exposer> exposer;
+};
+
+// Loads them; an exit code (2 for a bad configuration, 1 for hands or metrics that cannot be
+// served) when one fails.
+std::optional<int> LoadResources(const Options& o, grasp::wire::HandRegistry& hands,
+                                 grasp::server::ServiceConfig& config, Resources& r) {
   try {
-    credentials = grasp::server::MakeServerCredentials(o.security);
+    r.credentials = grasp::server::MakeServerCredentials(o.security);
     if (!o.security.auth_tokens_file.empty())
       config.auth_tokens = grasp::server::LoadTokens(o.security.auth_tokens_file);
   } catch (const std::exception& e) {
@@ -568,14 +567,32 @@ int main(int argc, char** argv) {
       return Fail(grasp::exit_code::kCannotServe, e.what(), std::string("hands directory rejected: ") + e.what());
     }
   }
-  std::unique_ptr<prometheus::Exposer> exposer;
   try {
-    exposer = StartMetrics(o, *config.metrics);
+    r.exposer = StartMetrics(o, *config.metrics);
   } catch (const std::exception& e) {
     return Fail(grasp::exit_code::kCannotServe, "cannot serve metrics on " + o.metrics_listen, e.what());
   }
-  grasp::server::GraspPlannerService service(hands, config);
+  return std::nullopt;
+}
 
+// The one "serving" line: where graspd listens, its hands and its security.
+void LogServing(const Options& o, const Listener& listener, const grasp::wire::HandRegistry& hands,
+                const grasp::server::ServiceConfig& config) {
+  std::string ids;
+  for (const auto& e : hands.List()) ids += (ids.empty() ? "" : ",") + e.model->id();
+  grasp::server::LogLine("serving")
+      .Add("listen", o.listen)
+      .Add("port", listener.port)
+      .Add("hands", ids)
+      .Add("tls", o.security.tls_cert_file.empty() ? "off" : o.security.tls_client_ca_file.empty() ? "on" : "mutual")
+      .Add("auth", config.auth_tokens.empty() ? "off" : "bearer")
+      .Info();
+}
+
+// Builds the server, serves until a signal's drain has ended it, and stops the metrics endpoint.
+int Serve(const Options& o, const sigset_t& signals, grasp::wire::HandRegistry& hands,
+          const grasp::server::ServiceConfig& config, Resources r) {
+  grasp::server::GraspPlannerService service(hands, config);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   // Server reflection asks for no bearer token: with --auth-tokens it is not served
@@ -586,7 +603,7 @@ int main(int argc, char** argv) {
   if (config.auth_tokens.empty()) builder.RegisterService(&reflection);
   Listener listener;
   try {
-    AddListener(builder, o, credentials, config.metrics, listener);
+    AddListener(builder, o, r.credentials, config.metrics, listener);
   } catch (const std::exception& e) {
     return Fail(grasp::exit_code::kCannotServe, e.what(), e.what());
   }
@@ -605,21 +622,34 @@ int main(int argc, char** argv) {
   health->SetServingStatus(true);
   health->SetServingStatus("graspplan.v1.GraspPlannerService", true);
   if (!o.port_file.empty()) WritePortFile(o.port_file, listener.port);
-  std::string ids;
-  for (const auto& e : hands.List()) ids += (ids.empty() ? "" : ",") + e.model->id();
-  LogLine("serving")
-      .Add("listen", o.listen)
-      .Add("port", listener.port)
-      .Add("hands", ids)
-      .Add("tls", o.security.tls_cert_file.empty() ? "off" : o.security.tls_client_ca_file.empty() ? "on" : "mutual")
-      .Add("auth", config.auth_tokens.empty() ? "off" : "bearer")
-      .Info();
+  LogServing(o, listener, hands, config);
 
   std::thread signal_thread([&] { DrainOnSignal(signals, o, service, health, listener.gate.get(), *server); });
   server->Wait();
   signal_thread.join();
   server.reset();
-  StopMetrics(std::move(exposer), o.metrics_listen);
-  LogLine("stopped").Info();
+  StopMetrics(std::move(r.exposer), o.metrics_listen);
+  grasp::server::LogLine("stopped").Info();
   return grasp::exit_code::kOk;
+}
+
+}  // namespace
+
+// Start-up in named steps; exit 2 for a bad command line or configuration, 1 when graspd cannot
+// serve (hands, metrics or listening port), 0 after a drain (exit_codes.h).
+int main(int argc, char** argv) {
+  Options o;
+  if (const std::optional<int> code = ParseCommandLine(argc, argv, o)) return *code;
+  sigset_t signals;
+  try {
+    signals = SetUpProcess(o);
+  } catch (const std::exception& e) {
+    std::cerr << "graspd: " << e.what() << "\n";
+    return grasp::exit_code::kUsage;
+  }
+  grasp::wire::HandRegistry hands(o.inline_hand_cache);
+  grasp::server::ServiceConfig config = MakeServiceConfig(o);
+  Resources resources;
+  if (const std::optional<int> code = LoadResources(o, hands, config, resources)) return *code;
+  return Serve(o, signals, hands, config, std::move(resources));
 }
