@@ -271,6 +271,55 @@ class Search {
     return true;
   }
 
+  // Can a pose of the box put cell c's tip on the contact c_W? c_W − p − R·y = 0 for some p in the
+  // box (centre pc, half-widths pw), R within delta of R0, y in the cell's enclosure. `image`: the
+  // cell's fingertip enclosure radius (world, largest axis).
+  static bool MayReach(const FingerCells& fc, int c, const Eigen::Vector3d& c_W, const Eigen::Vector3d& pc,
+                       const Eigen::Vector3d& pw, const Eigen::Matrix3d& R0, double delta, double& image) {
+    const Cell& cell = fc.cell(c);
+    const Eigen::Vector3d d = c_W - pc - R0 * cell.p_L;
+    const double turn = delta * fc.Reach(c);
+    const Eigen::Vector3d rad = fc.WorldRadius(c, R0);
+    image = rad.maxCoeff() + turn;
+    const Eigen::Vector3d gap = (d.cwiseAbs() - pw).cwiseMax(0.0);
+    if ((gap.array() > rad.array() + turn).any()) return false;
+    return gap.norm() <= cell.r1 + kEnclosureMargin + turn;
+  }
+
+  // The variables [lo, hi] of cell c that may put its tip on the targets y_c ± y_r (false: none
+  // can). Interval Newton can only trim a cell whose fingertip image is wider than the targets;
+  // then it is re-centred on what the contraction left, a few times, so that a solution set on a
+  // cell's face is enclosed without splitting the cell (the re-centred boxes are not kept).
+  // `unique`: the solutions are enclosed tightly.
+  static bool Narrow(const FingerCells& fc, int c, double image, const Eigen::Vector3d& y_c, const Eigen::Vector3d& y_r,
+                     CellVector& lo, CellVector& hi, bool& unique) {
+    if (image <= y_r.maxCoeff()) {
+      lo = fc.cell(c).lo;
+      hi = fc.cell(c).hi;
+    } else if (!fc.Contract(fc.cell(c), y_c, y_r, lo, hi, unique)) {
+      return false;
+    }
+    for (int again = 0; again < 3 && !unique; ++again) {
+      const Cell& cell = fc.cell(c);
+      double shrink = 0.0;
+      for (int u = 0; u < fc.num_variables(); ++u)
+        shrink = std::max(shrink, (hi[u] - lo[u]) / std::max(1e-300, cell.hi[u] - cell.lo[u]));
+      if (shrink > 0.5) break;
+      // The re-centred box a little wider than what is left and not cut to the cell, so that a
+      // solution set on the cell's face can lie strictly inside it (every solution of the cell
+      // is in it; the neighbour cell may enclose the same solutions again, which a maximum
+      // does not mind).
+      const Cell& root = fc.cell(0);
+      const CellVector mid = 0.5 * (lo + hi), half = 0.75 * (hi - lo);
+      const Cell t = fc.MakeCell((mid - half).cwiseMax(root.lo), (mid + half).cwiseMin(root.hi));
+      CellVector lo2, hi2;
+      if (!fc.Contract(t, y_c, y_r, lo2, hi2, unique)) return false;
+      lo = lo2;
+      hi = hi2;
+    }
+    return true;
+  }
+
   double FingerBound(int k, const PalmBox& in, const Eigen::Matrix3d& R0, double delta, double width,
                      const Eigen::Vector3d& pc, const Eigen::Vector3d& pw, PalmBox& out) {
     FingerCells& fc = *cells_[k];
@@ -304,51 +353,9 @@ class Search {
       }
       const int c = e.cell;
       double image = 0.0;  // the cell's fingertip enclosure radius (world, largest axis)
-      {
-        // Can a pose of the box put this cell's tip on the contact? c_W − p − R·y = 0 for some p
-        // in the box, R within delta of R0, y in the cell's enclosure.
-        const Cell& cell = fc.cell(c);
-        const Eigen::Vector3d d = c_W - pc - R0 * cell.p_L;
-        const double turn = delta * fc.Reach(c);
-        const Eigen::Vector3d rad = fc.WorldRadius(c, R0);
-        image = rad.maxCoeff() + turn;
-        const Eigen::Vector3d gap = (d.cwiseAbs() - pw).cwiseMax(0.0);
-        if ((gap.array() > rad.array() + turn).any()) continue;
-        if (gap.norm() > cell.r1 + kEnclosureMargin + turn) continue;
-      }
+      if (!MayReach(fc, c, c_W, pc, pw, R0, delta, image)) continue;
       bool unique = false;
-      // Interval Newton can only trim a cell whose fingertip image is wider than the targets.
-      if (image <= y_r.maxCoeff()) {
-        lo = fc.cell(c).lo;
-        hi = fc.cell(c).hi;
-      } else if (!fc.Contract(fc.cell(c), y_c, y_r, lo, hi, unique)) {
-        continue;  // no posture of the cell reaches
-      }
-      // Interval Newton re-centred on what the contraction left, a few times: a solution set on a
-      // cell's face is enclosed without splitting the cell (the re-centred boxes are not kept).
-      bool empty = false;
-      for (int again = 0; again < 3 && !unique; ++again) {
-        const Cell& cell = fc.cell(c);
-        double shrink = 0.0;
-        for (int u = 0; u < fc.num_variables(); ++u)
-          shrink = std::max(shrink, (hi[u] - lo[u]) / std::max(1e-300, cell.hi[u] - cell.lo[u]));
-        if (shrink > 0.5) break;
-        // The re-centred box a little wider than what is left and not cut to the cell, so that a
-        // solution set on the cell's face can lie strictly inside it (every solution of the cell
-        // is in it; the neighbour cell may enclose the same solutions again, which a maximum
-        // does not mind).
-        const Cell& root = fc.cell(0);
-        const CellVector mid = 0.5 * (lo + hi), half = 0.75 * (hi - lo);
-        const Cell t = fc.MakeCell((mid - half).cwiseMax(root.lo), (mid + half).cwiseMin(root.hi));
-        CellVector lo2, hi2;
-        if (!fc.Contract(t, y_c, y_r, lo2, hi2, unique)) {
-          empty = true;
-          break;
-        }
-        lo = lo2;
-        hi = hi2;
-      }
-      if (empty) continue;
+      if (!Narrow(fc, c, image, y_c, y_r, lo, hi, unique)) continue;  // no posture of the cell reaches
       const double key = std::min(e.key, fc.DexterityUpper(lo, hi));
       // Fine enough for this box: the solutions enclosed tightly (unique), or the cell as small
       // as the box.

@@ -128,6 +128,52 @@ Cell FingerCells::MakeCell(const CellVector& lo, const CellVector& hi) const {
   return c;
 }
 
+namespace {
+
+// The square subsystem of the cell's Jacobian J_L (3 × n) that Contract solves for: rows `rows`,
+// solved-for columns `cols` (m of each, m = min(n, 3)), the largest |det| there relative to the
+// columns' norms. False when even that is below 1e-9 (singular at the cell's centre).
+bool BestSquareSubsystem(const Cell& c, int n, int m, int rows[3], int cols[3]) {
+  double best = 0.0;
+  int rsel[3] = {0, 1, 2};
+  const int row_sets = m == 3 ? 1 : (m == 2 ? 3 : 3);
+  for (int rs = 0; rs < row_sets; ++rs) {
+    if (m == 2) {
+      const int pairs[3][2] = {{0, 1}, {0, 2}, {1, 2}};
+      rsel[0] = pairs[rs][0];
+      rsel[1] = pairs[rs][1];
+    } else if (m == 1) {
+      rsel[0] = rs;
+    }
+    // Every m-subset of the n columns.
+    int idx[3] = {0, 1, 2};
+    while (true) {
+      Eigen::Matrix3d A = Eigen::Matrix3d::Identity();
+      double scale = 1.0;
+      for (int a = 0; a < m; ++a) {
+        for (int b = 0; b < m; ++b) A(a, b) = c.J_L(rsel[a], idx[b]);
+        scale *= std::max(1e-300, c.J_L.col(idx[a]).norm());
+      }
+      const double det = std::abs(A.determinant()) / scale;
+      if (det > best) {
+        best = det;
+        for (int a = 0; a < m; ++a) {
+          rows[a] = rsel[a];
+          cols[a] = idx[a];
+        }
+      }
+      int k = m - 1;
+      while (k >= 0 && idx[k] == n - m + k) --k;
+      if (k < 0) break;
+      ++idx[k];
+      for (int l = k + 1; l < m; ++l) idx[l] = idx[l - 1] + 1;
+    }
+  }
+  return best >= 1e-9;
+}
+
+}  // namespace
+
 bool FingerCells::Contract(const Cell& c, const Eigen::Vector3d& y_c, const Eigen::Vector3d& y_r, CellVector& lo,
                            CellVector& hi, bool& unique) const {
   const int n = num_variables();
@@ -135,47 +181,8 @@ bool FingerCells::Contract(const Cell& c, const Eigen::Vector3d& y_c, const Eige
   hi = c.hi;
   unique = false;
   const int m = std::min(n, 3);
-  // The square subsystem: rows `rows`, solved-for columns `cols`, the largest |det| of J there
-  // relative to the columns' norms.
   int rows[3] = {0, 1, 2}, cols[3] = {0, 1, 2};
-  {
-    double best = 0.0;
-    int rsel[3] = {0, 1, 2};
-    const int row_sets = m == 3 ? 1 : (m == 2 ? 3 : 3);
-    for (int rs = 0; rs < row_sets; ++rs) {
-      if (m == 2) {
-        const int pairs[3][2] = {{0, 1}, {0, 2}, {1, 2}};
-        rsel[0] = pairs[rs][0];
-        rsel[1] = pairs[rs][1];
-      } else if (m == 1) {
-        rsel[0] = rs;
-      }
-      // Every m-subset of the n columns.
-      int idx[3] = {0, 1, 2};
-      while (true) {
-        Eigen::Matrix3d A = Eigen::Matrix3d::Identity();
-        double scale = 1.0;
-        for (int a = 0; a < m; ++a) {
-          for (int b = 0; b < m; ++b) A(a, b) = c.J_L(rsel[a], idx[b]);
-          scale *= std::max(1e-300, c.J_L.col(idx[a]).norm());
-        }
-        const double det = std::abs(A.determinant()) / scale;
-        if (det > best) {
-          best = det;
-          for (int a = 0; a < m; ++a) {
-            rows[a] = rsel[a];
-            cols[a] = idx[a];
-          }
-        }
-        int k = m - 1;
-        while (k >= 0 && idx[k] == n - m + k) --k;
-        if (k < 0) break;
-        ++idx[k];
-        for (int l = k + 1; l < m; ++l) idx[l] = idx[l - 1] + 1;
-      }
-    }
-    if (best < 1e-9) return true;  // singular at the centre: no contraction
-  }
+  if (!BestSquareSubsystem(c, n, m, rows, cols)) return true;  // singular at the centre: no contraction
   Eigen::Matrix3d A = Eigen::Matrix3d::Identity();
   for (int a = 0; a < m; ++a)
     for (int b = 0; b < m; ++b) A(a, b) = c.J_L(rows[a], cols[b]);
