@@ -193,8 +193,8 @@ struct OpenCall {
   Clock::time_point scheduled;
 };
 
-int RunOpenLoop(const Settings& o, const v1::PlanGraspRequest& request) {
-  // Each channel its own connection (gRPC otherwise shares one between channels to one target).
+// Each channel its own connection (gRPC otherwise shares one between channels to one target).
+std::vector<std::unique_ptr<v1::GraspPlannerService::Stub>> OpenLoopStubs(const Settings& o) {
   std::vector<std::unique_ptr<v1::GraspPlannerService::Stub>> stubs;
   for (int c = 0; c < o.concurrency; ++c) {
     grpc::ChannelArguments args;
@@ -204,12 +204,55 @@ int RunOpenLoop(const Settings& o, const v1::PlanGraspRequest& request) {
         v1::GraspPlannerService::NewStub(grpc::CreateCustomChannel(grasp::client::RotateAddresses(o.server, c),
                                                             grpc::InsecureChannelCredentials(), args)));
   }
-  std::mutex mutex;
-  std::condition_variable done;
+  return stubs;
+}
+
+// What an open-loop run saw: the answers, the schedule kept and shed.
+struct OpenLoopRun {
   Tally tally;
-  int in_flight = 0, peak_in_flight = 0;
+  int peak_in_flight = 0;
   long long issued = 0, shed = 0;
   std::vector<double> lag_ms;  // how late each call was sent after its scheduled time
+  double elapsed = 0.0;        // s
+};
+
+void PrintOpenLoop(const Settings& o, OpenLoopRun& run) {
+  run.tally.Sort();
+  std::sort(run.lag_ms.begin(), run.lag_ms.end());
+  const std::vector<double>& ok = run.tally.Ok();
+  const std::vector<double>& lag_ms = run.lag_ms;
+  const long long error_count = run.tally.Errors();
+  const double offered = static_cast<double>(run.issued) / run.elapsed,
+               rps = static_cast<double>(ok.size()) / run.elapsed;
+  if (o.json) {
+    graspplan::tools::v1::BenchSummary summary;
+    summary.set_mode("open");
+    summary.set_rate(o.rate);
+    summary.set_concurrency(static_cast<uint32_t>(o.concurrency));
+    summary.set_duration_s(Round(run.elapsed));
+    summary.set_issued(static_cast<uint32_t>(run.issued));
+    summary.set_shed(static_cast<uint32_t>(run.shed));
+    summary.set_peak_in_flight(static_cast<uint32_t>(run.peak_in_flight));
+    summary.set_offered_per_s(Round(offered));
+    FillCommon(run.tally, rps, &summary);
+    summary.set_send_lag_p99_ms(Round(Percentile(lag_ms, 0.99)));
+    summary.set_send_lag_max_ms(Round(lag_ms.empty() ? 0.0 : lag_ms.back()));
+    PrintJson(summary);
+  } else {
+    std::printf("open loop at %.1f/s over %d channels, %.2f s: %lld issued (%.1f/s), %lld shed, peak %d in flight\n",
+                o.rate, o.concurrency, run.elapsed, run.issued, offered, run.shed, run.peak_in_flight);
+    std::printf("%zu ok (%lld not OPTIMAL, %.1f/s), %lld errors; sent late by p99 %.3f ms, max %.3f ms\n", ok.size(),
+                run.tally.not_optimal, rps, error_count, Percentile(lag_ms, 0.99), lag_ms.empty() ? 0.0 : lag_ms.back());
+    run.tally.PrintByCode();
+  }
+}
+
+int RunOpenLoop(const Settings& o, const v1::PlanGraspRequest& request) {
+  const std::vector<std::unique_ptr<v1::GraspPlannerService::Stub>> stubs = OpenLoopStubs(o);
+  std::mutex mutex;
+  std::condition_variable done;
+  OpenLoopRun run;
+  int in_flight = 0;
   const auto timeout = std::chrono::milliseconds(static_cast<long long>(o.timeout_s * 1000));
   const double period_s = 1.0 / o.rate;
   const Clock::time_point start = Clock::now();
@@ -223,26 +266,26 @@ int RunOpenLoop(const Settings& o, const v1::PlanGraspRequest& request) {
     {
       std::lock_guard<std::mutex> lock(mutex);
       if (in_flight >= o.max_in_flight) {
-        ++shed;
+        ++run.shed;
         continue;
       }
-      peak_in_flight = std::max(peak_in_flight, ++in_flight);
+      run.peak_in_flight = std::max(run.peak_in_flight, ++in_flight);
     }
     auto* call = new OpenCall;
     call->scheduled = at;
     call->context.set_deadline(std::chrono::system_clock::now() + timeout);
-    lag_ms.push_back(MillisecondsSince(at));
-    ++issued;
+    run.lag_ms.push_back(MillisecondsSince(at));
+    ++run.issued;
     stubs[static_cast<size_t>(n) % stubs.size()]->async()->PlanGrasp(
         &call->context, &request, &call->response, [&, call](grpc::Status s) {
           const double ms = MillisecondsSince(call->scheduled);
           std::lock_guard<std::mutex> lock(mutex);
-          tally.Add(s, call->response, ms);
+          run.tally.Add(s, call->response, ms);
           delete call;
           if (--in_flight == 0) done.notify_all();
         });
   }
-  const double elapsed = std::max(1e-9, std::chrono::duration<double>(last - start).count() + period_s);
+  run.elapsed = std::max(1e-9, std::chrono::duration<double>(last - start).count() + period_s);
   {
     // Every call has a deadline: the last answer is due within the timeout (plus a margin).
     std::unique_lock<std::mutex> lock(mutex);
@@ -252,33 +295,8 @@ int RunOpenLoop(const Settings& o, const v1::PlanGraspRequest& request) {
       std::_Exit(3);
     }
   }
-  tally.Sort();
-  std::sort(lag_ms.begin(), lag_ms.end());
-  const std::vector<double>& ok = tally.Ok();
-  const long long error_count = tally.Errors();
-  const double offered = static_cast<double>(issued) / elapsed, rps = static_cast<double>(ok.size()) / elapsed;
-  if (o.json) {
-    graspplan::tools::v1::BenchSummary summary;
-    summary.set_mode("open");
-    summary.set_rate(o.rate);
-    summary.set_concurrency(static_cast<uint32_t>(o.concurrency));
-    summary.set_duration_s(Round(elapsed));
-    summary.set_issued(static_cast<uint32_t>(issued));
-    summary.set_shed(static_cast<uint32_t>(shed));
-    summary.set_peak_in_flight(static_cast<uint32_t>(peak_in_flight));
-    summary.set_offered_per_s(Round(offered));
-    FillCommon(tally, rps, &summary);
-    summary.set_send_lag_p99_ms(Round(Percentile(lag_ms, 0.99)));
-    summary.set_send_lag_max_ms(Round(lag_ms.empty() ? 0.0 : lag_ms.back()));
-    PrintJson(summary);
-  } else {
-    std::printf("open loop at %.1f/s over %d channels, %.2f s: %lld issued (%.1f/s), %lld shed, peak %d in flight\n",
-                o.rate, o.concurrency, elapsed, issued, offered, shed, peak_in_flight);
-    std::printf("%zu ok (%lld not OPTIMAL, %.1f/s), %lld errors; sent late by p99 %.3f ms, max %.3f ms\n", ok.size(),
-                tally.not_optimal, rps, error_count, Percentile(lag_ms, 0.99), lag_ms.empty() ? 0.0 : lag_ms.back());
-    tally.PrintByCode();
-  }
-  return error_count == 0 ? grasp::exit_code::kOk : grasp::exit_code::kRpcError;
+  PrintOpenLoop(o, run);
+  return run.tally.Errors() == 0 ? grasp::exit_code::kOk : grasp::exit_code::kRpcError;
 }
 
 }  // namespace

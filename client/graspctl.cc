@@ -19,6 +19,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <mutex>
 #include <sstream>
 #include <thread>
@@ -260,40 +261,14 @@ struct StreamArgs {
   std::vector<std::string> finger_map;
 };
 
-// Streams landmark frames through StreamPlanGrasp: a recording at --rate (0 = lock step), or a live
-// source's JSON lines as they come (FrameSource). One JSON line per answer on stdout
-// ({"latency_ms": ..., "answer": PlanGraspResponse}); on stderr any error, then the summary as the
-// last line, one JSON object. --timeout is the longest wait for an answer owed (a frame sent and
-// neither answered nor skipped); beyond it the stream is cancelled (exit 5).
-int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeout_s,
-           const std::string& request_id, const std::string& token) {
-  using Clock = std::chrono::steady_clock;
-  std::mutex mutex;
-  std::condition_variable progressed;
-  bool ended = false;  // the stream has ended (its last answer read, or an error): send no more
-  FrameSource source;
-  if (!source.Open(a.file, [&] {
-        const std::lock_guard<std::mutex> lock(mutex);
-        return ended;
-      }))
-    return kUsage;
-  if (source.live() && a.repeat > 1) {
-    std::cerr << "graspctl: --repeat replays a recording (a JSON array of frames), not JSON lines\n";
-    return kUsage;
-  }
-  v1::PlanGraspRequest base;
-  if (!a.template_file.empty()) {
-    if (!ParseInput(a.template_file, &base)) return kUsage;
-  } else {
-    base.mutable_hand()->set_hand_id(a.hand);
-  }
-  if (a.handedness == "right") base.mutable_human()->set_handedness(v1::HANDEDNESS_RIGHT);
-  if (a.handedness == "left") base.mutable_human()->set_handedness(v1::HANDEDNESS_LEFT);
-  for (const std::string& pair : a.finger_map) {
+// --finger-map's ROBOT=HUMAN pairs into the request's human finger map; false (with a message) for
+// a pair that is not one.
+bool AddFingerMap(const std::vector<std::string>& pairs, v1::PlanGraspRequest* base) {
+  for (const std::string& pair : pairs) {
     const size_t eq = pair.find('=');
     if (eq == std::string::npos) {
       std::cerr << "graspctl: --finger-map expects ROBOT=HUMAN, got " << pair << "\n";
-      return kUsage;
+      return false;
     }
     std::string human = pair.substr(eq + 1);
     std::transform(human.begin(), human.end(), human.begin(), [](unsigned char c) { return std::toupper(c); });
@@ -302,16 +277,186 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
     if (!v1::HumanFinger_Parse(human, &finger) || finger == v1::HUMAN_FINGER_UNSPECIFIED) {
       std::cerr << "graspctl: --finger-map: unknown human finger in " << pair
                 << " (expected thumb, index, middle, ring or pinky)\n";
-      return kUsage;
+      return false;
     }
-    (*base.mutable_human()->mutable_finger_map())[pair.substr(0, eq)] = finger;
+    (*base->mutable_human()->mutable_finger_map())[pair.substr(0, eq)] = finger;
   }
-  if (a.max_joint_step > 0.0) base.mutable_options()->set_max_joint_step(a.max_joint_step);
+  return true;
+}
+
+// The request every frame is sent in (its landmarks added per frame): --template or --hand, with
+// the stream's options; false (with a message) for bad input.
+bool StreamTemplate(const StreamArgs& a, v1::PlanGraspRequest* base) {
+  if (!a.template_file.empty()) {
+    if (!ParseInput(a.template_file, base)) return false;
+  } else {
+    base->mutable_hand()->set_hand_id(a.hand);
+  }
+  if (a.handedness == "right") base->mutable_human()->set_handedness(v1::HANDEDNESS_RIGHT);
+  if (a.handedness == "left") base->mutable_human()->set_handedness(v1::HANDEDNESS_LEFT);
+  if (!AddFingerMap(a.finger_map, base)) return false;
+  if (a.max_joint_step > 0.0) base->mutable_options()->set_max_joint_step(a.max_joint_step);
   if (a.frame_budget_s > 0.0) {
     const auto ns = static_cast<long long>(a.frame_budget_s * 1e9);
-    base.mutable_options()->mutable_time_budget()->set_seconds(ns / 1000000000LL);
-    base.mutable_options()->mutable_time_budget()->set_nanos(static_cast<int>(ns % 1000000000LL));
+    base->mutable_options()->mutable_time_budget()->set_seconds(ns / 1000000000LL);
+    base->mutable_options()->mutable_time_budget()->set_nanos(static_cast<int>(ns % 1000000000LL));
   }
+  return true;
+}
+
+using StreamClock = std::chrono::steady_clock;
+using AnswerStream = grpc::ClientReaderWriterInterface<v1::PlanGraspRequest, v1::PlanGraspResponse>;
+
+// What the stream's three threads (the writer, the watchdog and the reader, which is the caller's)
+// share, under `mutex`; `progressed` is notified whenever any of it changes.
+struct StreamProgress {
+  std::mutex mutex;
+  std::condition_variable progressed;
+  bool ended = false;                   // the stream has ended (its last answer read, or an error): send no more
+  std::vector<StreamClock::time_point> sent;  // per frame sent
+  size_t settled = 0;                   // frames answered or counted as skipped
+  bool opened = false;                  // the call has started (the server's connection is up)
+  StreamClock::time_point start = StreamClock::now();
+  StreamClock::time_point last_answer = start;
+  bool timed_out = false;
+};
+
+// The watchdog: cancels the call when its start, or an answer owed, is later than `timeout`.
+void Watchdog(StreamProgress& p, grpc::ClientContext& context, StreamClock::duration timeout) {
+  std::unique_lock<std::mutex> lock(p.mutex);
+  while (!p.ended) {
+    const bool owed = !p.opened || p.settled < p.sent.size();
+    if (owed && StreamClock::now() - (!p.opened ? p.start : std::max(p.last_answer, p.sent[p.settled])) > timeout) {
+      p.timed_out = true;
+      context.TryCancel();
+      return;
+    }
+    p.progressed.wait_for(lock, std::min<StreamClock::duration>(timeout / 4, std::chrono::milliseconds(50)));
+  }
+}
+
+// The writer: up to `limit` frames, each on its schedule (--rate) or once the one before is
+// answered (lock step), until the stream ends or the source does; then the half-close.
+void WriteFrames(StreamProgress& p, FrameSource& source, const v1::PlanGraspRequest& base, size_t limit,
+                 double rate, AnswerStream& stream) {
+  std::vector<v1::Vector3> frame;
+  for (size_t i = 0; i < limit; ++i) {
+    {
+      std::unique_lock<std::mutex> lock(p.mutex);
+      if (rate > 0.0) {
+        p.progressed.wait_until(lock, p.start + std::chrono::nanoseconds(static_cast<long long>(1e9 * i / rate)),
+                                [&] { return p.ended; });
+      } else {  // lock step: the next frame once the previous one is answered
+        p.progressed.wait(lock, [&] { return p.settled >= i || p.ended; });
+      }
+      if (p.ended) break;
+    }
+    if (!source.Next(i, &frame)) break;
+    v1::PlanGraspRequest request = base;
+    for (const v1::Vector3& point : frame) *request.mutable_human()->add_landmarks() = point;
+    {
+      const std::lock_guard<std::mutex> lock(p.mutex);
+      p.sent.push_back(StreamClock::now());
+    }
+    p.progressed.notify_all();
+    if (!stream.Write(request)) break;
+  }
+  stream.WritesDone();
+}
+
+// The answers read: one JSON line each on stdout, counted for the summary.
+struct StreamTally {
+  std::vector<double> latency_ms;
+  std::map<std::string, int> outcomes;
+  long long skipped = 0;
+  size_t answered = 0, frame_errors = 0;
+};
+
+void ReadAnswers(StreamProgress& p, AnswerStream& stream, StreamTally& t) {
+  v1::PlanGraspResponse answer;
+  while (stream.Read(&answer)) {
+    const StreamClock::time_point now = StreamClock::now();
+    double ms = 0.0;
+    {
+      const std::lock_guard<std::mutex> lock(p.mutex);
+      if (answer.frame() < p.sent.size())
+        ms = std::chrono::duration<double, std::milli>(now - p.sent[answer.frame()]).count();
+      p.settled = std::max<size_t>(p.settled, answer.frame() + 1);
+      p.last_answer = now;
+    }
+    p.progressed.notify_all();
+    t.latency_ms.push_back(ms);
+    ++t.answered;
+    t.skipped += answer.skipped_frames();
+    if (answer.has_error()) ++t.frame_errors;
+    if (answer.has_error())
+      ++t.outcomes[std::string("error ") + grasp::client::StatusCodeName(static_cast<grpc::StatusCode>(answer.error().code()))];
+    else
+      ++t.outcomes[v1::PlanStatus_Name(answer.status())];
+    graspplan::tools::v1::StreamAnswerLine line;
+    line.set_latency_ms(Round(ms));
+    *line.mutable_answer() = answer;
+    std::cout << OneLine(line) << std::endl;  // flushed: a consumer reads each answer as it comes
+  }
+}
+
+// The summary line (stderr, last) and the exit code: as a plan would exit for each frame — no
+// answer in time, then the call's error, then an error answered, then any answer not OPTIMAL;
+// skipped frames (newer ones superseded them) count for neither. The messages first, the summary last.
+int FinishStream(StreamTally& t, size_t frames_sent, double elapsed, bool timed_out, double timeout_s,
+                  const grpc::Status& status, bool malformed) {
+  const int optimal = t.outcomes.count("PLAN_STATUS_OPTIMAL") ? t.outcomes["PLAN_STATUS_OPTIMAL"] : 0;
+  graspplan::tools::v1::StreamSummary summary;
+  summary.set_frames(static_cast<uint32_t>(frames_sent));
+  summary.set_answered(static_cast<uint32_t>(t.answered));
+  summary.set_skipped(static_cast<uint32_t>(t.skipped));
+  summary.set_optimal_percent(Round(t.answered > 0 ? 100.0 * optimal / static_cast<double>(t.answered) : 0.0));
+  graspplan::tools::v1::LatencyPercentiles& latency = *summary.mutable_latency_ms();
+  latency.set_p50(Round(Percentile(t.latency_ms, 0.5)));
+  latency.set_p90(Round(Percentile(t.latency_ms, 0.9)));
+  latency.set_p99(Round(Percentile(t.latency_ms, 0.99)));
+  latency.set_max(Round(Percentile(t.latency_ms, 1.0)));
+  summary.set_answers_per_s(Round(elapsed > 0.0 ? static_cast<double>(t.answered) / elapsed : 0.0));
+  for (const auto& [name, count] : t.outcomes) (*summary.mutable_outcomes())[name] = static_cast<uint32_t>(count);
+  int code = kOk;
+  if (timed_out) {
+    std::cerr << "graspctl: RPC failed: 4 (DEADLINE_EXCEEDED): stream: no answer within --timeout " << timeout_s
+              << " s of a frame sent\n";
+    code = grasp::exit_code::kNoAnswer;
+  } else if (!status.ok()) {
+    code = RpcError(status);
+  } else if (malformed) {
+    code = kUsage;
+  } else if (t.frame_errors > 0) {
+    std::cerr << "graspctl: stream: " << t.frame_errors << " of " << t.answered << " answers are errors\n";
+    code = kRpcError;
+  } else if (t.answered == 0 || optimal != static_cast<int>(t.answered)) {
+    code = kNotOptimal;
+  }
+  std::cerr << OneLine(summary, /*zeros=*/true) << "\n";
+  return code;
+}
+
+// Streams landmark frames through StreamPlanGrasp: a recording at --rate (0 = lock step), or a live
+// source's JSON lines as they come (FrameSource). One JSON line per answer on stdout
+// ({"latency_ms": ..., "answer": PlanGraspResponse}); on stderr any error, then the summary as the
+// last line, one JSON object. --timeout is the longest wait for an answer owed (a frame sent and
+// neither answered nor skipped); beyond it the stream is cancelled (exit 5).
+int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeout_s,
+           const std::string& request_id, const std::string& token) {
+  StreamProgress p;
+  FrameSource source;
+  if (!source.Open(a.file, [&] {
+        const std::lock_guard<std::mutex> lock(p.mutex);
+        return p.ended;
+      }))
+    return kUsage;
+  if (source.live() && a.repeat > 1) {
+    std::cerr << "graspctl: --repeat replays a recording (a JSON array of frames), not JSON lines\n";
+    return kUsage;
+  }
+  v1::PlanGraspRequest base;
+  if (!StreamTemplate(a, &base)) return kUsage;
   // Frames to send at most: the recording (times --repeat), or a live source's lines; --first caps both.
   size_t limit = source.live() ? std::numeric_limits<size_t>::max()
                                : source.recorded() * static_cast<size_t>(std::max(1, a.repeat));
@@ -320,129 +465,31 @@ int Stream(grasp::client::GraspClient& client, const StreamArgs& a, double timeo
   grpc::ClientContext context;
   if (!request_id.empty()) context.AddMetadata("x-request-id", request_id);
   if (!token.empty()) context.AddMetadata("authorization", "Bearer " + token);
-  std::vector<Clock::time_point> sent;  // per frame sent
-  size_t settled = 0;                   // frames answered or counted as skipped
-  bool opened = false;                  // the call has started (the server's connection is up)
-  const Clock::time_point start = Clock::now();
-  Clock::time_point last_answer = start;
-  bool timed_out = false;
-  // The watchdog: cancels the call when its start, or an answer owed, is later than --timeout.
-  const auto timeout = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(timeout_s));
-  std::thread watchdog([&] {
-    std::unique_lock<std::mutex> lock(mutex);
-    while (!ended) {
-      const bool owed = !opened || settled < sent.size();
-      if (owed && Clock::now() - (!opened ? start : std::max(last_answer, sent[settled])) > timeout) {
-        timed_out = true;
-        context.TryCancel();
-        return;
-      }
-      progressed.wait_for(lock, std::min<Clock::duration>(timeout / 4, std::chrono::milliseconds(50)));
-    }
-  });
+  p.start = p.last_answer = StreamClock::now();
+  const auto timeout =
+      std::chrono::duration_cast<StreamClock::duration>(std::chrono::duration<double>(timeout_s));
+  std::thread watchdog([&] { Watchdog(p, context, timeout); });
   auto stream = client.StreamPlanGrasp(&context);  // blocks until the connection is up (or fails)
   {
-    const std::lock_guard<std::mutex> lock(mutex);
-    opened = true;
+    const std::lock_guard<std::mutex> lock(p.mutex);
+    p.opened = true;
   }
-  std::thread writer([&] {
-    std::vector<v1::Vector3> frame;
-    for (size_t i = 0; i < limit; ++i) {
-      if (a.rate > 0.0) {
-        std::unique_lock<std::mutex> lock(mutex);
-        progressed.wait_until(lock, start + std::chrono::nanoseconds(static_cast<long long>(1e9 * i / a.rate)),
-                              [&] { return ended; });
-        if (ended) break;
-      } else {  // lock step: the next frame once the previous one is answered
-        std::unique_lock<std::mutex> lock(mutex);
-        progressed.wait(lock, [&] { return settled >= i || ended; });
-        if (ended) break;
-      }
-      if (!source.Next(i, &frame)) break;
-      v1::PlanGraspRequest request = base;
-      for (const v1::Vector3& p : frame) *request.mutable_human()->add_landmarks() = p;
-      {
-        const std::lock_guard<std::mutex> lock(mutex);
-        sent.push_back(Clock::now());
-      }
-      progressed.notify_all();
-      if (!stream->Write(request)) break;
-    }
-    stream->WritesDone();
-  });
-  std::vector<double> latency_ms;
-  std::map<std::string, int> outcomes;
-  long long skipped = 0;
-  size_t answered = 0, frame_errors = 0;
-  v1::PlanGraspResponse answer;
-  while (stream->Read(&answer)) {
-    const Clock::time_point now = Clock::now();
-    double ms = 0.0;
-    {
-      const std::lock_guard<std::mutex> lock(mutex);
-      if (answer.frame() < sent.size()) ms = std::chrono::duration<double, std::milli>(now - sent[answer.frame()]).count();
-      settled = std::max<size_t>(settled, answer.frame() + 1);
-      last_answer = now;
-    }
-    progressed.notify_all();
-    latency_ms.push_back(ms);
-    ++answered;
-    skipped += answer.skipped_frames();
-    if (answer.has_error()) ++frame_errors;
-    if (answer.has_error())
-      ++outcomes[std::string("error ") + grasp::client::StatusCodeName(static_cast<grpc::StatusCode>(answer.error().code()))];
-    else
-      ++outcomes[v1::PlanStatus_Name(answer.status())];
-    graspplan::tools::v1::StreamAnswerLine line;
-    line.set_latency_ms(Round(ms));
-    *line.mutable_answer() = answer;
-    std::cout << OneLine(line) << std::endl;  // flushed: a consumer reads each answer as it comes
-  }
+  std::thread writer([&] { WriteFrames(p, source, base, limit, a.rate, *stream); });
+  StreamTally tally;
+  ReadAnswers(p, *stream, tally);
   size_t frames_sent = 0;
   {
-    const std::lock_guard<std::mutex> lock(mutex);
-    ended = true;  // the writer (waiting for an answer, its schedule or input) and the watchdog stop
-    frames_sent = sent.size();
+    const std::lock_guard<std::mutex> lock(p.mutex);
+    p.ended = true;  // the writer (waiting for an answer, its schedule or input) and the watchdog stop
+    frames_sent = p.sent.size();
   }
-  progressed.notify_all();
+  p.progressed.notify_all();
   writer.join();
   watchdog.join();
   const grpc::Status status = stream->Finish();
-  const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  const double elapsed = std::chrono::duration<double>(StreamClock::now() - p.start).count();
   std::cout.flush();
-  const int optimal = outcomes.count("PLAN_STATUS_OPTIMAL") ? outcomes["PLAN_STATUS_OPTIMAL"] : 0;
-  graspplan::tools::v1::StreamSummary summary;
-  summary.set_frames(static_cast<uint32_t>(frames_sent));
-  summary.set_answered(static_cast<uint32_t>(answered));
-  summary.set_skipped(static_cast<uint32_t>(skipped));
-  summary.set_optimal_percent(Round(answered > 0 ? 100.0 * optimal / static_cast<double>(answered) : 0.0));
-  graspplan::tools::v1::LatencyPercentiles& latency = *summary.mutable_latency_ms();
-  latency.set_p50(Round(Percentile(latency_ms, 0.5)));
-  latency.set_p90(Round(Percentile(latency_ms, 0.9)));
-  latency.set_p99(Round(Percentile(latency_ms, 0.99)));
-  latency.set_max(Round(Percentile(latency_ms, 1.0)));
-  summary.set_answers_per_s(Round(elapsed > 0.0 ? static_cast<double>(answered) / elapsed : 0.0));
-  for (const auto& [name, count] : outcomes) (*summary.mutable_outcomes())[name] = static_cast<uint32_t>(count);
-  // As a plan would exit for each frame: no answer in time, then the call's error, then an error
-  // answered, then any answer not OPTIMAL; skipped frames (newer ones superseded them) count for
-  // neither. The messages first, the summary last.
-  int code = kOk;
-  if (timed_out) {
-    std::cerr << "graspctl: RPC failed: 4 (DEADLINE_EXCEEDED): stream: no answer within --timeout " << timeout_s
-              << " s of a frame sent\n";
-    code = grasp::exit_code::kNoAnswer;
-  } else if (!status.ok()) {
-    code = RpcError(status);
-  } else if (source.malformed()) {
-    code = kUsage;
-  } else if (frame_errors > 0) {
-    std::cerr << "graspctl: stream: " << frame_errors << " of " << answered << " answers are errors\n";
-    code = kRpcError;
-  } else if (answered == 0 || optimal != static_cast<int>(answered)) {
-    code = kNotOptimal;
-  }
-  std::cerr << OneLine(summary, /*zeros=*/true) << "\n";
-  return code;
+  return FinishStream(tally, frames_sent, elapsed, p.timed_out, timeout_s, status, source.malformed());
 }
 
 struct RenderArgs {
@@ -504,13 +551,209 @@ int Render(const RenderArgs& a) {
   return kOk;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+// The options every command shares: where graspd is and how to reach it.
+struct ConnectionArgs {
   std::string server = "localhost:50051";
   double timeout_s = 10.0;
   std::string request_id;
   grasp::client::ChannelPolicy policy;
+  grasp::client::ChannelSecurity security;
+  std::string tls_ca, tls_cert, tls_key, token_file;
+};
+
+void AddConnectionFlags(CLI::App& app, ConnectionArgs& c) {
+  app.add_option("--server", c.server,
+                 "graspd address: any gRPC target (HOST:PORT, ipv4:ADDR:PORT,ADDR:PORT,..., dns:///NAME:PORT)")
+      ->capture_default_str();
+  app.add_option("--lb-policy", c.policy.load_balancing,
+                 "round_robin (calls spread over every address of --server) or pick_first (one)")
+      ->check(CLI::IsMember({"round_robin", "pick_first"}))
+      ->capture_default_str();
+  app.add_option("--max-attempts", c.policy.max_attempts,
+                 "attempts per call while it fails UNAVAILABLE (the next address each time); 1 = no retries")
+      ->check(CLI::Range(1, 5))
+      ->capture_default_str();
+  app.add_option("--timeout", c.timeout_s,
+                 "deadline of the call, seconds (stream: the longest wait for an answer owed, from the frame's "
+                 "sending or the answer before, whichever is later)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--request-id", c.request_id, "x-request-id to send (the server echoes it in its log)");
+  app.add_flag("--tls", c.security.tls, "connect with TLS (implied by the --tls-* options)");
+  app.add_option("--tls-ca", c.tls_ca, "PEM CA that signed the server's certificate (default: system roots)");
+  app.add_option("--tls-cert", c.tls_cert, "mutual TLS: this client's PEM certificate");
+  app.add_option("--tls-key", c.tls_key, "mutual TLS: the PEM key of --tls-cert");
+  app.add_option("--tls-server-name", c.security.server_name, "name to check the server's certificate against");
+  app.add_option("--token-file", c.token_file, "send 'authorization: Bearer <first line of FILE>'");
+}
+
+struct PlanArgs {
+  std::string file, format = "json";
+  grasp::client::MoveItOptions moveit;
+};
+
+CLI::App* AddPlanCommand(CLI::App& app, PlanArgs& a) {
+  CLI::App* plan = app.add_subcommand("plan", "PlanGrasp: plan the request in FILE");
+  plan->add_option("FILE", a.file, "a PlanGraspRequest in proto3 JSON, or -")->required();
+  plan->add_option("--format", a.format,
+                   "json: the PlanGraspResponse in proto3 JSON; moveit: its grasps (the answer when OPTIMAL or "
+                   "FEASIBLE, then its alternatives) as a ROS 2 YAML list of moveit_msgs/msg/Grasp")
+      ->check(CLI::IsMember({"json", "moveit"}))
+      ->capture_default_str();
+  plan->add_option("--frame-id", a.moveit.frame_id,
+                   "moveit: header.frame_id of grasp_pose, the postures and the approach and retreat (the frame "
+                   "the request's coordinates are in)")
+      ->capture_default_str();
+  plan->add_option("--posture-time", a.moveit.posture_time, "moveit: time_from_start of each posture's point, seconds")
+      ->check(CLI::Range(0.0, 3600.0))
+      ->capture_default_str();
+  plan->add_option("--touch-object", a.moveit.allowed_touch_objects,
+                   "moveit: a collision object the hand may touch (allowed_touch_objects; repeatable)");
+  return plan;
+}
+
+CLI::App* AddStreamCommand(CLI::App& app, StreamArgs& a) {
+  CLI::App* stream = app.add_subcommand(
+      "stream", "StreamPlanGrasp: replay landmark frames (a JSON array [frame][21][x,y,z]) at a rate");
+  stream->add_option("FILE", a.file,
+                     "the frames, or - (standard input): a JSON array [frame][21][x,y,z] (a recording, sent at "
+                     "--rate), or JSON lines of one frame [21][x,y,z] each (a live source, each sent as it is read)")
+      ->required();
+  stream->add_option("--rate", a.rate, "frames per second at most (a live source: as they come, no faster); 0 = lock step (each frame once the previous is answered)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  stream->add_option("--hand", a.hand, "hand_id (without --template)")->capture_default_str();
+  stream->add_option("--template", a.template_file,
+                     "a PlanGraspRequest in proto3 JSON for every frame (its landmarks are replaced)");
+  stream->add_option("--handedness", a.handedness, "right or left (default: the landmarks')")
+      ->check(CLI::IsMember({"right", "left"}));
+  stream->add_option("--finger-map", a.finger_map, "ROBOT=HUMAN, HUMAN one of thumb, index, middle, ring, pinky (repeatable; default: by name)");
+  stream->add_option("--max-joint-step", a.max_joint_step,
+                     "bound on any hand variable's motion per frame (rad or m; 0 = none)")
+      ->check(CLI::NonNegativeNumber);
+  stream->add_option("--frame-budget", a.frame_budget_s, "time budget per frame, seconds")
+      ->check(CLI::NonNegativeNumber);
+  stream->add_option("--repeat", a.repeat, "replay a recording this many times")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  stream->add_option("--first", a.first, "only the first N frames (0 = all)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  return stream;
+}
+
+CLI::App* AddRenderCommand(CLI::App& app, RenderArgs& a) {
+  CLI::App* render = app.add_subcommand(
+      "render", "draw a PlanGraspResponse as an SVG picture: three orthographic views and an oblique one "
+                "(local: no RPC)");
+  render->add_option("RESPONSE", a.response_file, "a PlanGraspResponse in proto3 JSON, or -")->required();
+  render->add_option("--request", a.request_file,
+                     "the PlanGraspRequest it answers (hand, contacts, object), or -; without it the "
+                     "hand is the one whose joints the response has, and no contacts or object are drawn");
+  render->add_option("--out", a.out, "the SVG file to write, or - for standard output")->required();
+  render->add_option("--hands-dir", a.hands_dir,
+                     "a directory of *.hand.json manifests (as graspd --hands-dir) for the request's hand_id");
+  render->add_option("--png", a.png,
+                     "also write a PNG (needs rsvg-convert or chromium on PATH; exit code 2 without)");
+  return render;
+}
+
+// The hand as ListHands describes it (which joints are coupled): graspd's own for a hand_id,
+// resolved here as graspd does for an inline description. An exit code when it cannot be had.
+std::optional<int> HandOfRequest(grasp::client::GraspClient& client, const v1::PlanGraspRequest& request,
+                                 const grasp::client::CallOptions& options, v1::HandInfo* hand) {
+  if (request.hand().has_description()) {
+    grasp::HandModelPtr model;
+    std::string error;
+    if (!grasp::client::ResolveHand(request, "", &model, &error)) {
+      std::cerr << "graspctl: plan: " << error << "\n";
+      return kUsage;
+    }
+    grasp::wire::HandInfoToProto(*model, "inline", hand);
+    return std::nullopt;
+  }
+  v1::ListHandsResponse listed_hands;
+  const grpc::Status listed = client.ListHands(&listed_hands, options);
+  if (!listed.ok()) return RpcError(listed);
+  const auto& known = listed_hands.hands();
+  const auto found = std::find_if(known.begin(), known.end(),
+                                  [&](const v1::HandInfo& h) { return h.id() == request.hand().hand_id(); });
+  if (found == known.end()) {
+    std::cerr << "graspctl: plan: ListHands has no hand '" << request.hand().hand_id() << "'\n";
+    return kRpcError;
+  }
+  *hand = *found;
+  return std::nullopt;
+}
+
+// PlanGrasp: the response as JSON, or its grasps as MoveIt YAML.
+int Plan(grasp::client::GraspClient& client, const PlanArgs& a, const grasp::client::CallOptions& options) {
+  v1::PlanGraspRequest request;
+  if (!ParseInput(a.file, &request)) return kUsage;
+  v1::PlanGraspResponse response;
+  const grpc::Status status = client.PlanGrasp(request, &response, options);
+  if (!status.ok()) return RpcError(status);
+  const int code = response.status() == v1::PLAN_STATUS_OPTIMAL ? kOk : kNotOptimal;
+  if (a.format == "json") {
+    Print(response);
+    return code;
+  }
+  v1::HandInfo hand;
+  if (const std::optional<int> failed = HandOfRequest(client, request, options, &hand)) return *failed;
+  std::string yaml, error;
+  if (!grasp::client::MoveItGraspsYaml(request, response, hand, a.moveit, &yaml, &error)) {
+    std::cerr << "graspctl: plan: the response does not fit hand '" << hand.id() << "': " << error << "\n";
+    return kRpcError;
+  }
+  std::cout << "# moveit_msgs/msg/Grasp[] from graspd: hand '" << hand.id() << "', "
+            << v1::PlanStatus_Name(response.status()) << ", " << response.alternatives_size()
+            << " alternative(s)\n"
+            << yaml;
+  return code;
+}
+
+int Evaluate(grasp::client::GraspClient& client, const std::string& file, const grasp::client::CallOptions& options) {
+  v1::EvaluateDexterityRequest request;
+  if (!ParseInput(file, &request)) return kUsage;
+  v1::EvaluateDexterityResponse response;
+  const grpc::Status status = client.EvaluateDexterity(request, &response, options);
+  if (!status.ok()) return RpcError(status);
+  Print(response);
+  return kOk;
+}
+
+int Hands(grasp::client::GraspClient& client, const grasp::client::CallOptions& options) {
+  v1::ListHandsResponse response;
+  const grpc::Status status = client.ListHands(&response, options);
+  if (!status.ok()) return RpcError(status);
+  Print(response);
+  return kOk;
+}
+
+int Health(grasp::client::GraspClient& client, const grasp::client::CallOptions& options) {
+  ::grpc::health::v1::HealthCheckResponse::ServingStatus serving{};
+  const grpc::Status status = client.Health(&serving, "", options);
+  if (!status.ok()) return RpcError(status);
+  std::cout << "{\n \"status\": \"" << ::grpc::health::v1::HealthCheckResponse::ServingStatus_Name(serving)
+            << "\"\n}\n";
+  return serving == ::grpc::health::v1::HealthCheckResponse::SERVING ? kOk : kNotOptimal;
+}
+
+// The TLS files and the token read: false (with a message) when one cannot be.
+bool ReadCredentials(ConnectionArgs& c, std::string* token) {
+  if ((!c.tls_ca.empty() && !ReadInput(c.tls_ca, &c.security.ca_pem)) ||
+      (!c.tls_cert.empty() && !ReadInput(c.tls_cert, &c.security.cert_pem)) ||
+      (!c.tls_key.empty() && !ReadInput(c.tls_key, &c.security.key_pem)) ||
+      (!c.token_file.empty() && !ReadInput(c.token_file, token)))
+    return false;
+  c.security.tls = c.security.tls || !c.tls_ca.empty() || !c.tls_cert.empty() || !c.tls_key.empty();
+  *token = token->substr(0, token->find_first_of("\r\n"));
+  return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
   CLI::App app{
       "graspctl: client of the graspd grasp-planning service (graspplan.v1).\n"
       "Requests and responses are proto3 JSON; FILE may be - for standard input."};
@@ -521,95 +764,20 @@ int main(int argc, char** argv) {
       "PLAN_STATUS_OPTIMAL, or health not SERVING; 5 no answer (UNAVAILABLE or DEADLINE_EXCEEDED).\n"
       "render reads files only (no server) and exits 0 or 2.\n"
       "stream prints one JSON line per answer on stdout and, as its last line on stderr, a summary (one JSON object).");
-  app.add_option("--server", server,
-                 "graspd address: any gRPC target (HOST:PORT, ipv4:ADDR:PORT,ADDR:PORT,..., dns:///NAME:PORT)")
-      ->capture_default_str();
-  app.add_option("--lb-policy", policy.load_balancing,
-                 "round_robin (calls spread over every address of --server) or pick_first (one)")
-      ->check(CLI::IsMember({"round_robin", "pick_first"}))
-      ->capture_default_str();
-  app.add_option("--max-attempts", policy.max_attempts,
-                 "attempts per call while it fails UNAVAILABLE (the next address each time); 1 = no retries")
-      ->check(CLI::Range(1, 5))
-      ->capture_default_str();
-  app.add_option("--timeout", timeout_s,
-                 "deadline of the call, seconds (stream: the longest wait for an answer owed, from the frame's "
-                 "sending or the answer before, whichever is later)")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  app.add_option("--request-id", request_id, "x-request-id to send (the server echoes it in its log)");
-  grasp::client::ChannelSecurity security;
-  std::string tls_ca, tls_cert, tls_key, token_file;
-  app.add_flag("--tls", security.tls, "connect with TLS (implied by the --tls-* options)");
-  app.add_option("--tls-ca", tls_ca, "PEM CA that signed the server's certificate (default: system roots)");
-  app.add_option("--tls-cert", tls_cert, "mutual TLS: this client's PEM certificate");
-  app.add_option("--tls-key", tls_key, "mutual TLS: the PEM key of --tls-cert");
-  app.add_option("--tls-server-name", security.server_name, "name to check the server's certificate against");
-  app.add_option("--token-file", token_file, "send 'authorization: Bearer <first line of FILE>'");
+  ConnectionArgs connection;
+  AddConnectionFlags(app, connection);
   app.require_subcommand(1);
-  std::string plan_file, evaluate_file;
-  CLI::App* plan = app.add_subcommand("plan", "PlanGrasp: plan the request in FILE");
-  plan->add_option("FILE", plan_file, "a PlanGraspRequest in proto3 JSON, or -")->required();
-  std::string plan_format = "json";
-  grasp::client::MoveItOptions moveit;
-  plan->add_option("--format", plan_format,
-                   "json: the PlanGraspResponse in proto3 JSON; moveit: its grasps (the answer when OPTIMAL or "
-                   "FEASIBLE, then its alternatives) as a ROS 2 YAML list of moveit_msgs/msg/Grasp")
-      ->check(CLI::IsMember({"json", "moveit"}))
-      ->capture_default_str();
-  plan->add_option("--frame-id", moveit.frame_id,
-                   "moveit: header.frame_id of grasp_pose, the postures and the approach and retreat (the frame "
-                   "the request's coordinates are in)")
-      ->capture_default_str();
-  plan->add_option("--posture-time", moveit.posture_time, "moveit: time_from_start of each posture's point, seconds")
-      ->check(CLI::Range(0.0, 3600.0))
-      ->capture_default_str();
-  plan->add_option("--touch-object", moveit.allowed_touch_objects,
-                   "moveit: a collision object the hand may touch (allowed_touch_objects; repeatable)");
+  PlanArgs plan_args;
+  CLI::App* plan = AddPlanCommand(app, plan_args);
+  std::string evaluate_file;
   CLI::App* evaluate = app.add_subcommand("evaluate", "EvaluateDexterity: evaluate the request in FILE");
   evaluate->add_option("FILE", evaluate_file, "an EvaluateDexterityRequest in proto3 JSON, or -")->required();
   CLI::App* hands = app.add_subcommand("hands", "ListHands: the hands the server knows");
-  CLI::App* health = app.add_subcommand("health", "grpc.health.v1 Check of the server");
+  app.add_subcommand("health", "grpc.health.v1 Check of the server");
   StreamArgs stream_args;
-  CLI::App* stream = app.add_subcommand(
-      "stream", "StreamPlanGrasp: replay landmark frames (a JSON array [frame][21][x,y,z]) at a rate");
-  stream->add_option("FILE", stream_args.file,
-                     "the frames, or - (standard input): a JSON array [frame][21][x,y,z] (a recording, sent at "
-                     "--rate), or JSON lines of one frame [21][x,y,z] each (a live source, each sent as it is read)")
-      ->required();
-  stream->add_option("--rate", stream_args.rate, "frames per second at most (a live source: as they come, no faster); 0 = lock step (each frame once the previous is answered)")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
-  stream->add_option("--hand", stream_args.hand, "hand_id (without --template)")->capture_default_str();
-  stream->add_option("--template", stream_args.template_file,
-                     "a PlanGraspRequest in proto3 JSON for every frame (its landmarks are replaced)");
-  stream->add_option("--handedness", stream_args.handedness, "right or left (default: the landmarks')")
-      ->check(CLI::IsMember({"right", "left"}));
-  stream->add_option("--finger-map", stream_args.finger_map, "ROBOT=HUMAN, HUMAN one of thumb, index, middle, ring, pinky (repeatable; default: by name)");
-  stream->add_option("--max-joint-step", stream_args.max_joint_step,
-                     "bound on any hand variable's motion per frame (rad or m; 0 = none)")
-      ->check(CLI::NonNegativeNumber);
-  stream->add_option("--frame-budget", stream_args.frame_budget_s, "time budget per frame, seconds")
-      ->check(CLI::NonNegativeNumber);
-  stream->add_option("--repeat", stream_args.repeat, "replay a recording this many times")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  stream->add_option("--first", stream_args.first, "only the first N frames (0 = all)")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
+  CLI::App* stream = AddStreamCommand(app, stream_args);
   RenderArgs render_args;
-  CLI::App* render = app.add_subcommand(
-      "render", "draw a PlanGraspResponse as an SVG picture: three orthographic views and an oblique one "
-                "(local: no RPC)");
-  render->add_option("RESPONSE", render_args.response_file, "a PlanGraspResponse in proto3 JSON, or -")->required();
-  render->add_option("--request", render_args.request_file,
-                     "the PlanGraspRequest it answers (hand, contacts, object), or -; without it the "
-                     "hand is the one whose joints the response has, and no contacts or object are drawn");
-  render->add_option("--out", render_args.out, "the SVG file to write, or - for standard output")->required();
-  render->add_option("--hands-dir", render_args.hands_dir,
-                     "a directory of *.hand.json manifests (as graspd --hands-dir) for the request's hand_id");
-  render->add_option("--png", render_args.png,
-                     "also write a PNG (needs rsvg-convert or chromium on PATH; exit code 2 without)");
+  CLI::App* render = AddRenderCommand(app, render_args);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -619,86 +787,16 @@ int main(int argc, char** argv) {
 
   if (*render) return Render(render_args);
   std::string token;
-  if ((!tls_ca.empty() && !ReadInput(tls_ca, &security.ca_pem)) ||
-      (!tls_cert.empty() && !ReadInput(tls_cert, &security.cert_pem)) ||
-      (!tls_key.empty() && !ReadInput(tls_key, &security.key_pem)) ||
-      (!token_file.empty() && !ReadInput(token_file, &token)))
-    return kUsage;
-  security.tls = security.tls || !tls_ca.empty() || !tls_cert.empty() || !tls_key.empty();
-  token = token.substr(0, token.find_first_of("\r\n"));
-  grasp::client::GraspClient client(grasp::client::MakeChannel(server, security, policy));
+  if (!ReadCredentials(connection, &token)) return kUsage;
+  grasp::client::GraspClient client(grasp::client::MakeChannel(connection.server, connection.security, connection.policy));
   grasp::client::CallOptions options;
-  options.timeout = std::chrono::milliseconds(static_cast<long long>(timeout_s * 1000));
-  options.request_id = request_id;
+  options.timeout = std::chrono::milliseconds(static_cast<long long>(connection.timeout_s * 1000));
+  options.request_id = connection.request_id;
   options.token = token;
-  if (*plan) {
-    v1::PlanGraspRequest request;
-    if (!ParseInput(plan_file, &request)) return kUsage;
-    v1::PlanGraspResponse response;
-    const grpc::Status status = client.PlanGrasp(request, &response, options);
-    if (!status.ok()) return RpcError(status);
-    const int code = response.status() == v1::PLAN_STATUS_OPTIMAL ? kOk : kNotOptimal;
-    if (plan_format == "json") {
-      Print(response);
-      return code;
-    }
-    // The hand as ListHands describes it (which joints are coupled): graspd's own for a hand_id,
-    // resolved here as graspd does for an inline description.
-    v1::HandInfo hand;
-    if (request.hand().has_description()) {
-      grasp::HandModelPtr model;
-      std::string error;
-      if (!grasp::client::ResolveHand(request, "", &model, &error)) {
-        std::cerr << "graspctl: plan: " << error << "\n";
-        return kUsage;
-      }
-      grasp::wire::HandInfoToProto(*model, "inline", &hand);
-    } else {
-      v1::ListHandsResponse listed_hands;
-      const grpc::Status listed = client.ListHands(&listed_hands, options);
-      if (!listed.ok()) return RpcError(listed);
-      const auto& known = listed_hands.hands();
-      const auto found = std::find_if(known.begin(), known.end(),
-                                      [&](const v1::HandInfo& h) { return h.id() == request.hand().hand_id(); });
-      if (found == known.end()) {
-        std::cerr << "graspctl: plan: ListHands has no hand '" << request.hand().hand_id() << "'\n";
-        return kRpcError;
-      }
-      hand = *found;
-    }
-    std::string yaml, error;
-    if (!grasp::client::MoveItGraspsYaml(request, response, hand, moveit, &yaml, &error)) {
-      std::cerr << "graspctl: plan: the response does not fit hand '" << hand.id() << "': " << error << "\n";
-      return kRpcError;
-    }
-    std::cout << "# moveit_msgs/msg/Grasp[] from graspd: hand '" << hand.id() << "', "
-              << v1::PlanStatus_Name(response.status()) << ", " << response.alternatives_size()
-              << " alternative(s)\n"
-              << yaml;
-    return code;
-  }
-  if (*evaluate) {
-    v1::EvaluateDexterityRequest request;
-    if (!ParseInput(evaluate_file, &request)) return kUsage;
-    v1::EvaluateDexterityResponse response;
-    const grpc::Status status = client.EvaluateDexterity(request, &response, options);
-    if (!status.ok()) return RpcError(status);
-    Print(response);
-    return kOk;
-  }
-  if (*hands) {
-    v1::ListHandsResponse response;
-    const grpc::Status status = client.ListHands(&response, options);
-    if (!status.ok()) return RpcError(status);
-    Print(response);
-    return kOk;
-  }
-  if (*stream) return Stream(client, stream_args, timeout_s, request_id, token);
-  (void)health;
-  ::grpc::health::v1::HealthCheckResponse::ServingStatus serving{};
-  const grpc::Status status = client.Health(&serving, "", options);
-  if (!status.ok()) return RpcError(status);
-  std::cout << "{\n \"status\": \"" << ::grpc::health::v1::HealthCheckResponse::ServingStatus_Name(serving)
-            << "\"\n}\n";
-  return serving == ::grpc::health::v1::HealthCheckResponse::SERVING ? kOk : kNotOptimal;
+  if (*plan) return Plan(client, plan_args, options);
+  if (*evaluate) return Evaluate(client, evaluate_file, options);
+  if (*hands) return Hands(client, options);
+  if (*stream) return Stream(client, stream_args, connection.timeout_s, connection.request_id, token);
+  return Health(client, options);
 }
+

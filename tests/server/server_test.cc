@@ -1753,7 +1753,9 @@ TEST_F(Service, GraspctlExitCodes) {
   const CommandResult cut_short = stream({"--hand", "bh3", "--frame-budget", "0.000001"});
   EXPECT_EQ(cut_short.exit_code, 4) << cut_short.err;
   EXPECT_NE(cut_short.err.find("PLAN_STATUS_INCOMPLETE"), std::string::npos) << cut_short.err;
-  const CommandResult unknown_hand = stream({"--hand", "no-such-hand"});
+  // Lock step (--rate 0): every frame is answered, none superseded by the next (at --rate 100 a
+  // loaded machine answered the first error after all three had arrived: "1 of 1").
+  const CommandResult unknown_hand = stream({"--hand", "no-such-hand", "--rate", "0"});
   EXPECT_EQ(unknown_hand.exit_code, 3) << unknown_hand.err;
   EXPECT_NE(unknown_hand.err.find("3 of 3 answers are errors"), std::string::npos) << unknown_hand.err;
   const CommandResult wrong_side = stream({"--hand", "bh3", "--handedness", "left"});
