@@ -141,8 +141,8 @@ void WritePortFile(const std::string& path, int port) {
   std::rename((path + ".tmp").c_str(), path.c_str());
 }
 
-// The flags, into `o`.
-void AddFlags(CLI::App& app, Options& o) {
+// The flags of serving and its bounds on calls, memory and threads.
+void AddServingFlags(CLI::App& app, Options& o) {
   app.add_option("--listen", o.listen, "address to listen on, HOST:PORT (port 0 picks a free one)")
       ->capture_default_str();
   app.add_option(
@@ -209,6 +209,10 @@ void AddFlags(CLI::App& app, Options& o) {
                  "server threads at most (one per call in progress); calls beyond get RESOURCE_EXHAUSTED")
       ->check(CLI::Range(8, 65536))
       ->capture_default_str();
+}
+
+// The bounds on one request (the "Request limits" group of --help).
+void AddRequestLimitFlags(CLI::App& app, Options& o) {
   auto* limits = app.add_option_group("Request limits", "larger requests get INVALID_ARGUMENT naming the flag");
   limits->add_option("--max-contacts", o.limits.max_contacts, "contacts in one request")
       ->check(CLI::Range(1, 1024))
@@ -235,6 +239,10 @@ void AddFlags(CLI::App& app, Options& o) {
                      "inline hands kept parsed (by SHA-256 of the description; least recently used out)")
       ->check(CLI::Range(std::size_t{0}, std::size_t{4096}))
       ->capture_default_str();
+}
+
+// Keepalive and the connections' lifetimes (the "Connections" group).
+void AddConnectionFlags(CLI::App& app, Options& o) {
   auto* conn = app.add_option_group("Connections", "HTTP/2 keepalive and connection lifetime (seconds; 0 = off)");
   conn->add_option("--keepalive-time", o.keepalive_time_s,
                    "ping a connection after this long without traffic, to find dead peers")
@@ -261,6 +269,10 @@ void AddFlags(CLI::App& app, Options& o) {
                    "(spreads clients over new replicas)")
       ->check(CLI::Range(0.0, 86400.0 * 30))
       ->capture_default_str();
+}
+
+// The files graspd writes and reads, the metrics endpoint, TLS and bearer tokens.
+void AddEndpointFlags(CLI::App& app, Options& o) {
   app.add_option("--port-file", o.port_file, "write the port actually bound to this file once serving");
   app.add_option("--metrics-listen", o.metrics_listen,
                  "serve Prometheus metrics at http://HOST:PORT/metrics (plaintext HTTP, no authentication: "
@@ -274,6 +286,14 @@ void AddFlags(CLI::App& app, Options& o) {
   app.add_option("--auth-tokens", o.security.auth_tokens_file,
                  "require 'authorization: Bearer <token>' with a token from this file (one per line); "
                  "health checks need none");
+}
+
+// The flags, into `o`, in the order --help lists them.
+void AddFlags(CLI::App& app, Options& o) {
+  AddServingFlags(app, o);
+  AddRequestLimitFlags(app, o);
+  AddConnectionFlags(app, o);
+  AddEndpointFlags(app, o);
 }
 
 // The process before any thread starts: logging, the heap, the descriptor limit, and SIGTERM and
