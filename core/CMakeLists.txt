@@ -3,6 +3,7 @@ add_library(grasp_core
   src/collision.cc
   src/contact_jacobian.cc
   src/dexterity.cc
+  src/evaluate.cc
   src/fit_solver.cc
   src/grasp_problem.cc
   src/grasp_quality.cc
