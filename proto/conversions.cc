@@ -202,12 +202,11 @@ void JointStatesToProto(const HandModel& model, const Eigen::VectorXd& theta,
 
 namespace {
 
-// The fingers of a grasp at joint angles theta, and the least clearance of its links (+∞ without
-// an object).
-double FingersToProto(const HandModel& model, const Eigen::VectorXd& theta, const std::vector<FingerOutcome>& fingers,
-                      const std::vector<FingerClearance>& clearances,
+// The fingers of a grasp whose dexterity `report` is, and the least clearance of its links (+∞
+// without an object).
+double FingersToProto(const HandModel& model, const DexterityReport& report,
+                      const std::vector<FingerOutcome>& fingers, const std::vector<FingerClearance>& clearances,
                       google::protobuf::RepeatedPtrField<v1::FingerResult>* out_fingers) {
-  const DexterityReport report = EvaluateDexterity(model, theta);
   for (const FingerOutcome& f : fingers) {
     v1::FingerResult* out = out_fingers->Add();
     out->set_name(f.name);
@@ -245,7 +244,8 @@ void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse*
   JointStatesToProto(model, r.theta, response->mutable_joints());
   JointStatesToProto(model, r.theta_initial, response->mutable_initial_joints());
   if (r.limiting_joint >= 0) response->set_limiting_joint(model.joints()[r.limiting_joint].name);
-  const double least = FingersToProto(model, r.theta, r.fingers, r.clearances, response->mutable_fingers());
+  const double least =
+      FingersToProto(model, EvaluateDexterity(model, r.theta), r.fingers, r.clearances, response->mutable_fingers());
   if (std::isfinite(least)) response->set_clearance(least);
   if (r.pre_grasp) PreGraspToProto(model, *r.pre_grasp, response->mutable_pre_grasp());
   for (const GraspAlternative& a : r.alternatives) {
@@ -255,7 +255,8 @@ void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse*
     out->set_dexterity(a.dexterity);
     JointStatesToProto(model, a.theta, out->mutable_joints());
     if (a.limiting_joint >= 0) out->set_limiting_joint(model.joints()[a.limiting_joint].name);
-    const double clearance = FingersToProto(model, a.theta, a.fingers, a.clearances, out->mutable_fingers());
+    const double clearance =
+        FingersToProto(model, EvaluateDexterity(model, a.theta), a.fingers, a.clearances, out->mutable_fingers());
     out->set_orientation_change(a.orientation_change);
     if (std::isfinite(clearance)) out->set_clearance(clearance);
     if (a.pre_grasp) PreGraspToProto(model, *a.pre_grasp, out->mutable_pre_grasp());
@@ -277,6 +278,30 @@ void ToProto(const HandModel& model, const PlanResult& r, v1::PlanGraspResponse*
     stats->set_unreachable_together(r.stats.unreachable_together);
   }
   response->set_message(r.message);
+}
+
+GraspToEvaluate FromProto(const v1::EvaluateDexterityRequest& request, const HandModel& model) {
+  GraspToEvaluate out;
+  if (request.has_palm_pose()) {
+    out.X_WL = FromProto(request.palm_pose());
+    for (const v1::Contact& c : request.contacts())
+      out.contacts.push_back({model.FindFinger(c.finger()), FromProto(c.position())});
+  } else {
+    out.theta.resize(model.num_joints());
+    for (const v1::JointState& j : request.joints()) out.theta[model.FindJoint(j.name())] = j.position();
+  }
+  if (request.object().shapes_size() > 0) out.object = FromProto(request.object());
+  return out;
+}
+
+void ToProto(const HandModel& model, const GraspEvaluation& e, v1::EvaluateDexterityResponse* response) {
+  response->set_dexterity(e.report.dexterity);
+  response->set_within_limits(e.report.within_limits);
+  if (e.report.limiting_joint >= 0)
+    response->set_limiting_joint(model.joints()[e.report.limiting_joint].name);
+  JointStatesToProto(model, e.theta, response->mutable_joints());
+  const double least = FingersToProto(model, e.report, e.fingers, e.clearances, response->mutable_fingers());
+  if (std::isfinite(least)) response->set_clearance(least);
 }
 
 void HandInfoToProto(const HandModel& model, const std::string& source, v1::HandInfo* info) {

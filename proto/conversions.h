@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 
 #include "grasp/dexterity.h"
+#include "grasp/evaluate.h"
 #include "grasp/grasp_quality.h"
 #include "grasp/hand_model.h"
 #include "grasp/planner.h"
@@ -35,6 +36,11 @@ void ToProto(const HandModel& model, const PlanResult& result, v1::PlanGraspResp
 /// Joint states of every joint at θ.
 void JointStatesToProto(const HandModel& model, const Eigen::VectorXd& theta,
                         google::protobuf::RepeatedPtrField<v1::JointState>* out);
+/// An EvaluateDexterity request's grasp (validated, its joints or contacts against `model` too): the
+/// joints, or the palm pose with the contacts; the object when it has a shape.
+[[nodiscard]] GraspToEvaluate FromProto(const v1::EvaluateDexterityRequest& request, const HandModel& model);
+/// Everything of an EvaluateDexterity answer but the grasp quality.
+void ToProto(const HandModel& model, const GraspEvaluation& evaluation, v1::EvaluateDexterityResponse* response);
 void HandInfoToProto(const HandModel& model, const std::string& source, v1::HandInfo* info);
 
 /// The core's quality options from a request's (validated): μ unset = 0.5, 0 cone edges = 8.

@@ -21,10 +21,7 @@
 
 #include "connection_gate.h"
 #include "conversions.h"
-#include "grasp/collision.h"
-#include "grasp/dexterity.h"
-#include "grasp/inverse_kinematics.h"
-#include "grasp/kinematics.h"
+#include "grasp/evaluate.h"
 #include "landmark_inputs.h"
 #include "request_log.h"
 #include "security.h"
@@ -240,6 +237,18 @@ bool AllFinite(const PlanResult& r) {
   return r.X_WL.matrix().allFinite() && r.theta.allFinite() && std::isfinite(r.dexterity);
 }
 
+// The grasp quality of the contacts whose `reached` entry is true into the answer, when every
+// contact has a normal (QualityToProto).
+template <typename Response>
+void SetQuality(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
+                const std::vector<bool>& reached, const v1::QualityOptions& options,
+                const v1::GraspObject& object, Response* response) {
+  v1::GraspQuality quality;
+  const GraspObject grasped = FromProto(object);
+  if (QualityToProto(contacts, reached, options, &quality, &grasped))
+    *response->mutable_quality() = std::move(quality);
+}
+
 // Answers a request body that does not parse INVALID_ARGUMENT with a message and a log line. gRPC
 // parses the body before the handler runs and answers a failure INTERNAL with an empty message (the
 // proto3 parser's InitializationErrorString); none of graspd's own INTERNAL answers is empty.
@@ -368,15 +377,23 @@ grpc::Status GraspPlannerService::ResolveHand(const v1::HandSource& source, Hand
   return grpc::Status::OK;
 }
 
+grpc::Status GraspPlannerService::Admit(const grpc::Status& validated, const v1::HandSource& hand,
+                                        const CallControl& call, std::optional<SolveQueue::Ticket>* slot,
+                                        HandModelPtr* model) {
+  if (!validated.ok()) return validated;
+  // Admission before the hand: an inline URDF is parsed only for a call that will be solved. An
+  // evaluation holds a slot like a solve: its IK and grasp-quality hull are work too.
+  slot->emplace(AcquireSlot(call));
+  if (!(*slot)->admitted()) return Refused((*slot)->outcome(), (*slot)->waited());
+  return ResolveHand(hand, model);
+}
+
 grpc::Status GraspPlannerService::Plan(const v1::PlanGraspRequest& request, v1::PlanGraspResponse* response,
                                        const CallControl& call) {
-  grpc::Status status = ValidatePlanRequest(request, config_.limits);
-  if (!status.ok()) return status;
-  // Admission before the hand: an inline URDF is parsed only for a call that will be solved.
-  const SolveQueue::Ticket slot = AcquireSlot(call);
-  if (!slot.admitted()) return Refused(slot.outcome(), slot.waited());
+  std::optional<SolveQueue::Ticket> slot;
   HandModelPtr model;
-  status = ResolveHand(request.hand(), &model);
+  grpc::Status status =
+      Admit(ValidatePlanRequest(request, config_.limits), request.hand(), call, &slot, &model);
   if (!status.ok()) return status;
   if (!request.human().landmarks().empty()) {  // derive what the request leaves to the landmarks
     v1::PlanGraspRequest derived = request;
@@ -386,7 +403,7 @@ grpc::Status GraspPlannerService::Plan(const v1::PlanGraspRequest& request, v1::
     status = Solve(request, *model, response, call);
   }
   if (status.ok()) *response->mutable_stats()->mutable_queue_time() = google::protobuf::util::TimeUtil::NanosecondsToDuration(
-        std::chrono::duration_cast<std::chrono::nanoseconds>(slot.waited()).count());
+        std::chrono::duration_cast<std::chrono::nanoseconds>(slot->waited()).count());
   return status;
 }
 
@@ -446,10 +463,7 @@ grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, con
   }
   std::vector<bool> reached;
   for (const v1::FingerResult& f : response->fingers()) reached.push_back(f.reached());
-  v1::GraspQuality quality;
-  const GraspObject object = FromProto(request.object());
-  if (QualityToProto(request.contacts(), reached, request.options().quality(), &quality, &object))
-    *response->mutable_quality() = std::move(quality);
+  SetQuality(request.contacts(), reached, request.options().quality(), request.object(), response);
   // Hands sent in requests share one label: clients cannot grow the label set.
   const std::string& hand_label = request.hand().has_description() ? kInlineHandLabel : request.hand().hand_id();
   metrics_->Solve(hand_label, response->stats().solver(), solve_seconds);
@@ -470,82 +484,24 @@ grpc::Status GraspPlannerService::EvaluateDexterity(grpc::ServerContext* context
 
 grpc::Status GraspPlannerService::Evaluate(const v1::EvaluateDexterityRequest& request,
                                            v1::EvaluateDexterityResponse* response, const CallControl& call) {
-  grpc::Status status = ValidateEvaluateRequest(request, config_.limits);
-  if (!status.ok()) return status;
-  // An evaluation holds a slot like a solve: its IK and grasp-quality hull are work too.
-  const SolveQueue::Ticket slot = AcquireSlot(call);
-  if (!slot.admitted()) return Refused(slot.outcome(), slot.waited());
+  std::optional<SolveQueue::Ticket> slot;
   HandModelPtr model;
-  status = ResolveHand(request.hand(), &model);
+  grpc::Status status =
+      Admit(ValidateEvaluateRequest(request, config_.limits), request.hand(), call, &slot, &model);
+  if (status.ok())
+    status = request.has_palm_pose() ? ValidateContactFingers(request.contacts(), *model)
+                                     : ValidateJointStates(request.joints(), *model);
   if (!status.ok()) return status;
-  const HandModel& hand = *model;
-
-  Eigen::VectorXd theta(hand.num_joints());
-  std::vector<int> contact_of_finger(hand.fingers().size(), -1);
-  std::vector<double> residual;
-  const bool by_pose = request.has_palm_pose();
-  Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
-  if (!by_pose) {
-    status = ValidateJointStates(request.joints(), hand);
-    if (!status.ok()) return status;
-    for (const v1::JointState& j : request.joints()) theta[hand.FindJoint(j.name())] = j.position();
-  } else {
-    status = ValidateContactFingers(request.contacts(), hand);
-    if (!status.ok()) return status;
-    X_WL = FromProto(request.palm_pose());
-    std::vector<FingerTarget> targets;
-    for (int i = 0; i < request.contacts_size(); ++i) {
-      const int f = hand.FindFinger(request.contacts(i).finger());
-      contact_of_finger[f] = i;
-      targets.push_back({f, FromProto(request.contacts(i).position())});
-    }
-    const IkResult ik = SolveFingerIk(hand, X_WL, targets, IkSeed(hand, targets));
-    residual = ik.residual;
-    theta = hand.JointPositions(ik.q);
-  }
-
-  const DexterityReport report = grasp::EvaluateDexterity(hand, theta);
-  response->set_dexterity(report.dexterity);
-  response->set_within_limits(report.within_limits);
-  if (report.limiting_joint >= 0) response->set_limiting_joint(hand.joints()[report.limiting_joint].name);
-  JointStatesToProto(hand, theta, response->mutable_joints());
-  for (int f = 0; f < static_cast<int>(hand.fingers().size()); ++f) {
-    v1::FingerResult* out = response->add_fingers();
-    out->set_name(hand.fingers()[f].name);
-    const Eigen::Vector3d p_LT = FingertipPosition(hand, f, theta);
-    *out->mutable_tip_position() = ToProto(by_pose ? Eigen::Vector3d(X_WL * p_LT) : p_LT);
-    if (contact_of_finger[f] >= 0) {
-      const double r = residual[contact_of_finger[f]];
-      out->set_residual(r);
-      out->set_reached(r <= kContactTolerance);
-    }
-    out->set_manipulability(report.fingers[f].manipulability);
-    out->set_inverse_condition_number(report.fingers[f].inverse_condition_number);
-  }
-  if (request.object().shapes_size() > 0) {
-    std::vector<bool> contacting(hand.fingers().size(), false);
-    for (size_t f = 0; f < contacting.size(); ++f) contacting[f] = contact_of_finger[f] >= 0;
-    const std::vector<FingerClearance> clearances =
-        FingerClearances(hand, X_WL, theta, FromProto(request.object()), contacting);
-    double least = std::numeric_limits<double>::infinity();
-    for (size_t f = 0; f < clearances.size(); ++f) {
-      if (!std::isfinite(clearances[f].clearance)) continue;  // every link exempt
-      response->mutable_fingers(static_cast<int>(f))->set_clearance(clearances[f].clearance);
-      least = std::min(least, clearances[f].clearance);
-    }
-    if (std::isfinite(least)) response->set_clearance(least);
-  }
-  if (by_pose) {
-    // The hull cannot be interrupted (its size is bounded: kMaxPrimitiveWrenches); it is not
-    // started for a caller who has gone or whose deadline has passed.
-    if (const grpc::Status gone = CallEnded(call); !gone.ok()) return gone;
-    std::vector<bool> reached;
-    for (const double r : residual) reached.push_back(r <= kContactTolerance);
-    v1::GraspQuality quality;
-    const GraspObject object = FromProto(request.object());
-    if (QualityToProto(request.contacts(), reached, request.quality(), &quality, &object))
-      *response->mutable_quality() = std::move(quality);
-  }
+  const GraspEvaluation evaluation = EvaluateGrasp(*model, FromProto(request, *model));
+  ToProto(*model, evaluation, response);
+  if (!request.has_palm_pose()) return grpc::Status::OK;
+  // The hull cannot be interrupted (its size is bounded: kMaxPrimitiveWrenches); it is not
+  // started for a caller who has gone or whose deadline has passed.
+  if (const grpc::Status gone = CallEnded(call); !gone.ok()) return gone;
+  std::vector<bool> reached;
+  for (const v1::Contact& c : request.contacts())
+    reached.push_back(evaluation.fingers[model->FindFinger(c.finger())].reached);
+  SetQuality(request.contacts(), reached, request.quality(), request.object(), response);
   return grpc::Status::OK;
 }
 

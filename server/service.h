@@ -125,6 +125,10 @@ class GraspPlannerService final : public v1::GraspPlannerService::Service {
   grpc::Status Refused(SolveQueue::Outcome outcome, SolveQueue::Clock::duration waited) const;
   // A slot, waited for in the queue as the call's deadline and departure allow.
   SolveQueue::Ticket AcquireSlot(const CallControl& call);
+  // The start of Plan and Evaluate: the request's validation (`validated`), then a slot (*slot),
+  // then the hand (*model). Not OK: the call's answer.
+  grpc::Status Admit(const grpc::Status& validated, const v1::HandSource& hand, const CallControl& call,
+                     std::optional<SolveQueue::Ticket>* slot, HandModelPtr* model);
   // The registry's answer, plus the request limits that apply to an inline hand.
   grpc::Status ResolveHand(const v1::HandSource& source, HandModelPtr* model);
   // After validation, the hand resolved and landmarks applied.
