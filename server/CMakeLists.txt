@@ -1,6 +1,7 @@
 # The service library (handlers, validation, conversions, hands) and the graspd executable.
 add_library(grasp_server STATIC
   connection_gate.cc
+  frame_mailbox.cc
   metrics.cc
   reflection.cc
   request_log.cc

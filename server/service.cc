@@ -10,8 +10,6 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
-#include <limits>
 #include <mutex>
 #include <optional>
 #include <random>
@@ -186,34 +184,6 @@ std::optional<Clock::time_point> SteadyDeadline(const grpc::ServerContext& conte
   const auto left = std::chrono::seconds(remaining.tv_sec) + std::chrono::nanoseconds(remaining.tv_nsec);
   return Clock::now() + std::chrono::duration_cast<Clock::duration>(left);
 }
-
-// The budget of a frame of a paced stream that sets none: half the frames' arrival interval, so its
-// answer is out before the next frame is due, within 2-50 ms (the fast path's cold search of a
-// 3-finger hand takes ~1-3 ms; a longer budget buys a sender slower than 10 Hz nothing it would see).
-constexpr double kMinFrameBudget = 0.002, kMaxFrameBudget = 0.050;
-Clock::duration FrameBudget(double interval_s) {
-  return std::chrono::duration_cast<Clock::duration>(
-      std::chrono::duration<double>(std::clamp(0.5 * interval_s, kMinFrameBudget, kMaxFrameBudget)));
-}
-
-// A stream frame's stop: its call's, or a time set while it is planned (a newer frame arrived
-// at a stream that set no budget: see StreamPlanGrasp).
-class FrameStopToken final : public StopToken {
- public:
-  explicit FrameStopToken(const StopToken& call) : call_(call) {}
-  [[nodiscard]] bool StopRequested() const override {
-    if (call_.StopRequested()) return true;
-    const std::int64_t at = stop_at_ns_.load(std::memory_order_relaxed);
-    return at != kNever && Clock::now().time_since_epoch().count() >= at;
-  }
-  void StopAt(Clock::time_point at) { stop_at_ns_.store(at.time_since_epoch().count(), std::memory_order_relaxed); }
-  void Clear() { stop_at_ns_.store(kNever, std::memory_order_relaxed); }
-
- private:
-  static constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
-  const StopToken& call_;
-  std::atomic<std::int64_t> stop_at_ns_{kNever};
-};
 
 CallControl ControlOf(grpc::ServerContext* context, const StopToken& stop, const std::vector<std::string>& tokens) {
   return {SteadyDeadline(*context), &stop, [context] { return context->IsCancelled(); }, CallerOf(*context, tokens)};
@@ -547,16 +517,10 @@ grpc::Status GraspPlannerService::ListHands(grpc::ServerContext* context, const 
   });
 }
 
-// StreamPlanGrasp: a reader thread keeps only the newest unanswered frame (newest wins; the ones it
-// replaces are counted as skipped); this thread plans frames one at a time, each warm-started from
-// the previous answer for the same hand, and writes one answer per planned frame, in order. A frame
-// that fails gets its error in the answer and the stream goes on.
-//
-// Frames without options.time_budget: a stream whose client sends each frame once the previous
-// one is answered (lock step) plans them like unary calls (no budget). Once a frame arrives while
-// another is being planned, the stream is paced by its sender, not by graspd: from then on such a
-// frame gets FrameBudget(arrival interval), and the frame being planned when that happened stops
-// at the same budget from its start (its answer says so), so the stream keeps up with its sender.
+// StreamPlanGrasp: a reader thread offers the client's frames to the stream's FrameMailbox (newest
+// wins, and the pacing: frame_mailbox.h); this thread plans frames one at a time, each warm-started
+// from the previous answer for the same hand, and writes one answer per planned frame, in order. A
+// frame that fails gets its error in the answer and the stream goes on.
 grpc::Status GraspPlannerService::StreamPlanGrasp(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::PlanGraspResponse, v1::PlanGraspRequest>* stream) {
@@ -570,148 +534,110 @@ grpc::Status GraspPlannerService::StreamPlanGrasp(
           "too many streams: " + std::to_string(config_.max_streams) + " open (--max-streams)");
     }
     const Metrics::InFlight open_stream = metrics_->StreamOpen();
-    std::mutex mutex;
-    std::condition_variable arrived;
-    std::optional<v1::PlanGraspRequest> pending;
-    std::uint64_t received = 0, pending_index = 0;
-    std::uint32_t skipped = 0, total_skipped = 0;
-    bool closed = false;        // the reader has returned (the client half-closed, or left)
-    bool stop_reading = false;  // the stream is ending: the reader returns after its current Read
-    // Pacing (see above): the frames' arrival interval (a moving average), whether a frame has
-    // arrived while another was planned, and the frame being planned without a budget, if any.
-    std::optional<Clock::time_point> last_arrival;
-    double interval_s = 0.0;
-    bool planning = false, paced = false;
-    std::optional<Clock::time_point> unbudgeted_since;
     const CallStopToken call_stop(context);
     FrameStopToken frame_stop(call_stop);
+    FrameMailbox mailbox(frame_stop);
     std::thread reader([&] {
       v1::PlanGraspRequest frame;
-      while (stream->Read(&frame)) {
-        const std::lock_guard<std::mutex> lock(mutex);
-        if (stop_reading) break;
-        const Clock::time_point now = Clock::now();
-        if (last_arrival) {
-          const double gap = std::chrono::duration<double>(now - *last_arrival).count();
-          interval_s = interval_s > 0.0 ? 0.8 * interval_s + 0.2 * gap : gap;
-        }
-        last_arrival = now;
-        if (planning || pending) paced = true;
-        if (unbudgeted_since) frame_stop.StopAt(*unbudgeted_since + FrameBudget(interval_s));
-        if (pending) ++skipped;
-        pending = std::move(frame);
-        pending_index = received++;
-        arrived.notify_one();
+      while (stream->Read(&frame) && mailbox.Offer(std::move(frame))) {
       }
-      const std::lock_guard<std::mutex> lock(mutex);
-      closed = true;
-      arrived.notify_all();
+      mailbox.Close();
     });
 
     const CallControl call = ControlOf(context, frame_stop, config_.auth_tokens);
+    StreamState state;
     grpc::Status status = grpc::Status::OK;
-    std::uint64_t answered = 0, planned_ok = 0;
-    std::optional<v1::PlanGraspResponse> previous;  // the last answer, for warm starts
-    std::string previous_hand;
     for (;;) {
-      v1::PlanGraspRequest frame;
-      std::uint64_t index = 0;
-      std::uint32_t dropped = 0;
-      {
-        std::unique_lock<std::mutex> lock(mutex);
-        while (!pending && !closed && !draining_.load() && !context->IsCancelled())
-          arrived.wait_for(lock, std::chrono::milliseconds(50));
-        // Draining ends the stream between frames, whether or not more are waiting: UNAVAILABLE,
-        // which the client retries on another replica.
-        if (draining_.load()) {
-          status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server draining");
-          break;
-        }
-        if (!pending && closed) break;
-        if (context->IsCancelled()) {
-          status = grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
-          break;
-        }
-        frame = std::move(*pending);
-        pending.reset();
-        index = pending_index;
-        planning = true;  // frame_stop was cleared when the frame before was planned
-        if (!frame.options().has_time_budget()) {
-          if (paced) {
-            *frame.mutable_options()->mutable_time_budget() = google::protobuf::util::TimeUtil::NanosecondsToDuration(
-                std::chrono::duration_cast<std::chrono::nanoseconds>(FrameBudget(interval_s)).count());
-          } else {
-            unbudgeted_since = Clock::now();
-          }
-        }
-        dropped = skipped;
-        total_skipped += skipped;
-        if (skipped > 0) metrics_->Frames(Metrics::FrameOutcome::kSkipped, skipped);
-        skipped = 0;
-      }
-      // A stream follows a hand: no pre-grasp unless the frame asks for one.
-      if (!frame.options().has_pre_grasp_distance()) frame.mutable_options()->set_pre_grasp_distance(0.0);
-      const std::string hand_key = frame.hand().SerializeAsString();
-      if (previous && hand_key == previous_hand && !frame.options().has_warm_start()) {
-        v1::WarmStart* warm = frame.mutable_options()->mutable_warm_start();
-        *warm->mutable_palm_pose() = previous->palm_pose();
-        *warm->mutable_joints() = previous->joints();
-      }
-      v1::PlanGraspResponse answer;
-      grpc::Status frame_status;
-      try {
-        frame_status = Plan(frame, &answer, call);
-      } catch (const std::invalid_argument& e) {
-        frame_status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, e.what());
-      } catch (const std::exception& e) {  // a bug: this frame's, not the stream's (nor the reader's)
-        LogLine bug("stream_frame");
-        bug.Add("frame", static_cast<long long>(index)).Add("internal_error", e.what()).Error();
-        frame_status =
-            grpc::Status(grpc::StatusCode::INTERNAL, "internal error (frame " + std::to_string(index) + ")");
-      }
-      {
-        const std::lock_guard<std::mutex> lock(mutex);
-        planning = false;  // before the answer is written: a lock-step client's next frame finds it so
-        if (unbudgeted_since && frame_status.ok() && answer.stats().termination() == v1::TERMINATION_CANCELLED)
-          answer.set_message(answer.message() + " (stopped for the newer frames: graspd's frame budget)");
-        unbudgeted_since.reset();
-        frame_stop.Clear();
-      }
-      if (frame_status.ok()) {
-        ++planned_ok;
-        // Every answer carries a posture (the reachable contacts' when some are not): the one the
-        // robot is sent to, so the next frame starts, and is step-bounded, from it.
-        previous = answer;
-        previous_hand = hand_key;
-      } else {
-        answer.Clear();
-        answer.mutable_error()->set_code(static_cast<int>(frame_status.error_code()));
-        answer.mutable_error()->set_message(SafeText(frame_status.error_message(), kMaxMessageBytes));
-      }
-      metrics_->Frames(frame_status.ok() ? Metrics::FrameOutcome::kPlanned : Metrics::FrameOutcome::kError);
-      answer.set_frame(static_cast<std::uint32_t>(index));  // modulo 2^32 (the proto says so)
-      answer.set_skipped_frames(dropped);
+      FrameMailbox::Taken next =
+          mailbox.Take([&] { return draining_.load(); }, [&] { return context->IsCancelled(); });
+      if (next.outcome == FrameMailbox::Outcome::kClosed) break;
+      status = StreamEnded(next.outcome);
+      if (!status.ok()) break;
+      const v1::PlanGraspResponse answer = AnswerFrame(next, call, mailbox, &state);
       if (!stream->Write(answer)) {
         status = grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
         break;
       }
-      ++answered;
+      ++state.answered;
     }
     if (!status.ok()) {
       // The handler may not return while the reader is in Read. A client that goes on sending
       // (a live stream does) lets the reader return within a frame, and the stream ends with
       // `status`; a silent one is cancelled after kReaderWait (its client sees CANCELLED).
-      std::unique_lock<std::mutex> lock(mutex);
-      stop_reading = true;
-      if (!arrived.wait_for(lock, kReaderWait, [&] { return closed; })) context->TryCancel();
+      mailbox.StopReading();
+      if (!mailbox.WaitClosed(kReaderWait)) context->TryCancel();
     }
     reader.join();
-    line.Add("frames", static_cast<long long>(received))
-        .Add("answered", static_cast<long long>(answered))
-        .Add("planned", static_cast<long long>(planned_ok))
-        .Add("skipped", static_cast<long long>(total_skipped));
+    line.Add("frames", static_cast<long long>(mailbox.received()))
+        .Add("answered", static_cast<long long>(state.answered))
+        .Add("planned", static_cast<long long>(state.planned_ok))
+        .Add("skipped", static_cast<long long>(state.skipped));
     return status;
   });
+}
+
+grpc::Status GraspPlannerService::StreamEnded(FrameMailbox::Outcome outcome) {
+  switch (outcome) {
+    case FrameMailbox::Outcome::kDraining:
+      // Draining ends the stream between frames, whether or not more are waiting: UNAVAILABLE,
+      // which the client retries on another replica.
+      return grpc::Status(grpc::StatusCode::UNAVAILABLE, "server draining");
+    case FrameMailbox::Outcome::kCancelled:
+      return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
+    case FrameMailbox::Outcome::kFrame:
+    case FrameMailbox::Outcome::kClosed:
+      break;
+  }
+  return grpc::Status::OK;
+}
+
+v1::PlanGraspResponse GraspPlannerService::AnswerFrame(FrameMailbox::Taken& next, const CallControl& call,
+                                                       FrameMailbox& mailbox, StreamState* stream) {
+  v1::PlanGraspRequest& frame = next.frame;
+  const std::uint64_t index = next.index;
+  stream->skipped += next.skipped;
+  if (next.skipped > 0) metrics_->Frames(Metrics::FrameOutcome::kSkipped, next.skipped);
+  if (next.budget) {
+    *frame.mutable_options()->mutable_time_budget() = google::protobuf::util::TimeUtil::NanosecondsToDuration(
+        std::chrono::duration_cast<std::chrono::nanoseconds>(*next.budget).count());
+  }
+  // A stream follows a hand: no pre-grasp unless the frame asks for one.
+  if (!frame.options().has_pre_grasp_distance()) frame.mutable_options()->set_pre_grasp_distance(0.0);
+  const std::string hand_key = frame.hand().SerializeAsString();
+  if (stream->previous && hand_key == stream->previous_hand && !frame.options().has_warm_start()) {
+    v1::WarmStart* warm = frame.mutable_options()->mutable_warm_start();
+    *warm->mutable_palm_pose() = stream->previous->palm_pose();
+    *warm->mutable_joints() = stream->previous->joints();
+  }
+  v1::PlanGraspResponse answer;
+  grpc::Status frame_status;
+  try {
+    frame_status = Plan(frame, &answer, call);
+  } catch (const std::invalid_argument& e) {
+    frame_status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, e.what());
+  } catch (const std::exception& e) {  // a bug: this frame's, not the stream's (nor the reader's)
+    LogLine bug("stream_frame");
+    bug.Add("frame", static_cast<long long>(index)).Add("internal_error", e.what()).Error();
+    frame_status =
+        grpc::Status(grpc::StatusCode::INTERNAL, "internal error (frame " + std::to_string(index) + ")");
+  }
+  if (mailbox.Finished() && frame_status.ok() && answer.stats().termination() == v1::TERMINATION_CANCELLED)
+    answer.set_message(answer.message() + " (stopped for the newer frames: graspd's frame budget)");
+  if (frame_status.ok()) {
+    ++stream->planned_ok;
+    // Every answer carries a posture (the reachable contacts' when some are not): the one the
+    // robot is sent to, so the next frame starts, and is step-bounded, from it.
+    stream->previous = answer;
+    stream->previous_hand = hand_key;
+  } else {
+    answer.Clear();
+    answer.mutable_error()->set_code(static_cast<int>(frame_status.error_code()));
+    answer.mutable_error()->set_message(SafeText(frame_status.error_message(), kMaxMessageBytes));
+  }
+  metrics_->Frames(frame_status.ok() ? Metrics::FrameOutcome::kPlanned : Metrics::FrameOutcome::kError);
+  answer.set_frame(static_cast<std::uint32_t>(index));  // modulo 2^32 (the proto says so)
+  answer.set_skipped_frames(next.skipped);
+  return answer;
 }
 
 }  // namespace grasp::server

@@ -19,6 +19,7 @@
 
 #include "grasp/stop_token.h"
 
+#include "frame_mailbox.h"
 #include "graspplan/v1/grasp_planner.grpc.pb.h"
 #include "hand_registry.h"
 #include "metrics.h"
@@ -134,6 +135,19 @@ class GraspPlannerService final : public v1::GraspPlannerService::Service {
   // After validation, the hand resolved and landmarks applied.
   grpc::Status Solve(const v1::PlanGraspRequest& request, const HandModel& hand, v1::PlanGraspResponse* response,
                      const CallControl& call);
+
+  // What a stream's frames share: the last answer and its hand (for warm starts), and the counts
+  // of its log line.
+  struct StreamState {
+    std::optional<v1::PlanGraspResponse> previous;
+    std::string previous_hand;
+    std::uint64_t answered = 0, planned_ok = 0, skipped = 0;
+  };
+  // OK for a frame, or the reader's end; the status that ends the stream otherwise.
+  static grpc::Status StreamEnded(FrameMailbox::Outcome outcome);
+  // The answer to a stream's frame (warm-started from the stream's last answer), its error if it failed.
+  v1::PlanGraspResponse AnswerFrame(FrameMailbox::Taken& next, const CallControl& call, FrameMailbox& mailbox,
+                                    StreamState* stream);
 
   wire::HandRegistry& hands_;
   const ServiceConfig config_;

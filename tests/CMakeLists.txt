@@ -82,8 +82,10 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   add_test(NAME soak_overload COMMAND server_tests --gtest_filter=Soak.OverloadAtTwiceCapacity)
   set_tests_properties(soak_overload PROPERTIES LABELS soak TIMEOUT 1800 ENVIRONMENT GRASP_SOAK=1 RUN_SERIAL TRUE)
 
-  # The server library in process: the inline-hand cache.
-  add_executable(server_unit_tests server/hand_registry_test.cc server/connection_gate_test.cc server/solve_queue_test.cc)
+  # The server library in process: the inline-hand cache, the connection gate, the solve queue and
+  # a stream's frame mailbox.
+  add_executable(server_unit_tests server/hand_registry_test.cc server/connection_gate_test.cc server/solve_queue_test.cc
+                                 server/frame_mailbox_test.cc)
   target_link_libraries(server_unit_tests PRIVATE grasp::server GTest::gtest_main)
   grasp_target_warnings(server_unit_tests)
   gtest_discover_tests(server_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE)
