@@ -22,6 +22,7 @@ if(GRASP_BUILD_TESTS)
   # Core tests link the core and GoogleTest only: no gRPC, protobuf or Ipopt header reaches them.
   add_executable(core_tests
     core/dexterity_test.cc
+    core/evaluate_test.cc
     core/grasp_problem_test.cc
     core/grasp_quality_test.cc
     core/hand_model_test.cc
