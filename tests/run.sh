@@ -102,7 +102,7 @@ if [[ ",$stages," == *,tsan,* ]]; then
     'Graspd\.AStreamSentFaster' 'Graspd\.CallsQueueForASlot' 'Graspd\.AQueuedCallWaits' 'Graspd\.WithoutAQueue'
     'Graspd\.ABurstAgainstTheDefaults' 'Graspd\.CancelAndDeadline' 'Graspd\.SigtermWith'
     'Graspd\.OpenStreamsAreBounded' 'SolveQueue\.' 'Faults\.' 'LoadBalancing\.AReplicaKilled'
-    'Metrics\.EndpointCounts' 'ConnectionGate\.'
+    'Metrics\.EndpointCounts' 'ConnectionGate\.' 'FrameMailboxTest\.'
   )
   for pattern in "${concurrency[@]}"; do
     # (grep reads all of ctest's list: with -q it would stop early, and under pipefail ctest's
