@@ -22,7 +22,8 @@ add_library(grasp_core
   src/landmarks.cc
   src/object.cc
   src/status.cc
-  src/urdf_loader.cc)
+  src/urdf_loader.cc
+  src/validate.cc)
 add_library(grasp::core ALIAS grasp_core)
 target_include_directories(grasp_core
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>

@@ -35,7 +35,8 @@ if(GRASP_BUILD_TESTS)
     core/paper_fit_test.cc
     core/planner_test.cc
     core/urdf_hostile_test.cc
-    core/urdf_loader_test.cc)
+    core/urdf_loader_test.cc
+    core/validate_test.cc)
   target_link_libraries(core_tests PRIVATE grasp::core grasp_test_support GTest::gtest_main)
   target_compile_definitions(core_tests PRIVATE GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")
   # White-box tests of the NLP read the core's private headers (no solver header among them).

@@ -343,21 +343,21 @@ TEST(PalmRegion, BadRegionsAndConesAreRejectedNamingTheField) {
   EXPECT_NE(error([&](PlanOptions& o) {
               o.palm_region = good;
               o.solver = Solver::kPenalty;
-            }).find("options.palm_region: needs an NLP solver (SOLVER_PENALTY"),
+            }).find("options.palm_region: needs an NLP solver: SOLVER_PENALTY"),
             std::string::npos);
   EXPECT_NE(error([&](PlanOptions& o) {
               o.approach = cone;
               o.solver = Solver::kPenalty;
-            }).find("options.approach: needs an NLP solver (SOLVER_PENALTY"),
+            }).find("options.approach: needs an NLP solver: SOLVER_PENALTY"),
             std::string::npos);
   EXPECT_NE(error([&](PlanOptions& o) { o.palm_region = PalmRegion{Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 0, 1)}; })
-                .find("options.palm_region: upper.y must exceed lower.y"),
+                .find("options.palm_region.upper.y: must exceed lower.y"),
             std::string::npos);
   EXPECT_NE(error([&](PlanOptions& o) { o.palm_region = PalmRegion{Eigen::Vector3d(0, 0, 2), Eigen::Vector3d(1, 1, 1)}; })
-                .find("upper.z must exceed lower.z"),
+                .find("options.palm_region.upper.z: must exceed lower.z"),
             std::string::npos);
   EXPECT_NE(error([&](PlanOptions& o) { o.palm_region = PalmRegion{Eigen::Vector3d(nan, 0, 0), Eigen::Vector3d(1, 1, 1)}; })
-                .find("options.palm_region: a corner not finite"),
+                .find("options.palm_region.lower.x: not finite"),
             std::string::npos);
   for (const double angle : {0.0, -0.1, 3.2, nan}) {
     EXPECT_NE(error([&](PlanOptions& o) {

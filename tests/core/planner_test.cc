@@ -436,7 +436,7 @@ TEST(Planner, RejectsMalformedRequests) {
   expect(r, "contacts[2].finger: finger 'thumb' has two contacts");
   r = testing::PaperScenario();
   r.contacts[0].p_WC.z() = NAN;
-  expect(r, "contacts[0].position: not finite");
+  expect(r, "contacts[0].position.z: not finite");
   r = testing::PaperScenario();
   r.contacts.clear();
   expect(r, "contacts: expected at least one contact");
@@ -452,6 +452,7 @@ TEST(Planner, RejectsMalformedRequests) {
   expect(r, "options.time_budget");
   r = testing::PaperScenario();
   r.human.reset();
+  r.options.scale = 0.0;  // a scale without a human hand is refused first
   r.options.solver = Solver::kPenalty;
   expect(r, "options.solver: the penalty baseline needs the human hand");
 }
@@ -661,10 +662,12 @@ TEST(Planner, FreeOrientationWarmStartBeyondTheBoundStillFindsTheOptimum) {
 TEST(Planner, FreeOrientationRejectsABadBoundAndThePenaltyBaseline) {
   const HandModelPtr hand = MakeBh3Hand();
   const auto message = [&](const PlanRequest& r) { return testing::PlanError(*hand, r); };
-  for (const double bad : {-0.1, 3.1, std::nan(""), double{INFINITY}}) {
+  for (const double bad : {-0.1, 3.1}) {
     const std::string m = message(Free(testing::PaperScenario(), bad));
     EXPECT_NE(m.find("options.max_orientation_change: expected 0 to 3 rad"), std::string::npos) << m;
   }
+  for (const double bad : {std::nan(""), double{INFINITY}})
+    EXPECT_EQ(message(Free(testing::PaperScenario(), bad)), "options.max_orientation_change: not finite");
   PlanRequest penalty = Free(testing::PaperScenario(), 0.2);
   penalty.options.solver = Solver::kPenalty;
   const std::string m = message(penalty);

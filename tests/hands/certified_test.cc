@@ -303,6 +303,7 @@ TEST_P(Certificate, NoPostureAboveTheBoundWithoutAHuman) {
     if (std::isfinite(Answered(human))) more.push_back({human.X_WL, human.q});
     PlanRequest arm = Certifying(c.request);
     arm.human.reset();
+    arm.options.scale = 0.0;  // k belongs to the human hand
     const Posture generating{c.X_WL, c.q};
     const std::string label = name + " no-human case " + std::to_string(i);
     CheckCase(*model, arm, &generating, rng, label, tally, more);

@@ -164,7 +164,7 @@ struct PlanRequest {
   /// (an arm planner's request, no glove): the start is the palm pose that best fits the hand's rest
   /// fingertips onto the contacts, and the orientation is free — every rotation within
   /// kMaxOrientationChange of that fit for the local search, every rotation for the certificate;
-  /// options.orientation, max_orientation_change and scale are not read.
+  /// options.orientation is not read, and options.scale and max_orientation_change must be 0.
   std::optional<HumanHand> human = HumanHand{};
   PlanOptions options;
   /// The grasped object (world). Empty: planning ignores the rest of the hand, as the paper does.
