@@ -17,12 +17,9 @@ std::optional<HumanFinger> HumanFingerFromProto(int finger) {
   }
 }
 
-grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& request) {
+void ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& request) {
   v1::HumanHand& human = *request.mutable_human();
-  if (human.landmarks().empty()) return grpc::Status::OK;
-  const auto invalid = [](const std::string& what) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, what);
-  };
+  if (human.landmarks().empty()) return;
 
   // Robot finger → human finger, in the hand's finger order.
   std::map<int, HumanFinger> mapping;
@@ -33,13 +30,13 @@ grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& reques
       if (const auto h = HumanFingerFromName(name)) mapping[static_cast<int>(f)] = *h;
     }
     if (mapping.empty())
-      return invalid("human.finger_map: hand '" + model.id() +
-                     "' has no finger named like a human finger (thumb, index, middle, ring, pinky): "
-                     "give the map");
+      throw FieldError("human.finger_map", "hand '" + model.id() +
+                                               "' has no finger named like a human finger (thumb, index, middle, "
+                                               "ring, pinky): give the map");
   } else {
     for (const auto& [robot, person] : human.finger_map()) {
       const int f = model.FindFinger(robot);
-      if (f < 0) return invalid("human.finger_map: hand '" + model.id() + "' has no finger '" + robot + "'");
+      if (f < 0) throw FieldError("human.finger_map", "hand '" + model.id() + "' has no finger '" + robot + "'");
       mapping[f] = *HumanFingerFromProto(person);  // the value was validated
     }
   }
@@ -69,7 +66,6 @@ grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& reques
   if (!human.has_finger_length()) human.set_finger_length(straight / static_cast<double>(mapping.size()));
   if (!human.has_reach()) human.set_reach(reach / static_cast<double>(mapping.size()));
   human.set_handedness(hand.handedness == Handedness::kLeft ? v1::HANDEDNESS_LEFT : v1::HANDEDNESS_RIGHT);
-  return grpc::Status::OK;
 }
 
 }  // namespace grasp::wire

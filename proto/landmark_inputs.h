@@ -3,12 +3,11 @@
 // PlanGraspRequest with human.landmarks: fills in what the request leaves unset (contacts, the
 // human palm pose, L_H, L_θ) from the landmarks (core grasp/landmarks.h) and the finger map.
 
-#include <grpcpp/support/status.h>
-
 #include <optional>
 
 #include "grasp/hand_model.h"
 #include "grasp/landmarks.h"
+#include "grasp/validate.h"
 #include "graspplan/v1/grasp_planner.pb.h"
 
 namespace grasp::wire {
@@ -19,8 +18,9 @@ namespace v1 = ::graspplan::v1;
 [[nodiscard]] std::optional<HumanFinger> HumanFingerFromProto(int finger);
 
 /// The robot finger → human finger map of `request` (or the default by finger names) must name
-/// fingers of `model`; INVALID_ARGUMENT naming human.finger_map otherwise. Call after
-/// ValidatePlanRequest; does nothing without landmarks.
-[[nodiscard]] grpc::Status ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& request);
+/// fingers of `model`; a FieldError naming human.finger_map otherwise (and the landmarks' own
+/// std::invalid_argument, grasp/landmarks.h). Call after ValidatePlanRequest; does nothing without
+/// landmarks.
+void ApplyLandmarks(const HandModel& model, v1::PlanGraspRequest& request);
 
 }  // namespace grasp::wire

@@ -52,23 +52,14 @@ grpc::Status CheckPositive(double value, const std::string& path, const std::str
   return grpc::Status::OK;
 }
 
-// A coordinate of a position or direction: finite and at most kMaxCoordinate in magnitude (positions
-// in metres; a hand 1000 km away is a client's mistake, and larger numbers overflow the geometry's
-// products to infinity, which would then be reported against a field derived from this one).
-grpc::Status CheckCoordinate(double value, const std::string& path) {
-  GRASP_RETURN_IF_ERROR(CheckFinite(value, path));
-  if (std::abs(value) > kMaxCoordinate) {
-    std::ostringstream s;
-    s << "expected at most " << kMaxCoordinate << " in magnitude, got " << value;
-    return Invalid(path, s.str());
+// A position or direction: the core's rule (CheckCoordinates), as a status.
+grpc::Status CheckVector(const v1::Vector3& v, const std::string& path) {
+  try {
+    CheckCoordinates(FromProto(v), path);
+  } catch (const FieldError& e) {
+    return ToStatus(e);
   }
   return grpc::Status::OK;
-}
-
-grpc::Status CheckVector(const v1::Vector3& v, const std::string& path) {
-  GRASP_RETURN_IF_ERROR(CheckCoordinate(v.x(), path + ".x"));
-  GRASP_RETURN_IF_ERROR(CheckCoordinate(v.y(), path + ".y"));
-  return CheckCoordinate(v.z(), path + ".z");
 }
 
 grpc::Status CheckQuaternion(const v1::Quaternion& q, const std::string& path) {
@@ -85,11 +76,15 @@ grpc::Status CheckQuaternion(const v1::Quaternion& q, const std::string& path) {
   return grpc::Status::OK;
 }
 
+// A pose's orientation, if set; its position is the core's to check (CheckCoordinates).
+grpc::Status CheckOrientation(const v1::Pose& pose, const std::string& path) {
+  if (pose.has_orientation()) return CheckQuaternion(pose.orientation(), path + ".orientation");
+  return grpc::Status::OK;
+}
+
 grpc::Status CheckPose(const v1::Pose& pose, const std::string& path) {
   GRASP_RETURN_IF_ERROR(CheckVector(pose.position(), path + ".position"));
-  if (pose.has_orientation())
-    GRASP_RETURN_IF_ERROR(CheckQuaternion(pose.orientation(), path + ".orientation"));
-  return grpc::Status::OK;
+  return CheckOrientation(pose, path);
 }
 
 grpc::Status CheckContacts(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
@@ -104,11 +99,11 @@ grpc::Status CheckContacts(const google::protobuf::RepeatedPtrField<v1::Contact>
     const std::string path = Index("contacts", i);
     if (c.finger().empty()) return Invalid(path + ".finger", "missing");
     if (!c.has_position()) return Invalid(path + ".position", "missing");
-    GRASP_RETURN_IF_ERROR(CheckVector(c.position(), path + ".position"));
-    if (c.has_normal()) {
-      GRASP_RETURN_IF_ERROR(CheckVector(c.normal(), path + ".normal"));
-      const double n = std::hypot(c.normal().x(), c.normal().y(), c.normal().z());
-      if (!(n >= 1e-9)) return Invalid(path + ".normal", "zero length (a direction is needed)");
+    try {
+      CheckCoordinates(FromProto(c.position()), path + ".position");
+      if (c.has_normal()) CheckDirection(FromProto(c.normal()), path + ".normal");
+    } catch (const FieldError& e) {
+      return ToStatus(e);
     }
   }
   return grpc::Status::OK;
@@ -145,11 +140,15 @@ grpc::Status CheckQualityOptions(const v1::QualityOptions& q, int contacts, cons
   return grpc::Status::OK;
 }
 
-// A length of an object shape: finite, positive, at most 1000 m (as the quality options' lengths).
+// A length of an object shape: finite, positive, at most kMaxObjectSize.
 grpc::Status CheckLength(double value, const std::string& path) {
   GRASP_RETURN_IF_ERROR(CheckFinite(value, path));
   if (!(value > 0.0)) return Invalid(path, "expected > 0 m, got " + std::to_string(value));
-  if (value > 1e3) return Invalid(path, "expected at most 1000 m, got " + std::to_string(value));
+  if (value > kMaxObjectSize) {
+    std::ostringstream s;
+    s << "expected at most " << kMaxObjectSize << " m, got " << std::to_string(value);
+    return Invalid(path, s.str());
+  }
   return grpc::Status::OK;
 }
 
@@ -167,7 +166,11 @@ grpc::Status CheckShape(const v1::ObjectShape& shape, const std::string& path) {
       GRASP_RETURN_IF_ERROR(CheckVector(shape.capsule().a(), path + ".capsule.a"));
       GRASP_RETURN_IF_ERROR(CheckVector(shape.capsule().b(), path + ".capsule.b"));
       const Eigen::Vector3d ab = FromProto(shape.capsule().b()) - FromProto(shape.capsule().a());
-      if (!(ab.norm() <= 1e3)) return Invalid(path + ".capsule", "a segment longer than 1000 m");
+      if (!(ab.norm() <= kMaxObjectSize)) {
+        std::ostringstream s;
+        s << "a segment longer than " << kMaxObjectSize << " m";
+        return Invalid(path + ".capsule", s.str());
+      }
       return CheckLength(shape.capsule().radius(), path + ".capsule.radius");
     }
     case v1::ObjectShape::SHAPE_NOT_SET:
@@ -177,6 +180,12 @@ grpc::Status CheckShape(const v1::ObjectShape& shape, const std::string& path) {
 }
 
 }  // namespace
+
+grpc::Status ToStatus(const FieldError& error) {
+  return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, error.what());
+}
+
+grpc::Status ValidatePose(const v1::Pose& pose, const std::string& path) { return CheckPose(pose, path); }
 
 grpc::Status ValidateObject(const v1::GraspObject& object, const std::string& path) {
   if (object.shapes_size() > kMaxObjectShapes)
@@ -246,6 +255,70 @@ grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits&
   return grpc::Status::OK;
 }
 
+namespace {
+
+// A PlanGraspRequest's options: what only the proto has (set or unset, enum values, a Duration,
+// graspd's limits); `landmarks` tells whether the human hand's lengths may be left to them.
+grpc::Status CheckPlanOptions(const v1::PlanGraspRequest& request, const RequestLimits& limits, bool landmarks) {
+  const v1::HumanHand& human = request.human();
+  const v1::PlanOptions& o = request.options();
+  if (o.has_scale())
+    GRASP_RETURN_IF_ERROR(CheckPositive(o.scale(), "options.scale", "unset: derived from the human hand"));
+  if (o.has_max_joint_step()) {
+    GRASP_RETURN_IF_ERROR(CheckFinite(o.max_joint_step(), "options.max_joint_step"));
+    if (!(o.max_joint_step() >= kMinJointStep)) {
+      std::ostringstream s;
+      s << "expected at least " << kMinJointStep << " (unset: no bound), got " << o.max_joint_step();
+      return Invalid("options.max_joint_step", s.str());
+    }
+  }
+  if (!request.has_human()) {
+    // An arm planner's request: no master–slave start, so nothing that belongs to it.
+    const std::string none = ": the request has no human hand (its palm pose is fitted to the contacts and every "
+                             "orientation searched)";
+    // ORIENTATION_MODE_UNSPECIFIED and FREE read the same to the core, which checks the rest.
+    if (o.orientation_mode() == v1::ORIENTATION_MODE_FIXED)
+      return Invalid("options.orientation_mode", "ORIENTATION_MODE_FIXED keeps the human palm's orientation" + none);
+  } else if (!o.has_scale() && !landmarks && !(human.has_finger_length() && human.has_reach()))
+    return Invalid("options.scale",
+                   "unset, so k is derived from the human hand: give human.finger_length and human.reach, or "
+                   "a scale");
+  if (!v1::OrientationMode_IsValid(o.orientation_mode()))
+    return Invalid("options.orientation_mode", "unknown value " + std::to_string(o.orientation_mode()));
+  if (!v1::Solver_IsValid(o.solver()))
+    return Invalid("options.solver", "unknown value " + std::to_string(o.solver()));
+  if (o.has_time_budget()) {
+    const auto& d = o.time_budget();
+    const bool valid = d.seconds() >= 0 && d.nanos() >= 0 && d.nanos() < 1000000000;
+    if (!valid) return Invalid("options.time_budget", "expected a non-negative duration");
+    if (d.seconds() == 0 && d.nanos() == 0)
+      return Invalid("options.time_budget", "zero: leave it unset for no budget");
+    if (static_cast<double>(d.seconds()) + 1e-9 * d.nanos() > limits.max_time_budget_s)
+      return Invalid("options.time_budget", "over the limit of " + std::to_string(limits.max_time_budget_s) +
+                                                " s (graspd --max-time-budget)");
+  }
+  if (o.has_warm_start()) {
+    if (!o.warm_start().has_palm_pose()) return Invalid("options.warm_start.palm_pose", "missing");
+    GRASP_RETURN_IF_ERROR(CheckOrientation(o.warm_start().palm_pose(), "options.warm_start.palm_pose"));
+    if (o.warm_start().joints_size() > limits.max_joints)
+      return Invalid("options.warm_start.joints", "at most " + std::to_string(limits.max_joints) +
+                                                      " joints, got " + std::to_string(o.warm_start().joints_size()) +
+                                                      " (graspd --max-joints)");
+  }
+  if (o.has_num_starts() && (o.num_starts() < 1 || o.num_starts() > limits.max_starts))
+    return Invalid("options.num_starts", "expected 1 to " + std::to_string(limits.max_starts) +
+                                             " (unset: the solver's default), got " + std::to_string(o.num_starts()) +
+                                             " (graspd --max-starts)");
+  GRASP_RETURN_IF_ERROR(CheckQualityOptions(o.quality(), request.contacts_size(), "options.quality"));
+  if (o.has_palm_region()) {
+    if (!o.palm_region().has_lower()) return Invalid("options.palm_region.lower", "missing");
+    if (!o.palm_region().has_upper()) return Invalid("options.palm_region.upper", "missing");
+  }
+  return grpc::Status::OK;
+}
+
+}  // namespace
+
 grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const RequestLimits& limits) {
   GRASP_RETURN_IF_ERROR(ValidateHandSource(request.hand(), limits));
   const v1::HumanHand& human = request.human();
@@ -279,146 +352,12 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
   }
   if (request.has_human() && (!landmarks || human.has_palm_pose())) {
     if (!human.has_palm_pose()) return Invalid("human.palm_pose", "missing");
-    GRASP_RETURN_IF_ERROR(CheckPose(human.palm_pose(), "human.palm_pose"));
+    GRASP_RETURN_IF_ERROR(CheckOrientation(human.palm_pose(), "human.palm_pose"));
   }
   if (human.has_finger_length())
     GRASP_RETURN_IF_ERROR(CheckPositive(human.finger_length(), "human.finger_length", "unset: from the landmarks"));
   if (human.has_reach()) GRASP_RETURN_IF_ERROR(CheckPositive(human.reach(), "human.reach", "unset: from the landmarks"));
-  const v1::PlanOptions& o = request.options();
-  if (o.has_scale())
-    GRASP_RETURN_IF_ERROR(CheckPositive(o.scale(), "options.scale", "unset: derived from the human hand"));
-  if (o.has_max_joint_step()) {
-    GRASP_RETURN_IF_ERROR(CheckFinite(o.max_joint_step(), "options.max_joint_step"));
-    if (!(o.max_joint_step() >= kMinJointStep)) {
-      std::ostringstream s;
-      s << "expected at least " << kMinJointStep << " (unset: no bound), got " << o.max_joint_step();
-      return Invalid("options.max_joint_step", s.str());
-    }
-  }
-  if (!request.has_human()) {
-    // An arm planner's request: no master–slave start, so nothing that belongs to it.
-    const std::string none = ": the request has no human hand (its palm pose is fitted to the contacts and every "
-                             "orientation searched)";
-    if (o.has_scale()) return Invalid("options.scale", "the human-to-robot scale of eq. (4)" + none);
-    if (o.orientation_mode() == v1::ORIENTATION_MODE_FIXED)
-      return Invalid("options.orientation_mode", "ORIENTATION_MODE_FIXED keeps the human palm's orientation" + none);
-    if (o.max_orientation_change() != 0.0)
-      return Invalid("options.max_orientation_change", "bounds the turn from the human palm's orientation" + none);
-    if (o.solver() == v1::SOLVER_PENALTY)
-      return Invalid("options.solver", "SOLVER_PENALTY (the paper's baseline) keeps the human palm's orientation" + none);
-  } else if (!o.has_scale() && !landmarks && !(human.has_finger_length() && human.has_reach()))
-    return Invalid("options.scale",
-                   "unset, so k is derived from the human hand: give human.finger_length and human.reach, or "
-                   "a scale");
-  if (!v1::OrientationMode_IsValid(o.orientation_mode()))
-    return Invalid("options.orientation_mode", "unknown value " + std::to_string(o.orientation_mode()));
-  GRASP_RETURN_IF_ERROR(CheckNonNegative(o.max_orientation_change(), "options.max_orientation_change"));
-  if (o.max_orientation_change() > kMaxOrientationChange) {
-    std::ostringstream s;
-    s << "expected 0 to " << kMaxOrientationChange << " rad (the bound's parametrisation is singular at pi), got "
-      << o.max_orientation_change();
-    return Invalid("options.max_orientation_change", s.str());
-  }
-  if (!v1::Solver_IsValid(o.solver()))
-    return Invalid("options.solver", "unknown value " + std::to_string(o.solver()));
-  if (o.orientation_mode() == v1::ORIENTATION_MODE_FREE && o.solver() == v1::SOLVER_PENALTY)
-    return Invalid("options.orientation_mode",
-                   "ORIENTATION_MODE_FREE needs an NLP solver: SOLVER_PENALTY (the paper's baseline) optimises "
-                   "the palm position only");
-  if (o.has_time_budget()) {
-    const auto& d = o.time_budget();
-    const bool valid = d.seconds() >= 0 && d.nanos() >= 0 && d.nanos() < 1000000000;
-    if (!valid) return Invalid("options.time_budget", "expected a non-negative duration");
-    if (d.seconds() == 0 && d.nanos() == 0)
-      return Invalid("options.time_budget", "zero: leave it unset for no budget");
-    if (static_cast<double>(d.seconds()) + 1e-9 * d.nanos() > limits.max_time_budget_s)
-      return Invalid("options.time_budget", "over the limit of " + std::to_string(limits.max_time_budget_s) +
-                                                " s (graspd --max-time-budget)");
-  }
-  if (o.has_warm_start()) {
-    if (!o.warm_start().has_palm_pose()) return Invalid("options.warm_start.palm_pose", "missing");
-    GRASP_RETURN_IF_ERROR(CheckPose(o.warm_start().palm_pose(), "options.warm_start.palm_pose"));
-    if (o.warm_start().joints_size() > limits.max_joints)
-      return Invalid("options.warm_start.joints", "at most " + std::to_string(limits.max_joints) +
-                                                      " joints, got " + std::to_string(o.warm_start().joints_size()) +
-                                                      " (graspd --max-joints)");
-  }
-  if (o.has_num_starts() && (o.num_starts() < 1 || o.num_starts() > limits.max_starts))
-    return Invalid("options.num_starts", "expected 1 to " + std::to_string(limits.max_starts) +
-                                             " (unset: the solver's default), got " + std::to_string(o.num_starts()) +
-                                             " (graspd --max-starts)");
-  if (o.has_pre_grasp_distance()) {
-    GRASP_RETURN_IF_ERROR(CheckFinite(o.pre_grasp_distance(), "options.pre_grasp_distance"));
-    if (o.pre_grasp_distance() < 0.0 || o.pre_grasp_distance() > PlanOptions::kMaxPreGraspDistance)
-      return Invalid("options.pre_grasp_distance", "expected 0 (none) to " +
-                                                       std::to_string(PlanOptions::kMaxPreGraspDistance) +
-                                                       " m, got " + std::to_string(o.pre_grasp_distance()));
-  }
-  if (o.has_optimality_tolerance()) {
-    GRASP_RETURN_IF_ERROR(CheckFinite(o.optimality_tolerance(), "options.optimality_tolerance"));
-    if (o.optimality_tolerance() < PlanOptions::kMinOptimalityTolerance || o.optimality_tolerance() > 1.0)
-      return Invalid("options.optimality_tolerance",
-                     "expected 1e-06 to 1 (unset: 0.001), got " + std::to_string(o.optimality_tolerance()));
-  }
-  if (o.has_max_bound_boxes() && (o.max_bound_boxes() < 1 || o.max_bound_boxes() > PlanOptions::kMaxBoundBoxes))
-    return Invalid("options.max_bound_boxes", "expected 1 to " + std::to_string(PlanOptions::kMaxBoundBoxes) +
-                                                  " (unset: " + std::to_string(PlanOptions::kDefaultBoundBoxes) +
-                                                  "), got " + std::to_string(o.max_bound_boxes()));
-  if (o.has_max_grasps() && (o.max_grasps() < 1 || o.max_grasps() > PlanOptions::kMaxGrasps))
-    return Invalid("options.max_grasps", "expected 1 to " + std::to_string(PlanOptions::kMaxGrasps) +
-                                             " (unset: 1), got " + std::to_string(o.max_grasps()));
-  if (o.min_grasp_separation().has_position()) {
-    const double v = o.min_grasp_separation().position();
-    GRASP_RETURN_IF_ERROR(CheckFinite(v, "options.min_grasp_separation.position"));
-    if (v < 0.0 || v > 1.0)
-      return Invalid("options.min_grasp_separation.position", "expected 0 to 1 m, got " + std::to_string(v));
-  }
-  if (o.min_grasp_separation().has_orientation()) {
-    const double v = o.min_grasp_separation().orientation();
-    GRASP_RETURN_IF_ERROR(CheckFinite(v, "options.min_grasp_separation.orientation"));
-    if (v < 0.0 || v > M_PI)
-      return Invalid("options.min_grasp_separation.orientation", "expected 0 to pi rad, got " + std::to_string(v));
-  }
-  GRASP_RETURN_IF_ERROR(CheckQualityOptions(o.quality(), request.contacts_size(), "options.quality"));
-  GRASP_RETURN_IF_ERROR(CheckFinite(o.object_clearance(), "options.object_clearance"));
-  if (o.object_clearance() < 0.0 || o.object_clearance() > kMaxObjectClearance)
-    return Invalid("options.object_clearance", "expected 0 to " + std::to_string(kMaxObjectClearance) +
-                                                   " m, got " + std::to_string(o.object_clearance()));
-  if (o.has_palm_region()) {
-    const v1::PalmRegion& r = o.palm_region();
-    if (o.solver() == v1::SOLVER_PENALTY)
-      return Invalid("options.palm_region", "needs an NLP solver: SOLVER_PENALTY (the paper's baseline) has no rows for it");
-    if (!r.has_lower()) return Invalid("options.palm_region.lower", "missing");
-    if (!r.has_upper()) return Invalid("options.palm_region.upper", "missing");
-    GRASP_RETURN_IF_ERROR(CheckVector(r.lower(), "options.palm_region.lower"));
-    GRASP_RETURN_IF_ERROR(CheckVector(r.upper(), "options.palm_region.upper"));
-    const double lower[3] = {r.lower().x(), r.lower().y(), r.lower().z()};
-    const double upper[3] = {r.upper().x(), r.upper().y(), r.upper().z()};
-    for (int a = 0; a < 3; ++a) {
-      if (!(upper[a] - lower[a] >= kMinRegionSize))
-        return Invalid(std::string("options.palm_region.upper.") + "xyz"[a],
-                       "must exceed lower." + std::string(1, "xyz"[a]) + " by at least " +
-                           std::to_string(kMinRegionSize) + " m, got " + std::to_string(lower[a]) + " to " +
-                           std::to_string(upper[a]));
-    }
-  }
-  if (o.has_approach()) {
-    const v1::ApproachCone& a = o.approach();
-    if (o.solver() == v1::SOLVER_PENALTY)
-      return Invalid("options.approach", "needs an NLP solver: SOLVER_PENALTY (the paper's baseline) keeps the "
-                                         "orientation fixed and has no rows for it");
-    GRASP_RETURN_IF_ERROR(CheckVector(a.direction(), "options.approach.direction"));
-    const auto zero = [](const v1::Vector3& v) { return std::hypot(v.x(), v.y(), v.z()) <= 1e-9; };
-    if (zero(a.direction())) return Invalid("options.approach.direction", "expected a non-zero vector");
-    GRASP_RETURN_IF_ERROR(CheckFinite(a.max_angle(), "options.approach.max_angle"));
-    if (!(a.max_angle() > 0.0 && a.max_angle() <= M_PI))
-      return Invalid("options.approach.max_angle",
-                     "expected more than 0 and at most pi rad, got " + std::to_string(a.max_angle()));
-    if (a.has_palm_axis()) {
-      GRASP_RETURN_IF_ERROR(CheckVector(a.palm_axis(), "options.approach.palm_axis"));
-      if (zero(a.palm_axis())) return Invalid("options.approach.palm_axis", "expected a non-zero vector");
-    }
-  }
+  GRASP_RETURN_IF_ERROR(CheckPlanOptions(request, limits, landmarks));
   GRASP_RETURN_IF_ERROR(ValidateObject(request.object(), "object"));
   return grpc::Status::OK;
 }

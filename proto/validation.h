@@ -1,8 +1,11 @@
 #pragma once
 
 // Request validation: every malformed request is answered INVALID_ARGUMENT with a message that
-// starts with the field path, e.g. "contacts[2].position.x: not finite". Checks run before any
-// conversion or solve; a request that passes cannot make the core throw for its shape.
+// starts with the field path, e.g. "contacts[2].position.x: not finite". The checks here are those
+// of what exists only in the proto (presence, enum values, repeated-field sizes, quaternions, the
+// hand source, graspd's RequestLimits) and run before any conversion; the rules of a plan are the
+// core's (grasp/validate.h), checked by PlanGrasp on the converted request, whose FieldError
+// ToStatus turns into the same INVALID_ARGUMENT.
 
 #include <grpcpp/support/status.h>
 
@@ -11,15 +14,12 @@
 
 #include "grasp/hand_model.h"
 #include "grasp/planner.h"
+#include "grasp/validate.h"
 #include "graspplan/v1/grasp_planner.pb.h"
 
 namespace grasp::wire {
 
 namespace v1 = ::graspplan::v1;
-
-/// The largest magnitude of any coordinate a request carries (positions in metres, directions):
-/// larger ones are INVALID_ARGUMENT naming the field.
-inline constexpr double kMaxCoordinate = 1e6;
 
 /// What one request may carry: graspd's limit flags (named in every message that applies one).
 struct RequestLimits {
@@ -32,9 +32,14 @@ struct RequestLimits {
   double max_time_budget_s = 60.0;       ///< --max-time-budget: options.time_budget
 };
 
+/// A FieldError of the core as the client sees it: INVALID_ARGUMENT "<field>: <message>".
+[[nodiscard]] grpc::Status ToStatus(const FieldError& error);
+
+/// A pose at `path`: its position's coordinates (CheckCoordinates) and, if set, a unit quaternion.
+[[nodiscard]] grpc::Status ValidatePose(const v1::Pose& pose, const std::string& path);
 /// The hand source alone (hand_id or an inline description; never urdf_file over the wire).
 [[nodiscard]] grpc::Status ValidateHandSource(const v1::HandSource& hand, const RequestLimits& limits);
-/// Everything in a PlanGraspRequest that does not need the hand model.
+/// What a PlanGraspRequest carries that only the proto has (the rest is PlanGrasp's ValidateRequest).
 [[nodiscard]] grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request,
                                                const RequestLimits& limits);
 /// A GraspObject (PlanGraspRequest.object, EvaluateDexterityRequest.object) at `path`.

@@ -124,8 +124,24 @@ class CountedSlot {
   bool acquired_ = false;
 };
 
-// Runs a handler body with the shared wrapper: request id, draining check, exceptions → status,
-// one log line.
+// Runs `body`, turning what it throws into its status: a malformed request (the core's FieldError,
+// or any std::invalid_argument) is INVALID_ARGUMENT with its message; anything else is a bug,
+// whose status `internal(e)` makes (and logs). The one place exceptions become statuses.
+template <typename Body, typename Internal>
+grpc::Status Guarded(Body&& body, Internal&& internal) {
+  try {
+    return body();
+  } catch (const FieldError& e) {
+    return ToStatus(e);
+  } catch (const std::invalid_argument& e) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, e.what());
+  } catch (const std::exception& e) {
+    return internal(e);
+  }
+}
+
+// Runs a handler body with the shared wrapper: request id, draining check, exceptions → status
+// (Guarded), one log line.
 template <typename Body>
 grpc::Status Handle(const char* method, grpc::ServerContext* context, const std::atomic<bool>& draining,
                     CallActivity& activity, const std::vector<std::string>& tokens, Metrics& metrics, Body&& body) {
@@ -154,14 +170,11 @@ grpc::Status Handle(const char* method, grpc::ServerContext* context, const std:
     activity.HoldRefusal(*context);
     status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server draining");
   } else {
-    try {
-      status = body(line);
-    } catch (const std::invalid_argument& e) {
-      status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, e.what());
-    } catch (const std::exception& e) {
-      line.Add("internal_error", e.what());
-      status = grpc::Status(grpc::StatusCode::INTERNAL, "internal error (request id " + request_id + ")");
-    }
+    status = Guarded([&] { return body(line); },
+                     [&](const std::exception& e) {
+                       line.Add("internal_error", e.what());
+                       return grpc::Status(grpc::StatusCode::INTERNAL, "internal error (request id " + request_id + ")");
+                     });
   }
   // A message quotes client text (names, URDF errors): cut and escaped before it is sent or logged.
   if (!status.ok()) status = grpc::Status(status.error_code(), SafeText(status.error_message(), kMaxMessageBytes));
@@ -367,8 +380,8 @@ grpc::Status GraspPlannerService::Plan(const v1::PlanGraspRequest& request, v1::
   if (!status.ok()) return status;
   if (!request.human().landmarks().empty()) {  // derive what the request leaves to the landmarks
     v1::PlanGraspRequest derived = request;
-    status = ApplyLandmarks(*model, derived);
-    if (status.ok()) status = Solve(derived, *model, response, call);
+    ApplyLandmarks(*model, derived);
+    status = Solve(derived, *model, response, call);
   } else {
     status = Solve(request, *model, response, call);
   }
@@ -379,6 +392,9 @@ grpc::Status GraspPlannerService::Plan(const v1::PlanGraspRequest& request, v1::
 
 grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, const HandModel& hand,
                                         v1::PlanGraspResponse* response, const CallControl& call) {
+  // The contacts' fingers checked here too, not only by PlanGrasp: the wire quotes a client's
+  // finger name cut to 64 bytes (a 3 MiB name stays out of the message); the rest of the plan's
+  // rules are PlanGrasp's (grasp/validate.h).
   grpc::Status status = ValidateContactFingers(request.contacts(), hand);
   if (!status.ok()) return status;
   if (request.options().has_warm_start()) {
@@ -610,17 +626,12 @@ v1::PlanGraspResponse GraspPlannerService::AnswerFrame(FrameMailbox::Taken& next
     *warm->mutable_joints() = stream->previous->joints();
   }
   v1::PlanGraspResponse answer;
-  grpc::Status frame_status;
-  try {
-    frame_status = Plan(frame, &answer, call);
-  } catch (const std::invalid_argument& e) {
-    frame_status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, e.what());
-  } catch (const std::exception& e) {  // a bug: this frame's, not the stream's (nor the reader's)
+  // A bug is this frame's, not the stream's (nor the reader's).
+  const grpc::Status frame_status = Guarded([&] { return Plan(frame, &answer, call); }, [&](const std::exception& e) {
     LogLine bug("stream_frame");
     bug.Add("frame", static_cast<long long>(index)).Add("internal_error", e.what()).Error();
-    frame_status =
-        grpc::Status(grpc::StatusCode::INTERNAL, "internal error (frame " + std::to_string(index) + ")");
-  }
+    return grpc::Status(grpc::StatusCode::INTERNAL, "internal error (frame " + std::to_string(index) + ")");
+  });
   if (mailbox.Finished() && frame_status.ok() && answer.stats().termination() == v1::TERMINATION_CANCELLED)
     answer.set_message(answer.message() + " (stopped for the newer frames: graspd's frame budget)");
   if (frame_status.ok()) {

@@ -93,7 +93,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   gtest_discover_tests(server_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE)
 
   # grasp::wire in process: what the landmarks and the finger map fill into a request.
-  add_executable(wire_tests wire/landmark_inputs_test.cc)
+  add_executable(wire_tests wire/landmark_inputs_test.cc wire/validation_test.cc)
   target_link_libraries(wire_tests PRIVATE grasp::wire grasp_test_support GTest::gtest_main)
   grasp_target_warnings(wire_tests)
   gtest_discover_tests(wire_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

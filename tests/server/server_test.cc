@@ -467,7 +467,7 @@ TEST_F(Service, EveryValidationRule) {
       {"infinite normal", [](auto& r) { r.mutable_contacts(0)->mutable_normal()->set_z(INFINITY); },
        StatusCode::INVALID_ARGUMENT, "contacts[0].normal.z: not finite"},
       {"zero normal", [](auto& r) { r.mutable_contacts(1)->mutable_normal(); }, StatusCode::INVALID_ARGUMENT,
-       "contacts[1].normal: zero length"},
+       "contacts[1].normal: expected a non-zero vector"},
       {"negative friction", [](auto& r) { r.mutable_options()->mutable_quality()->set_friction_coefficient(-0.1); },
        StatusCode::INVALID_ARGUMENT, "options.quality.friction_coefficient: expected >= 0"},
       {"two cone edges", [](auto& r) { r.mutable_options()->mutable_quality()->set_friction_cone_edges(2); },
@@ -621,7 +621,7 @@ TEST_F(Service, EveryValidationRule) {
          r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE);
          r.mutable_options()->set_max_orientation_change(-0.1);
        },
-       StatusCode::INVALID_ARGUMENT, "options.max_orientation_change: expected >= 0"},
+       StatusCode::INVALID_ARGUMENT, "options.max_orientation_change: expected 0 to 3 rad"},
       {"free orientation bound beyond 3 rad",
        [](auto& r) {
          r.mutable_options()->set_orientation_mode(v1::ORIENTATION_MODE_FREE);
@@ -637,7 +637,7 @@ TEST_F(Service, EveryValidationRule) {
          r.mutable_options()->set_max_orientation_change(0.2);
          r.mutable_options()->set_solver(v1::SOLVER_PENALTY);
        },
-       StatusCode::INVALID_ARGUMENT, "options.orientation_mode: ORIENTATION_MODE_FREE needs an NLP solver"},
+       StatusCode::INVALID_ARGUMENT, "options.orientation_mode: a free orientation needs an NLP solver"},
       {"object sphere: zero radius",
        [](auto& r) { r.mutable_object()->add_shapes()->mutable_sphere()->set_radius(0.0); },
        StatusCode::INVALID_ARGUMENT, "object.shapes[0].sphere.radius: expected > 0 m"},
@@ -737,7 +737,7 @@ TEST_F(Service, EveryValidationRule) {
          r.mutable_options()->clear_scale();
          r.mutable_options()->set_solver(v1::SOLVER_PENALTY);
        },
-       StatusCode::INVALID_ARGUMENT, "options.solver: SOLVER_PENALTY (the paper's baseline) keeps the human palm's"},
+       StatusCode::INVALID_ARGUMENT, "options.solver: the penalty baseline needs the human hand"},
       {"bound boxes: 0", [](auto& r) { r.mutable_options()->set_max_bound_boxes(0); },
        StatusCode::INVALID_ARGUMENT, "options.max_bound_boxes: expected 1 to 20000 (unset: 4000), got 0"},
       {"bound boxes: too many", [](auto& r) { r.mutable_options()->set_max_bound_boxes(20001); },

@@ -46,8 +46,7 @@ TEST(FingerMap, EachRobotFingerTakesTheMappedHumanFingertip) {
     for (const bool use_map : {false, true}) {
       v1::PlanGraspRequest r = FrameRequest(frames[i], use_map ? swapped : std::map<std::string, v1::HumanFinger>{});
       ASSERT_TRUE(ValidatePlanRequest(r, RequestLimits{}).ok()) << "frame " << i;
-      const grpc::Status s = ApplyLandmarks(*bh3, r);
-      ASSERT_TRUE(s.ok()) << "frame " << i << ": " << s.error_message();
+      ASSERT_NO_THROW(ApplyLandmarks(*bh3, r)) << "frame " << i;
       ASSERT_EQ(r.contacts_size(), 3) << "frame " << i;
       const auto& expected = use_map ? by_map : by_name;
       double straight = 0.0, reach = 0.0;
@@ -70,9 +69,15 @@ TEST(FingerMap, AnEntryNamingAFingerTheHandLacksIsRefused) {
   v1::PlanGraspRequest r =
       FrameRequest(testing::MediaPipeFrames().front(), {{"thumb", v1::HUMAN_FINGER_THUMB}, {"pinky", v1::HUMAN_FINGER_PINKY}});
   ASSERT_TRUE(ValidatePlanRequest(r, RequestLimits{}).ok());
-  const grpc::Status s = ApplyLandmarks(*bh3, r);
-  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(s.error_message(), "human.finger_map: hand 'bh3' has no finger 'pinky'");
+  try {
+    ApplyLandmarks(*bh3, r);
+    FAIL() << "accepted";
+  } catch (const FieldError& e) {
+    EXPECT_EQ(e.field(), "human.finger_map");
+    const grpc::Status s = ToStatus(e);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_EQ(s.error_message(), "human.finger_map: hand 'bh3' has no finger 'pinky'");
+  }
   EXPECT_EQ(r.contacts_size(), 0);
 }
 
