@@ -36,23 +36,6 @@ using Eigen::Vector3d;
 
 // ---- Scene ----
 
-bool CheckPose(const v1::Pose& pose, const std::string& path, std::string* error) {
-  const v1::Vector3& p = pose.position();
-  const v1::Quaternion& q = pose.orientation();
-  for (double v : {p.x(), p.y(), p.z(), q.x(), q.y(), q.z(), q.w()}) {
-    if (!std::isfinite(v)) {
-      *error = path + ": not finite";
-      return false;
-    }
-  }
-  if (pose.has_orientation() &&
-      std::abs(std::sqrt(q.x() * q.x() + q.y() * q.y() + q.z() * q.z() + q.w() * q.w()) - 1.0) > 1e-3) {
-    *error = path + ".orientation: not a unit quaternion";
-    return false;
-  }
-  return true;
-}
-
 HandPosture Posture(const HandModel& model, const Eigen::Isometry3d& X_WL,
                     const google::protobuf::RepeatedPtrField<v1::JointState>& joints) {
   Eigen::VectorXd theta = Eigen::VectorXd::Zero(model.num_joints());
@@ -535,23 +518,26 @@ bool ResolveHand(const v1::PlanGraspRequest& request, const std::string& hands_d
   return true;
 }
 
-bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse& response,
-                const HandModel& model, RenderScene* scene, std::string* error) {
+// The answer's poses and joint lists, checked as graspd checks a request's (proto/validation.h).
+bool ValidAnswer(const v1::PlanGraspResponse& response, const HandModel& model, std::string* error) {
   if (!response.has_palm_pose()) {
     *error = "palm_pose: missing";
     return false;
   }
-  if (!CheckPose(response.palm_pose(), "palm_pose", error) ||
-      !CheckPose(response.initial_palm_pose(), "initial_palm_pose", error))
-    return false;
+  grpc::Status s;
+  for (const auto& [pose, path] :
+       {std::pair{&response.palm_pose(), "palm_pose"}, std::pair{&response.initial_palm_pose(), "initial_palm_pose"}})
+    if (s.ok()) s = wire::ValidatePose(*pose, path);
   for (const auto& [joints, path] :
-       {std::pair{&response.joints(), "joints"}, std::pair{&response.initial_joints(), "initial_joints"}}) {
-    const grpc::Status s = wire::ValidateJointStates(*joints, model, path);
-    if (!s.ok()) {
-      *error = s.error_message();
-      return false;
-    }
-  }
+       {std::pair{&response.joints(), "joints"}, std::pair{&response.initial_joints(), "initial_joints"}})
+    if (s.ok()) s = wire::ValidateJointStates(*joints, model, path);
+  if (!s.ok()) *error = s.error_message();
+  return s.ok();
+}
+
+bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse& response,
+                const HandModel& model, RenderScene* scene, std::string* error) {
+  if (!ValidAnswer(response, model, error)) return false;
   RenderScene& s = *scene;
   s.hand_id = model.id();
   s.status = v1::PlanStatus_Name(response.status());
