@@ -30,15 +30,14 @@ TEST(ToStatus, CarriesTheCoreRefusalOfAConvertedRequest) {
   }
   r.mutable_options()->set_max_grasps(33);  // the core's rule: the wire lets it through
   ASSERT_TRUE(ValidatePlanRequest(r, RequestLimits{}).ok());
+  grpc::Status s;  // OK if the core accepts it
   try {
     ValidateRequest(*bh3, FromProto(r, *bh3));
-    FAIL() << "accepted";
   } catch (const FieldError& e) {
-    EXPECT_EQ(e.field(), "options.max_grasps");
-    const grpc::Status s = ToStatus(e);
-    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-    EXPECT_EQ(s.error_message(), "options.max_grasps: expected 1 to 32 (unset: 1), got 33");
+    s = ToStatus(e);
   }
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(s.error_message(), "options.max_grasps: expected 1 to 32 (unset: 1), got 33");
 }
 
 }  // namespace
