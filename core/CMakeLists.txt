@@ -13,6 +13,7 @@ add_library(grasp_core
   src/ipopt_solver.cc
   src/kinematics.cc
   src/penalty_solver.cc
+  src/plan_types.cc
   src/planner.cc
   src/search/certified_search.cc
   src/search/finger_cells.cc

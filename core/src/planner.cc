@@ -63,19 +63,20 @@ class Random {
   std::uint64_t state_;
 };
 
-// The back end that found an answer (stats.solver): the one name table of the planner.
+// The back end that found an answer (stats.solver): a Solver's name (plan_types.h), or the
+// contact fit's, which no option selects.
 enum class Backend { kInteriorPoint, kSlsqp, kIpopt, kPenalty, kContactFit };
 
-const char* BackendName(Backend b) {
+std::string_view BackendName(Backend b) {
   switch (b) {
     case Backend::kInteriorPoint:
-      return "interior-point";
+      return ToString(Solver::kInteriorPoint);
     case Backend::kSlsqp:
-      return "slsqp";
+      return ToString(Solver::kSlsqp);
     case Backend::kIpopt:
-      return "ipopt";
+      return ToString(Solver::kIpopt);
     case Backend::kPenalty:
-      return "penalty";
+      return ToString(Solver::kPenalty);
     case Backend::kContactFit:
       return "contact-fit";
   }
@@ -845,7 +846,7 @@ void AssembleStart(const PlanContext& p, PlanResult& result) {
 // The answer `best`: pose, posture, dexterity, fingers, termination and status.
 void AssembleAnswer(const PlanContext& p, const Candidate& best, Termination stopped, PlanResult& result) {
   const HandModel& model = p.model;
-  result.stats.solver = BackendName(best.backend.value_or(p.primary));
+  result.stats.solver = std::string(BackendName(best.backend.value_or(p.primary)));
   result.X_WL.linear() = best.R_WL;
   result.X_WL.translation() = best.p_WL;
   result.orientation_change =

@@ -7,7 +7,7 @@
 #include "grasp/collision.h"
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
-#include "grasp/planner.h"
+#include "grasp/plan_types.h"
 
 namespace grasp {
 namespace {

@@ -1,7 +1,5 @@
 #include "grasp/status.h"
 
-#include "grasp/planner.h"
-
 namespace grasp {
 
 std::string_view ToString(PlanStatus status) {
@@ -34,22 +32,6 @@ std::string_view ToString(Termination termination) {
       return "cancelled";
     case Termination::kSolverFailure:
       return "solver failure";
-  }
-  return "unknown";
-}
-
-std::string_view ToString(Solver solver) {
-  switch (solver) {
-    case Solver::kAuto:
-      return "auto";
-    case Solver::kIpopt:
-      return "ipopt";
-    case Solver::kPenalty:
-      return "penalty";
-    case Solver::kSlsqp:
-      return "slsqp";
-    case Solver::kInteriorPoint:
-      return "interior-point";
   }
   return "unknown";
 }

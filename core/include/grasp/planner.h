@@ -23,23 +23,12 @@
 #include "grasp/human_mapping.h"
 #include "grasp/object.h"
 #include "grasp/palm_constraints.h"
+#include "grasp/plan_types.h"
 #include "grasp/pre_grasp.h"
 #include "grasp/status.h"
 #include "grasp/stop_token.h"
 
 namespace grasp {
-
-enum class Solver {
-  kAuto,     ///< the default: the interior-point fast path, with Ipopt where it does not end converged,
-             ///< on every contact and within limits
-  kIpopt,    ///< epigraph NLP with exact first and second derivatives, several starts (a least-squares
-             ///< contact fit instead when the contacts leave the hand no freedom)
-  kPenalty,  ///< the paper's baseline: palm position by a penalty method, joints by finger IK
-  kSlsqp,    ///< the same NLP by NLopt's dense SLSQP (no lock: solves run in parallel), several starts
-  kInteriorPoint,  ///< the fast path alone: our dense interior-point method (no lock), no Ipopt fallback
-};
-
-[[nodiscard]] std::string_view ToString(Solver solver);
 
 /// One contact: the finger that must touch it and where, in world.
 struct ContactPoint {
@@ -153,10 +142,6 @@ struct PlanOptions {
 
 /// The largest PlanOptions::object_clearance accepted (m).
 inline constexpr double kMaxObjectClearance = 0.1;
-/// A contact farther than this (m) from the object's surface is named in the answer's message.
-inline constexpr double kSurfaceTolerance = 1e-3;
-/// A clearance this far (m) below the required one still counts as clear (the solvers' tolerance).
-inline constexpr double kClearanceTolerance = 1e-6;
 
 struct PlanRequest {
   std::vector<ContactPoint> contacts;  ///< one per finger in contact, a subset allowed
@@ -255,9 +240,6 @@ struct PlanResult {
   /// best DXT first (each at most the answer's), at most max_grasps − 1.
   std::vector<GraspAlternative> alternatives;
 };
-
-/// A fingertip within this distance (m) of its contact counts as on it.
-inline constexpr double kContactTolerance = 1e-6;
 
 /// Plans a grasp. Fingers without a contact are kept at their most dexterous posture (mid-range)
 /// and still count in DXT. Deterministic: the same model and request give the same answer.
