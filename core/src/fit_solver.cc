@@ -1,5 +1,6 @@
 #include "fit_solver.h"
 
+#include <optional>
 #include <vector>
 
 #include "check.h"
@@ -30,9 +31,9 @@ SolveOutcome SolveByContactFit(GraspProblem& problem, const PalmPoint& start, co
   Eigen::MatrixXd A(n, n);
   Eigen::VectorXd gradient(n);
   SolveOutcome out;
+  std::optional<Termination> stopped;  // the limit that ended the fit early
   for (int it = 0; it < limits.max_iterations && cost > 1e-24; ++it) {
-    out.termination = limits.Check();
-    if (out.termination != Termination::kConverged) break;
+    if ((stopped = limits.Check())) break;
     ++out.iterations;
     problem.JacobianValues(x.data(), values.data());
     J.setZero();
@@ -56,10 +57,11 @@ SolveOutcome SolveByContactFit(GraspProblem& problem, const PalmPoint& start, co
   // The fit has no optimality of its own: it converged when the contacts are met. Otherwise it
   // ran out of iterations, or found no step that lowers the residual (a least-squares minimum off
   // the contacts: the planner then answers UNREACHABLE, the search having run to its end).
-  out.converged = out.termination == Termination::kConverged && std::sqrt(cost) <= 1e-9;
-  if (!out.converged && out.termination == Termination::kConverged)
-    out.termination =
-        out.iterations >= limits.max_iterations ? Termination::kIterationLimit : Termination::kSolverFailure;
+  out.converged = !stopped && std::sqrt(cost) <= 1e-9;
+  out.termination = stopped                                   ? *stopped
+                    : out.converged                           ? Termination::kConverged
+                    : out.iterations >= limits.max_iterations ? Termination::kIterationLimit
+                                                              : Termination::kSolverFailure;
   return out;
 }
 

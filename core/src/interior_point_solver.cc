@@ -179,8 +179,10 @@ class InteriorPointSolve {
       return out;
     }
     for (;;) {
-      out.termination = limits_.Check();
-      if (out.termination != Termination::kConverged) break;
+      if (const std::optional<Termination> stop = limits_.Check()) {
+        out.termination = *stop;
+        break;
+      }
       if (!Factorize()) {
         out.termination = Termination::kSolverFailure;
         break;
@@ -319,6 +321,7 @@ class InteriorPointSolve {
       mu_ = std::max(options_.tolerance / 10.0, std::min(kMuDecrease * mu_, std::pow(mu_, kMuSuperlinear)));
     }
     if (mu_ > options_.stop_mu) return false;
+    out.paused = true;
     if (state != nullptr) {
       state->z = z_;
       state->lambda = lambda_;
@@ -465,10 +468,7 @@ SolveOutcome SolveWithInteriorPoint(GraspProblem& problem, const PalmPoint& star
                                     const InteriorPointOptions& options, const InteriorPointState* resume,
                                     InteriorPointState* state) {
   if (state != nullptr) state->valid = false;
-  SolveOutcome out;
-  out.x = start;
-  out.termination = limits.Check();
-  if (out.termination != Termination::kConverged) return out;
+  if (std::optional<SolveOutcome> stopped = StoppedBeforeStart(start, limits)) return *stopped;
   return InteriorPointSolve(problem, limits, options).Run(start, resume, state);
 }
 

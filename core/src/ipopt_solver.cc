@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <mutex>
+#include <optional>
 #include <sstream>
 #include <thread>
 
@@ -96,7 +97,7 @@ class GraspTnlp final : public Ipopt::TNLP {
                              Ipopt::IpoptCalculatedQuantities*) override {
     outcome_.iterations = iter;
     stopped_by_ = limits_.Check();
-    return stopped_by_ == Termination::kConverged;
+    return !stopped_by_;
   }
 
   void finalize_solution(Ipopt::SolverReturn status, Ipopt::Index, const Ipopt::Number* x,
@@ -107,7 +108,7 @@ class GraspTnlp final : public Ipopt::TNLP {
     outcome_.converged = status == Ipopt::SUCCESS || status == Ipopt::STOP_AT_ACCEPTABLE_POINT;
     switch (status) {
       case Ipopt::USER_REQUESTED_STOP:
-        outcome_.termination = stopped_by_;
+        outcome_.termination = stopped_by_.value_or(Termination::kSolverFailure);
         break;
       case Ipopt::CPUTIME_EXCEEDED:
         outcome_.termination = Termination::kTimeBudget;
@@ -134,7 +135,7 @@ class GraspTnlp final : public Ipopt::TNLP {
   const PalmPoint& start_;
   const SolveLimits& limits_;
   SolveOutcome outcome_;
-  Termination stopped_by_ = Termination::kConverged;
+  std::optional<Termination> stopped_by_;  // the limit that stopped the solve from the callback
   bool finalized_ = false;
 };
 
@@ -167,10 +168,7 @@ Ipopt::SmartPtr<Ipopt::IpoptApplication>& Application() {
 }  // namespace
 
 SolveOutcome SolveWithIpopt(GraspProblem& problem, const PalmPoint& start, const SolveLimits& limits) {
-  SolveOutcome none;
-  none.x = start;
-  none.termination = limits.Check();
-  if (none.termination != Termination::kConverged) return none;
+  if (std::optional<SolveOutcome> stopped = StoppedBeforeStart(start, limits)) return *stopped;
 
   // Ipopt's reference counts are not atomic, and the application keeps a reference to the last
   // problem until the next solve releases it (in another thread, under the lock): every reference
@@ -193,6 +191,8 @@ SolveOutcome SolveWithIpopt(GraspProblem& problem, const PalmPoint& start, const
     if (finalized) outcome = tnlp->outcome();
   }
   if (!finalized) {  // Ipopt gave up before it had a point (e.g. evaluation error)
+    SolveOutcome none;
+    none.x = start;
     none.termination = Termination::kSolverFailure;
     return none;
   }

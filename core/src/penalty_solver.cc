@@ -1,11 +1,11 @@
 #include "penalty_solver.h"
 
 #include <algorithm>
-#include <exception>
 
 #include <nlopt.hpp>
 
 #include "grasp/dexterity.h"
+#include "nlopt_driver.h"
 
 namespace grasp {
 namespace {
@@ -64,19 +64,17 @@ SolveOutcome SolveWithPenalty(const HandModel& model, const Eigen::Matrix3d& R_W
   // far; the objective polls the stop token and the deadline.
   struct Stage {
     PenaltyObjective* F;
-    const SolveLimits* limits;
-    nlopt::opt* opt;
+    NloptStop* stop;
     double mu;
-    Termination stopped_by = Termination::kConverged;
   };
   for (double mu : {10.0, 100.0, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8}) {
     nlopt::opt opt(nlopt::LN_NELDERMEAD, 3);
-    Stage stage{&F, &limits, &opt, mu};
+    NloptStop stop(opt, limits);
+    Stage stage{&F, &stop, mu};
     opt.set_min_objective(
         [](unsigned, const double* x, double*, void* data) {
           auto* st = static_cast<Stage*>(data);
-          st->stopped_by = st->limits->Check();
-          if (st->stopped_by != Termination::kConverged) st->opt->force_stop();
+          st->stop->Poll();
           return (*st->F)(Eigen::Vector3d(x[0], x[1], x[2]), st->mu);
         },
         &stage);
@@ -88,25 +86,14 @@ SolveOutcome SolveWithPenalty(const HandModel& model, const Eigen::Matrix3d& R_W
     // with 10 per allowed iteration the baseline ends on the benchmark's random cases as before.
     opt.set_maxeval(10 * limits.max_iterations);
     std::vector<double> x = best;
-    double f = 0.0;
-    nlopt::result result = nlopt::FAILURE;
-    try {
-      result = opt.optimize(x, f);
-    } catch (const nlopt::forced_stop&) {
-      result = nlopt::FORCED_STOP;
-    } catch (const std::exception&) {  // nlopt's failure, roundoff_limited or invalid arguments
-      result = nlopt::FAILURE;
-    }
+    const NloptRun run = RunNlopt(opt, x, stop);
     out.iterations += opt.get_numevals();
     // NLopt hands back the best point it evaluated, also when stopped early.
     best = x;
     F(Eigen::Vector3d(best[0], best[1], best[2]), mu);
     F.Accept();
-    converged = result == nlopt::XTOL_REACHED || result == nlopt::FTOL_REACHED || result == nlopt::SUCCESS;
-    out.termination = result == nlopt::FORCED_STOP       ? stage.stopped_by
-                      : result == nlopt::MAXEVAL_REACHED ? Termination::kIterationLimit
-                      : converged                        ? Termination::kConverged
-                                                         : Termination::kSolverFailure;
+    converged = run.converged;
+    out.termination = run.termination;
     if (out.termination != Termination::kConverged) break;
   }
   out.x.p_WL = Eigen::Vector3d(best[0], best[1], best[2]);

@@ -265,7 +265,7 @@ bool FixesPosture(const HandModel& model, const std::vector<FingerTarget>& targe
 // why the search stopped; adds its iterations and starts to `stats`.
 struct SearchOutcome {
   Candidate best;
-  Termination stopped = Termination::kConverged;
+  std::optional<Termination> stopped;  // the limit that cut the search short; none: it ran to its end
   std::vector<Candidate> good;  // with PlanOptions::max_grasps > 1: every Good answer found
   bool warm = false;  // the answer is the warm start's own solve
 };
@@ -461,8 +461,7 @@ class MultiStartSearch {
   void SolveEachStart() {
     for (int s = 0; s < max_starts_; ++s) {
       if (s >= spec_.num_starts && !WantMore()) break;
-      out_.stopped = spec_.limits.Check();
-      if (out_.stopped != Termination::kConverged) break;
+      if ((out_.stopped = spec_.limits.Check())) break;
       const PalmPoint start = MakeStart(s);
       ++stats_.starts;
       switch (backend_) {
@@ -491,7 +490,7 @@ class MultiStartSearch {
     o.initial_slack = 1e-2;
     ++stats_.starts;
     out_.stopped = spec_.limits.Check();
-    if (out_.stopped == Termination::kConverged) Consider(SolveWithInteriorPoint(problem_, MakeStart(0), spec_.limits, o));
+    if (!out_.stopped) Consider(SolveWithInteriorPoint(problem_, MakeStart(0), spec_.limits, o));
   }
 
   // The interior-point fast path, coarse to fine: every start is solved only until the barrier
@@ -508,8 +507,7 @@ class MultiStartSearch {
       }
       std::stable_sort(ranked.begin(), ranked.end(), [](const Coarse& a, const Coarse& b) { return a.score > b.score; });
       for (size_t k = 0; k < ranked.size() && k < static_cast<size_t>(kRefined); ++k) {
-        out_.stopped = spec_.limits.Check();
-        if (out_.stopped != Termination::kConverged) return;
+        if ((out_.stopped = spec_.limits.Check())) return;
         if (ranked[k].outcome.converged) {
           Consider(ranked[k].outcome);
           continue;
@@ -534,10 +532,9 @@ class MultiStartSearch {
   // alternatives, not the answer.
   void RefineAlternatives(std::vector<Coarse>& ranked) {
     for (size_t k = kRefined; k < ranked.size(); ++k) {
-      if (!ranked[k].state.valid && !ranked[k].outcome.converged) return;  // failed early: ranked last
-      const Termination limit = spec_.limits.Check();
-      if (limit != Termination::kConverged) {
-        stats_.alternatives_stopped = limit;
+      if (!ranked[k].outcome.paused && !ranked[k].outcome.converged) return;  // failed early: ranked last
+      if (const std::optional<Termination> limit = spec_.limits.Check()) {
+        stats_.alternatives_stopped = *limit;
         return;
       }
       Consider(ranked[k].outcome.converged
@@ -553,15 +550,14 @@ class MultiStartSearch {
     InteriorPointOptions coarse;
     coarse.stop_mu = kCoarseMu;
     for (int k = s; k < s + spec_.num_starts; ++k) {
-      out_.stopped = spec_.limits.Check();
-      if (out_.stopped != Termination::kConverged) return false;
+      if ((out_.stopped = spec_.limits.Check())) return false;
       Coarse c;
       c.outcome = SolveWithInteriorPoint(problem_, MakeStart(k), spec_.limits, coarse, nullptr, &c.state);
       ++stats_.starts;
       stats_.iterations += c.outcome.iterations;
       c.outcome.iterations = 0;
       // A start that failed before kCoarseMu ranks below every one that got there.
-      c.score = c.outcome.x.t - (c.state.valid || c.outcome.converged ? 0.0 : 1e6);
+      c.score = c.outcome.x.t - (c.outcome.paused || c.outcome.converged ? 0.0 : 1e6);
       ranked.push_back(std::move(c));
     }
     return true;
@@ -731,7 +727,7 @@ void SearchCold(const PlanContext& p, double orientation_bound, const PalmPoint&
   // infeasibility. (The object-blind search for a COLLIDING answer needs no second back end either:
   // it looks only for the least-penetrating posture on the contacts.)
   const bool blocked_by_object = search.best.valid && search.best.reached() && !search.best.clear();
-  if (p.options.solver != Solver::kAuto || Good(search.best) || search.stopped != Termination::kConverged ||
+  if (p.options.solver != Solver::kAuto || Good(search.best) || search.stopped ||
       search.best.backend == Backend::kContactFit || !p.keep_out || blocked_by_object)
     return;
   SearchSpec fallback_spec =
@@ -756,14 +752,14 @@ SearchOutcome Search(const PlanContext& p, SolveStats& stats) {
       first.rotation = RotationParameter(p.mapping.X_WL.linear(), *p.options.warm_start->R_WL);
     search = MultiStart(p.Spec(p.targets, 1, p.primary, p.bound, &first, true), stats);
     search.warm = true;
-    if (Good(search.best) || search.stopped != Termination::kConverged) return search;
+    if (Good(search.best) || search.stopped) return search;
     search.warm = false;
   }
   PalmPoint mapped;
   mapped.p_WL = p.mapping.X_WL.translation();
   mapped.q = p.start_ik.q;
   SearchCold(p, 0.0, mapped, search, stats);
-  if (p.free && search.stopped == Termination::kConverged) {
+  if (p.free && !search.stopped) {
     PalmPoint fixed = mapped;
     if (search.best.valid) {
       fixed.p_WL = search.best.p_WL;
@@ -778,7 +774,8 @@ SearchOutcome Search(const PlanContext& p, SolveStats& stats) {
 // helps most (all the rest reached first, then the best DXT), until the rest are reached; the
 // answer is then the grasp of the reachable contacts, and each dropped finger reaches as close as
 // it can at that palm pose.
-void DiagnoseUnreachable(const PlanContext& p, Candidate& best, Termination& stopped, SolveStats& stats) {
+void DiagnoseUnreachable(const PlanContext& p, Candidate& best, std::optional<Termination>& stopped,
+                         SolveStats& stats) {
   std::vector<bool> dropped(p.targets.size(), false);
   std::vector<size_t> kept(p.targets.size());
   for (size_t k = 0; k < kept.size(); ++k) kept[k] = k;
@@ -791,7 +788,7 @@ void DiagnoseUnreachable(const PlanContext& p, Candidate& best, Termination& sto
         if (k != kept[d]) subset.push_back(p.targets[k]);
       const SearchOutcome o =
           MultiStart(p.Spec(subset, std::min(p.num_starts, kDiagnosisStarts), p.primary, 0.0), stats);
-      if (o.stopped != Termination::kConverged) stopped = o.stopped;
+      if (o.stopped) stopped = o.stopped;
       if (o.best.BetterThan(best_subset)) {
         best_subset = o.best;
         best_drop = d;
@@ -801,7 +798,7 @@ void DiagnoseUnreachable(const PlanContext& p, Candidate& best, Termination& sto
     dropped[kept[best_drop]] = true;
     kept.erase(kept.begin() + static_cast<std::ptrdiff_t>(best_drop));
     best = best_subset;
-    if (best.reached() || stopped != Termination::kConverged) break;
+    if (best.reached() || stopped) break;
   }
   std::vector<FingerTarget> far;
   for (size_t k = 0; k < p.targets.size(); ++k)
@@ -844,7 +841,8 @@ void AssembleStart(const PlanContext& p, PlanResult& result) {
 }
 
 // The answer `best`: pose, posture, dexterity, fingers, termination and status.
-void AssembleAnswer(const PlanContext& p, const Candidate& best, Termination stopped, PlanResult& result) {
+void AssembleAnswer(const PlanContext& p, const Candidate& best, std::optional<Termination> stopped,
+                    PlanResult& result) {
   const HandModel& model = p.model;
   result.stats.solver = std::string(BackendName(best.backend.value_or(p.primary)));
   result.X_WL.linear() = best.R_WL;
@@ -875,9 +873,9 @@ void AssembleAnswer(const PlanContext& p, const Candidate& best, Termination sto
       clear = clear && c.clearance >= p.object.clearance - kClearanceTolerance;
   }
   // The search's own stop (time budget, cancelled) first; else how the best start's solve ended.
-  result.termination = stopped != Termination::kConverged ? stopped
-                       : best.converged                   ? Termination::kConverged
-                                                          : best.termination;
+  result.termination = stopped          ? *stopped
+                       : best.converged ? Termination::kConverged
+                                        : best.termination;
   const bool all_reached = AllReached(result);
   const bool within_limits = WithinLimits(model, result.theta);
   const bool inside = best.inside();  // CheckPalm'd where every candidate is made (Consider, StayAtStart)
@@ -929,7 +927,7 @@ void AssembleAlternatives(const PlanContext& p, std::vector<Candidate> good, Pla
   for (const Candidate& c : good) {
     if (static_cast<int>(result.alternatives.size()) + 1 >= p.options.max_grasps) break;
     PlanResult r;
-    AssembleAnswer(p, c, Termination::kConverged, r);
+    AssembleAnswer(p, c, std::nullopt, r);
     if (r.status != PlanStatus::kOptimal) continue;
     if (!std::all_of(taken.begin(), taken.end(), [&](const Eigen::Isometry3d& t) { return Distinct(p.options, t, r.X_WL); }))
       continue;
@@ -982,9 +980,8 @@ void BesideTheAnswer(const PlanContext& p, const PlanResult& result, std::vector
     const Eigen::Vector3d t = centres[centre].X_WL.translation();
     for (int axis = 0; axis < 3; ++axis) {
       for (const double side : {1.0, -1.0}) {
-        const Termination limit = p.limits.Check();
-        if (limit != Termination::kConverged) {
-          stats.alternatives_stopped = limit;
+        if (const std::optional<Termination> limit = p.limits.Check()) {
+          stats.alternatives_stopped = *limit;
           return;
         }
         PalmRegion box{t.array() - width, t.array() + width};
@@ -1012,8 +1009,8 @@ void BesideTheAnswer(const PlanContext& p, const PlanResult& result, std::vector
         const SearchOutcome o =
             MultiStart(p.Spec(p.targets, kBesideStarts, p.primary, p.bound, &first, false, &options), stats);
         if (Good(o.best)) good.push_back(o.best);
-        if (o.stopped != Termination::kConverged) {
-          stats.alternatives_stopped = o.stopped;
+        if (o.stopped) {
+          stats.alternatives_stopped = *o.stopped;
           return;
         }
       }
@@ -1262,7 +1259,7 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
 // The answer assembled anew from a better candidate found after the first assembly (beside the
 // answer, or by the certificate's local solves), keeping `stats` (the counts of every solve so far)
 // but the back end that found it.
-void Reassemble(const PlanContext& p, const Candidate& best, Termination stopped, SolveStats stats,
+void Reassemble(const PlanContext& p, const Candidate& best, std::optional<Termination> stopped, SolveStats stats,
                 PlanResult& result) {
   result = PlanResult{};
   AssembleStart(p, result);
@@ -1285,11 +1282,11 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
   if (empty) p.num_starts = std::min(p.num_starts, kBlindStarts);
   const SearchOutcome search = Search(p, result.stats);
   Candidate best = search.best;
-  Termination stopped = search.stopped;
+  std::optional<Termination> stopped = search.stopped;
   // With an object, no clear answer on every contact: the object-blind search too. Its answers
   // reach the contacts where the object rows kept the solves from them, and the least
   // penetrating of them is the COLLIDING answer (or, rarely, one that happens to be clear).
-  if (p.object.object != nullptr && stopped == Termination::kConverged && !(best.valid && best.reached() && best.clear())) {
+  if (p.object.object != nullptr && !stopped && !(best.valid && best.reached() && best.clear())) {
     PlanContext blind = p;
     blind.keep_out = false;
     blind.num_starts = std::min(p.num_starts, kBlindStarts);
@@ -1297,19 +1294,19 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     if (through.best.BetterThan(best)) best = through.best;
     stopped = through.stopped;
   }
-  if (best.valid && !best.reached() && p.targets.size() > 1 && stopped == Termination::kConverged)
+  if (best.valid && !best.reached() && p.targets.size() > 1 && !stopped)
     DiagnoseUnreachable(p, best, stopped, result.stats);
   if (!best.valid) best = StayAtStart(p);
   // The coarse starts refined for alternatives alone may have found a better optimum than the
   // default's two: then it is the answer (and the default's an alternative).
-  if (stopped == Termination::kConverged && Good(best))
+  if (!stopped && Good(best))
     for (const Candidate& c : search.good)
       if (c.dexterity > best.dexterity + 1e-12) best = c;
   AssembleAnswer(p, best, stopped, result);
   // Several grasps: the search's own optima and the best beside the answer, which may be better
   // than the answer (then it is the answer, and the answer an alternative).
   std::vector<Candidate> good = search.good;
-  if (p.options.max_grasps > 1 && result.status == PlanStatus::kOptimal && stopped == Termination::kConverged) {
+  if (p.options.max_grasps > 1 && result.status == PlanStatus::kOptimal && !stopped) {
     const size_t before = good.size();
     BesideTheAnswer(p, result, good, result.stats);
     const Candidate answer = best;
@@ -1329,7 +1326,7 @@ PlanResult PlanGrasp(const HandModel& model, const PlanRequest& request) {
     // Cut short or not, no search could have found a posture: the proof says so.
     if (result.status == PlanStatus::kIncomplete) result.status = PlanStatus::kUnreachable;
     ApplyCertificate(p, result);
-  } else if (p.options.certify && !search.warm && stopped == Termination::kConverged) {
+  } else if (p.options.certify && !search.warm && !stopped) {
     SolveStats stats = result.stats;
     if (CertifyAnswer(p, result, best, stats)) {
       Reassemble(p, best, stopped, std::move(stats), result);

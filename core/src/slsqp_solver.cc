@@ -2,7 +2,10 @@
 
 #include <algorithm>
 #include <nlopt.hpp>
+#include <optional>
 #include <vector>
+
+#include "nlopt_driver.h"
 
 namespace grasp {
 namespace {
@@ -11,9 +14,8 @@ namespace {
 // and the inequality parts at the same point, one after the other.
 class Evaluator {
  public:
-  Evaluator(GraspProblem& problem, const SolveLimits& limits)
+  explicit Evaluator(GraspProblem& problem)
       : problem_(problem),
-        limits_(limits),
         n_(problem.num_x()),
         m_eq_(problem.num_equalities()),
         rows_(problem.nnz_jacobian()),
@@ -59,9 +61,7 @@ class Evaluator {
   }
   // minimise −t; also the place to poll the stop conditions.
   static double Objective(unsigned n, const double* x, double* grad, void* data) {
-    auto* e = static_cast<Evaluator*>(data);
-    e->stopped_by = e->limits_.Check();
-    if (e->stopped_by != Termination::kConverged) e->opt->force_stop();
+    static_cast<Evaluator*>(data)->stop->Poll();
     if (grad != nullptr) {
       std::fill(grad, grad + n, 0.0);
       grad[n - 1] = -1.0;
@@ -69,13 +69,11 @@ class Evaluator {
     return -x[n - 1];
   }
 
-  nlopt::opt* opt = nullptr;
-  Termination stopped_by = Termination::kConverged;
+  NloptStop* stop = nullptr;
   [[nodiscard]] int m_eq() const { return m_eq_; }
 
  private:
   GraspProblem& problem_;
-  const SolveLimits& limits_;
   const int n_, m_eq_;
   std::vector<int> rows_, cols_;
   std::vector<double> values_, g_, J_, x_;
@@ -85,15 +83,13 @@ class Evaluator {
 }  // namespace
 
 SolveOutcome SolveWithSlsqp(GraspProblem& problem, const PalmPoint& start, const SolveLimits& limits) {
-  SolveOutcome out;
-  out.x = start;
-  out.termination = limits.Check();
-  if (out.termination != Termination::kConverged) return out;
+  if (std::optional<SolveOutcome> stopped = StoppedBeforeStart(start, limits)) return *stopped;
 
   const unsigned n = static_cast<unsigned>(problem.num_x());
-  Evaluator evaluator(problem, limits);
+  Evaluator evaluator(problem);
   nlopt::opt opt(nlopt::LD_SLSQP, n);
-  evaluator.opt = &opt;
+  NloptStop stop(opt, limits);
+  evaluator.stop = &stop;
   opt.set_min_objective(&Evaluator::Objective, &evaluator);
   opt.add_equality_mconstraint(&Evaluator::Equalities, &evaluator,
                                std::vector<double>(evaluator.m_eq(), 1e-10));
@@ -105,25 +101,13 @@ SolveOutcome SolveWithSlsqp(GraspProblem& problem, const PalmPoint& start, const
 
   std::vector<double> x(n);
   problem.Pack(start, x.data());
-  nlopt::result result = nlopt::FAILURE;
-  double f = 0.0;
-  try {
-    result = opt.optimize(x, f);
-  } catch (const nlopt::forced_stop&) {
-    result = nlopt::FORCED_STOP;
-  } catch (const nlopt::roundoff_limited&) {
-    result = nlopt::ROUNDOFF_LIMITED;
-  } catch (const std::runtime_error&) {  // nlopt's generic failure
-    result = nlopt::FAILURE;
-  }
+  const NloptRun run = RunNlopt(opt, x, stop);
+  SolveOutcome out;
+  out.x = start;
   problem.Unpack(x.data(), out.x);
   out.iterations = opt.get_numevals();
-  out.converged = result == nlopt::SUCCESS || result == nlopt::FTOL_REACHED ||
-                  result == nlopt::XTOL_REACHED || result == nlopt::STOPVAL_REACHED;
-  out.termination = result == nlopt::FORCED_STOP       ? evaluator.stopped_by
-                    : result == nlopt::MAXEVAL_REACHED ? Termination::kIterationLimit
-                    : out.converged                    ? Termination::kConverged
-                                                       : Termination::kSolverFailure;  // roundoff, failure
+  out.converged = run.converged;
+  out.termination = run.termination;
   return out;
 }
 

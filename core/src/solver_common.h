@@ -4,6 +4,7 @@
 
 #include <Eigen/Core>
 #include <chrono>
+#include <optional>
 #include <vector>
 
 #include "grasp/status.h"
@@ -32,11 +33,11 @@ struct SolveLimits {
   const StopToken* stop = nullptr;
   int max_iterations = 200;
 
-  /// kConverged while the solve may go on; else why it must stop.
-  [[nodiscard]] Termination Check() const {
+  /// Why the solve must stop now (kCancelled, kTimeBudget); none while it may go on.
+  [[nodiscard]] std::optional<Termination> Check() const {
     if (stop != nullptr && stop->StopRequested()) return Termination::kCancelled;
     if (std::chrono::steady_clock::now() >= deadline) return Termination::kTimeBudget;
-    return Termination::kConverged;
+    return std::nullopt;
   }
 };
 
@@ -53,9 +54,23 @@ struct SolveOutcome {
   PalmPoint x;
   int iterations = 0;
   bool converged = false;  ///< the solver reached its own optimality test
-  /// kConverged exactly when `converged`, except a solve stopped on purpose before the end (the
-  /// fast path's coarse phase: kConverged with converged false, to be resumed).
+  /// Stopped on purpose before the end, to be resumed (the fast path's coarse phase, down to
+  /// InteriorPointOptions::stop_mu): the solve has not ended, and `termination` says nothing about it.
+  bool paused = false;
+  /// How the solve ended: kConverged exactly when `converged`.
   Termination termination = Termination::kConverged;
 };
+
+/// The outcome of a solve the limits stop before it begins (the start, no iterations, why); none
+/// when it may begin.
+[[nodiscard]] inline std::optional<SolveOutcome> StoppedBeforeStart(const PalmPoint& start,
+                                                                   const SolveLimits& limits) {
+  const std::optional<Termination> stop = limits.Check();
+  if (!stop) return std::nullopt;
+  SolveOutcome out;
+  out.x = start;
+  out.termination = *stop;
+  return out;
+}
 
 }  // namespace grasp

@@ -116,7 +116,7 @@ class Search {
     while (!heap_.empty()) {
       const PalmBox& top = heap_.front();
       if (top.ub <= lower_ + pb_.tolerance) break;
-      if ((out.stopped = limits_.Check()) != Termination::kConverged || out.boxes >= pb_.max_boxes) break;
+      if ((out.stopped = limits_.Check()) || out.boxes >= pb_.max_boxes) break;
       PalmBox box = Pop();
       ++out.boxes;
       if (improve && out.seeds < max_seeds && Width(box) <= seed_width) {
@@ -134,7 +134,7 @@ class Search {
     out.lower = lower_;
     out.bound = pruned_;
     if (!heap_.empty()) out.bound = std::max(out.bound, heap_.front().ub);
-    out.complete = out.stopped == Termination::kConverged &&
+    out.complete = !out.stopped &&
                    (heap_.empty() || heap_.front().ub <= lower_ + pb_.tolerance);
     out.infeasible = out.complete && out.bound == -kInf;
     return out;

@@ -71,7 +71,7 @@ struct Certificate {
   Eigen::AlignedBox3d searched;  ///< the palm origins searched (world); empty when none
   int boxes = 0;                 ///< palm boxes split
   int seeds = 0;                 ///< local solves asked for
-  Termination stopped = Termination::kConverged;
+  std::optional<Termination> stopped;  ///< the limit that cut the search short; none: it did not
 };
 
 /// Runs the search. `lower`: the DXT of a posture already known (−∞ if none); `improve`, when
