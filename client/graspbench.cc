@@ -28,24 +28,19 @@
 #include "exit_codes.h"
 #include "grasp_client.h"
 #include "graspplan/tools/v1/tool_output.pb.h"
+#include "tool_figures.h"
 
 namespace {
 
 namespace v1 = ::graspplan::v1;
 using Clock = std::chrono::steady_clock;
 
-double Percentile(const std::vector<double>& sorted, double p) {
-  if (sorted.empty()) return 0.0;
-  const size_t i = std::min(sorted.size() - 1, static_cast<size_t>(p * static_cast<double>(sorted.size())));
-  return sorted[i];
-}
+using grasp::tools::Percentile;
+using grasp::tools::Round;
 
 double MillisecondsSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
-
-// To three decimals (µs of a latency, ms of a duration): what the summary's figures resolve.
-double Round(double v) { return std::round(v * 1e3) / 1e3; }
 
 graspplan::tools::v1::LatencyPercentiles Percentiles(const std::vector<double>& sorted_ms) {
   graspplan::tools::v1::LatencyPercentiles p;

@@ -31,6 +31,7 @@
 #include "graspplan/tools/v1/tool_output.pb.h"
 #include "moveit.h"
 #include "render.h"
+#include "tool_figures.h"
 
 namespace {
 
@@ -41,6 +42,9 @@ using grasp::exit_code::kNotOptimal;
 using grasp::exit_code::kOk;
 using grasp::exit_code::kRpcError;
 using grasp::exit_code::kUsage;
+// The summaries' figures: tool_figures.h, shared with graspbench.
+using grasp::tools::NearestPercentile;
+using grasp::tools::Round;
 
 bool ReadInput(const std::string& file, std::string* text) {
   std::ostringstream s;
@@ -244,16 +248,6 @@ class FrameSource {
   std::vector<std::vector<v1::Vector3>> recording_;
 };
 
-// To three decimals (µs of a latency): what the printed figures resolve.
-double Round(double v) { return std::round(v * 1e3) / 1e3; }
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
-  return v[i];
-}
-
 struct StreamArgs {
   std::string file, template_file, hand = "bh3", handedness;
   double rate = 100.0, max_joint_step = 0.0, frame_budget_s = 0.0;
@@ -412,10 +406,10 @@ int FinishStream(StreamTally& t, size_t frames_sent, double elapsed, bool timed_
   summary.set_skipped(static_cast<uint32_t>(t.skipped));
   summary.set_optimal_percent(Round(t.answered > 0 ? 100.0 * optimal / static_cast<double>(t.answered) : 0.0));
   graspplan::tools::v1::LatencyPercentiles& latency = *summary.mutable_latency_ms();
-  latency.set_p50(Round(Percentile(t.latency_ms, 0.5)));
-  latency.set_p90(Round(Percentile(t.latency_ms, 0.9)));
-  latency.set_p99(Round(Percentile(t.latency_ms, 0.99)));
-  latency.set_max(Round(Percentile(t.latency_ms, 1.0)));
+  latency.set_p50(Round(NearestPercentile(t.latency_ms, 0.5)));
+  latency.set_p90(Round(NearestPercentile(t.latency_ms, 0.9)));
+  latency.set_p99(Round(NearestPercentile(t.latency_ms, 0.99)));
+  latency.set_max(Round(NearestPercentile(t.latency_ms, 1.0)));
   summary.set_answers_per_s(Round(elapsed > 0.0 ? static_cast<double>(t.answered) / elapsed : 0.0));
   for (const auto& [name, count] : t.outcomes) (*summary.mutable_outcomes())[name] = static_cast<uint32_t>(count);
   int code = kOk;
