@@ -1,4 +1,6 @@
-# The service library (handlers, validation, conversions, hands) and the graspd executable.
+# graspd's server library (the RPC handlers, the solve queue, request logging, metrics, security,
+# the connection gate, reflection) and the graspd executable. Conversions, request validation and the
+# hand registry are grasp::wire's (proto/README.md), which the clients and tests share.
 add_library(grasp_server STATIC
   connection_gate.cc
   frame_mailbox.cc

@@ -1,7 +1,7 @@
 #pragma once
 
-// The fast back end (private): a dense primal-dual interior-point method for the epigraph NLP,
-// written for its structure.
+// The interior-point fast path (private; Solver::kInteriorPoint, and kAuto's first search): a dense
+// primal-dual interior-point method for the epigraph NLP, written for its structure.
 //
 //   minimise −t  subject to  c(x) = 0  (the contact rows, nonlinear),  A·x ≤ b  (the dexterity rows)
 //

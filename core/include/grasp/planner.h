@@ -64,7 +64,9 @@ struct PlanOptions {
   /// Absolute deadline; whichever of it and `time_budget` comes first applies.
   std::optional<std::chrono::steady_clock::time_point> deadline;
   const StopToken* stop = nullptr;  ///< polled every iteration; may be null
-  int num_starts = 0;               ///< 0 = the default (kDefaultStarts; the penalty baseline: 1)
+  /// 0 = the back end's default: kDefaultFastStarts (kAuto, kInteriorPoint), kDefaultSlsqpStarts,
+  /// kDefaultStarts (kIpopt, and kAuto's Ipopt fallback); the penalty baseline: 1.
+  int num_starts = 0;
   int max_iterations = 200;         ///< per start (SLSQP: objective evaluations; penalty: 10× as many per weight)
   std::uint64_t seed = 0x5eed;      ///< for the perturbed starts; same seed, same answer
   /// Tried alone first; the cold multi-start runs only if it does not end converged, on every
@@ -132,11 +134,11 @@ struct PlanOptions {
   static constexpr int kMaxGrasps = 32;
   static constexpr double kDefaultGraspSeparationPosition = 0.01;    ///< m
   static constexpr double kDefaultGraspSeparationOrientation = 0.1;  ///< rad
-  static constexpr int kDefaultStarts = 8;       ///< Ipopt
+  static constexpr int kDefaultStarts = 8;        ///< Ipopt (also kAuto's fallback)
   static constexpr int kDefaultFastStarts = 16;   ///< the interior-point fast path (coarse to fine)
   static constexpr int kDefaultSlsqpStarts = 24;  ///< SLSQP: each start costs ~1/50 of an Ipopt one
-  /// When the best start reaches every contact but not within limits, the NLP planner tries up to
-  /// this many times more starts.
+  /// When the best start reaches every contact but not within limits, the planner runs up to this
+  /// many times as many starts in all (not the penalty baseline, nor with an object).
   static constexpr int kExtraStartFactor = 4;
 };
 
