@@ -970,6 +970,10 @@ void BesideTheAnswer(const PlanContext& p, const PlanResult& result, std::vector
   std::vector<Centre> centres{{result.X_WL, result.q}};
   std::vector<Eigen::Isometry3d> taken{result.X_WL};
   const size_t first_new = good.size();
+  const auto stopped = [&stats](std::optional<Termination> limit) {  // a limit ends it, saying which
+    if (limit) stats.alternatives_stopped = *limit;
+    return limit.has_value();
+  };
   auto pose = [](const Candidate& c) {
     Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
     X.linear() = c.R_WL;
@@ -980,10 +984,7 @@ void BesideTheAnswer(const PlanContext& p, const PlanResult& result, std::vector
     const Eigen::Vector3d t = centres[centre].X_WL.translation();
     for (int axis = 0; axis < 3; ++axis) {
       for (const double side : {1.0, -1.0}) {
-        if (const std::optional<Termination> limit = p.limits.Check()) {
-          stats.alternatives_stopped = *limit;
-          return;
-        }
+        if (stopped(p.limits.Check())) return;
         PalmRegion box{t.array() - width, t.array() + width};
         if (side > 0.0) {
           box.lower[axis] = t[axis] + sep;
@@ -1009,10 +1010,7 @@ void BesideTheAnswer(const PlanContext& p, const PlanResult& result, std::vector
         const SearchOutcome o =
             MultiStart(p.Spec(p.targets, kBesideStarts, p.primary, p.bound, &first, false, &options), stats);
         if (Good(o.best)) good.push_back(o.best);
-        if (o.stopped) {
-          stats.alternatives_stopped = *o.stopped;
-          return;
-        }
+        if (stopped(o.stopped)) return;
       }
     }
     // Distinct grasps known so far (greedy, best first, as the alternatives are taken).
