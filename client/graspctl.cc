@@ -43,7 +43,7 @@ using grasp::exit_code::kOk;
 using grasp::exit_code::kRpcError;
 using grasp::exit_code::kUsage;
 // The summaries' figures: tool_figures.h, shared with graspbench.
-using grasp::tools::NearestPercentile;
+using grasp::tools::Percentile;
 using grasp::tools::Round;
 
 bool ReadInput(const std::string& file, std::string* text) {
@@ -406,10 +406,11 @@ int FinishStream(StreamTally& t, size_t frames_sent, double elapsed, bool timed_
   summary.set_skipped(static_cast<uint32_t>(t.skipped));
   summary.set_optimal_percent(Round(t.answered > 0 ? 100.0 * optimal / static_cast<double>(t.answered) : 0.0));
   graspplan::tools::v1::LatencyPercentiles& latency = *summary.mutable_latency_ms();
-  latency.set_p50(Round(NearestPercentile(t.latency_ms, 0.5)));
-  latency.set_p90(Round(NearestPercentile(t.latency_ms, 0.9)));
-  latency.set_p99(Round(NearestPercentile(t.latency_ms, 0.99)));
-  latency.set_max(Round(NearestPercentile(t.latency_ms, 1.0)));
+  std::sort(t.latency_ms.begin(), t.latency_ms.end());
+  latency.set_p50(Round(Percentile(t.latency_ms, 0.5)));
+  latency.set_p90(Round(Percentile(t.latency_ms, 0.9)));
+  latency.set_p99(Round(Percentile(t.latency_ms, 0.99)));
+  latency.set_max(Round(Percentile(t.latency_ms, 1.0)));
   summary.set_answers_per_s(Round(elapsed > 0.0 ? static_cast<double>(t.answered) / elapsed : 0.0));
   for (const auto& [name, count] : t.outcomes) (*summary.mutable_outcomes())[name] = static_cast<uint32_t>(count);
   int code = kOk;
