@@ -37,11 +37,7 @@ void ContactJacobian::Evaluate(const Eigen::VectorXd& q) {
     ComputeFingerKinematics(model_, fingers_[t], theta, fk[t]);
     p_LT[t] = fk[t].p_LT;
     r.segment<3>(row) = fk[t].p_LT - p_LC_[t];
-    const auto& chain = model_.fingers()[fingers_[t]].chain;
-    for (int c = 0; c < fk[t].size; ++c) {
-      const Joint& j = model_.joints()[chain[c]];
-      J.block<3, 1>(row, j.variable) += j.multiplier * fk[t].J_LT.col(c);
-    }
+    AddVariableJacobian(model_, fingers_[t], fk[t], J.middleRows<3>(row));
   }
 }
 

@@ -65,13 +65,9 @@ DexterityReport EvaluateDexterity(const HandModel& model, const Eigen::VectorXd&
   for (int f = 0; f < static_cast<int>(model.fingers().size()); ++f) {
     const Finger& finger = model.fingers()[f];
     ComputeFingerKinematics(model, f, theta, fk);
-    Eigen::MatrixXd J = Eigen::MatrixXd::Zero(3, static_cast<Eigen::Index>(finger.variables.size()));
-    for (int c = 0; c < fk.size; ++c) {
-      const Joint& j = model.joints()[finger.chain[c]];
-      for (size_t v = 0; v < finger.variables.size(); ++v)
-        if (finger.variables[v] == j.variable)
-          J.col(static_cast<Eigen::Index>(v)) += j.multiplier * fk.J_LT.col(c);
-    }
+    const Eigen::Matrix3Xd J_q = VariableJacobian(model, f, fk);
+    Eigen::MatrixXd J(3, static_cast<Eigen::Index>(finger.variables.size()));
+    for (size_t v = 0; v < finger.variables.size(); ++v) J.col(static_cast<Eigen::Index>(v)) = J_q.col(finger.variables[v]);
     const Eigen::VectorXd s = Eigen::JacobiSVD<Eigen::MatrixXd>(J).singularValues();
     FingerMeasures m;
     if (s.size() > 0) {

@@ -58,6 +58,7 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
       theta_fk_(Eigen::VectorXd::Constant(model.num_joints(), std::numeric_limits<double>::quiet_NaN())),
       finger_moved_(model.fingers().size(), true),
       fk_(targets.size(), FingerKinematics(model)),
+      J_q_(targets.size(), Eigen::Matrix3Xd(3, model.num_variables())),
       H_chain_(model.max_chain_length(), model.max_chain_length()) {
   GRASP_CHECK_LOGIC(q_fixed.size() == model.num_variables(), "q_fixed has the wrong size");
   GRASP_CHECK_LOGIC(orientation_bound >= 0.0 && orientation_bound <= kMaxOrientationChange,
@@ -345,6 +346,8 @@ void GraspProblem::Update(const double* x) {
       ComputeFingerKinematics(model_, f, theta_, fk_[k]);
     else
       fk_[k] = fk_all_[f];  // same buffer sizes: no allocation
+    J_q_[k].setZero();
+    AddVariableJacobian(model_, f, fk_[k], J_q_[k]);
   }
   for (size_t f = 0; f < fingers.size(); ++f)
     if (finger_moved_[f])
@@ -356,15 +359,7 @@ void GraspProblem::Update(const double* x) {
   }
 }
 
-Eigen::Vector3d GraspProblem::VariableColumn(int k, int variable) const {
-  const Finger& f = model_.fingers()[targets_[k].finger];
-  Eigen::Vector3d column = Eigen::Vector3d::Zero();
-  for (int c = 0; c < fk_[k].size; ++c) {
-    const Joint& j = model_.joints()[f.chain[c]];
-    if (j.variable == variable) column += j.multiplier * fk_[k].J_LT.col(c);
-  }
-  return column;
-}
+Eigen::Vector3d GraspProblem::VariableColumn(int k, int variable) const { return J_q_[k].col(variable); }
 
 void GraspProblem::Constraints(const double* x, double* g) {
   Update(x);

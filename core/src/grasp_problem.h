@@ -124,7 +124,7 @@ class GraspProblem {
 
  private:
   void Update(const double* x);  // θ, fingertip kinematics and the orientation at x
-  /// Σ multiplier · ∂p_LT/∂θ over target k's chain joints driven by `variable` (after Update).
+  /// ∂p_LT/∂q_variable of target k (after Update).
   [[nodiscard]] Eigen::Vector3d VariableColumn(int k, int variable) const;
   int first_dexterity_row() const { return num_equalities(); }
   void AssignVariables();
@@ -172,6 +172,7 @@ class GraspProblem {
   Eigen::VectorXd theta_fk_;        // θ each finger's kinematics was last computed at (NaN: never)
   std::vector<char> finger_moved_;  // per finger, in the last Update
   std::vector<FingerKinematics> fk_;
+  std::vector<Eigen::Matrix3Xd> J_q_;  // per target, ∂p_LT/∂q (kinematics.h: AddVariableJacobian)
   Eigen::MatrixXd H_chain_;
   std::vector<int> jac_rows_, jac_cols_;
   std::vector<int> hess_rows_, hess_cols_;

@@ -74,4 +74,19 @@ void ContractedFingertipHessian(const FingerKinematics& fk, const HandModel& mod
   }
 }
 
+void AddVariableJacobian(const HandModel& model, int finger, const FingerKinematics& fk,
+                         Eigen::Ref<Eigen::Matrix3Xd> J) {
+  const auto& chain = model.fingers()[finger].chain;
+  for (int c = 0; c < fk.size; ++c) {
+    const Joint& j = model.joints()[chain[c]];
+    J.col(j.variable) += j.multiplier * fk.J_LT.col(c);
+  }
+}
+
+Eigen::Matrix3Xd VariableJacobian(const HandModel& model, int finger, const FingerKinematics& fk) {
+  Eigen::Matrix3Xd J = Eigen::Matrix3Xd::Zero(3, model.num_variables());
+  AddVariableJacobian(model, finger, fk, J);
+  return J;
+}
+
 }  // namespace grasp

@@ -82,7 +82,6 @@ bool OpenAlongTheFinger(const HandModel& model, const Eigen::Isometry3d& X_WL, i
   Eigen::VectorXd lo, hi;
   model.VariableBounds(lo, hi);
   FingerKinematics fk(model);
-  const auto& chain = model.fingers()[finger].chain;
   const auto tip_distance = [&](const Eigen::VectorXd& at) {
     return (X_WL * FingertipPosition(model, finger, model.JointPositions(at)) - p_WC).norm();
   };
@@ -91,12 +90,9 @@ bool OpenAlongTheFinger(const HandModel& model, const Eigen::Isometry3d& X_WL, i
   double reach = tip_distance(x);
   for (int it = 0; it < 400; ++it) {
     ComputeFingerKinematics(model, finger, model.JointPositions(x), fk);
-    Eigen::MatrixXd J = Eigen::MatrixXd::Zero(3, static_cast<Eigen::Index>(own.size()));
-    for (int c = 0; c < fk.size; ++c) {
-      const Joint& j = model.joints()[chain[c]];
-      for (size_t k = 0; k < own.size(); ++k)
-        if (own[k] == j.variable) J.col(static_cast<Eigen::Index>(k)) += j.multiplier * fk.J_LT.col(c);
-    }
+    const Eigen::Matrix3Xd J_q = VariableJacobian(model, finger, fk);
+    Eigen::MatrixXd J(3, static_cast<Eigen::Index>(own.size()));
+    for (size_t k = 0; k < own.size(); ++k) J.col(static_cast<Eigen::Index>(k)) = J_q.col(own[k]);
     Eigen::VectorXd dq = J.completeOrthogonalDecomposition().solve(w_L);
     if (!dq.allFinite() || dq.norm() < 1e-12) return false;
     dq *= 0.02 / dq.cwiseAbs().maxCoeff();  // at most 0.02 rad (or m) per variable per step

@@ -135,6 +135,33 @@ TEST(Kinematics, DerivativesMatchCentralDifferencesRealUrdfs) {
   CheckDerivatives(*LoadHand(dclaw), rng, 20);
 }
 
+// ∂p_LT/∂q against central differences of p_LT(θ(q)) on a hand with a coupled joint (θ_d =
+// 0.7 θ_c + 0.1: variable c drives two joints of the chain).
+TEST(Kinematics, VariableJacobianMatchesCentralDifferencesOfTheJointMap) {
+  const HandModelPtr hand = MixedHand();
+  ASSERT_LT(hand->num_variables(), hand->num_joints());
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> u(-0.9, 0.9);
+  FingerKinematics fk(*hand);
+  for (int s = 0; s < 20; ++s) {
+    Eigen::VectorXd q(hand->num_variables());
+    for (int v = 0; v < q.size(); ++v) q[v] = u(rng);
+    ComputeFingerKinematics(*hand, 0, hand->JointPositions(q), fk);
+    const Eigen::Matrix3Xd J = VariableJacobian(*hand, 0, fk);
+    ASSERT_EQ(J.cols(), hand->num_variables());
+    const double h = 1e-6;
+    for (int v = 0; v < q.size(); ++v) {
+      Eigen::VectorXd qp = q, qm = q;
+      qp[v] += h;
+      qm[v] -= h;
+      const Eigen::Vector3d fd = (FingertipPosition(*hand, 0, hand->JointPositions(qp)) -
+                                  FingertipPosition(*hand, 0, hand->JointPositions(qm))) /
+                                 (2 * h);
+      EXPECT_LT((fd - J.col(v)).norm(), 1e-8) << "variable " << v;
+    }
+  }
+}
+
 // FK → IK round trips: 1,000 seeded random admissible configurations per built-in finger.
 TEST(InverseKinematics, RoundTripsFromRandomConfigurations) {
   const HandModelPtr hand = MakeBh3Hand();

@@ -46,4 +46,14 @@ void ComputeFingerKinematics(const HandModel& model, int finger, const Eigen::Ve
 void ContractedFingertipHessian(const FingerKinematics& fk, const HandModel& model, int finger,
                                 const Eigen::Vector3d& lambda_L, Eigen::Ref<Eigen::MatrixXd> H);
 
+/// The chain rule from joints to hand variables (hand_model.h: θ_i = multiplier_i · q[variable_i]
+/// + offset_i): adds ∂p_LT/∂q to J (3 × num_variables, column v for variable v), that is
+/// multiplier · J_LT.col(c) to the column of the variable driving chain joint c, in chain order.
+/// `fk` computed for `finger`. No allocation.
+void AddVariableJacobian(const HandModel& model, int finger, const FingerKinematics& fk,
+                         Eigen::Ref<Eigen::Matrix3Xd> J);
+
+/// ∂p_LT/∂q (3 × num_variables; zero in the columns of variables that do not move the finger).
+[[nodiscard]] Eigen::Matrix3Xd VariableJacobian(const HandModel& model, int finger, const FingerKinematics& fk);
+
 }  // namespace grasp
