@@ -10,7 +10,8 @@
 namespace grasp {
 namespace {
 
-// A start's rotation parameter is kept within this fraction of the bound (Pack).
+// A start's rotation parameter is kept within this fraction of the bound, and its palm position
+// within this fraction of the region's half-size (Pack).
 constexpr double kStartInside = 0.99;
 // The least object slack a start gets (scaled by 1/ℓ: 1e-2 ℓ, 1.6 mm for bh3).
 constexpr double kStartSlack = 1e-2;
@@ -282,10 +283,11 @@ void GraspProblem::Pack(const PalmPoint& point, double* x) {
   }
   for (size_t i = 0; i < active_.size(); ++i) x[q0_ + i] = point.q[active_[i]];
   if (region_) {
-    for (int a = 0; a < 3; ++a) {
-      const double half = 1.0 / region_inverse_half_[a];
-      x[a] = std::clamp(x[a], region_centre_[a] - kStartInside * half, region_centre_[a] + kStartInside * half);
-    }
+    // Only just inside (the planner's starts are already well inside; a warm start is kept as
+    // nearly as it can be): strictly off the region rows' bounds.
+    const Eigen::Vector3d p = ClampIntoBox(Eigen::Vector3d(x[0], x[1], x[2]), region_centre_,
+                                           region_inverse_half_.cwiseInverse(), kStartInside);
+    for (int a = 0; a < 3; ++a) x[a] = p[a];
   }
   x[num_x() - 1] = point.t;
   for (int r = 0; r < num_object_rows(); ++r) x[sigma0_ + r] = kStartSlack;

@@ -305,13 +305,9 @@ PalmConstraint MakePalmConstraint(const HandModel& model, const PlanOptions& opt
   return c;
 }
 
-// p moved into the region (the start's palm: inside, its IK reaches from there).
-void ClampIntoRegion(const PlanOptions& options, Eigen::Vector3d& p) {
-  if (!options.palm_region) return;
-  const Eigen::Vector3d centre = 0.5 * (options.palm_region->lower + options.palm_region->upper);
-  const Eigen::Vector3d half = 0.9 * 0.5 * (options.palm_region->upper - options.palm_region->lower);
-  p = p.cwiseMax(centre - half).cwiseMin(centre + half);
-}
+// A start's palm is moved well inside the region (90% of its half-size), not onto its edge: the
+// start's IK reaches from there, and the NLP begins away from the region rows' bounds.
+constexpr double kStartInRegion = 0.9;
 
 // The contacting fingertips at joint positions theta (palm frame) against their contacts (world):
 // their means, and the rotation that best turns the one set onto the other in least squares
@@ -406,8 +402,10 @@ class MultiStartSearch {
         if (s % 2 == 1 && spec_.fitted_starts) FitPalm(seed, X_WL, start);
       }
       start.p_WL = X_WL.translation();
-      if (!penalty_) {
-        ClampIntoRegion(spec_.options, start.p_WL);
+      if (!penalty_ && spec_.options.palm_region) {
+        const PalmRegion& region = *spec_.options.palm_region;
+        start.p_WL = ClampIntoBox(start.p_WL, 0.5 * (region.lower + region.upper), 0.5 * (region.upper - region.lower),
+                                  kStartInRegion);
         X_WL.translation() = start.p_WL;
       }
       if (!start_solver_) start_solver_.emplace(model_, spec_.targets);

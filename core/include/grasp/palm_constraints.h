@@ -29,6 +29,14 @@ struct ApproachCone {
   Eigen::Vector3d palm_axis = Eigen::Vector3d::UnitZ();
 };
 
+/// p moved into the box centre ± inside · half (0 < inside ≤ 1; for PlanOptions::palm_region, its
+/// centre and half-size), axis by axis; unchanged when already there.
+[[nodiscard]] inline Eigen::Vector3d ClampIntoBox(const Eigen::Vector3d& p, const Eigen::Vector3d& centre,
+                                                  const Eigen::Vector3d& half, double inside) {
+  const Eigen::Vector3d margin = inside * half;
+  return p.cwiseMax(centre - margin).cwiseMin(centre + margin);
+}
+
 /// A palm origin this far (m) outside PlanOptions::palm_region, or an approach axis this far (rad)
 /// outside PlanOptions::approach's cone, still counts as inside (the solvers' tolerance).
 inline constexpr double kRegionTolerance = 1e-6;
