@@ -595,14 +595,7 @@ bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse
       c.b = w.b;
       c.radius = w.radius;
       c.clearance = w.clearance;
-      double nearest = std::numeric_limits<double>::infinity();
-      for (const ObjectShape& shape : object.shapes) {
-        const SegmentApproach hit = SegmentDistance(shape, w.a, w.checked_b);
-        if (hit.distance < nearest) {
-          nearest = hit.distance;
-          c.deepest = w.a + hit.s * (w.checked_b - w.a);
-        }
-      }
+      c.deepest = w.nearest;
       s.link_capsules.push_back(c);
     }
   }

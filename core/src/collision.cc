@@ -37,26 +37,55 @@ double ExemptFraction(const HandModel& model, const LinkCapsule& capsule, bool c
   return kTipExemptRadii * capsule.radius / capsule.length;
 }
 
-std::vector<WorldCapsule> WorldCapsules(const HandModel& model, const Eigen::Isometry3d& X_WL,
-                                        const Eigen::VectorXd& theta, const GraspObject& object,
-                                        const std::vector<bool>& contacting) {
-  std::vector<WorldCapsule> out;
+CentreLine CheckedCentreLine(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double exempt) {
+  return {a, b, a + (1.0 - exempt) * (b - a)};
+}
+
+std::vector<CapsuleApproach> CapsuleApproaches(const HandModel& model, const std::vector<LinkCapsule>& capsules,
+                                               const Eigen::Isometry3d& X_WL, const Eigen::VectorXd& theta,
+                                               const GraspObject& object, const std::vector<bool>& contacting) {
+  std::vector<CapsuleApproach> out;
   FingerKinematics fk(model);
   int computed = -1;
-  for (const LinkCapsule& c : LinkCapsules(model)) {
+  for (const LinkCapsule& c : capsules) {
     if (c.finger != computed) {
       ComputeFingerKinematics(model, c.finger, theta, fk);
       computed = c.finger;
     }
+    CapsuleApproach& approach = out.emplace_back();
+    approach.exempt = ExemptFraction(model, c, contacting[c.finger]);
+    approach.line = CheckedCentreLine(X_WL * ChainPoint(fk, c.from), X_WL * ChainPoint(fk, c.to), approach.exempt);
+    approach.nearest = approach.line.a;
+    if (approach.exempt >= 1.0) continue;
+    const CentreLine& line = approach.line;
+    for (size_t s = 0; s < object.shapes.size(); ++s) {
+      const SegmentApproach hit = SegmentDistance(object.shapes[s], line.a, line.checked_b);
+      if (hit.distance - c.radius < approach.clearance) {
+        approach.clearance = hit.distance - c.radius;
+        approach.shape = static_cast<int>(s);
+        approach.nearest = line.a + hit.s * (line.checked_b - line.a);
+      }
+    }
+  }
+  return out;
+}
+
+std::vector<WorldCapsule> WorldCapsules(const HandModel& model, const Eigen::Isometry3d& X_WL,
+                                        const Eigen::VectorXd& theta, const GraspObject& object,
+                                        const std::vector<bool>& contacting) {
+  const std::vector<LinkCapsule> capsules = LinkCapsules(model);
+  const std::vector<CapsuleApproach> approaches = CapsuleApproaches(model, capsules, X_WL, theta, object, contacting);
+  std::vector<WorldCapsule> out;
+  for (size_t i = 0; i < capsules.size(); ++i) {
+    const CapsuleApproach& approach = approaches[i];
     WorldCapsule w;
-    w.finger = c.finger;
-    w.a = X_WL * ChainPoint(fk, c.from);
-    w.b = X_WL * ChainPoint(fk, c.to);
-    w.checked_b = w.a + (1.0 - ExemptFraction(model, c, contacting[c.finger])) * (w.b - w.a);
-    w.radius = c.radius;
-    if (ExemptFraction(model, c, contacting[c.finger]) < 1.0)
-      for (const ObjectShape& s : object.shapes)
-        w.clearance = std::min(w.clearance, SegmentDistance(s, w.a, w.checked_b).distance - c.radius);
+    w.finger = capsules[i].finger;
+    w.a = approach.line.a;
+    w.b = approach.line.b;
+    w.checked_b = approach.line.checked_b;
+    w.radius = capsules[i].radius;
+    w.clearance = approach.clearance;
+    w.nearest = approach.nearest;
     out.push_back(w);
   }
   return out;
@@ -66,28 +95,16 @@ std::vector<FingerClearance> FingerClearances(const HandModel& model, const Eige
                                               const Eigen::VectorXd& theta, const GraspObject& object,
                                               const std::vector<bool>& contacting) {
   std::vector<FingerClearance> out(model.fingers().size());
-  FingerKinematics fk(model);
-  int computed = -1;
   const std::vector<LinkCapsule> capsules = LinkCapsules(model);
+  const std::vector<CapsuleApproach> approaches = CapsuleApproaches(model, capsules, X_WL, theta, object, contacting);
   for (size_t i = 0; i < capsules.size(); ++i) {
-    const LinkCapsule& c = capsules[i];
-    const double exempt = ExemptFraction(model, c, contacting[c.finger]);
-    if (exempt >= 1.0) continue;
-    if (c.finger != computed) {
-      ComputeFingerKinematics(model, c.finger, theta, fk);
-      computed = c.finger;
-    }
-    const Eigen::Vector3d a = X_WL * ChainPoint(fk, c.from);
-    const Eigen::Vector3d b = a + (1.0 - exempt) * (X_WL * ChainPoint(fk, c.to) - a);
-    for (size_t s = 0; s < object.shapes.size(); ++s) {
-      const SegmentApproach hit = SegmentDistance(object.shapes[s], a, b);
-      FingerClearance& f = out[c.finger];
-      if (hit.distance - c.radius < f.clearance) {
-        f.clearance = hit.distance - c.radius;
-        f.capsule = static_cast<int>(i);
-        f.shape = static_cast<int>(s);
-        f.p_W = a + hit.s * (b - a);
-      }
+    const CapsuleApproach& approach = approaches[i];
+    FingerClearance& f = out[capsules[i].finger];
+    if (approach.clearance < f.clearance) {
+      f.clearance = approach.clearance;
+      f.capsule = static_cast<int>(i);
+      f.shape = approach.shape;
+      f.p_W = approach.nearest;
     }
   }
   return out;

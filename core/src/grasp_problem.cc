@@ -407,9 +407,8 @@ void GraspProblem::EvaluateObject(const double* x, const std::vector<int>* rows)
     ObjectRow& row = object_rows_[rows != nullptr ? (*rows)[i] : i];
     const LinkCapsule& c = capsules_[row.capsule];
     const FingerKinematics& fk = fk_all_[c.finger];
-    const Eigen::Vector3d a = p + R_ * ChainPoint(fk, c.from);
-    const Eigen::Vector3d b = p + R_ * ChainPoint(fk, c.to);
-    row.hit = SegmentDistance(object_->shapes[row.shape], a, a + (1.0 - row.exempt) * (b - a));
+    const CentreLine line = CheckedCentreLine(p + R_ * ChainPoint(fk, c.from), p + R_ * ChainPoint(fk, c.to), row.exempt);
+    row.hit = SegmentDistance(object_->shapes[row.shape], line.a, line.checked_b);
   }
 }
 

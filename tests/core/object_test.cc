@@ -96,6 +96,60 @@ TEST(ObjectGeometry, SegmentApproachIsTheLeastOverTheSegment) {
   }
 }
 
+// The capsule–shape pass: each capsule's clearance is the least over its checked centre line
+// (sampled 10^4 times from the fingers' joint origins and tips) and over the shapes, never more,
+// and its nearest point lies on that line with that clearance to the shape it names. Contacting
+// fingers leave their tip ends out.
+TEST(ObjectGeometry, CapsuleApproachesAreTheLeastOverTheCheckedCentreLines) {
+  std::mt19937_64 rng(41);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const HandModelPtr hand = MakeBh3Hand();
+  const std::vector<LinkCapsule> capsules = LinkCapsules(*hand);
+  Eigen::Isometry3d X_WB = Eigen::Isometry3d::Identity();
+  X_WB.linear() = testing::RandomRotation(rng);
+  X_WB.translation() << 0.0, 0.08, 0.0;
+  GraspObject object;
+  object.shapes = {ObjectShape::Sphere(Eigen::Vector3d(0.02, 0.1, 0.03), 0.03),
+                   ObjectShape::Box(X_WB, Eigen::Vector3d(0.02, 0.015, 0.03)),
+                   ObjectShape::Capsule(Eigen::Vector3d(-0.04, 0.06, 0.0), Eigen::Vector3d(0.03, 0.09, -0.02), 0.01)};
+  FingerKinematics fk(*hand);
+  for (int trial = 0; trial < 30; ++trial) {
+    Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+    X_WL.linear() = Eigen::AngleAxisd(0.3 * u(rng), Eigen::Vector3d(u(rng), u(rng), 1.0).normalized()).toRotationMatrix();
+    X_WL.translation() << 0.01 * u(rng), 0.01 * u(rng), 0.01 * u(rng);
+    const Eigen::VectorXd theta = hand->JointPositions(hand->MidRangeVariables() + 0.5 * Eigen::VectorXd::NullaryExpr(hand->num_variables(), [&] { return u(rng); }));
+    std::vector<bool> contacting(hand->fingers().size());
+    for (size_t f = 0; f < contacting.size(); ++f) contacting[f] = u(rng) > 0.0;
+    const std::vector<CapsuleApproach> approaches =
+        CapsuleApproaches(*hand, capsules, X_WL, theta, object, contacting);
+    ASSERT_EQ(approaches.size(), capsules.size());
+    for (size_t i = 0; i < capsules.size(); ++i) {
+      const LinkCapsule& c = capsules[i];
+      const CapsuleApproach& approach = approaches[i];
+      ComputeFingerKinematics(*hand, c.finger, theta, fk);
+      const Eigen::Vector3d a = X_WL * ChainPoint(fk, c.from), b = X_WL * ChainPoint(fk, c.to);
+      const double checked = contacting[c.finger] && c.distal(*hand) ? 1.0 - kTipExemptRadii * c.radius / c.length : 1.0;
+      if (checked <= 0.0) {
+        EXPECT_EQ(approach.shape, -1);
+        continue;
+      }
+      double sampled = std::numeric_limits<double>::infinity();
+      for (int k = 0; k <= 10000; ++k)
+        for (const ObjectShape& shape : object.shapes)
+          sampled = std::min(sampled, SignedDistance(shape, a + (checked * k / 1e4) * (b - a)) - c.radius);
+      EXPECT_LE(approach.clearance, sampled + 1e-12) << "capsule " << i;
+      EXPECT_GE(approach.clearance, sampled - checked * c.length / 1e4) << "capsule " << i;
+      ASSERT_GE(approach.shape, 0);
+      EXPECT_NEAR(SignedDistance(object.shapes[approach.shape], approach.nearest) - c.radius, approach.clearance, 1e-12);
+      // On the checked line: its projection onto the line is itself, within that line's part.
+      const double s = (approach.nearest - a).dot(b - a) / (b - a).squaredNorm();
+      EXPECT_GE(s, -1e-12);
+      EXPECT_LE(s, checked + 1e-12) << "capsule " << i;
+      EXPECT_LT((a + s * (b - a) - approach.nearest).norm(), 1e-12);
+    }
+  }
+}
+
 PlanRequest PaperWithSphere() {
   PlanRequest r = testing::PaperScenario();
   r.object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.0, 0.0, 0.040), 0.040));

@@ -52,6 +52,33 @@ struct LinkCapsule {
 /// The checked centre line is from a to a + (1 − fraction)·(b − a).
 [[nodiscard]] double ExemptFraction(const HandModel& model, const LinkCapsule& capsule, bool contacting);
 
+/// A capsule's centre line in world at one posture: from a to b, checked from a to checked_b
+/// (b when nothing is exempt).
+struct CentreLine {
+  Eigen::Vector3d a, b, checked_b;
+};
+
+/// The centre line from a to b (world) with the tip-end fraction `exempt` (ExemptFraction) left out.
+[[nodiscard]] CentreLine CheckedCentreLine(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double exempt);
+
+/// One capsule against every shape of the object at one posture.
+struct CapsuleApproach {
+  CentreLine line;
+  double exempt = 0.0;
+  int shape = -1;  ///< the first shape of least clearance, -1 when none is checked
+  double clearance = std::numeric_limits<double>::infinity();  ///< to it: distance − radius (m)
+  /// The checked centre-line point nearest that shape (line.a when none is checked).
+  Eigen::Vector3d nearest = Eigen::Vector3d::Zero();
+};
+
+/// The capsule–shape pass: every capsule of `capsules` (LinkCapsules order) at palm pose X_WL and
+/// joints theta (size num_joints); `contacting` (size num_fingers) says whose tip end is exempt.
+[[nodiscard]] std::vector<CapsuleApproach> CapsuleApproaches(const HandModel& model,
+                                                             const std::vector<LinkCapsule>& capsules,
+                                                             const Eigen::Isometry3d& X_WL,
+                                                             const Eigen::VectorXd& theta, const GraspObject& object,
+                                                             const std::vector<bool>& contacting);
+
 /// The least clearance of one finger's capsules to the object, where it is and to which shape.
 struct FingerClearance {
   double clearance = std::numeric_limits<double>::infinity();  ///< m; +∞ without an object
@@ -73,6 +100,8 @@ struct WorldCapsule {
   Eigen::Vector3d checked_b;        ///< where the checked part ends (b when nothing is exempt)
   double radius = 0.0;
   double clearance = std::numeric_limits<double>::infinity();
+  /// The checked centre-line point nearest the object (a when nothing is checked).
+  Eigen::Vector3d nearest = Eigen::Vector3d::Zero();
 };
 [[nodiscard]] std::vector<WorldCapsule> WorldCapsules(const HandModel& model, const Eigen::Isometry3d& X_WL,
                                                       const Eigen::VectorXd& theta, const GraspObject& object,
