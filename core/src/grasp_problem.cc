@@ -47,8 +47,7 @@ Eigen::Matrix3d RotationOf(const Eigen::Vector3d& v, double w) {
 
 GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
                            const std::vector<FingerTarget>& targets, const Eigen::VectorXd& q_fixed,
-                           const Eigen::VectorXd* q_ref, double step, double orientation_bound,
-                           const ObjectConstraint* object, const PalmConstraint* palm)
+                           const GraspProblemOptions& options)
     : model_(model),
       R_ref_(R_ref),
       R_(R_ref),
@@ -61,6 +60,9 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
       fk_(targets.size(), FingerKinematics(model)),
       J_q_(targets.size(), Eigen::Matrix3Xd(3, model.num_variables())),
       H_chain_(model.max_chain_length(), model.max_chain_length()) {
+  const Eigen::VectorXd* q_ref = options.q_ref;
+  const double step = options.step, orientation_bound = options.orientation_bound;
+  const PalmConstraint* palm = options.palm;
   GRASP_CHECK_LOGIC(q_fixed.size() == model.num_variables(), "q_fixed has the wrong size");
   GRASP_CHECK_LOGIC(orientation_bound >= 0.0 && orientation_bound <= kMaxOrientationChange,
                     "orientation bound " << orientation_bound << " outside [0, " << kMaxOrientationChange << "]");
@@ -88,7 +90,8 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
     approach_cos_ = palm->cos_max_angle;
   }
   AssignVariables();
-  if (object != nullptr && object->object != nullptr && !object->object->empty()) BuildObjectRows(*object);
+  if (options.object != nullptr && options.object->object != nullptr && !options.object->object->empty())
+    BuildObjectRows(*options.object);
   BuildJacobianStructure();
   BuildHessianStructure();
 }

@@ -68,15 +68,25 @@ struct PalmConstraint {
   double cos_max_angle = -1.0;
 };
 
+/// What a GraspProblem constrains beyond the contacts and the limits; each part off by default.
+/// The pointed-to objects must outlive the problem.
+struct GraspProblemOptions {
+  /// With step > 0, every active variable stays within `step` of *q_ref (size num_variables).
+  const Eigen::VectorXd* q_ref = nullptr;
+  double step = 0.0;
+  /// > 0 (rad, at most kMaxOrientationChange: Q(v) is singular at π): the orientation is free
+  /// within that angle of R_ref.
+  double orientation_bound = 0.0;
+  const ObjectConstraint* object = nullptr;  ///< the links kept out of an object
+  const PalmConstraint* palm = nullptr;      ///< the palm region and approach cone
+};
+
 class GraspProblem {
  public:
-  /// With step > 0, every active variable stays within `step` of q_ref (size num_variables).
-  /// With orientation_bound > 0 (rad, at most kMaxOrientationChange: Q(v) is singular at π), the
-  /// orientation is free within that angle of R_ref.
+  /// The palm at R_ref (the reference of a free orientation), the fingers of `targets` on their
+  /// contacts, every other variable at q_fixed (size num_variables); `options` adds the rest.
   GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref, const std::vector<FingerTarget>& targets,
-               const Eigen::VectorXd& q_fixed, const Eigen::VectorXd* q_ref = nullptr, double step = 0.0,
-               double orientation_bound = 0.0, const ObjectConstraint* object = nullptr,
-               const PalmConstraint* palm = nullptr);
+               const Eigen::VectorXd& q_fixed, const GraspProblemOptions& options = {});
 
   [[nodiscard]] bool free_orientation() const { return orientation_bound_ > 0.0; }
   [[nodiscard]] int num_x() const { return sigma0_ + num_object_rows() + num_approach_rows() + 1; }

@@ -347,15 +347,18 @@ class MultiStartSearch {
         fit_(!penalty_ && FixesPosture(model_, spec.targets, !penalty_ && spec.orientation_bound > 0.0)),
         object_constraint_{spec.object.object, spec.object.clearance, ContactingFingers(model_, spec.targets)},
         palm_constraint_(MakePalmConstraint(model_, spec.options)),
-        problem_(model_, spec.X_WL_start.linear(), spec.targets, model_.MidRangeVariables(), q_ref_,
-                 q_ref_ != nullptr ? spec.options.max_joint_step : 0.0,
-                 !penalty_ && spec.orientation_bound > 0.0 && !fit_ ? spec.orientation_bound : 0.0,
-                 // The NLP back ends keep the links out of the object; the contact fit has no freedom
-                 // left to, and the penalty baseline stays the paper's (object-blind).
-                 !penalty_ && !fit_ && spec.keep_out ? &object_constraint_ : nullptr,
-                 // The palm region and approach cone: rows of the NLP back ends (the contact fit is
-                 // checked against them, not constrained).
-                 !penalty_ && !fit_ ? &palm_constraint_ : nullptr),
+        problem_(model_, spec.X_WL_start.linear(), spec.targets, model_.MidRangeVariables(),
+                 GraspProblemOptions{
+                     q_ref_,
+                     q_ref_ != nullptr ? spec.options.max_joint_step : 0.0,
+                     !penalty_ && spec.orientation_bound > 0.0 && !fit_ ? spec.orientation_bound : 0.0,
+                     // The NLP back ends keep the links out of the object; the contact fit has no
+                     // freedom left to, and the penalty baseline stays the paper's (object-blind).
+                     !penalty_ && !fit_ && spec.keep_out ? &object_constraint_ : nullptr,
+                     // The palm region and approach cone: rows of the NLP back ends (the contact
+                     // fit is checked against them, not constrained).
+                     !penalty_ && !fit_ ? &palm_constraint_ : nullptr,
+                 }),
         used_(UsedVariables(model_, spec.targets)),
         sigma_(0.25 * model_.characteristic_length()),
         backend_(fit_ ? Backend::kContactFit : spec.backend),

@@ -57,8 +57,11 @@ void CheckProblem(const HandModel& hand, std::mt19937_64& rng, double orientatio
     targets.push_back({f, Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.1});
   const Eigen::Matrix3d R = testing::RandomRotation(rng);
   ObjectConstraint constraint{object, 0.002, std::vector<bool>(hand.fingers().size(), true)};
-  GraspProblem problem(hand, R, targets, hand.MidRangeVariables(), nullptr, 0.0, orientation_bound,
-                       object != nullptr ? &constraint : nullptr, palm);
+  GraspProblemOptions options;
+  options.orientation_bound = orientation_bound;
+  options.object = object != nullptr ? &constraint : nullptr;
+  options.palm = palm;
+  GraspProblem problem(hand, R, targets, hand.MidRangeVariables(), options);
   const int n = problem.num_x(), m = problem.num_g();
   ASSERT_EQ(problem.free_orientation(), orientation_bound > 0.0);
   const int capsules = static_cast<int>(LinkCapsules(hand).size());
@@ -198,7 +201,9 @@ TEST(GraspProblem, RotationParameterIsAMinimalParametrisationAboutTheReference) 
   const HandModelPtr hand = MakeBh3Hand();
   const std::vector<FingerTarget> targets = {{0, Eigen::Vector3d(0.1, 0, 0)}};
   const double bound = 0.4;
-  GraspProblem problem(*hand, Eigen::Matrix3d::Identity(), targets, hand->MidRangeVariables(), nullptr, 0.0, bound);
+  GraspProblemOptions options;
+  options.orientation_bound = bound;
+  GraspProblem problem(*hand, Eigen::Matrix3d::Identity(), targets, hand->MidRangeVariables(), options);
   PalmPoint start;
   start.q = hand->MidRangeVariables();
   start.rotation = Eigen::Vector3d(1.0, 1.0, 0.0);  // beyond the bound

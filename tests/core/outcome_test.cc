@@ -233,7 +233,10 @@ TEST(Outcome, AnInteriorPointStartItCannotTakeIsASolverFailure) {
   for (const ContactPoint& c : request.contacts) targets.push_back({hand->FindFinger(c.finger), c.p_WC});
   const Eigen::VectorXd q_ref = hand->MidRangeVariables();
   const double step = 0.01;
-  GraspProblem problem(*hand, Eigen::Matrix3d::Identity(), targets, q_ref, &q_ref, step);
+  GraspProblemOptions options;
+  options.q_ref = &q_ref;
+  options.step = step;
+  GraspProblem problem(*hand, Eigen::Matrix3d::Identity(), targets, q_ref, options);
   PalmPoint start;
   start.p_WL = Eigen::Vector3d(0.0, 0.0, 0.1);
   start.q = q_ref;
