@@ -1146,12 +1146,9 @@ std::string Point(const Eigen::Vector3d& v) {
   return out.str();
 }
 
-std::string Message(const PlanContext& p, const PlanResult& result) {
-  const HandModel& model = p.model;
-  std::ostringstream msg;
-  msg << ToString(result.status) << ": DXT " << result.dexterity << " (limiting joint '"
-      << (result.limiting_joint >= 0 ? model.joints()[result.limiting_joint].name : std::string("none"))
-      << "'), start DXT " << result.initial_dexterity;
+// Message's parts, each appended to `msg` ("; " before each clause): the fingers off their
+// contacts and the joints outside their limits;
+void MessageReachAndLimits(const HandModel& model, const PlanResult& result, std::ostringstream& msg) {
   if (!AllReached(result)) {
     msg << "; not reached:";
     const char* separator = " ";
@@ -1172,28 +1169,37 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
       separator = ", ";
     }
   }
-  if (!result.clearances.empty()) {
-    int deepest = 0;
-    for (size_t f = 0; f < result.clearances.size(); ++f)
-      if (result.clearances[f].clearance < result.clearances[deepest].clearance) deepest = static_cast<int>(f);
-    const FingerClearance& c = result.clearances[deepest];
-    if (c.clearance < p.object.clearance - kClearanceTolerance) {
-      const LinkCapsule link = LinkCapsules(model)[c.capsule];
-      msg << "; " << (c.clearance < 0.0 ? "into" : "nearer") << " the object: " << model.fingers()[deepest].name
-          << "'s link from joint '" << model.joints()[model.fingers()[deepest].chain[link.from]].name << "' by "
-          << (p.object.clearance - c.clearance) << " m at " << Point(c.p_W) << ", object.shapes["
-          << c.shape << "]";
-    } else {
-      msg << "; least clearance " << c.clearance << " m (" << model.fingers()[deepest].name << ")";
-    }
-    for (size_t k = 0; k < p.targets.size(); ++k) {
-      const double signed_distance = SignedDistance(*p.object.object, p.targets[k].p_WC);
-      if (signed_distance > kSurfaceTolerance)
-        msg << "; warning: contacts[" << k << "] is " << signed_distance << " m outside the object (from its surface)";
-      else if (signed_distance < -kSurfaceTolerance)
-        msg << "; warning: contacts[" << k << "] is inside the object, " << -signed_distance << " m below its surface";
-    }
+}
+
+// the object: the deepest link or the least clearance, and contacts off its surface;
+void MessageObject(const PlanContext& p, const PlanResult& result, std::ostringstream& msg) {
+  const HandModel& model = p.model;
+  if (result.clearances.empty()) return;
+  int deepest = 0;
+  for (size_t f = 0; f < result.clearances.size(); ++f)
+    if (result.clearances[f].clearance < result.clearances[deepest].clearance) deepest = static_cast<int>(f);
+  const FingerClearance& c = result.clearances[deepest];
+  if (c.clearance < p.object.clearance - kClearanceTolerance) {
+    const LinkCapsule link = LinkCapsules(model)[c.capsule];
+    msg << "; " << (c.clearance < 0.0 ? "into" : "nearer") << " the object: " << model.fingers()[deepest].name
+        << "'s link from joint '" << model.joints()[model.fingers()[deepest].chain[link.from]].name << "' by "
+        << (p.object.clearance - c.clearance) << " m at " << Point(c.p_W) << ", object.shapes["
+        << c.shape << "]";
+  } else {
+    msg << "; least clearance " << c.clearance << " m (" << model.fingers()[deepest].name << ")";
   }
+  for (size_t k = 0; k < p.targets.size(); ++k) {
+    const double signed_distance = SignedDistance(*p.object.object, p.targets[k].p_WC);
+    if (signed_distance > kSurfaceTolerance)
+      msg << "; warning: contacts[" << k << "] is " << signed_distance << " m outside the object (from its surface)";
+    else if (signed_distance < -kSurfaceTolerance)
+      msg << "; warning: contacts[" << k << "] is inside the object, " << -signed_distance << " m below its surface";
+  }
+}
+
+// the palm: its turn, the region and the approach cone;
+void MessagePalm(const PlanContext& p, const PlanResult& result, std::ostringstream& msg) {
+  const HandModel& model = p.model;
   if (!p.human) {
     msg << "; no human hand: palm turned " << result.orientation_change
         << " rad from the fit of the fingertips onto the contacts (orientation free)";
@@ -1224,6 +1230,10 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
                                  : ": not reachable with the approach axis inside the cone");
     }
   }
+}
+
+// the certificate's bound, or its proof that no posture exists.
+void MessageBound(const PlanResult& result, std::ostringstream& msg) {
   if (const auto& bound = result.stats.dexterity_bound) {
     if (std::isinf(*bound) && *bound < 0.0) {
       msg << "; proven: no posture within limits puts every fingertip on its contact";
@@ -1241,6 +1251,18 @@ std::string Message(const PlanContext& p, const PlanResult& result) {
       msg << (result.stats.certified ? ", certified" : ", not certified");
     }
   }
+}
+
+std::string Message(const PlanContext& p, const PlanResult& result) {
+  const HandModel& model = p.model;
+  std::ostringstream msg;
+  msg << ToString(result.status) << ": DXT " << result.dexterity << " (limiting joint '"
+      << (result.limiting_joint >= 0 ? model.joints()[result.limiting_joint].name : std::string("none"))
+      << "'), start DXT " << result.initial_dexterity;
+  MessageReachAndLimits(model, result, msg);
+  MessageObject(p, result, msg);
+  MessagePalm(p, result, msg);
+  MessageBound(result, msg);
   msg << "; " << result.stats.starts << " start(s), " << result.stats.iterations << " iterations";
   if (p.options.max_grasps > 1) {
     msg << ", " << result.alternatives.size() << " alternative grasp(s)";
