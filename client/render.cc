@@ -605,6 +605,35 @@ bool BuildScene(const v1::PlanGraspRequest& request, const v1::PlanGraspResponse
 
 SvgSize PictureSize() { return {kWidth, kHeight}; }
 
+namespace {
+
+// Finger names beside the optimum's fingertips, above everything; one under the other where
+// fingertips coincide in the view.
+std::string FingerLabels(const Projection& projection, const RenderScene& s) {
+  std::ostringstream out;
+  std::vector<std::pair<Vector2d, double>> placed;  // anchor, width (px)
+  for (const auto& f : s.optimum.fingers) {
+    Vector2d at = projection.Px(f.tip) + Vector2d(8.0, -8.0);
+    const double width = 7.0 * static_cast<double>(f.name.size());
+    for (bool moved = true; moved;) {
+      moved = false;
+      for (const auto& [other, other_width] : placed) {
+        if (at.x() < other.x() + other_width && other.x() < at.x() + width &&
+            std::abs(at.y() - other.y()) < 13.0) {
+          at.y() = other.y() + 14.0;
+          moved = true;
+        }
+      }
+    }
+    placed.emplace_back(at, width);
+    out << "    <text class=\"label\" x=\"" << Num(at.x()) << "\" y=\"" << Num(at.y()) << "\">"
+        << Escape(f.name) << "</text>\n";
+  }
+  return out.str();
+}
+
+}  // namespace
+
 std::string RenderSvg(const RenderScene& s) {
   const std::array<View, 4> views = Views();
   const std::vector<Vector3d> points = ScenePoints(s);
@@ -665,26 +694,7 @@ std::string RenderSvg(const RenderScene& s) {
     PaintPosture(painter, s, s.optimum, "optimum");
     PaintContacts(painter, s);
     out << painter.Paint();
-    // Finger names beside the optimum's fingertips, above everything; one under the other where
-    // fingertips coincide in the view.
-    std::vector<std::pair<Vector2d, double>> placed;  // anchor, width (px)
-    for (const auto& f : s.optimum.fingers) {
-      Vector2d at = projection.Px(f.tip) + Vector2d(8.0, -8.0);
-      const double width = 7.0 * static_cast<double>(f.name.size());
-      for (bool moved = true; moved;) {
-        moved = false;
-        for (const auto& [other, other_width] : placed) {
-          if (at.x() < other.x() + other_width && other.x() < at.x() + width &&
-              std::abs(at.y() - other.y()) < 13.0) {
-            at.y() = other.y() + 14.0;
-            moved = true;
-          }
-        }
-      }
-      placed.emplace_back(at, width);
-      out << "    <text class=\"label\" x=\"" << Num(at.x()) << "\" y=\"" << Num(at.y()) << "\">"
-          << Escape(f.name) << "</text>\n";
-    }
+    out << FingerLabels(projection, s);
     out << Decorations(projection, bar_m);
     out << "  </g>\n";
   }
