@@ -54,11 +54,7 @@ grpc::Status CheckPositive(double value, const std::string& path, const std::str
 
 // A position or direction: the core's rule (CheckCoordinates), as a status.
 grpc::Status CheckVector(const v1::Vector3& v, const std::string& path) {
-  try {
-    CheckCoordinates(FromProto(v), path);
-  } catch (const FieldError& e) {
-    return ToStatus(e);
-  }
+  if (const std::optional<FieldError> e = CoordinatesError(FromProto(v), path)) return ToStatus(*e);
   return grpc::Status::OK;
 }
 
@@ -99,11 +95,11 @@ grpc::Status CheckContacts(const google::protobuf::RepeatedPtrField<v1::Contact>
     const std::string path = Index("contacts", i);
     if (c.finger().empty()) return Invalid(path + ".finger", "missing");
     if (!c.has_position()) return Invalid(path + ".position", "missing");
-    try {
-      CheckCoordinates(FromProto(c.position()), path + ".position");
-      if (c.has_normal()) CheckDirection(FromProto(c.normal()), path + ".normal");
-    } catch (const FieldError& e) {
-      return ToStatus(e);
+    if (const std::optional<FieldError> e = CoordinatesError(FromProto(c.position()), path + ".position"))
+      return ToStatus(*e);
+    if (c.has_normal()) {
+      if (const std::optional<FieldError> e = DirectionError(FromProto(c.normal()), path + ".normal"))
+        return ToStatus(*e);
     }
   }
   return grpc::Status::OK;

@@ -162,18 +162,31 @@ void ValidatePalmOptions(const PlanOptions& o) {
 
 }  // namespace
 
-void CheckCoordinates(const Eigen::Vector3d& v, const std::string& field) {
+std::optional<FieldError> CoordinatesError(const Eigen::Vector3d& v, const std::string& field) {
   for (int a = 0; a < 3; ++a) {
     const std::string coordinate = field + "." + "xyz"[a];
-    CheckFinite(v[a], coordinate);
-    GRASP_CHECK_FIELD(std::abs(v[a]) <= kMaxCoordinate, coordinate,
-                      "expected at most " << kMaxCoordinate << " in magnitude, got " << v[a]);
+    if (!std::isfinite(v[a])) return FieldError(coordinate, "not finite");
+    if (std::abs(v[a]) > kMaxCoordinate) {
+      std::ostringstream s;
+      s << "expected at most " << kMaxCoordinate << " in magnitude, got " << v[a];
+      return FieldError(coordinate, s.str());
+    }
   }
+  return std::nullopt;
+}
+
+std::optional<FieldError> DirectionError(const Eigen::Vector3d& v, const std::string& field) {
+  if (std::optional<FieldError> e = CoordinatesError(v, field)) return e;
+  if (!(v.norm() > 1e-9)) return FieldError(field, "expected a non-zero vector");
+  return std::nullopt;
+}
+
+void CheckCoordinates(const Eigen::Vector3d& v, const std::string& field) {
+  if (std::optional<FieldError> e = CoordinatesError(v, field)) throw *e;
 }
 
 void CheckDirection(const Eigen::Vector3d& v, const std::string& field) {
-  CheckCoordinates(v, field);
-  GRASP_CHECK_FIELD(v.norm() > 1e-9, field, "expected a non-zero vector");
+  if (std::optional<FieldError> e = DirectionError(v, field)) throw *e;
 }
 
 void ValidateObject(const GraspObject& object) {

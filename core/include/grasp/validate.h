@@ -7,6 +7,7 @@
 // repeated-field sizes, graspd's limits, quaternions and the hand source.
 
 #include <Eigen/Core>
+#include <optional>
 #include <stdexcept>
 #include <string>
 
@@ -39,9 +40,12 @@ class FieldError : public std::invalid_argument {
 };
 
 /// A position or direction at `field`: every coordinate finite and at most kMaxCoordinate in
-/// magnitude; a FieldError names the coordinate ("<field>.x").
+/// magnitude; the error names the coordinate ("<field>.x"). None when it keeps the rule.
+[[nodiscard]] std::optional<FieldError> CoordinatesError(const Eigen::Vector3d& v, const std::string& field);
+/// A direction at `field`: CoordinatesError's rule, and not the zero vector.
+[[nodiscard]] std::optional<FieldError> DirectionError(const Eigen::Vector3d& v, const std::string& field);
+/// The same rules, throwing the FieldError.
 void CheckCoordinates(const Eigen::Vector3d& v, const std::string& field);
-/// A direction at `field`: CheckCoordinates, and not the zero vector.
 void CheckDirection(const Eigen::Vector3d& v, const std::string& field);
 
 /// Everything PlanGrasp requires of `request` for `model`; throws the first FieldError.
