@@ -22,6 +22,7 @@
 #include "grasp/collision.h"
 #include "grasp/kinematics.h"
 #include "grasp/object.h"
+#include "grasp/validate.h"
 #include "hand_registry.h"
 #include "validation.h"
 
@@ -503,7 +504,13 @@ bool ResolveHand(const v1::PlanGraspRequest& request, const std::string& hands_d
   }
   wire::HandRegistry registry(0);
   if (!LoadHands(hands_dir, &registry, error)) return false;
-  const grpc::Status resolved = registry.Resolve(request.hand(), model);
+  grpc::Status resolved;
+  try {
+    resolved = registry.Resolve(request.hand(), model);
+  } catch (const FieldError& e) {  // a description the loader rejects
+    *error = e.what();
+    return false;
+  }
   if (!resolved.ok()) {
     *error = resolved.error_message();
     if (resolved.error_code() == grpc::StatusCode::NOT_FOUND && hands_dir.empty())

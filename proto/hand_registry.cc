@@ -13,6 +13,7 @@
 
 #include "conversions.h"
 #include "grasp/builtin_hands.h"
+#include "grasp/validate.h"
 #include "grasp/urdf_loader.h"
 #include "safe_text.h"
 
@@ -31,6 +32,15 @@ std::string DescriptionErrorPath(const std::string& what) {
       return "hand.description." + what;
   }
   return "hand.description.urdf: " + what;
+}
+
+// The loader's refusal of a description as the FieldError of its field: the path up to the
+// first ": ", the rest its message.
+FieldError DescriptionError(const std::string& what) {
+  const std::string text = DescriptionErrorPath(what);
+  const size_t colon = text.find(": ");
+  if (colon == std::string::npos) return FieldError(text, "rejected by the loader");
+  return FieldError(text.substr(0, colon), text.substr(colon + 2));
 }
 
 }  // namespace
@@ -161,7 +171,7 @@ grpc::Status HandRegistry::Resolve(const v1::HandSource& source, HandModelPtr* m
   try {
     *model = LoadHand(FromProto(source.description(), source.description().urdf()));
   } catch (const std::invalid_argument& e) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, DescriptionErrorPath(e.what()));
+    throw DescriptionError(e.what());  // the caller's Handle makes it INVALID_ARGUMENT
   }
   const std::lock_guard<std::mutex> lock(inline_mutex_);
   if (inline_cache_size_ > 0 && inline_index_.count(key) == 0) {

@@ -42,8 +42,9 @@ class HandRegistry {
   /// Every known hand, sorted by id.
   [[nodiscard]] std::vector<Entry> List() const;
 
-  /// Resolves a request's hand: NOT_FOUND for an unknown id, INVALID_ARGUMENT ("hand.description.<field>:
-  /// ...") for a description the loader rejects. `source` must have passed ValidateHandSource.
+  /// Resolves a request's hand: NOT_FOUND for an unknown id; a description the loader rejects throws
+  /// the FieldError of its field ("hand.description.<field>: ..."; INVALID_ARGUMENT by ToStatus).
+  /// `source` must have passed ValidateHandSource.
   /// `cached`, when given: set to whether an inline description was found parsed in the cache.
   [[nodiscard]] grpc::Status Resolve(const v1::HandSource& source, HandModelPtr* model, bool* cached = nullptr);
 

@@ -346,7 +346,13 @@ SolveQueue::Ticket GraspPlannerService::AcquireSlot(const CallControl& call) {
 
 grpc::Status GraspPlannerService::ResolveHand(const v1::HandSource& source, HandModelPtr* model) {
   bool cached = false;
-  const grpc::Status status = hands_.Resolve(source, model, &cached);
+  grpc::Status status;
+  try {
+    status = hands_.Resolve(source, model, &cached);
+  } catch (const FieldError&) {  // counted, then Handle's to answer
+    metrics_->InlineHand("refused");
+    throw;
+  }
   if (source.has_description()) metrics_->InlineHand(status.ok() ? (cached ? "cached" : "parsed") : "refused");
   if (!status.ok() || !source.has_description()) return status;
   // An inline hand is the client's: the joint limit applies to it (never to the server's own hands).

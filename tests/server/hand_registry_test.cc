@@ -7,6 +7,8 @@
 
 #include <string>
 
+#include "grasp/validate.h"
+
 namespace grasp::testing {
 namespace {
 
@@ -32,6 +34,17 @@ v1::HandSource Finger(const std::string& id, double upper = 1.5) {
   f->set_tip_link("tip");
   f->mutable_tip_offset()->set_y(0.04);
   return source;
+}
+
+// What Resolve throws for a description the loader rejects ("" when it does not throw).
+std::string Refusal(HandRegistry& registry, const v1::HandSource& source, HandModelPtr* model) {
+  try {
+    (void)registry.Resolve(source, model);
+  } catch (const FieldError& e) {
+    EXPECT_EQ(std::string(e.what()), e.field() + ": " + e.message());
+    return e.what();
+  }
+  return "";
 }
 
 HandModelPtr Resolve(HandRegistry& registry, const v1::HandSource& source) {
@@ -110,9 +123,8 @@ TEST(InlineHandCache, RejectedDescriptionsAreNotKept) {
   v1::HandSource bad = Finger("bad");
   bad.mutable_description()->mutable_fingers(0)->set_tip_link("nowhere");
   HandModelPtr model;
-  const grpc::Status status = registry.Resolve(bad, &model);
-  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(status.error_message().rfind("hand.description.", 0), 0u) << status.error_message();
+  const std::string refusal = Refusal(registry, bad, &model);
+  EXPECT_EQ(refusal.rfind("hand.description.", 0), 0u) << refusal;
   EXPECT_EQ(model, nullptr);
   EXPECT_EQ(registry.InlineCacheStats().size, 0u);
 }
@@ -122,24 +134,23 @@ TEST(InlineHandCache, RejectedDescriptionsAreNotKept) {
 TEST(InlineHands, LoaderErrorsNameTheirField) {
   HandRegistry registry;
   HandModelPtr model;
-  grpc::Status status = registry.Resolve(Finger("limits", -2.0), &model);  // j1: lower -1 above upper -2
-  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(status.error_message().rfind("hand.description.urdf: joint 'j1': ", 0), 0u) << status.error_message();
+  std::string refusal = Refusal(registry, Finger("limits", -2.0), &model);  // j1: lower -1 above upper -2
+  EXPECT_EQ(refusal.rfind("hand.description.urdf: joint 'j1': ", 0), 0u) << refusal;
   v1::HandSource tip = Finger("tip");
   tip.mutable_description()->mutable_fingers(0)->set_tip_link("nowhere");
-  status = registry.Resolve(tip, &model);
-  EXPECT_EQ(status.error_message().rfind("hand.description.fingers[0]", 0), 0u) << status.error_message();
+  refusal = Refusal(registry, tip, &model);
+  EXPECT_EQ(refusal.rfind("hand.description.fingers[0]", 0), 0u) << refusal;
   v1::HandSource limit = Finger("override");
   v1::JointLimit* l = limit.mutable_description()->add_joint_limits();
   l->set_joint("no_such_joint");
   l->set_lower(0.0);
   l->set_upper(1.0);
-  status = registry.Resolve(limit, &model);
-  EXPECT_EQ(status.error_message().rfind("hand.description.joint_limits[0].joint: ", 0), 0u) << status.error_message();
+  refusal = Refusal(registry, limit, &model);
+  EXPECT_EQ(refusal.rfind("hand.description.joint_limits[0].joint: ", 0), 0u) << refusal;
   v1::HandSource xml = Finger("xml");
   xml.mutable_description()->set_urdf("<robot name='x'><link name='palm'>");
-  status = registry.Resolve(xml, &model);
-  EXPECT_EQ(status.error_message().rfind("hand.description.urdf: malformed", 0), 0u) << status.error_message();
+  refusal = Refusal(registry, xml, &model);
+  EXPECT_EQ(refusal.rfind("hand.description.urdf: malformed", 0), 0u) << refusal;
 }
 
 }  // namespace
