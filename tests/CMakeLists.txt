@@ -44,9 +44,9 @@ if(GRASP_BUILD_TESTS)
   grasp_target_warnings(core_tests)
   gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
-  # Checks of the sources themselves, nothing built: the core's layers (core_includes_test.cmake: no
-  # core file but planner.cc includes grasp/planner.h) and the READMEs (readme_paths_test.py: every
-  # file they name exists).
+  # Checks of the sources themselves, nothing built: the core's layers (core_includes_test.cmake:
+  # nothing planner.h builds on, no private header of the core, no back end refers back to
+  # grasp/planner.h) and the READMEs (readme_paths_test.py: every file they name exists).
   add_test(NAME layers_core_includes_no_planner
     COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/core_includes_test.cmake)
   add_test(NAME readme_paths COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/readme_paths_test.py ${PROJECT_SOURCE_DIR})
