@@ -165,6 +165,7 @@ def stop_graspd(server, name):
 
 def inside(graspd, request_file, version, work):
     import pickle
+    import socket
 
     import grpc
     import graspplan_client as gc
@@ -252,11 +253,20 @@ def inside(graspd, request_file, version, work):
                     check(e.code == grpc.StatusCode.INVALID_ARGUMENT and e.details.startswith(field) and
                           isinstance(e.__cause__, grpc.RpcError) and str(e).startswith("INVALID_ARGUMENT: " + field),
                           "Error INVALID_ARGUMENT naming the field: %s" % e)
+            # A deadline passed: against a port that listens and never answers, so that no answer can
+            # beat the client's timer (graspd answers a deadline spent in its queue within microseconds,
+            # which on a loaded machine came back before a 0.1 ms timer fired).
+            silent = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            silent.bind(("127.0.0.1", 0))
+            silent.listen(1)
             try:
-                client.plan(gc.paper_request(), timeout=1e-4)
-                check(False, "a 0.1 ms deadline raises Error")
+                with gc.Client("127.0.0.1:%d" % silent.getsockname()[1]) as mute:
+                    mute.plan(gc.paper_request(), timeout=0.2)
+                check(False, "a deadline passed raises Error")
             except gc.Error as e:
-                check(e.code == grpc.StatusCode.DEADLINE_EXCEEDED, "a 0.1 ms deadline: Error DEADLINE_EXCEEDED (%s)" % e)
+                check(e.code == grpc.StatusCode.DEADLINE_EXCEEDED, "a deadline passed: Error DEADLINE_EXCEEDED (%s)" % e)
+            finally:
+                silent.close()
         try:
             client.health()
             check(False, "the channel is closed after the with block")
