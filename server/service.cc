@@ -124,15 +124,14 @@ class CountedSlot {
   bool acquired_ = false;
 };
 
-// Runs `body`, turning what it throws into its status: a malformed request (the core's FieldError,
-// or any std::invalid_argument) is INVALID_ARGUMENT with its message; anything else is a bug,
-// whose status `internal(e)` makes (and logs). The one place exceptions become statuses.
+// Runs `body`, turning what it throws into its status: a malformed request (any
+// std::invalid_argument, the core's FieldError among them) is INVALID_ARGUMENT with its message,
+// as ToStatus makes it; anything else is a bug, whose status `internal(e)` makes (and logs). The
+// one place exceptions become statuses.
 template <typename Body, typename Internal>
 grpc::Status Guarded(Body&& body, Internal&& internal) {
   try {
     return body();
-  } catch (const FieldError& e) {
-    return ToStatus(e);
   } catch (const std::invalid_argument& e) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, e.what());
   } catch (const std::exception& e) {
