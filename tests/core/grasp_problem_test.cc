@@ -49,8 +49,9 @@ HandModelPtr CoupledHand() {
 // With `object`, the object rows too (every finger targeted, so each distal capsule has its exempt
 // tip end): their Jacobian is the envelope theorem's, their Hessian a difference of it.
 // With `palm`, the region rows and (free orientation only) the approach row and its slack too.
+// With `step` > 0, the step rows about a random reference posture too.
 void CheckProblem(const HandModel& hand, std::mt19937_64& rng, double orientation_bound = 0.0,
-                  const GraspObject* object = nullptr, const PalmConstraint* palm = nullptr) {
+                  const GraspObject* object = nullptr, const PalmConstraint* palm = nullptr, double step = 0.0) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::vector<FingerTarget> targets;
   for (int f = 0; f < static_cast<int>(hand.fingers().size()); ++f)
@@ -61,8 +62,12 @@ void CheckProblem(const HandModel& hand, std::mt19937_64& rng, double orientatio
   options.orientation_bound = orientation_bound;
   options.object = object != nullptr ? &constraint : nullptr;
   options.palm = palm;
+  const Eigen::VectorXd q_ref = hand.MidRangeVariables() + 0.1 * Eigen::VectorXd::Random(hand.num_variables());
+  options.q_ref = &q_ref;
+  options.step = step;
   GraspProblem problem(hand, R, targets, hand.MidRangeVariables(), options);
   const int n = problem.num_x(), m = problem.num_g();
+  ASSERT_EQ(problem.num_step_rows() > 0, step > 0.0);
   ASSERT_EQ(problem.free_orientation(), orientation_bound > 0.0);
   const int capsules = static_cast<int>(LinkCapsules(hand).size());
   ASSERT_EQ(problem.num_object_rows(), object != nullptr ? capsules * static_cast<int>(object->shapes.size()) : 0);
@@ -182,6 +187,92 @@ TEST(GraspProblem, PalmRegionAndApproachRowDerivativesMatchCentralDifferences) {
       CheckProblem(*CoupledHand(), rng, bound, o, &palm);
     }
   }
+}
+
+// The step rows of a stream's warm start (±(q_v − q_ref,v)/b ≤ 1), alone and with every other row
+// family at once (object, region, approach cone, free orientation).
+TEST(GraspProblem, StepRowDerivativesMatchCentralDifferences) {
+  std::mt19937_64 rng(23);
+  GraspObject object;
+  object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.1, -0.2, 0.3), 0.15));
+  PalmConstraint palm;
+  palm.region = PalmRegion{Eigen::Vector3d(-0.3, -0.1, 0.05), Eigen::Vector3d(0.2, 0.4, 0.07)};
+  palm.approach = true;
+  palm.direction = Eigen::Vector3d(0.3, -0.5, 0.8).normalized();
+  palm.axis_L = Eigen::Vector3d(-0.2, 0.9, 0.4).normalized();
+  palm.cos_max_angle = std::cos(0.4);
+  for (const double bound : {0.0, 0.7}) {
+    CheckProblem(*MakeBh3Hand(), rng, bound, nullptr, nullptr, 0.05);
+    CheckProblem(*CoupledHand(), rng, bound, &object, &palm, 0.2);
+  }
+}
+
+// The order of g's rows as grasp_problem.h states it, read from the values rather than from the
+// problem's own offsets: equalities (contacts, angle, object, approach), then inequalities
+// (dexterity, step, object slacks, approach slack, region), with every family present.
+TEST(GraspProblem, RowsComeInTheDocumentedOrder) {
+  std::mt19937_64 rng(29);
+  const HandModelPtr hand = CoupledHand();
+  GraspObject object;
+  object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.1, -0.2, 0.3), 0.15));
+  object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(-0.1, 0.2, 0.1), 0.05));
+  PalmConstraint palm;
+  palm.region = PalmRegion{Eigen::Vector3d(-0.3, -0.1, 0.05), Eigen::Vector3d(0.2, 0.4, 0.07)};
+  palm.approach = true;
+  palm.axis_L = Eigen::Vector3d(-0.2, 0.9, 0.4).normalized();
+  palm.cos_max_angle = std::cos(0.4);
+  const std::vector<FingerTarget> targets{{0, Eigen::Vector3d(0.05, 0.02, -0.01)}};
+  const Eigen::VectorXd q_ref = hand->MidRangeVariables() + 0.1 * Eigen::VectorXd::Ones(hand->num_variables());
+  ObjectConstraint constraint{&object, 0.002, std::vector<bool>(hand->fingers().size(), true)};
+  GraspProblemOptions options;
+  options.q_ref = &q_ref;
+  options.step = 0.3;
+  options.orientation_bound = 0.7;
+  options.object = &constraint;
+  options.palm = &palm;
+  const Eigen::Matrix3d R = testing::RandomRotation(rng);
+  GraspProblem problem(*hand, R, targets, hand->MidRangeVariables(), options);
+  const int active = hand->num_variables();  // the one finger moves every variable
+  const int joints = hand->num_joints(), objects = problem.num_object_rows();
+  ASSERT_GT(objects, 0);
+  // x = [p (3) | v (3), u | q_a | σ_object | σ_approach | t]
+  ASSERT_EQ(problem.num_x(), 7 + active + objects + 1 + 1);
+  ASSERT_EQ(problem.num_equalities(), 3 + 1 + objects + 1);
+  ASSERT_EQ(problem.num_g(), problem.num_equalities() + 2 * joints + 2 * active + objects + 1 + 6);
+  std::vector<double> g_l(problem.num_g()), g_u(problem.num_g());
+  problem.ConstraintBounds(g_l.data(), g_u.data(), 1e19);
+  for (int r = 0; r < problem.num_g(); ++r) {
+    EXPECT_EQ(g_l[r], r < problem.num_equalities() ? 0.0 : -1e19) << r;
+    EXPECT_EQ(g_u[r], r < problem.num_equalities() ? 0.0 : 1.0) << r;
+  }
+  std::uniform_real_distribution<double> u(-0.3, 0.3);
+  std::vector<double> x(problem.num_x()), g(problem.num_g());
+  for (double& v : x) v = u(rng);
+  problem.Constraints(x.data(), g.data());
+  const double t = x.back();
+  const int q0 = 7, sigma0 = q0 + active, sigma_a = sigma0 + objects;
+  // The angle row, from v and u.
+  const double most = std::sin(0.35);
+  EXPECT_NEAR(g[3], (x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6]) / (most * most) - 1.0, 1e-12);
+  int r = problem.num_equalities();
+  // The dexterity rows: each pair sums to 2t.
+  for (int d = 0; d < joints; ++d, r += 2) EXPECT_NEAR(g[r] + g[r + 1], 2.0 * t, 1e-12) << "dexterity " << d;
+  for (int v = 0; v < active; ++v, r += 2) {
+    EXPECT_NEAR(g[r], (x[q0 + v] - q_ref[v]) / 0.3, 1e-12) << "step " << v;
+    EXPECT_NEAR(g[r + 1], -g[r], 1e-12);
+  }
+  for (int k = 0; k < objects; ++k, ++r) EXPECT_NEAR(g[r], 1.0 - x[sigma0 + k], 1e-12) << "object slack " << k;
+  EXPECT_NEAR(g[r++], 1.0 - x[sigma_a], 1e-12) << "approach slack";
+  for (int a = 0; a < 3; ++a, r += 2) {
+    const double c = 0.5 * (palm.region->lower[a] + palm.region->upper[a]);
+    const double h = 0.5 * (palm.region->upper[a] - palm.region->lower[a]);
+    EXPECT_NEAR(g[r], (x[a] - c) / h, 1e-12) << "region " << a;
+    EXPECT_NEAR(g[r + 1], -g[r], 1e-12);
+  }
+  EXPECT_EQ(r, problem.num_g());
+  // The approach row: dᵀ R(v) b_L − cos α − σ_a, after the object rows.
+  const Eigen::Matrix3d R_v = RotationFromParameter(R, Eigen::Vector3d(x[3], x[4], x[5]));
+  EXPECT_NEAR(g[4 + objects], palm.direction.dot(R_v * palm.axis_L) - std::cos(0.4) - x[sigma_a], 1e-12);
 }
 
 // R(v) = R_ref · Q(v) is a rotation at angle 2·asin|v| from R_ref; RotationParameter inverts it;
