@@ -92,6 +92,7 @@ GraspProblem::GraspProblem(const HandModel& model, const Eigen::Matrix3d& R_ref,
   AssignVariables();
   if (options.object != nullptr && options.object->object != nullptr && !options.object->object->empty())
     BuildObjectRows(*options.object);
+  Layout();
   BuildJacobianStructure();
   BuildHessianStructure();
 }
@@ -138,87 +139,70 @@ void GraspProblem::BuildObjectRows(const ObjectConstraint& object) {
   fd_hessian_.resize(sigma0_, sigma0_);
 }
 
-// Jacobian structure: contact rows, the angle row, dexterity rows, step rows.
-void GraspProblem::BuildJacobianStructure() {
-  const int t_index = num_x() - 1;
-  for (int k = 0; k < num_targets(); ++k) {
-    for (int a = 0; a < 3; ++a) {
-      jac_rows_.push_back(3 * k + a);
-      jac_cols_.push_back(a);
-    }
-    for (int i = 0; i < (free_orientation() ? 3 : 0); ++i) {
-      for (int a = 0; a < 3; ++a) {
-        jac_rows_.push_back(3 * k + a);
-        jac_cols_.push_back(3 + i);
-      }
-    }
-    for (int v : model_.fingers()[targets_[k].finger].variables) {
-      for (int a = 0; a < 3; ++a) {
-        jac_rows_.push_back(3 * k + a);
-        jac_cols_.push_back(x_of_var_[v]);
-      }
-    }
+
+GraspProblem::RowCount GraspProblem::RowsOf(Family f) const {
+  const int dexterity = 2 * static_cast<int>(dex_joints_.size());
+  switch (f) {
+    case kContacts: return {3 * num_targets(), 0};
+    case kAngle: return {free_orientation() ? 1 : 0, 0};
+    case kDexterity: return {0, dexterity};
+    case kStep: return {0, num_step_rows()};
+    case kObject: return {num_object_rows(), num_object_rows()};
+    case kApproach: return {num_approach_rows(), num_approach_rows()};
+    case kRegion: return {0, num_region_rows()};
+    case kNumFamilies: break;
   }
-  if (free_orientation()) {
-    for (int c = 3; c < 7; ++c) {
-      jac_rows_.push_back(3 * num_targets());
-      jac_cols_.push_back(c);
-    }
+  return {};
+}
+
+// Equality rows first (the back ends rely on it), each kind in the order of the table at the top of
+// grasp_problem.h.
+void GraspProblem::Layout() {
+  constexpr Family kEqualityOrder[] = {kContacts, kAngle, kObject, kApproach};
+  constexpr Family kInequalityOrder[] = {kDexterity, kStep, kObject, kApproach, kRegion};
+  int row = 0;
+  for (Family f : kEqualityOrder) {
+    blocks_[f].equalities = {row, RowsOf(f).equalities};
+    row += blocks_[f].equalities.count;
   }
-  for (size_t d = 0; d < dex_joints_.size(); ++d) {
-    const int x = x_of_var_[model_.joints()[dex_joints_[d]].variable];
-    for (int s = 0; s < 2; ++s) {
-      const int row = first_dexterity_row() + 2 * static_cast<int>(d) + s;
-      jac_rows_.push_back(row);
-      jac_cols_.push_back(x);
-      jac_rows_.push_back(row);
-      jac_cols_.push_back(t_index);
-    }
+  num_equalities_ = row;
+  for (Family f : kInequalityOrder) {
+    blocks_[f].inequalities = {row, RowsOf(f).inequalities};
+    row += blocks_[f].inequalities.count;
   }
-  for (int r = 0; r < num_step_rows(); ++r) {
-    jac_rows_.push_back(first_step_row() + r);
-    jac_cols_.push_back(q0_ + r / 2);
-  }
-  // Object rows: the palm position, the rotation parameters, the finger's active variables, the
-  // slack; then each slack's bound row.
-  for (int r = 0; r < num_object_rows(); ++r) {
-    const int row = first_object_row() + r;
-    for (int c = 0; c < (free_orientation() ? 6 : 3); ++c) {
-      jac_rows_.push_back(row);
-      jac_cols_.push_back(c);
-    }
-    for (int v : model_.fingers()[capsules_[object_rows_[r].capsule].finger].variables) {
-      if (x_of_var_[v] < 0) continue;
-      jac_rows_.push_back(row);
-      jac_cols_.push_back(x_of_var_[v]);
-    }
-    jac_rows_.push_back(row);
-    jac_cols_.push_back(sigma0_ + r);
-  }
-  for (int r = 0; r < num_object_rows(); ++r) {
-    jac_rows_.push_back(first_slack_row() + r);
-    jac_cols_.push_back(sigma0_ + r);
-  }
-  // The approach row: the rotation parameters and its slack; then the slack's bound row.
-  tail_jacobian_ = static_cast<int>(jac_rows_.size());
-  if (approach_) {
-    for (int c = 3; c < 6; ++c) {
-      jac_rows_.push_back(approach_row());
-      jac_cols_.push_back(c);
-    }
-    jac_rows_.push_back(approach_row());
-    jac_cols_.push_back(approach_slot());
-    jac_rows_.push_back(approach_slack_row());
-    jac_cols_.push_back(approach_slot());
-  }
-  for (int r = 0; r < num_region_rows(); ++r) {
-    jac_rows_.push_back(first_region_row() + r);
-    jac_cols_.push_back(r / 2);
+  num_g_ = row;
+  for (int f = 0; f < kNumFamilies; ++f) {
+    const Block& b = blocks_[f];
+    const RowCount counts = RowsOf(static_cast<Family>(f));
+    GRASP_CHECK_LOGIC(b.equalities.count == counts.equalities && b.inequalities.count == counts.inequalities,
+                      "row family " << f << " has no place in the layout");
   }
 }
 
-// Hessian structure: pairs of active variables that move the same targeted finger; with a free
-// orientation also the rotation parameters among themselves and with those variables, and u.
+// Each family's entries in family order; the values follow the same order (JacobianValues).
+void GraspProblem::BuildJacobianStructure() {
+  Entries entries;
+  const auto place = [&](Family f, void (GraspProblem::*structure)(Entries&) const) {
+    blocks_[f].entries.first = static_cast<int>(entries.size());
+    (this->*structure)(entries);
+    blocks_[f].entries.count = static_cast<int>(entries.size()) - blocks_[f].entries.first;
+  };
+  place(kContacts, &GraspProblem::ContactStructure);
+  place(kAngle, &GraspProblem::AngleStructure);
+  place(kDexterity, &GraspProblem::DexterityStructure);
+  place(kStep, &GraspProblem::StepStructure);
+  place(kObject, &GraspProblem::ObjectStructure);
+  place(kApproach, &GraspProblem::ApproachStructure);
+  place(kRegion, &GraspProblem::RegionStructure);
+  for (const auto& [row, col] : entries) {
+    jac_rows_.push_back(row);
+    jac_cols_.push_back(col);
+  }
+}
+
+// The Lagrangian's Hessian: pairs of active variables that move the same targeted finger (the
+// contacts); with a free orientation the rotation parameters among themselves and with those
+// variables, and u (the angle row); with an object every slot before the slacks.
 void GraspProblem::BuildHessianStructure() {
   hess_index_ = Eigen::MatrixXi::Constant(num_x(), num_x(), -1);
   x_last_.resize(num_x() - 4);
@@ -236,9 +220,9 @@ void GraspProblem::BuildHessianStructure() {
       for (int b : vars) add(x_of_var_[a], x_of_var_[b]);
   }
   if (free_orientation()) {
-    for (int i = 0; i < 3; ++i)
+    for (int i = 0; i < 3; ++i)  // the contacts', the angle row's and the approach row's
       for (int j = 0; j <= i; ++j) add(3 + i, 3 + j);
-    add(6, 6);
+    add(6, 6);  // the angle row's
     for (const FingerTarget& t : targets_)
       for (int a : model_.fingers()[t.finger].variables)
         for (int i = 0; i < 3; ++i) add(x_of_var_[a], 3 + i);
@@ -316,14 +300,6 @@ void GraspProblem::Unpack(const double* x, PalmPoint& point) const {
   point.t = x[num_x() - 1];
 }
 
-void GraspProblem::ConstraintBounds(double* g_l, double* g_u, double infinity) const {
-  for (int r = 0; r < num_equalities(); ++r) g_l[r] = g_u[r] = 0.0;
-  for (int r = num_equalities(); r < num_g(); ++r) {
-    g_l[r] = -infinity;
-    g_u[r] = 1.0;
-  }
-}
-
 void GraspProblem::Update(const double* x) {
   // Solvers ask for values, Jacobian and Hessian at the same point one after the other.
   // Only the rotation and joint variables matter (slots 3 .. num_x() − 2).
@@ -364,43 +340,201 @@ void GraspProblem::Update(const double* x) {
   }
 }
 
-Eigen::Vector3d GraspProblem::VariableColumn(int k, int variable) const { return J_q_[k].col(variable); }
 
-void GraspProblem::Constraints(const double* x, double* g) {
-  Update(x);
+// ---- Contacts: p_WL + R(v)·p_LT(q) − p_WC = 0, 3 rows per target.
+
+void GraspProblem::ContactStructure(Entries& e) const {
+  const int first = blocks_[kContacts].equalities.first;
+  for (int k = 0; k < num_targets(); ++k) {
+    for (int a = 0; a < 3; ++a) e.emplace_back(first + 3 * k + a, a);
+    for (int i = 0; i < (free_orientation() ? 3 : 0); ++i)
+      for (int a = 0; a < 3; ++a) e.emplace_back(first + 3 * k + a, 3 + i);
+    for (int v : model_.fingers()[targets_[k].finger].variables)
+      for (int a = 0; a < 3; ++a) e.emplace_back(first + 3 * k + a, x_of_var_[v]);
+  }
+}
+
+void GraspProblem::ContactValues(const double* x, double* g) const {
   const Eigen::Vector3d p(x[0], x[1], x[2]);
+  double* rows = g + blocks_[kContacts].equalities.first;
   for (int k = 0; k < num_targets(); ++k)
-    Eigen::Map<Eigen::Vector3d>(g + 3 * k) = p + R_ * fk_[k].p_LT - targets_[k].p_WC;
+    Eigen::Map<Eigen::Vector3d>(rows + 3 * k) = p + R_ * fk_[k].p_LT - targets_[k].p_WC;
+}
+
+int GraspProblem::ContactJacobian(double* values) const {
+  int e = 0;
+  for (int k = 0; k < num_targets(); ++k) {
+    for (int a = 0; a < 3; ++a) values[e++] = 1.0;
+    for (int i = 0; i < (free_orientation() ? 3 : 0); ++i) {
+      Eigen::Map<Eigen::Vector3d>(values + e) = R_ref_ * RotationDerivative(v_, w_, i, fk_[k].p_LT);
+      e += 3;
+    }
+    for (int v : model_.fingers()[targets_[k].finger].variables) {
+      Eigen::Map<Eigen::Vector3d>(values + e) = R_ * J_q_[k].col(v);
+      e += 3;
+    }
+  }
+  return e;
+}
+
+void GraspProblem::ContactHessian(const double* lambda, double* values) {
+  const double* multipliers = lambda + blocks_[kContacts].equalities.first;
+  for (int k = 0; k < num_targets(); ++k) {
+    const Eigen::Map<const Eigen::Vector3d> lambda_W(multipliers + 3 * k);
+    const Eigen::Vector3d lambda_L = R_.transpose() * lambda_W;
+    const int finger = targets_[k].finger;
+    const int n = fk_[k].size;
+    ContractedFingertipHessian(fk_[k], model_, finger, lambda_L, H_chain_.topLeftCorner(n, n));
+    const auto& chain = model_.fingers()[finger].chain;
+    for (int c = 0; c < n; ++c) {
+      const Joint& jc = model_.joints()[chain[c]];
+      const int xc = x_of_var_[jc.variable];
+      for (int d = 0; d < n; ++d) {
+        const Joint& jd = model_.joints()[chain[d]];
+        const int xd = x_of_var_[jd.variable];
+        if (xc < xd) continue;  // lower triangle; equal variables take both (c, d) and (d, c)
+        values[hess_index_(xc, xd)] += jc.multiplier * jd.multiplier * H_chain_(c, d);
+      }
+    }
+    if (!free_orientation()) continue;
+    // λᵀ R_ref ∂²(Q(v) p_LT)/∂v_i∂v_j and λᵀ R_ref ∂(Q(v) ∂p_LT/∂q_a)/∂v_i.
+    const Eigen::Vector3d lambda_Q = R_ref_.transpose() * lambda_W;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j <= i; ++j)
+        values[hess_index_(3 + i, 3 + j)] += lambda_Q.dot(RotationSecondDerivative(v_, w_, i, j, fk_[k].p_LT));
+    for (int v : model_.fingers()[finger].variables) {
+      const Eigen::Vector3d column = J_q_[k].col(v);
+      for (int i = 0; i < 3; ++i)
+        values[hess_index_(x_of_var_[v], 3 + i)] += lambda_Q.dot(RotationDerivative(v_, w_, i, column));
+    }
+  }
+}
+
+// ---- Angle (free orientation): (vᵀv + u²) / sin²(b/2) − 1 = 0, one row.
+
+void GraspProblem::AngleStructure(Entries& e) const {
+  if (!free_orientation()) return;
+  for (int c = 3; c < 7; ++c) e.emplace_back(blocks_[kAngle].equalities.first, c);
+}
+
+void GraspProblem::AngleValues(const double* x, double* g) const {
   if (free_orientation())
-    g[3 * num_targets()] = (v_.squaredNorm() + x[6] * x[6]) / (max_v_ * max_v_) - 1.0;
+    g[blocks_[kAngle].equalities.first] = (v_.squaredNorm() + x[6] * x[6]) / (max_v_ * max_v_) - 1.0;
+}
+
+int GraspProblem::AngleJacobian(const double* x, double* values) const {
+  if (!free_orientation()) return 0;
+  const double scale = 2.0 / (max_v_ * max_v_);
+  for (int a = 0; a < 3; ++a) values[a] = scale * v_[a];
+  values[3] = scale * x[6];
+  return 4;
+}
+
+void GraspProblem::AngleHessian(const double* lambda, double* values) const {
+  if (!free_orientation()) return;
+  const double angle_term = 2.0 * lambda[blocks_[kAngle].equalities.first] / (max_v_ * max_v_);
+  for (int i = 0; i < 3; ++i) values[hess_index_(3 + i, 3 + i)] += angle_term;
+  values[hess_index_(6, 6)] += angle_term;
+}
+
+// ---- Dexterity: t ± (θ_i − θ_m,i)/Δθ_i ≤ 1, 2 rows per joint driven by an active variable.
+
+void GraspProblem::DexterityStructure(Entries& e) const {
+  const int first = blocks_[kDexterity].inequalities.first;
+  for (size_t d = 0; d < dex_joints_.size(); ++d) {
+    const int x = x_of_var_[model_.joints()[dex_joints_[d]].variable];
+    for (int s = 0; s < 2; ++s) {
+      e.emplace_back(first + 2 * static_cast<int>(d) + s, x);
+      e.emplace_back(first + 2 * static_cast<int>(d) + s, num_x() - 1);
+    }
+  }
+}
+
+void GraspProblem::DexterityValues(const double* x, double* g) const {
+  double* rows = g + blocks_[kDexterity].inequalities.first;
   const double t = x[num_x() - 1];
   for (size_t d = 0; d < dex_joints_.size(); ++d) {
     const Joint& j = model_.joints()[dex_joints_[d]];
     const double s = (theta_[dex_joints_[d]] - j.mid()) / j.half_range();
-    g[first_dexterity_row() + 2 * d] = t + s;
-    g[first_dexterity_row() + 2 * d + 1] = t - s;
+    rows[2 * d] = t + s;
+    rows[2 * d + 1] = t - s;
   }
+}
+
+int GraspProblem::DexterityJacobian(double* values) const {
+  int e = 0;
+  for (int joint : dex_joints_) {
+    const Joint& j = model_.joints()[joint];
+    const double ds = j.multiplier / j.half_range();
+    values[e++] = ds;
+    values[e++] = 1.0;
+    values[e++] = -ds;
+    values[e++] = 1.0;
+  }
+  return e;
+}
+
+// ---- Step (streams, step bound b about q_ref): ±(q_v − q_ref,v)/b ≤ 1, 2 rows per active variable.
+
+void GraspProblem::StepStructure(Entries& e) const {
+  for (int r = 0; r < num_step_rows(); ++r) e.emplace_back(blocks_[kStep].inequalities.first + r, q0_ + r / 2);
+}
+
+void GraspProblem::StepValues(const double* x, double* g) const {
+  double* rows = g + blocks_[kStep].inequalities.first;
   for (int r = 0; r < num_step_rows(); r += 2) {
     const double u = (x[q0_ + r / 2] - q_ref_[active_[r / 2]]) / step_;
-    g[first_step_row() + r] = u;
-    g[first_step_row() + r + 1] = -u;
+    rows[r] = u;
+    rows[r + 1] = -u;
   }
-  if (approach_) {
-    g[approach_row()] = ApproachMargin() - x[approach_slot()];
-    g[approach_slack_row()] = 1.0 - x[approach_slot()];
+}
+
+int GraspProblem::StepJacobian(double* values) const {
+  for (int r = 0; r < num_step_rows(); ++r) values[r] = (r % 2 == 0 ? 1.0 : -1.0) / step_;
+  return num_step_rows();
+}
+
+// ---- Object: (d_r(x) − radius_r − clearance)/ℓ − σ_r = 0 per capsule and shape, and each slack's
+// row 1 − σ_r ≤ 1.
+
+void GraspProblem::ObjectStructure(Entries& e) const {
+  const Block& b = blocks_[kObject];
+  // The palm position, the rotation parameters, the finger's active variables, the slack.
+  for (int r = 0; r < num_object_rows(); ++r) {
+    const int row = b.equalities.first + r;
+    for (int c = 0; c < (free_orientation() ? 6 : 3); ++c) e.emplace_back(row, c);
+    for (int v : model_.fingers()[capsules_[object_rows_[r].capsule].finger].variables)
+      if (x_of_var_[v] >= 0) e.emplace_back(row, x_of_var_[v]);
+    e.emplace_back(row, sigma0_ + r);
   }
-  for (int r = 0; r < num_region_rows(); r += 2) {
-    const double u = (x[r / 2] - region_centre_[r / 2]) * region_inverse_half_[r / 2];
-    g[first_region_row() + r] = u;
-    g[first_region_row() + r + 1] = -u;
-  }
+  for (int r = 0; r < num_object_rows(); ++r) e.emplace_back(b.inequalities.first + r, sigma0_ + r);
+}
+
+void GraspProblem::ObjectValues(const double* x, double* g) {
   if (num_object_rows() == 0) return;
   EvaluateObject(x);
+  const Block& b = blocks_[kObject];
   for (int r = 0; r < num_object_rows(); ++r) {
     const double margin = object_rows_[r].hit.distance - capsules_[object_rows_[r].capsule].radius - clearance_;
-    g[first_object_row() + r] = margin * inv_length_ - x[sigma0_ + r];
-    g[first_slack_row() + r] = 1.0 - x[sigma0_ + r];
+    g[b.equalities.first + r] = margin * inv_length_ - x[sigma0_ + r];
+    g[b.inequalities.first + r] = 1.0 - x[sigma0_ + r];
   }
+}
+
+int GraspProblem::ObjectJacobian(const double* x, double* values) {
+  if (num_object_rows() == 0) return 0;
+  EvaluateObject(x);
+  int e = 0;
+  for (int r = 0; r < num_object_rows(); ++r) {
+    grad_plus_.setZero();
+    AddObjectGradient(r, 1.0, grad_plus_);
+    for (int c = 0; c < (free_orientation() ? 6 : 3); ++c) values[e++] = grad_plus_[c];
+    for (int v : model_.fingers()[capsules_[object_rows_[r].capsule].finger].variables)
+      if (x_of_var_[v] >= 0) values[e++] = grad_plus_[x_of_var_[v]];
+    values[e++] = -1.0;
+  }
+  for (int r = 0; r < num_object_rows(); ++r) values[e++] = -1.0;
+  return e;
 }
 
 void GraspProblem::EvaluateObject(const double* x, const std::vector<int>* rows) {
@@ -451,8 +585,8 @@ void GraspProblem::AddObjectGradient(int r, double weight, Eigen::Ref<Eigen::Vec
 }
 
 // Σ_r λ_r ∇²d_r/ℓ by central differences of the exact gradients, symmetrised.
-void GraspProblem::AddObjectHessian(const double* x, const double* lambda, double* values) {
-  const double* lambda_object = lambda + first_object_row();
+void GraspProblem::ObjectHessian(const double* x, const double* lambda, double* values) {
+  const double* lambda_object = lambda + blocks_[kObject].equalities.first;
   if (std::all_of(lambda_object, lambda_object + num_object_rows(), [](double l) { return l == 0.0; })) return;
   x_shift_ = Eigen::Map<const Eigen::VectorXd>(x, num_x());
   // Column j: only the rows that depend on slot j change their gradient with it.
@@ -482,6 +616,88 @@ void GraspProblem::AddObjectHessian(const double* x, const double* lambda, doubl
     for (int b = 0; b <= a; ++b) values[hess_index_(a, b)] += 0.5 * (fd_hessian_(a, b) + fd_hessian_(b, a));
 }
 
+double GraspProblem::ApproachMargin() const {
+  return approach_direction_.dot(R_ * approach_axis_L_) - approach_cos_;
+}
+
+
+// ---- Approach (free orientation, an approach cone): dᵀ R(v) b_L − cos α − σ_a = 0 and the slack's
+// row 1 − σ_a ≤ 1.
+
+void GraspProblem::ApproachStructure(Entries& e) const {
+  if (!approach_) return;
+  const Block& b = blocks_[kApproach];
+  for (int c = 3; c < 6; ++c) e.emplace_back(b.equalities.first, c);
+  e.emplace_back(b.equalities.first, approach_slot());
+  e.emplace_back(b.inequalities.first, approach_slot());
+}
+
+void GraspProblem::ApproachValues(const double* x, double* g) const {
+  if (!approach_) return;
+  g[blocks_[kApproach].equalities.first] = ApproachMargin() - x[approach_slot()];
+  g[blocks_[kApproach].inequalities.first] = 1.0 - x[approach_slot()];
+}
+
+int GraspProblem::ApproachJacobian(double* values) const {
+  if (!approach_) return 0;
+  const Eigen::Vector3d d_ref = R_ref_.transpose() * approach_direction_;
+  for (int i = 0; i < 3; ++i) values[i] = d_ref.dot(RotationDerivative(v_, w_, i, approach_axis_L_));
+  values[3] = -1.0;
+  values[4] = -1.0;
+  return 5;
+}
+
+void GraspProblem::ApproachHessian(const double* lambda, double* values) const {
+  const double multiplier = approach_ ? lambda[blocks_[kApproach].equalities.first] : 0.0;
+  if (multiplier == 0.0) return;
+  // λ dᵀ R_ref ∂²(Q(v) b_L)/∂v_i∂v_j
+  const Eigen::Vector3d d_ref = multiplier * (R_ref_.transpose() * approach_direction_);
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j <= i; ++j)
+      values[hess_index_(3 + i, 3 + j)] += d_ref.dot(RotationSecondDerivative(v_, w_, i, j, approach_axis_L_));
+}
+
+// ---- Region (a palm region): ±(p_WL,a − c_a)/h_a ≤ 1, 2 rows per axis.
+
+void GraspProblem::RegionStructure(Entries& e) const {
+  for (int r = 0; r < num_region_rows(); ++r) e.emplace_back(blocks_[kRegion].inequalities.first + r, r / 2);
+}
+
+void GraspProblem::RegionValues(const double* x, double* g) const {
+  double* rows = g + blocks_[kRegion].inequalities.first;
+  for (int r = 0; r < num_region_rows(); r += 2) {
+    const double u = (x[r / 2] - region_centre_[r / 2]) * region_inverse_half_[r / 2];
+    rows[r] = u;
+    rows[r + 1] = -u;
+  }
+}
+
+int GraspProblem::RegionJacobian(double* values) const {
+  for (int r = 0; r < num_region_rows(); ++r) values[r] = (r % 2 == 0 ? 1.0 : -1.0) * region_inverse_half_[r / 2];
+  return num_region_rows();
+}
+
+// ---- The whole problem: every family in turn.
+
+void GraspProblem::ConstraintBounds(double* g_l, double* g_u, double infinity) const {
+  for (int r = 0; r < num_equalities(); ++r) g_l[r] = g_u[r] = 0.0;
+  for (int r = num_equalities(); r < num_g(); ++r) {
+    g_l[r] = -infinity;
+    g_u[r] = 1.0;
+  }
+}
+
+void GraspProblem::Constraints(const double* x, double* g) {
+  Update(x);
+  ContactValues(x, g);
+  AngleValues(x, g);
+  DexterityValues(x, g);
+  StepValues(x, g);
+  ApproachValues(x, g);
+  RegionValues(x, g);
+  ObjectValues(x, g);
+}
+
 void GraspProblem::JacobianStructure(int* rows, int* cols) const {
   std::copy(jac_rows_.begin(), jac_rows_.end(), rows);
   std::copy(jac_cols_.begin(), jac_cols_.end(), cols);
@@ -489,56 +705,15 @@ void GraspProblem::JacobianStructure(int* rows, int* cols) const {
 
 void GraspProblem::JacobianValues(const double* x, double* values) {
   Update(x);
-  int e = 0;
-  for (int k = 0; k < num_targets(); ++k) {
-    for (int a = 0; a < 3; ++a) values[e++] = 1.0;
-    for (int i = 0; i < (free_orientation() ? 3 : 0); ++i) {
-      Eigen::Map<Eigen::Vector3d>(values + e) = R_ref_ * RotationDerivative(v_, w_, i, fk_[k].p_LT);
-      e += 3;
-    }
-    for (int v : model_.fingers()[targets_[k].finger].variables) {
-      Eigen::Map<Eigen::Vector3d>(values + e) = R_ * VariableColumn(k, v);
-      e += 3;
-    }
-  }
-  if (free_orientation()) {
-    const double scale = 2.0 / (max_v_ * max_v_);
-    for (int a = 0; a < 3; ++a) values[e++] = scale * v_[a];
-    values[e++] = scale * x[6];
-  }
-  for (int joint : dex_joints_) {
-    const Joint& j = model_.joints()[joint];
-    const double ds = j.multiplier / j.half_range();
-    values[e++] = ds;
-    values[e++] = 1.0;
-    values[e++] = -ds;
-    values[e++] = 1.0;
-  }
-  for (int r = 0; r < num_step_rows(); ++r) values[e++] = (r % 2 == 0 ? 1.0 : -1.0) / step_;
-  // The approach and region rows' entries, after the object rows' (as in the structure).
-  int a = tail_jacobian_;
-  if (approach_) {
-    const Eigen::Vector3d d_ref = R_ref_.transpose() * approach_direction_;
-    for (int i = 0; i < 3; ++i) values[a++] = d_ref.dot(RotationDerivative(v_, w_, i, approach_axis_L_));
-    values[a++] = -1.0;
-    values[a++] = -1.0;
-  }
-  for (int r = 0; r < num_region_rows(); ++r) values[a++] = (r % 2 == 0 ? 1.0 : -1.0) * region_inverse_half_[r / 2];
-  if (num_object_rows() == 0) return;
-  EvaluateObject(x);
-  for (int r = 0; r < num_object_rows(); ++r) {
-    grad_plus_.setZero();
-    AddObjectGradient(r, 1.0, grad_plus_);
-    for (int c = 0; c < (free_orientation() ? 6 : 3); ++c) values[e++] = grad_plus_[c];
-    for (int v : model_.fingers()[capsules_[object_rows_[r].capsule].finger].variables)
-      if (x_of_var_[v] >= 0) values[e++] = grad_plus_[x_of_var_[v]];
-    values[e++] = -1.0;
-  }
-  for (int r = 0; r < num_object_rows(); ++r) values[e++] = -1.0;
-}
-
-double GraspProblem::ApproachMargin() const {
-  return approach_direction_.dot(R_ * approach_axis_L_) - approach_cos_;
+  const auto at = [&](Family f) { return values + blocks_[f].entries.first; };
+  const int written[] = {ContactJacobian(at(kContacts)), AngleJacobian(x, at(kAngle)),
+                         DexterityJacobian(at(kDexterity)), StepJacobian(at(kStep)),
+                         ObjectJacobian(x, at(kObject)), ApproachJacobian(at(kApproach)),
+                         RegionJacobian(at(kRegion))};
+  for (int f = 0; f < kNumFamilies; ++f)
+    GRASP_CHECK_LOGIC(written[f] == blocks_[f].entries.count, "row family " << f << " wrote " << written[f]
+                                                                            << " Jacobian entries, not "
+                                                                            << blocks_[f].entries.count);
 }
 
 void GraspProblem::HessianStructure(int* rows, int* cols) const {
@@ -546,50 +721,14 @@ void GraspProblem::HessianStructure(int* rows, int* cols) const {
   std::copy(hess_cols_.begin(), hess_cols_.end(), cols);
 }
 
+// The dexterity, step and region rows and the slacks' rows are linear: no Hessian terms.
 void GraspProblem::HessianValues(const double* x, const double* lambda, double* values) {
   Update(x);
   std::fill(values, values + nnz_hessian(), 0.0);
-  for (int k = 0; k < num_targets(); ++k) {
-    const Eigen::Map<const Eigen::Vector3d> lambda_W(lambda + 3 * k);
-    const Eigen::Vector3d lambda_L = R_.transpose() * lambda_W;
-    const int finger = targets_[k].finger;
-    const int n = fk_[k].size;
-    ContractedFingertipHessian(fk_[k], model_, finger, lambda_L, H_chain_.topLeftCorner(n, n));
-    const auto& chain = model_.fingers()[finger].chain;
-    for (int c = 0; c < n; ++c) {
-      const Joint& jc = model_.joints()[chain[c]];
-      const int xc = x_of_var_[jc.variable];
-      for (int d = 0; d < n; ++d) {
-        const Joint& jd = model_.joints()[chain[d]];
-        const int xd = x_of_var_[jd.variable];
-        if (xc < xd) continue;  // lower triangle; equal variables take both (c, d) and (d, c)
-        values[hess_index_(xc, xd)] += jc.multiplier * jd.multiplier * H_chain_(c, d);
-      }
-    }
-    if (!free_orientation()) continue;
-    // λᵀ R_ref ∂²(Q(v) p_LT)/∂v_i∂v_j and λᵀ R_ref ∂(Q(v) ∂p_LT/∂q_a)/∂v_i.
-    const Eigen::Vector3d lambda_Q = R_ref_.transpose() * lambda_W;
-    for (int i = 0; i < 3; ++i)
-      for (int j = 0; j <= i; ++j)
-        values[hess_index_(3 + i, 3 + j)] += lambda_Q.dot(RotationSecondDerivative(v_, w_, i, j, fk_[k].p_LT));
-    for (int v : model_.fingers()[finger].variables) {
-      const Eigen::Vector3d column = VariableColumn(k, v);
-      for (int i = 0; i < 3; ++i)
-        values[hess_index_(x_of_var_[v], 3 + i)] += lambda_Q.dot(RotationDerivative(v_, w_, i, column));
-    }
-  }
-  if (free_orientation()) {
-    const double angle_term = 2.0 * lambda[3 * num_targets()] / (max_v_ * max_v_);
-    for (int i = 0; i < 3; ++i) values[hess_index_(3 + i, 3 + i)] += angle_term;
-    values[hess_index_(6, 6)] += angle_term;
-  }
-  if (approach_ && lambda[approach_row()] != 0.0) {  // λ dᵀ R_ref ∂²(Q(v) b_L)/∂v_i∂v_j
-    const Eigen::Vector3d d_ref = lambda[approach_row()] * (R_ref_.transpose() * approach_direction_);
-    for (int i = 0; i < 3; ++i)
-      for (int j = 0; j <= i; ++j)
-        values[hess_index_(3 + i, 3 + j)] += d_ref.dot(RotationSecondDerivative(v_, w_, i, j, approach_axis_L_));
-  }
-  if (num_object_rows() > 0) AddObjectHessian(x, lambda, values);
+  ContactHessian(lambda, values);
+  AngleHessian(lambda, values);
+  ApproachHessian(lambda, values);
+  if (num_object_rows() > 0) ObjectHessian(x, lambda, values);
 }
 
 }  // namespace grasp

@@ -32,7 +32,9 @@
 // maximising t drives every joint inside when it can, and an infeasible start can recover.
 
 #include <Eigen/Core>
+#include <array>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "grasp/collision.h"
@@ -92,13 +94,8 @@ class GraspProblem {
   [[nodiscard]] int num_x() const { return sigma0_ + num_object_rows() + num_approach_rows() + 1; }
   /// Equality rows first: 3 per target, the angle row of a free orientation, the object rows, the
   /// approach row.
-  [[nodiscard]] int num_equalities() const {
-    return 3 * num_targets() + (free_orientation() ? 1 : 0) + num_object_rows() + num_approach_rows();
-  }
-  [[nodiscard]] int num_g() const {
-    return num_equalities() + 2 * static_cast<int>(dex_joints_.size()) + num_step_rows() + num_object_rows() +
-           num_approach_rows() + num_region_rows();
-  }
+  [[nodiscard]] int num_equalities() const { return num_equalities_; }
+  [[nodiscard]] int num_g() const { return num_g_; }
   /// 1 with an approach cone and a free orientation (a fixed one cannot turn into it), else 0.
   [[nodiscard]] int num_approach_rows() const { return approach_ ? 1 : 0; }
   [[nodiscard]] int num_region_rows() const { return region_ ? 6 : 0; }
@@ -133,30 +130,67 @@ class GraspProblem {
   void HessianValues(const double* x, const double* lambda, double* values);
 
  private:
-  void Update(const double* x);  // θ, fingertip kinematics and the orientation at x
-  /// ∂p_LT/∂q_variable of target k (after Update).
-  [[nodiscard]] Eigen::Vector3d VariableColumn(int k, int variable) const;
-  int first_dexterity_row() const { return num_equalities(); }
+  // The rows of g come in families (the table at the top), each with its own structure, values
+  // and Hessian terms in grasp_problem.cc. Layout() gives each family its equality rows, its
+  // inequality rows and (with its structure) its Jacobian entries, once.
+  enum Family { kContacts, kAngle, kDexterity, kStep, kObject, kApproach, kRegion, kNumFamilies };
+  struct Span {
+    int first = 0;
+    int count = 0;
+  };
+  struct Block {
+    Span equalities, inequalities, entries;
+  };
+  using Entries = std::vector<std::pair<int, int>>;  // (row, x slot) in the order of the values
+  struct RowCount {
+    int equalities = 0;
+    int inequalities = 0;
+  };
+  [[nodiscard]] RowCount RowsOf(Family f) const;
+  void Layout();
   void AssignVariables();
+  void BuildObjectRows(const ObjectConstraint& object);
   void BuildJacobianStructure();
   void BuildHessianStructure();
-  int first_step_row() const { return num_equalities() + 2 * static_cast<int>(dex_joints_.size()); }
-  int first_object_row() const { return 3 * num_targets() + (free_orientation() ? 1 : 0); }
-  int first_slack_row() const { return first_step_row() + num_step_rows(); }
-  int approach_row() const { return first_object_row() + num_object_rows(); }
-  int approach_slack_row() const { return first_slack_row() + num_object_rows(); }
+  void Update(const double* x);  // θ, fingertip kinematics and the orientation at x
   int approach_slot() const { return sigma0_ + num_object_rows(); }
-  int first_region_row() const { return approach_slack_row() + num_approach_rows(); }
+
+  // Each family: its Jacobian entries (appended), its rows of g, its entries' values (from the
+  // family's first entry; returns how many it wrote) and its terms of the Lagrangian's Hessian.
+  void ContactStructure(Entries& e) const;
+  void ContactValues(const double* x, double* g) const;
+  int ContactJacobian(double* values) const;
+  void ContactHessian(const double* lambda, double* values);
+  void AngleStructure(Entries& e) const;
+  void AngleValues(const double* x, double* g) const;
+  int AngleJacobian(const double* x, double* values) const;
+  void AngleHessian(const double* lambda, double* values) const;
+  void DexterityStructure(Entries& e) const;
+  void DexterityValues(const double* x, double* g) const;
+  int DexterityJacobian(double* values) const;
+  void StepStructure(Entries& e) const;
+  void StepValues(const double* x, double* g) const;
+  int StepJacobian(double* values) const;
+  void ObjectStructure(Entries& e) const;
+  void ObjectValues(const double* x, double* g);
+  int ObjectJacobian(const double* x, double* values);
+  void ObjectHessian(const double* x, const double* lambda, double* values);
+  void ApproachStructure(Entries& e) const;
+  void ApproachValues(const double* x, double* g) const;
+  int ApproachJacobian(double* values) const;
+  void ApproachHessian(const double* lambda, double* values) const;
+  void RegionStructure(Entries& e) const;
+  void RegionValues(const double* x, double* g) const;
+  int RegionJacobian(double* values) const;
+
   /// dᵀ R(v) b_L − cos α (after Update).
   [[nodiscard]] double ApproachMargin() const;
-  void BuildObjectRows(const ObjectConstraint& object);
   /// Every object row's closest approach at x (after Update); only `rows` when given.
   void EvaluateObject(const double* x, const std::vector<int>* rows = nullptr);
   /// ∂(chain point k of finger f)/∂θ_chain[c] (after Update).
   [[nodiscard]] Eigen::Vector3d ChainPointDerivative(int f, int k, int c) const;
   /// ∂d_r/∂x over slots [0, sigma0_) into `out` (scaled by 1/ℓ, times `weight`, added).
   void AddObjectGradient(int r, double weight, Eigen::Ref<Eigen::VectorXd> out) const;
-  void AddObjectHessian(const double* x, const double* lambda, double* values);
 
   struct ObjectRow {
     int capsule = 0;  // into capsules_
@@ -184,6 +218,9 @@ class GraspProblem {
   std::vector<FingerKinematics> fk_;
   std::vector<Eigen::Matrix3Xd> J_q_;  // per target, ∂p_LT/∂q (kinematics.h: AddVariableJacobian)
   Eigen::MatrixXd H_chain_;
+  std::array<Block, kNumFamilies> blocks_;
+  int num_equalities_ = 0;
+  int num_g_ = 0;
   std::vector<int> jac_rows_, jac_cols_;
   std::vector<int> hess_rows_, hess_cols_;
   Eigen::MatrixXi hess_index_;  // (row ≥ col) → position in values, or -1
@@ -202,7 +239,6 @@ class GraspProblem {
   double step_ = 0.0;
   bool have_x_ = false;
   bool approach_ = false;
-  int tail_jacobian_ = 0;  // the first Jacobian entry of the approach and region rows
   Eigen::Vector3d approach_direction_ = Eigen::Vector3d::UnitZ();
   Eigen::Vector3d approach_axis_L_ = Eigen::Vector3d::UnitZ();
   double approach_cos_ = -1.0;
