@@ -24,6 +24,7 @@ add_library(grasp_core
   src/object.cc
   src/status.cc
   src/urdf_loader.cc
+  src/safe_text.cc
   src/validate.cc)
 add_library(grasp::core ALIAS grasp_core)
 target_include_directories(grasp_core

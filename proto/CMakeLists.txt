@@ -33,7 +33,6 @@ add_library(grasp_wire STATIC
   conversions.cc
   hand_registry.cc
   landmark_inputs.cc
-  safe_text.cc
   validation.cc)
 add_library(grasp::wire ALIAS grasp_wire)
 target_include_directories(grasp_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -15,7 +15,7 @@
 #include "grasp/builtin_hands.h"
 #include "grasp/validate.h"
 #include "grasp/urdf_loader.h"
-#include "safe_text.h"
+#include "grasp/safe_text.h"
 
 namespace grasp::wire {
 namespace fs = std::filesystem;

@@ -9,7 +9,7 @@
 #include "grasp/landmarks.h"
 #include "grasp/planner.h"
 #include "landmark_inputs.h"
-#include "safe_text.h"
+#include "grasp/safe_text.h"
 
 namespace grasp::wire {
 namespace {

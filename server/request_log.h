@@ -9,13 +9,13 @@
 #include <utility>
 #include <vector>
 
-#include "safe_text.h"
+#include "grasp/safe_text.h"
 
 namespace grasp::server {
 
 enum class LogFormat { kText, kJson };
 
-using ::grasp::wire::SafeText;
+using ::grasp::SafeText;
 
 /// A client's x-request-id is kept (logged, and echoed in the response's metadata) when it is 1 to
 /// kMaxRequestIdBytes bytes of letters, digits and "-_.:/+=@" (what tracing systems and UUIDs use);

@@ -1,6 +1,6 @@
-#include "safe_text.h"
+#include "grasp/safe_text.h"
 
-namespace grasp::wire {
+namespace grasp {
 
 std::string SafeText(std::string_view text, std::size_t max_bytes) {
   std::string out;
@@ -21,4 +21,4 @@ std::string SafeText(std::string_view text, std::size_t max_bytes) {
   return out;
 }
 
-}  // namespace grasp::wire
+}  // namespace grasp
