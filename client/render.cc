@@ -517,9 +517,20 @@ bool ResolveHand(const v1::PlanGraspRequest& request, const std::string& hands_d
       *error += "; --hands-dir DIR reads the manifests of a hands directory";
     return false;
   }
-  const grpc::Status fingers = wire::ValidateContactFingers(request.contacts(), **model);
-  if (!fingers.ok()) {
-    *error = fingers.error_message();
+  // The plan's own rules, as graspd applies them (grasp/validate.h); the warm start's joint names
+  // first, which the conversion maps onto the hand.
+  if (request.options().has_warm_start()) {
+    const grpc::Status joints =
+        wire::ValidateJointStates(request.options().warm_start().joints(), **model, "options.warm_start.joints");
+    if (!joints.ok()) {
+      *error = joints.error_message();
+      return false;
+    }
+  }
+  try {
+    ValidateRequest(**model, wire::FromProto(request, **model));
+  } catch (const FieldError& e) {
+    *error = e.what();
     return false;
   }
   return true;

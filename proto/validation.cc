@@ -136,43 +136,13 @@ grpc::Status CheckQualityOptions(const v1::QualityOptions& q, int contacts, cons
   return grpc::Status::OK;
 }
 
-// A length of an object shape: finite, positive, at most kMaxObjectSize.
-grpc::Status CheckLength(double value, const std::string& path) {
-  GRASP_RETURN_IF_ERROR(CheckFinite(value, path));
-  if (!(value > 0.0)) return Invalid(path, "expected > 0 m, got " + std::to_string(value));
-  if (value > kMaxObjectSize) {
-    std::ostringstream s;
-    s << "expected at most " << kMaxObjectSize << " m, got " << std::to_string(value);
-    return Invalid(path, s.str());
-  }
-  return grpc::Status::OK;
-}
-
+// What exists only in the proto: which shape the oneof holds, and a box's quaternion. The
+// numbers are the core's rule (ObjectError), checked with the plan's or the evaluation's.
 grpc::Status CheckShape(const v1::ObjectShape& shape, const std::string& path) {
-  switch (shape.shape_case()) {
-    case v1::ObjectShape::kSphere:
-      GRASP_RETURN_IF_ERROR(CheckVector(shape.sphere().center(), path + ".sphere.center"));
-      return CheckLength(shape.sphere().radius(), path + ".sphere.radius");
-    case v1::ObjectShape::kBox:
-      GRASP_RETURN_IF_ERROR(CheckPose(shape.box().pose(), path + ".box.pose"));
-      GRASP_RETURN_IF_ERROR(CheckLength(shape.box().size().x(), path + ".box.size.x"));
-      GRASP_RETURN_IF_ERROR(CheckLength(shape.box().size().y(), path + ".box.size.y"));
-      return CheckLength(shape.box().size().z(), path + ".box.size.z");
-    case v1::ObjectShape::kCapsule: {
-      GRASP_RETURN_IF_ERROR(CheckVector(shape.capsule().a(), path + ".capsule.a"));
-      GRASP_RETURN_IF_ERROR(CheckVector(shape.capsule().b(), path + ".capsule.b"));
-      const Eigen::Vector3d ab = FromProto(shape.capsule().b()) - FromProto(shape.capsule().a());
-      if (!(ab.norm() <= kMaxObjectSize)) {
-        std::ostringstream s;
-        s << "a segment longer than " << kMaxObjectSize << " m";
-        return Invalid(path + ".capsule", s.str());
-      }
-      return CheckLength(shape.capsule().radius(), path + ".capsule.radius");
-    }
-    case v1::ObjectShape::SHAPE_NOT_SET:
-      break;
-  }
-  return Invalid(path, "no shape: expected sphere, box or capsule");
+  if (shape.shape_case() == v1::ObjectShape::SHAPE_NOT_SET)
+    return Invalid(path, "no shape: expected sphere, box or capsule");
+  if (shape.has_box()) return CheckOrientation(shape.box().pose(), path + ".box.pose");
+  return grpc::Status::OK;
 }
 
 }  // namespace
@@ -184,9 +154,6 @@ grpc::Status ToStatus(const FieldError& error) {
 grpc::Status ValidatePose(const v1::Pose& pose, const std::string& path) { return CheckPose(pose, path); }
 
 grpc::Status ValidateObject(const v1::GraspObject& object, const std::string& path) {
-  if (object.shapes_size() > kMaxObjectShapes)
-    return Invalid(path + ".shapes", "at most " + std::to_string(kMaxObjectShapes) + " shapes, got " +
-                                         std::to_string(object.shapes_size()));
   for (int i = 0; i < object.shapes_size(); ++i)
     GRASP_RETURN_IF_ERROR(CheckShape(object.shapes(i), Index(path + ".shapes", i)));
   return grpc::Status::OK;
@@ -360,18 +327,9 @@ grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request, const Requ
 
 grpc::Status ValidateContactFingers(const google::protobuf::RepeatedPtrField<v1::Contact>& contacts,
                                     const HandModel& model) {
-  std::unordered_set<std::string> seen;
-  for (int i = 0; i < contacts.size(); ++i) {
-    const std::string& finger = contacts[i].finger();
-    if (model.FindFinger(finger) < 0) {
-      std::string names;
-      for (const Finger& f : model.fingers()) names += (names.empty() ? "" : ", ") + SafeText(f.name, 64);
-      return Invalid(Index("contacts", i) + ".finger",
-                     "unknown finger " + Quote(finger) + " (hand " + Quote(model.id()) + " has " + names + ")");
-    }
-    if (!seen.insert(finger).second)
-      return Invalid(Index("contacts", i) + ".finger", "finger " + Quote(finger) + " has two contacts");
-  }
+  std::vector<std::string> fingers;
+  for (const v1::Contact& c : contacts) fingers.push_back(c.finger());
+  if (const std::optional<FieldError> e = ContactFingersError(model, fingers)) return ToStatus(*e);
   return grpc::Status::OK;
 }
 

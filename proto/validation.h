@@ -42,9 +42,11 @@ struct RequestLimits {
 /// What a PlanGraspRequest carries that only the proto has (the rest is PlanGrasp's ValidateRequest).
 [[nodiscard]] grpc::Status ValidatePlanRequest(const v1::PlanGraspRequest& request,
                                                const RequestLimits& limits);
-/// A GraspObject (PlanGraspRequest.object, EvaluateDexterityRequest.object) at `path`.
+/// A GraspObject (PlanGraspRequest.object, EvaluateDexterityRequest.object) at `path`: what only the
+/// proto has (a shape in each oneof, a box's unit quaternion); its numbers are the core's
+/// ObjectError, checked by PlanGrasp and EvaluateGrasp.
 [[nodiscard]] grpc::Status ValidateObject(const v1::GraspObject& object, const std::string& path);
-/// Contacts against the hand model: known, distinct fingers.
+/// Contacts against the hand model: known, distinct fingers (the core's ContactFingersError).
 [[nodiscard]] grpc::Status ValidateContactFingers(
     const google::protobuf::RepeatedPtrField<v1::Contact>& contacts, const HandModel& model);
 /// Everything in an EvaluateDexterityRequest that does not need the hand model.

@@ -397,11 +397,9 @@ grpc::Status GraspPlannerService::Plan(const v1::PlanGraspRequest& request, v1::
 
 grpc::Status GraspPlannerService::Solve(const v1::PlanGraspRequest& request, const HandModel& hand,
                                         v1::PlanGraspResponse* response, const CallControl& call) {
-  // The contacts' fingers checked here too, not only by PlanGrasp: the wire quotes a client's
-  // finger name cut to 64 bytes (a 3 MiB name stays out of the message); the rest of the plan's
-  // rules are PlanGrasp's (grasp/validate.h).
-  grpc::Status status = ValidateContactFingers(request.contacts(), hand);
-  if (!status.ok()) return status;
+  // The warm start's joint names are the wire's to map onto the hand; every other rule of the plan
+  // is PlanGrasp's (grasp/validate.h).
+  grpc::Status status;
   if (request.options().has_warm_start()) {
     status = ValidateJointStates(request.options().warm_start().joints(), hand, "options.warm_start.joints");
     if (!status.ok()) return status;

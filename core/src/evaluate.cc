@@ -2,10 +2,12 @@
 
 #include "check.h"
 #include "grasp/kinematics.h"
+#include "grasp/validate.h"
 
 namespace grasp {
 
 GraspEvaluation EvaluateGrasp(const HandModel& model, const GraspToEvaluate& grasp) {
+  if (grasp.object) ValidateObject(*grasp.object);
   const int num_fingers = static_cast<int>(model.fingers().size());
   GraspEvaluation out;
   // Per finger: the index of its contact, or -1.

@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "check.h"
+#include "grasp/safe_text.h"
 
 // Throws FieldError(field, <message-stream>) when `cond` is false.
 #define GRASP_CHECK_FIELD(cond, field, msg)            \
@@ -23,8 +24,6 @@ FieldError::FieldError(std::string field, std::string message)
     : std::invalid_argument(field + ": " + message), field_(std::move(field)), message_(std::move(message)) {}
 
 namespace {
-
-bool Bounded(const Eigen::Vector3d& v) { return v.cwiseAbs().maxCoeff() <= kMaxCoordinate; }
 
 void CheckFinite(double value, const std::string& field) {
   GRASP_CHECK_FIELD(std::isfinite(value), field, "not finite");
@@ -44,20 +43,56 @@ void ValidateNoHuman(const PlanOptions& o) {
 
 void ValidateContacts(const HandModel& model, const std::vector<ContactPoint>& contacts) {
   GRASP_CHECK_FIELD(!contacts.empty(), "contacts", "expected at least one contact, got none");
-  std::unordered_set<std::string> seen;
+  std::vector<std::string> fingers;
+  for (const ContactPoint& c : contacts) fingers.push_back(c.finger);
+  if (std::optional<FieldError> e = ContactFingersError(model, fingers)) throw *e;
   for (size_t i = 0; i < contacts.size(); ++i) {
-    const ContactPoint& c = contacts[i];
     const std::string where = "contacts[" + std::to_string(i) + "]";
-    if (model.FindFinger(c.finger) < 0) {
-      std::ostringstream names;
-      for (const Finger& f : model.fingers()) names << (names.tellp() > 0 ? ", " : "") << f.name;
-      GRASP_CHECK_FIELD(false, where + ".finger",
-                        "unknown finger '" << c.finger << "' (hand '" << model.id() << "' has " << names.str() << ")");
-    }
-    GRASP_CHECK_FIELD(seen.insert(c.finger).second, where + ".finger", "finger '" << c.finger << "' has two contacts");
-    CheckCoordinates(c.p_WC, where + ".position");
-    if (c.n_W) CheckDirection(*c.n_W, where + ".normal");
+    CheckCoordinates(contacts[i].p_WC, where + ".position");
+    if (contacts[i].n_W) CheckDirection(*contacts[i].n_W, where + ".normal");
   }
+}
+
+// A length of an object shape: finite, positive, at most kMaxObjectSize.
+std::optional<FieldError> LengthError(double value, const std::string& field) {
+  std::ostringstream s;
+  if (!std::isfinite(value))
+    s << "not finite";
+  else if (!(value > 0.0))
+    s << "expected > 0 m, got " << value;
+  else if (value > kMaxObjectSize)
+    s << "expected at most " << kMaxObjectSize << " m, got " << value;
+  else
+    return std::nullopt;
+  return FieldError(field, s.str());
+}
+
+// One shape at `where` ("object.shapes[i]"), its fields named as the wire's oneof names them.
+std::optional<FieldError> ShapeError(const ObjectShape& s, const std::string& where) {
+  switch (s.kind) {
+    case ObjectShape::Kind::kSphere:
+      if (std::optional<FieldError> e = CoordinatesError(s.a, where + ".sphere.center")) return e;
+      return LengthError(s.radius, where + ".sphere.radius");
+    case ObjectShape::Kind::kCapsule: {
+      if (std::optional<FieldError> e = CoordinatesError(s.a, where + ".capsule.a")) return e;
+      if (std::optional<FieldError> e = CoordinatesError(s.b, where + ".capsule.b")) return e;
+      if (!((s.b - s.a).norm() <= kMaxObjectSize)) {
+        std::ostringstream m;
+        m << "a segment longer than " << kMaxObjectSize << " m";
+        return FieldError(where + ".capsule", m.str());
+      }
+      return LengthError(s.radius, where + ".capsule.radius");
+    }
+    case ObjectShape::Kind::kBox: {
+      if (std::optional<FieldError> e = CoordinatesError(s.X_WB.translation(), where + ".box.pose.position")) return e;
+      if (!(s.X_WB.linear().allFinite() && IsRotation(s.X_WB.linear())))
+        return FieldError(where + ".box.pose.orientation", "not a rotation");
+      for (int a = 0; a < 3; ++a)
+        if (std::optional<FieldError> e = LengthError(2.0 * s.half_size[a], where + ".box.size." + "xyz"[a])) return e;
+      return std::nullopt;
+    }
+  }
+  return FieldError(where, "no shape: expected sphere, box or capsule");
 }
 
 void ValidateHuman(const PlanRequest& request) {
@@ -189,31 +224,35 @@ void CheckDirection(const Eigen::Vector3d& v, const std::string& field) {
   if (std::optional<FieldError> e = DirectionError(v, field)) throw *e;
 }
 
-void ValidateObject(const GraspObject& object) {
-  GRASP_CHECK_FIELD(object.shapes.size() <= static_cast<size_t>(kMaxObjectShapes), "object.shapes",
-                    "expected at most " << kMaxObjectShapes << " shapes, got " << object.shapes.size());
-  for (size_t i = 0; i < object.shapes.size(); ++i) {
-    const ObjectShape& s = object.shapes[i];
-    const std::string where = "object.shapes[" + std::to_string(i) + "]";
-    switch (s.kind) {
-      case ObjectShape::Kind::kSphere:
-      case ObjectShape::Kind::kCapsule:
-        GRASP_CHECK_FIELD(s.a.allFinite() && s.b.allFinite() && Bounded(s.a) && Bounded(s.b), where,
-                          "a point not finite or more than " << kMaxCoordinate << " m from the origin");
-        GRASP_CHECK_FIELD(std::isfinite(s.radius) && s.radius > 0.0 && s.radius <= kMaxObjectSize, where + ".radius",
-                          "expected > 0 and at most " << kMaxObjectSize << " m, got " << s.radius);
-        GRASP_CHECK_FIELD((s.b - s.a).norm() <= kMaxObjectSize, where,
-                          "a capsule longer than " << kMaxObjectSize << " m");
-        break;
-      case ObjectShape::Kind::kBox:
-        GRASP_CHECK_FIELD(s.X_WB.matrix().allFinite() && Bounded(s.X_WB.translation()), where + ".pose",
-                          "not finite or more than " << kMaxCoordinate << " m from the origin");
-        GRASP_CHECK_FIELD(IsRotation(s.X_WB.linear()), where + ".pose.orientation", "not a rotation");
-        GRASP_CHECK_FIELD((s.half_size.array() > 0.0).all() && (s.half_size.array() <= 0.5 * kMaxObjectSize).all(),
-                          where + ".size", "expected edges > 0 and at most " << kMaxObjectSize << " m");
-        break;
+std::optional<FieldError> ContactFingersError(const HandModel& model, const std::vector<std::string>& fingers) {
+  const auto quote = [](const std::string& name) { return "'" + SafeText(name, 64) + "'"; };
+  std::unordered_set<std::string> seen;
+  for (size_t i = 0; i < fingers.size(); ++i) {
+    const std::string where = "contacts[" + std::to_string(i) + "].finger";
+    if (model.FindFinger(fingers[i]) < 0) {
+      std::string names;
+      for (const Finger& f : model.fingers()) names += (names.empty() ? "" : ", ") + SafeText(f.name, 64);
+      return FieldError(where, "unknown finger " + quote(fingers[i]) + " (hand " + quote(model.id()) + " has " +
+                                   names + ")");
     }
+    if (!seen.insert(fingers[i]).second) return FieldError(where, "finger " + quote(fingers[i]) + " has two contacts");
   }
+  return std::nullopt;
+}
+
+std::optional<FieldError> ObjectError(const GraspObject& object) {
+  if (object.shapes.size() > static_cast<size_t>(kMaxObjectShapes)) {
+    std::ostringstream s;
+    s << "at most " << kMaxObjectShapes << " shapes, got " << object.shapes.size();
+    return FieldError("object.shapes", s.str());
+  }
+  for (size_t i = 0; i < object.shapes.size(); ++i)
+    if (std::optional<FieldError> e = ShapeError(object.shapes[i], "object.shapes[" + std::to_string(i) + "]")) return e;
+  return std::nullopt;
+}
+
+void ValidateObject(const GraspObject& object) {
+  if (std::optional<FieldError> e = ObjectError(object)) throw *e;
 }
 
 void ValidateRequest(const HandModel& model, const PlanRequest& request) {

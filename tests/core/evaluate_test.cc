@@ -11,6 +11,7 @@
 #include "grasp/builtin_hands.h"
 #include "grasp/evaluate.h"
 #include "grasp/kinematics.h"
+#include "grasp/validate.h"
 #include "test_util.h"
 
 namespace grasp {
@@ -119,6 +120,17 @@ TEST(EvaluateGrasp, MalformedGraspsAreRefused) {
   twice.X_WL = Eigen::Isometry3d::Identity();
   twice.contacts = {{0, Eigen::Vector3d::Zero()}, {0, Eigen::Vector3d::Zero()}};
   EXPECT_THROW((void)EvaluateGrasp(*model, twice), std::invalid_argument);
+  // The object's rule is the plan's (grasp/validate.h), with the wire's field path.
+  GraspToEvaluate bad_object;
+  bad_object.theta = Eigen::VectorXd::Zero(model->num_joints());
+  bad_object.object = GraspObject{};
+  bad_object.object->shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d::Zero(), 0.0));
+  try {
+    (void)EvaluateGrasp(*model, bad_object);
+    ADD_FAILURE() << "a sphere of radius 0 accepted";
+  } catch (const FieldError& e) {
+    EXPECT_EQ(e.field(), "object.shapes[0].sphere.radius") << e.what();
+  }
 }
 
 }  // namespace

@@ -15,6 +15,7 @@
 #include "grasp/collision.h"
 #include "grasp/object.h"
 #include "grasp/planner.h"
+#include "grasp/validate.h"
 #include "object_reference.h"
 #include "sanitized.h"
 #include "test_util.h"
@@ -303,24 +304,49 @@ TEST(ObjectPlanning, BadObjectsNameTheField) {
   const auto message = [&](const PlanRequest& r) { return testing::PlanError(*hand, r); };
   PlanRequest r = PaperWithSphere();
   r.object.shapes[0].radius = -1.0;
-  EXPECT_NE(message(r).find("object.shapes[0].radius"), std::string::npos) << message(r);
+  EXPECT_NE(message(r).find("object.shapes[0].sphere.radius: expected > 0 m"), std::string::npos) << message(r);
   r = PaperWithSphere();
   r.object.shapes.push_back(ObjectShape::Box(Eigen::Isometry3d::Identity(), Eigen::Vector3d(0.1, 0.0, 0.1)));
-  EXPECT_NE(message(r).find("object.shapes[1].size"), std::string::npos) << message(r);
+  EXPECT_NE(message(r).find("object.shapes[1].box.size.y"), std::string::npos) << message(r);
   r = PaperWithSphere();
   r.object.shapes[0].a.x() = std::nan("");
-  EXPECT_NE(message(r).find("object.shapes[0]"), std::string::npos) << message(r);
+  EXPECT_NE(message(r).find("object.shapes[0].sphere.center.x: not finite"), std::string::npos) << message(r);
   r = PaperWithSphere();
   r.options.object_clearance = -0.001;
   EXPECT_NE(message(r).find("options.object_clearance"), std::string::npos) << message(r);
   r = PaperWithSphere();
   for (int i = 0; i < kMaxObjectShapes; ++i) r.object.shapes.push_back(r.object.shapes[0]);
-  EXPECT_NE(message(r).find("object.shapes: expected at most 16"), std::string::npos) << message(r);
+  EXPECT_NE(message(r).find("object.shapes: at most 16 shapes, got 17"), std::string::npos) << message(r);
+  r = PaperWithSphere();
+  r.object.shapes.push_back(ObjectShape::Capsule(Eigen::Vector3d::Zero(), Eigen::Vector3d(1500.0, 0, 0), 0.01));
+  EXPECT_NE(message(r).find("object.shapes[1].capsule: a segment longer than 1000 m"), std::string::npos)
+      << message(r);
+  r = PaperWithSphere();
+  Eigen::Isometry3d sheared = Eigen::Isometry3d::Identity();
+  sheared.linear()(0, 1) = 0.5;
+  r.object.shapes.push_back(ObjectShape::Box(sheared, Eigen::Vector3d(0.1, 0.1, 0.1)));
+  EXPECT_NE(message(r).find("object.shapes[1].box.pose.orientation: not a rotation"), std::string::npos)
+      << message(r);
 }
 
-// Generated hands (not tuned on): random cases with a box or sphere through the contacts
-// (testing::MakeObjectCase): every OPTIMAL answer clear by the independent check, every COLLIDING
-// one truly penetrating.
+// The object's rule on its own: a sphere or box far from the origin (but within kMaxCoordinate)
+// is an object like any other (a sphere's centre is not a capsule's end), a point beyond it is not.
+TEST(ObjectPlanning, ObjectRuleMeasuresEachShapeByItsOwnKind) {
+  GraspObject far;
+  far.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(2000.0, 0, 0), 0.05));
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+  X.translation() << 0, -5000.0, 0;
+  far.shapes.push_back(ObjectShape::Box(X, Eigen::Vector3d(0.1, 0.2, 0.3)));
+  far.shapes.push_back(ObjectShape::Capsule(Eigen::Vector3d(3000, 0, 0), Eigen::Vector3d(3000, 900, 0), 0.01));
+  const std::optional<FieldError> none = ObjectError(far);
+  EXPECT_FALSE(none.has_value()) << none->what();
+  far.shapes[1].X_WB.translation().y() = -2e6;
+  const std::optional<FieldError> beyond = ObjectError(far);
+  ASSERT_TRUE(beyond.has_value());
+  EXPECT_EQ(beyond->field(), "object.shapes[1].box.pose.position.y");
+  EXPECT_THROW(ValidateObject(far), FieldError);
+}
+
 TEST(ObjectPlanning, GeneratedHandsKeepTheirLinksOutOnRandomCases) {
   int optimal = 0, colliding = 0, total = 0;
   for (std::uint64_t seed = 1; seed <= 4; ++seed) {

@@ -58,5 +58,32 @@ TEST(Validate, AFieldErrorNamesTheFieldAsTheWireDoes) {
   }
 }
 
+// A client's finger name is quoted cut and escaped (SafeText): a 100 kB name, or one with control
+// bytes, stays out of the message; the hand's own names are listed.
+TEST(Validate, ContactFingerNamesAreQuotedCutAndEscaped) {
+  const HandModelPtr bh3 = MakeBh3Hand();
+  PlanRequest r = testing::PaperScenario();
+  r.contacts[0].finger = std::string(100000, 'f');
+  try {
+    ValidateRequest(*bh3, r);
+    ADD_FAILURE() << "accepted";
+  } catch (const FieldError& e) {
+    EXPECT_EQ(e.field(), "contacts[0].finger");
+    EXPECT_LT(e.message().size(), 300u) << e.message().substr(0, 300);
+    EXPECT_NE(e.message().find("...(100000 bytes)"), std::string::npos) << e.message().substr(0, 300);
+    for (const Finger& f : bh3->fingers()) EXPECT_NE(e.message().find(f.name), std::string::npos) << f.name;
+  }
+  r = testing::PaperScenario();
+  r.contacts[1].finger = r.contacts[0].finger;
+  const std::optional<FieldError> twice =
+      ContactFingersError(*bh3, {r.contacts[0].finger, r.contacts[1].finger, r.contacts[2].finger});
+  ASSERT_TRUE(twice.has_value());
+  EXPECT_EQ(twice->field(), "contacts[1].finger");
+  EXPECT_NE(twice->message().find("has two contacts"), std::string::npos) << twice->what();
+  const std::optional<FieldError> escaped = ContactFingersError(*bh3, {std::string("a\nb\x01", 4)});
+  ASSERT_TRUE(escaped.has_value());
+  EXPECT_NE(escaped->message().find("'a\\x0ab\\x01'"), std::string::npos) << escaped->what();
+}
+
 }  // namespace
 }  // namespace grasp

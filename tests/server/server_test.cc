@@ -497,6 +497,9 @@ TEST_F(Service, EveryValidationRule) {
        StatusCode::INVALID_ARGUMENT, "contacts[2].position: missing"},
       {"unknown finger", [](auto& r) { r.mutable_contacts(0)->set_finger("ring"); },
        StatusCode::INVALID_ARGUMENT, "contacts[0].finger: unknown finger 'ring'"},
+      {"unknown finger, a long name", [](auto& r) { r.mutable_contacts(0)->set_finger(std::string(5000, 'x')); },
+       StatusCode::INVALID_ARGUMENT, "contacts[0].finger: unknown finger '"
+       "xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx...(5000 bytes)'"},
       {"duplicate finger", [](auto& r) { r.mutable_contacts(2)->set_finger("thumb"); },
        StatusCode::INVALID_ARGUMENT, "contacts[2].finger: finger 'thumb' has two contacts"},
       {"no contacts", [](auto& r) { r.clear_contacts(); }, StatusCode::INVALID_ARGUMENT,
@@ -824,6 +827,22 @@ TEST_F(Service, EveryValidationRule) {
           {[](auto& e) { e.mutable_palm_pose(); },
            "joints: give either joints, or palm_pose with contacts, not both"},
           {[](auto& e) { e.clear_joints(); }, "joints: expected every joint, or palm_pose with contacts"},
+          // The object's and the contacts' rules are the plan's (grasp/validate.h), here too.
+          {[](auto& e) { e.mutable_object()->add_shapes()->mutable_sphere()->set_radius(0.0); },
+           "object.shapes[0].sphere.radius: expected > 0 m, got 0"},
+          {[](auto& e) {
+             auto* capsule = e.mutable_object()->add_shapes()->mutable_capsule();
+             capsule->mutable_a()->set_y(-800.0), capsule->mutable_b()->set_y(800.0);
+             capsule->set_radius(0.01);
+           },
+           "object.shapes[0].capsule: a segment longer than 1000 m"},
+          {[](auto& e) {
+             e.clear_joints();
+             *e.mutable_palm_pose() = PaperRequest().human().palm_pose();
+             *e.add_contacts() = PaperRequest().contacts(0);
+             e.mutable_contacts(0)->set_finger(std::string(5000, 'x'));
+           },
+           "contacts[0].finger: unknown finger 'xxxxxxxx"},
       };
   for (const auto& [mutate, prefix] : evaluate_rules) {
     v1::EvaluateDexterityRequest request = EvaluateAnswer(answer);
@@ -832,6 +851,7 @@ TEST_F(Service, EveryValidationRule) {
     const grpc::Status s = client_->EvaluateDexterity(request, &response);
     EXPECT_EQ(s.error_code(), StatusCode::INVALID_ARGUMENT) << prefix << ": " << s.error_message();
     EXPECT_EQ(s.error_message().rfind(prefix, 0), 0u) << s.error_message();
+    EXPECT_LT(s.error_message().size(), 400u) << "a client's name is cut in the message";
   }
   ExpectHealthy(*client_);  // nothing of that hurt the server
   EXPECT_TRUE(server_->Alive());

@@ -40,7 +40,8 @@ struct GraspEvaluation {
 };
 
 /// Evaluates `grasp` on `model`. Throws std::invalid_argument if theta has the wrong size or a
-/// non-finite entry, or a contact names no finger of the model.
+/// non-finite entry, or a contact names no finger of the model; FieldError for an object that
+/// breaks ObjectError's rule (grasp/validate.h).
 [[nodiscard]] GraspEvaluation EvaluateGrasp(const HandModel& model, const GraspToEvaluate& grasp);
 
 }  // namespace grasp

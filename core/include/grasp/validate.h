@@ -10,6 +10,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "grasp/hand_model.h"
 #include "grasp/object.h"
@@ -44,13 +45,21 @@ class FieldError : public std::invalid_argument {
 [[nodiscard]] std::optional<FieldError> CoordinatesError(const Eigen::Vector3d& v, const std::string& field);
 /// A direction at `field`: CoordinatesError's rule, and not the zero vector.
 [[nodiscard]] std::optional<FieldError> DirectionError(const Eigen::Vector3d& v, const std::string& field);
+/// The contacts' fingers (fingers[i] that of contacts[i]): each a finger of `model`, none twice. A
+/// name in the message is cut to 64 bytes and escaped (SafeText).
+[[nodiscard]] std::optional<FieldError> ContactFingersError(const HandModel& model,
+                                                            const std::vector<std::string>& fingers);
+/// The object's shapes (PlanRequest::object): at most kMaxObjectShapes; each point within
+/// kMaxCoordinate, each radius, edge and capsule length positive and at most kMaxObjectSize; a box's
+/// orientation a rotation. The paths name the wire's fields ("object.shapes[2].box.size.x").
+[[nodiscard]] std::optional<FieldError> ObjectError(const GraspObject& object);
 /// The same rules, throwing the FieldError.
 void CheckCoordinates(const Eigen::Vector3d& v, const std::string& field);
 void CheckDirection(const Eigen::Vector3d& v, const std::string& field);
 
 /// Everything PlanGrasp requires of `request` for `model`; throws the first FieldError.
 void ValidateRequest(const HandModel& model, const PlanRequest& request);
-/// The object's shapes (PlanRequest::object): at most kMaxObjectShapes, finite, bounded sizes.
+/// ObjectError's rule, throwing the FieldError.
 void ValidateObject(const GraspObject& object);
 
 }  // namespace grasp
