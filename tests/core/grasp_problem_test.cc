@@ -169,18 +169,24 @@ TEST(GraspProblem, ObjectRowDerivativesMatchCentralDifferences) {
   }
 }
 
-// The palm region's six linear rows and the approach cone's row with its slack (a free orientation
-// only: a fixed one has no row), with and without an object, on bh3 and the coupled hand.
-TEST(GraspProblem, PalmRegionAndApproachRowDerivativesMatchCentralDifferences) {
-  std::mt19937_64 rng(19);
-  GraspObject object;
-  object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.1, -0.2, 0.3), 0.15));
+// A palm region (20 mm thin on z) and a 0.4 rad approach cone about a tilted direction.
+PalmConstraint RegionAndCone() {
   PalmConstraint palm;
   palm.region = PalmRegion{Eigen::Vector3d(-0.3, -0.1, 0.05), Eigen::Vector3d(0.2, 0.4, 0.07)};
   palm.approach = true;
   palm.direction = Eigen::Vector3d(0.3, -0.5, 0.8).normalized();
   palm.axis_L = Eigen::Vector3d(-0.2, 0.9, 0.4).normalized();
   palm.cos_max_angle = std::cos(0.4);
+  return palm;
+}
+
+// The palm region's six linear rows and the approach cone's row with its slack (a free orientation
+// only: a fixed one has no row), with and without an object, on bh3 and the coupled hand.
+TEST(GraspProblem, PalmRegionAndApproachRowDerivativesMatchCentralDifferences) {
+  std::mt19937_64 rng(19);
+  GraspObject object;
+  object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.1, -0.2, 0.3), 0.15));
+  const PalmConstraint palm = RegionAndCone();
   for (const double bound : {0.0, 0.7}) {
     for (const GraspObject* o : std::vector<const GraspObject*>{nullptr, &object}) {
       CheckProblem(*MakeBh3Hand(), rng, bound, o, &palm);
@@ -195,12 +201,7 @@ TEST(GraspProblem, StepRowDerivativesMatchCentralDifferences) {
   std::mt19937_64 rng(23);
   GraspObject object;
   object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.1, -0.2, 0.3), 0.15));
-  PalmConstraint palm;
-  palm.region = PalmRegion{Eigen::Vector3d(-0.3, -0.1, 0.05), Eigen::Vector3d(0.2, 0.4, 0.07)};
-  palm.approach = true;
-  palm.direction = Eigen::Vector3d(0.3, -0.5, 0.8).normalized();
-  palm.axis_L = Eigen::Vector3d(-0.2, 0.9, 0.4).normalized();
-  palm.cos_max_angle = std::cos(0.4);
+  const PalmConstraint palm = RegionAndCone();
   for (const double bound : {0.0, 0.7}) {
     CheckProblem(*MakeBh3Hand(), rng, bound, nullptr, nullptr, 0.05);
     CheckProblem(*CoupledHand(), rng, bound, &object, &palm, 0.2);
