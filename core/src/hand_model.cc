@@ -176,6 +176,38 @@ std::pair<double, double> FingerLengths(const std::vector<Finger>& fingers, cons
   return {total / static_cast<double>(fingers.size()), longest};
 }
 
+// Each body on an existing joint (or the palm), rigidly placed, of a finite positive size.
+void ValidateBodies(const std::vector<CollisionBody>& bodies, int num_joints, const std::string& id) {
+  GRASP_CHECK_ARG(bodies.size() <= static_cast<size_t>(kMaxCollisionBodies),
+                  "hand '" << id << "': expected at most " << kMaxCollisionBodies << " collision bodies, got "
+                           << bodies.size());
+  const auto size_ok = [](double v, bool zero_ok) {
+    return std::isfinite(v) && (zero_ok ? v >= 0.0 : v > 0.0) && v <= kMaxBodySize;
+  };
+  for (const CollisionBody& b : bodies) {
+    const std::string where = "hand '" + id + "': collision body of link '" + b.link + "'";
+    GRASP_CHECK_ARG(b.joint >= -1 && b.joint < num_joints, where << ": no joint " << b.joint);
+    GRASP_CHECK_ARG(AllFinite(b.X_JB) && IsRotation(b.X_JB.linear()) && Bounded(b.X_JB.translation()),
+                    where << ": not a finite rigid placement within " << kMaxLength << " m");
+    bool ok = true;
+    switch (b.shape) {
+      case BodyShape::kSphere:
+        ok = size_ok(b.radius, false);
+        break;
+      case BodyShape::kBox:
+        ok = size_ok(b.size.x(), false) && size_ok(b.size.y(), false) && size_ok(b.size.z(), false);
+        break;
+      case BodyShape::kCylinder:
+        ok = size_ok(b.radius, false) && size_ok(b.length, false);
+        break;
+      case BodyShape::kCapsule:
+        ok = size_ok(b.radius, false) && size_ok(b.length, true);
+        break;
+    }
+    GRASP_CHECK_ARG(ok, where << ": expected sizes > 0 and at most " << kMaxBodySize << " m");
+  }
+}
+
 }  // namespace
 
 std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
@@ -188,6 +220,7 @@ std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
   GRASP_CHECK_ARG(Bounded(spec.X_LF.translation()),
                   "hand '" << spec.id << "': palm_frame origin more than " << kMaxLength << " m away");
   const std::unordered_map<std::string, int> joint_index = ValidateJoints(spec.joints);
+  ValidateBodies(spec.bodies, static_cast<int>(spec.joints.size()), spec.id);
   const DirectCouplings couplings =
       ReadCouplings(spec.couplings, joint_index, static_cast<int>(spec.joints.size()));
   auto model = std::shared_ptr<HandModel>(new HandModel());
@@ -199,6 +232,10 @@ std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
   model->joints_ = std::move(spec.joints);
   model->fingers_ = std::move(spec.fingers);
   model->X_LF_ = spec.X_LF;
+  model->bodies_ = std::move(spec.bodies);
+  std::stable_sort(model->bodies_.begin(), model->bodies_.end(),
+                   [](const CollisionBody& a, const CollisionBody& b) { return a.joint < b.joint; });
+  model->warnings_ = std::move(spec.warnings);
   model->straight_finger_length_ = straight;
   model->characteristic_length_ = longest;
   GRASP_CHECK_ARG(longest > 0.0, "hand '" << model->id_ << "': fingers have zero length and no travel");

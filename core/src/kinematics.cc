@@ -39,6 +39,25 @@ void ComputeFingerKinematics(const HandModel& model, int finger, const Eigen::Ve
   }
 }
 
+void JointFrames(const HandModel& model, const Eigen::VectorXd& theta, std::vector<Eigen::Isometry3d>& X_LJ) {
+  const auto& joints = model.joints();
+  X_LJ.resize(joints.size());
+  for (size_t i = 0; i < joints.size(); ++i) {  // parents first (HandModelSpec)
+    const Joint& j = joints[i];
+    Eigen::Isometry3d X = j.parent < 0 ? j.X_AJ : X_LJ[j.parent] * j.X_AJ;
+    if (j.type == JointType::kRevolute)
+      X.linear() = X.linear() * Eigen::AngleAxisd(theta[i], j.axis_J).toRotationMatrix();
+    else
+      X.translation() += X.linear() * j.axis_J * theta[i];
+    X_LJ[i] = X;
+  }
+}
+
+Eigen::Isometry3d BodyPose(const Eigen::Isometry3d& X_WL, const std::vector<Eigen::Isometry3d>& X_LJ,
+                           const CollisionBody& body) {
+  return body.joint < 0 ? X_WL * body.X_JB : X_WL * X_LJ[body.joint] * body.X_JB;
+}
+
 Eigen::Vector3d FingertipPosition(const HandModel& model, int finger, const Eigen::VectorXd& theta) {
   FingerKinematics fk(model);
   ComputeFingerKinematics(model, finger, theta, fk);

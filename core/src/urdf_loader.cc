@@ -8,6 +8,8 @@
 #include <cmath>
 #include <cstdint>
 #include <mutex>
+#include <optional>
+#include <sstream>
 #include <string_view>
 #include <unordered_map>
 #include <unordered_set>
@@ -514,6 +516,7 @@ class SpecFromUrdf {
     for (size_t fi = 0; fi < d_.fingers.size(); ++fi) AddFinger(fi);
     ApplyLimitOverrides();
     AddCouplings();
+    AddBodies();
     return std::move(spec_);
   }
 
@@ -571,8 +574,132 @@ class SpecFromUrdf {
     f.name = fd.name;
     f.chain = {parent};
     f.p_ET = X_fixed * fd.tip_offset;
-    f.link_radius = fd.link_radius;
+    f.link_radius = fd.link_radius.value_or(kDefaultLinkRadius);
     spec_.fingers.push_back(f);
+    // Its joints, tip last: where each link capsule ends (a stand-in body's segment).
+    std::vector<int> chain;
+    for (int j = parent; j >= 0; j = spec_.joints[j].parent) chain.insert(chain.begin(), j);
+    for (size_t c = 0; c < chain.size(); ++c) {
+      const Eigen::Vector3d next =
+          c + 1 < chain.size() ? Eigen::Vector3d(spec_.joints[chain[c + 1]].X_AJ.translation()) : f.p_ET;
+      capsule_end_.emplace(chain[c],
+                           std::pair{next, f.link_radius});  // the first finger's, for a shared joint
+      if (fd.link_radius) radius_given_.insert(chain[c]);
+    }
+  }
+
+  // The frame that carries a link's bodies: the model joint whose child link it is, or that it
+  // hangs from through fixed joints (its index, or -1 for the palm link), and the link's frame in
+  // it; none for a link not on the hand (above the palm link, or below a joint of no finger).
+  struct Carrier {
+    int joint = -1;
+    Eigen::Isometry3d X_JK = Eigen::Isometry3d::Identity();
+  };
+  std::optional<Carrier> CarrierOf(const urdf::Link& link) const {
+    Carrier c;
+    const urdf::Link* l = &link;
+    for (size_t steps = 0; steps <= urdf_.links_.size(); ++steps) {  // (a tree: CheckTree)
+      if (l->name == d_.palm_link) return c;
+      const urdf::JointSharedPtr j = l->parent_joint;
+      const urdf::LinkSharedPtr parent = l->getParent();
+      if (j == nullptr || parent == nullptr) return std::nullopt;
+      if (j->type != urdf::Joint::FIXED) {
+        const auto found = joint_index_.find(j->name);
+        if (found == joint_index_.end()) return std::nullopt;
+        c.joint = found->second;
+        return c;
+      }
+      c.X_JK = ToIsometry(j->parent_to_joint_origin_transform) * c.X_JK;
+      l = parent.get();
+    }
+    return std::nullopt;
+  }
+
+  // Every link on the hand gives its <collision> primitives as bodies, in the frame of the joint
+  // that carries it. A mesh (whose file the loader never opens) or a primitive it cannot use is a
+  // warning; on a finger link, the finger's link capsule then stands in for the link. A finger
+  // whose description gives link_radius keeps its capsules only.
+  void AddBodies() {
+    for (const auto& entry : urdf_.links_) {  // by name: the same order every time
+      const urdf::Link& link = *entry.second;
+      if (link.collision_array.empty()) continue;
+      const std::optional<Carrier> carrier = CarrierOf(link);
+      if (!carrier || radius_given_.count(carrier->joint) > 0) continue;
+      bool stand_in = false;
+      for (const urdf::CollisionSharedPtr& collision : link.collision_array) {
+        const std::optional<std::string> problem = AddPrimitive(link.name, *carrier, *collision);
+        if (!problem) continue;
+        stand_in = true;
+        spec_.warnings.push_back(
+            "link " + Quoted(link.name) + ": <collision> " + *problem +
+            (carrier->joint < 0 ? "; the palm has no body for it" : "; its finger's link capsule stands in"));
+      }
+      if (stand_in && carrier->joint >= 0) AddStandIn(link.name, carrier->joint);
+    }
+  }
+
+  // The primitive as a body; what keeps it from being one, if anything.
+  std::optional<std::string> AddPrimitive(const std::string& link, const Carrier& carrier,
+                                          const urdf::Collision& collision) {
+    if (collision.geometry == nullptr) return std::string("without geometry");
+    CollisionBody b;
+    b.link = link;
+    b.joint = carrier.joint;
+    b.X_JB = carrier.X_JK * ToIsometry(collision.origin);
+    std::ostringstream what;
+    switch (collision.geometry->type) {
+      case urdf::Geometry::MESH: {
+        const auto& mesh = static_cast<const urdf::Mesh&>(*collision.geometry);
+        return "mesh " + Quoted(mesh.filename) + " not read (the loader opens no file)";
+      }
+      case urdf::Geometry::SPHERE:
+        b.shape = BodyShape::kSphere;
+        b.radius = static_cast<const urdf::Sphere&>(*collision.geometry).radius;
+        what << "sphere of radius " << b.radius;
+        break;
+      case urdf::Geometry::BOX: {
+        const urdf::Vector3& dim = static_cast<const urdf::Box&>(*collision.geometry).dim;
+        b.shape = BodyShape::kBox;
+        b.size << dim.x, dim.y, dim.z;
+        what << "box of size " << b.size.x() << " x " << b.size.y() << " x " << b.size.z();
+        break;
+      }
+      case urdf::Geometry::CYLINDER: {
+        const auto& cylinder = static_cast<const urdf::Cylinder&>(*collision.geometry);
+        b.shape = BodyShape::kCylinder;
+        b.radius = cylinder.radius;
+        b.length = cylinder.length;
+        what << "cylinder of radius " << b.radius << " and length " << b.length;
+        break;
+      }
+      default:
+        return std::string("of an unknown geometry");
+    }
+    const auto usable = [](double v) { return std::isfinite(v) && v > 0.0 && v <= kMaxBodySize; };
+    const bool sizes = b.shape == BodyShape::kBox
+                           ? usable(b.size.x()) && usable(b.size.y()) && usable(b.size.z())
+                           : usable(b.radius) && (b.shape != BodyShape::kCylinder || usable(b.length));
+    if (!sizes)
+      return what.str() + " skipped: expected sizes > 0 and at most " + std::to_string(kMaxBodySize) + " m";
+    if (!b.X_JB.matrix().allFinite()) return what.str() + " skipped: its origin is not a finite pose";
+    spec_.bodies.push_back(b);
+    return std::nullopt;
+  }
+
+  // The link capsule of joint `joint`'s link: from its origin to the next joint's or the fingertip.
+  void AddStandIn(const std::string& link, int joint) {
+    const auto& [end, radius] = capsule_end_.at(joint);
+    CollisionBody b;
+    b.link = link;
+    b.joint = joint;
+    b.shape = BodyShape::kCapsule;
+    b.radius = radius;
+    b.length = end.norm();
+    b.X_JB.translation() = 0.5 * end;
+    if (b.length > 0.0)
+      b.X_JB.linear() = Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), end).toRotationMatrix();
+    b.stand_in = true;
+    spec_.bodies.push_back(b);
   }
 
   // A movable joint (revolute or prismatic, with limits) below `parent`; returns its index.
@@ -642,6 +769,9 @@ class SpecFromUrdf {
   HandModelSpec spec_;
   std::unordered_map<std::string, int> joint_index_;
   std::vector<std::pair<std::string, urdf::JointMimicSharedPtr>> mimics_;
+  // Per joint: its link capsule's far end in its child frame and radius (the first finger's).
+  std::unordered_map<int, std::pair<Eigen::Vector3d, double>> capsule_end_;
+  std::unordered_set<int> radius_given_;  // joints of fingers whose description gives link_radius
 };
 
 }  // namespace

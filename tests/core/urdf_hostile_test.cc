@@ -70,6 +70,30 @@ TEST(UrdfHostile, ValidHandStillLoads) {
             kMaxUrdfBytes / 30);
 }
 
+// <collision> elements: more than kMaxCollisionBodies usable ones are refused; huge, tiny or
+// unusable ones are warnings (the link capsule stands in), never a failure to load.
+TEST(UrdfHostile, CollisionBodiesAreBoundedAndNeverFatal) {
+  const std::string box = "<collision><geometry><box size=\"0.01 0.01 0.01\"/></geometry></collision>";
+  ExpectRejected(
+      Edited("<link name=\"l1\"/>", "<link name=\"l1\">" + Repeat(box, kMaxCollisionBodies + 1) + "</link>"),
+      "expected at most 1024 collision bodies, got 1025");
+  EXPECT_EQ(LoadHand(Hand(Edited("<link name=\"l1\"/>",
+                                 "<link name=\"l1\">" + Repeat(box, kMaxCollisionBodies) + "</link>")))
+                ->bodies()
+                .size(),
+            static_cast<size_t>(kMaxCollisionBodies));
+  const std::string odd =
+      "<collision><geometry><box size=\"5 0.01 0.01\"/></geometry></collision>"
+      "<collision><geometry><sphere radius=\"0\"/></geometry></collision>"
+      "<collision><geometry><cylinder radius=\"0.01\" length=\"0\"/></geometry></collision>";
+  const HandModelPtr model =
+      LoadHand(Hand(Edited("<link name=\"l2\"/>", "<link name=\"l2\">" + odd + "</link>")));
+  EXPECT_EQ(model->warnings().size(), 3u);
+  ASSERT_EQ(model->bodies().size(), 1u);
+  EXPECT_TRUE(model->bodies()[0].stand_in);
+  EXPECT_NEAR(model->bodies()[0].length, 0.02, 1e-12);  // from j2's origin to the fingertip
+}
+
 TEST(UrdfHostile, RejectsDoctypeAndEntities) {
   // Billion laughs: ten levels of ten references each.
   std::string laughs = "<?xml version=\"1.0\"?>\n<!DOCTYPE robot [\n<!ENTITY l0 \"ha\">\n";

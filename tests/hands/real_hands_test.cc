@@ -6,8 +6,10 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <iostream>
 #include <map>
 #include <random>
+#include <set>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -753,6 +755,188 @@ TEST(BuiltinHands, TheCoreAgreesWithTheirUrdfReferences) {
                   1e-12)
             << model->id() << " posture " << n << " finger " << model->fingers()[f].name;
     }
+  }
+}
+
+// The hand's collision bodies against the URDF read by the reference (urdfdom's <collision>
+// elements, KDL's segment poses; none of the core's loader or kinematics): at random postures
+// within the limits, every box, cylinder and sphere of every link on the hand is a body of the
+// same kind and size at the same world pose; every link with a mesh (never read) has its finger's
+// link capsule standing in and a warning naming it (a palm mesh: the warning only).
+TEST_P(RealHand, CollisionBodiesAreTheUrdfsPrimitives) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  const testing::UrdfReference& ref = Reference(GetParam());
+  std::mt19937_64 rng(77);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  int primitives = 0, stand_ins = 0;
+  for (int sample = 0; sample < 10; ++sample) {
+    Eigen::VectorXd q(model->num_variables());
+    for (int v = 0; v < model->num_variables(); ++v) {
+      const Joint& j = model->joints()[model->variable_joint(v)];
+      q[v] = j.lower + unit(rng) * (j.upper - j.lower);
+    }
+    const Eigen::VectorXd theta = model->JointPositions(q);
+    Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+    X_WL.linear() = testing::RandomRotation(rng);
+    X_WL.translation() << unit(rng) - 0.5, unit(rng) - 0.5, unit(rng);
+    std::vector<Eigen::Isometry3d> X_LJ;
+    JointFrames(*model, theta, X_LJ);
+    const std::vector<testing::UrdfReference::Collision> expected =
+        ref.Collisions(X_WL, ByName(*model, theta));
+    // The model's bodies link by link, in the URDF's order within a link.
+    std::map<std::string, std::vector<const CollisionBody*>> by_link;
+    for (const CollisionBody& b : model->bodies()) by_link[b.link].push_back(&b);
+    std::map<std::string, size_t> next;
+    std::set<std::string> with_mesh, on_palm;
+    primitives = stand_ins = 0;
+    for (const testing::UrdfReference::Collision& c : expected) {
+      if (c.kind == "mesh") {
+        with_mesh.insert(c.link);
+        if (c.on_palm) on_palm.insert(c.link);
+        continue;
+      }
+      const std::vector<const CollisionBody*>& bodies = by_link[c.link];
+      size_t& k = next[c.link];
+      while (k < bodies.size() && bodies[k]->stand_in) ++k;
+      ASSERT_LT(k, bodies.size()) << GetParam() << ": link " << c.link << " lacks its " << c.kind;
+      const CollisionBody& b = *bodies[k++];
+      ++primitives;
+      const BodyShape kind = c.kind == "sphere" ? BodyShape::kSphere
+                             : c.kind == "box"  ? BodyShape::kBox
+                                                : BodyShape::kCylinder;
+      EXPECT_EQ(b.shape, kind) << c.link;
+      const Eigen::Vector3d size = b.shape == BodyShape::kBox      ? b.size
+                                   : b.shape == BodyShape::kSphere ? Eigen::Vector3d(b.radius, 0, 0)
+                                                                   : Eigen::Vector3d(b.radius, b.length, 0);
+      EXPECT_LT((size - c.size).norm(), 1e-12) << c.link;
+      const Eigen::Isometry3d X_WB = BodyPose(X_WL, X_LJ, b);
+      EXPECT_LT((X_WB.matrix() - c.X_WB.matrix()).cwiseAbs().maxCoeff(), 1e-9)
+          << GetParam() << ": " << c.link;
+    }
+    for (const auto& [link, bodies] : by_link) {
+      const long standing =
+          std::count_if(bodies.begin(), bodies.end(), [](const CollisionBody* b) { return b->stand_in; });
+      stand_ins += static_cast<int>(standing);
+      EXPECT_EQ(next[link] + standing, bodies.size())
+          << GetParam() << ": link " << link << " has a body the URDF lacks";
+      if (standing > 0) {
+        EXPECT_EQ(with_mesh.count(link), 1u) << link << ": a stand-in without a mesh";
+      }
+    }
+    for (const std::string& link : with_mesh) {
+      const bool warned =
+          std::any_of(model->warnings().begin(), model->warnings().end(), [&](const std::string& w) {
+            return w.find("'" + link + "'") != std::string::npos && w.find("mesh") != std::string::npos;
+          });
+      EXPECT_TRUE(warned) << GetParam() << ": no warning for the mesh of " << link;
+      EXPECT_EQ(std::count_if(by_link[link].begin(), by_link[link].end(),
+                              [](const CollisionBody* b) { return b->stand_in; }),
+                on_palm.count(link) > 0 ? 0 : 1)
+          << link << (on_palm.count(link) > 0 ? " (on the palm: no link capsule)" : "");
+    }
+  }
+  std::cout << GetParam() << ": " << primitives << " URDF primitives, " << stand_ins << " stand-in capsules, "
+            << model->warnings().size() << " warnings" << std::endl;
+  EXPECT_GT(primitives + stand_ins, 0);
+}
+
+// A URDF written here with what the real hands lack: primitives on links hung by fixed joints
+// (turned and shifted), turned <origin>s, a joint shared by two fingers, a link below a joint no
+// finger uses (not on the hand), a link above the palm, a mesh on the palm and on a distal link,
+// an unusable box (warned, its link capsule standing in), and a finger whose link_radius is given
+// (its capsules only, no URDF body). Every body against the reference's collisions.
+TEST(CollisionBodies, FixedJointsOriginsAndExclusionsOnAWrittenUrdf) {
+  const std::string urdf = R"(<robot name="bodies">
+  <link name="arm"><collision><geometry><box size="0.3 0.3 0.3"/></geometry></collision></link>
+  <joint name="wrist" type="fixed"><parent link="arm"/><child link="palm"/><origin xyz="0 0 0.2"/></joint>
+  <link name="palm">
+    <collision><origin xyz="0 0 -0.01" rpy="0.1 0.2 0.3"/><geometry><box size="0.08 0.09 0.02"/></geometry></collision>
+    <collision><geometry><mesh filename="package://bodies/palm.stl"/></geometry></collision>
+  </link>
+  <joint name="base" type="revolute"><parent link="palm"/><child link="base_link"/><origin xyz="0.02 0 0.01" rpy="0 0 0.4"/>
+    <axis xyz="0 0 1"/><limit lower="-0.5" upper="0.5" effort="1" velocity="1"/></joint>
+  <link name="base_link"><collision><origin rpy="1.5707963 0 0"/><geometry><cylinder radius="0.01" length="0.03"/></geometry></collision></link>
+  <joint name="a1" type="revolute"><parent link="base_link"/><child link="a_prox"/><origin xyz="0 0.02 0" rpy="0.3 0 0"/>
+    <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <link name="a_prox"><collision><origin xyz="0 0.02 0"/><geometry><box size="0.015 0.04 0.015"/></geometry></collision></link>
+  <joint name="a_pad_joint" type="fixed"><parent link="a_prox"/><child link="a_pad"/><origin xyz="0 0.03 0.005" rpy="0.2 -0.1 0.5"/></joint>
+  <link name="a_pad"><collision><origin xyz="0.001 0 0" rpy="0 0.3 0"/><geometry><sphere radius="0.007"/></geometry></collision></link>
+  <joint name="a_pad2_joint" type="fixed"><parent link="a_pad"/><child link="a_pad2"/><origin xyz="0 0.01 0" rpy="0.4 0 0"/></joint>
+  <link name="a_pad2"><collision><geometry><box size="0.01 0.01 0.004"/></geometry></collision></link>
+  <joint name="a2" type="prismatic"><parent link="a_prox"/><child link="a_dist"/><origin xyz="0 0.04 0"/>
+    <axis xyz="0 1 0"/><limit lower="0" upper="0.02" effort="1" velocity="1"/></joint>
+  <link name="a_dist">
+    <collision><geometry><mesh filename="a_dist.stl"/></geometry></collision>
+    <collision><geometry><box size="0 0.01 0.01"/></geometry></collision>
+  </link>
+  <joint name="b1" type="revolute"><parent link="base_link"/><child link="b_prox"/><origin xyz="0 -0.02 0"/>
+    <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <link name="b_prox"><collision><origin xyz="0 -0.02 0"/><geometry><box size="0.015 0.04 0.015"/></geometry></collision></link>
+  <joint name="spare" type="revolute"><parent link="b_prox"/><child link="spare_link"/>
+    <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <link name="spare_link"><collision><geometry><sphere radius="0.01"/></geometry></collision></link>
+  <joint name="c1" type="revolute"><parent link="palm"/><child link="c_prox"/><origin xyz="-0.03 0 0.01"/>
+    <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <link name="c_prox"><collision><geometry><box size="0.01 0.05 0.01"/></geometry></collision></link>
+</robot>)";
+  HandDescription d;
+  d.id = "bodies";
+  d.urdf = urdf;
+  d.palm_link = "palm";
+  d.fingers = {{"a", "a_dist", Eigen::Vector3d(0, 0.02, 0), std::nullopt},
+               {"b", "b_prox", Eigen::Vector3d(0, -0.04, 0), std::nullopt},
+               {"c", "c_prox", Eigen::Vector3d(0, 0, 0.05), 0.006}};
+  const HandModelPtr model = LoadHand(d);
+  testing::UrdfReference ref(urdf, "palm", {{"a", "a_dist", {}}, {"b", "b_prox", {}}, {"c", "c_prox", {}}});
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  for (int sample = 0; sample < 10; ++sample) {
+    Eigen::VectorXd theta(model->num_joints());
+    for (int j = 0; j < model->num_joints(); ++j)
+      theta[j] = model->joints()[j].lower + unit(rng) * (model->joints()[j].upper - model->joints()[j].lower);
+    Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+    X_WL.linear() = testing::RandomRotation(rng);
+    X_WL.translation() << unit(rng), unit(rng), unit(rng);
+    std::vector<Eigen::Isometry3d> X_LJ;
+    JointFrames(*model, theta, X_LJ);
+    std::vector<const CollisionBody*> primitives;
+    for (const CollisionBody& b : model->bodies())
+      if (!b.stand_in) primitives.push_back(&b);
+    // The model orders by joint; compare link by link (the reference's order), each in URDF order.
+    std::stable_sort(primitives.begin(), primitives.end(),
+                     [](const CollisionBody* a, const CollisionBody* b) { return a->link < b->link; });
+    std::vector<testing::UrdfReference::Collision> expected;
+    for (const auto& c : ref.Collisions(X_WL, ByName(*model, theta)))
+      if (c.kind != "mesh" && c.link != "a_dist" && c.link != "c_prox") expected.push_back(c);
+    ASSERT_EQ(primitives.size(), expected.size());
+    for (size_t i = 0; i < expected.size(); ++i) {
+      EXPECT_EQ(primitives[i]->link, expected[i].link);
+      const Eigen::Isometry3d X_WB = BodyPose(X_WL, X_LJ, *primitives[i]);
+      EXPECT_LT((X_WB.matrix() - expected[i].X_WB.matrix()).cwiseAbs().maxCoeff(), 1e-9) << expected[i].link;
+    }
+  }
+  // The mesh and the zero-width box of a_dist: one stand-in capsule from a2's origin to the tip.
+  std::vector<const CollisionBody*> stand_ins;
+  for (const CollisionBody& b : model->bodies())
+    if (b.stand_in) stand_ins.push_back(&b);
+  ASSERT_EQ(stand_ins.size(), 1u);
+  EXPECT_EQ(stand_ins[0]->link, "a_dist");
+  EXPECT_EQ(stand_ins[0]->shape, BodyShape::kCapsule);
+  EXPECT_NEAR(stand_ins[0]->length, 0.02, 1e-12);
+  EXPECT_NEAR(stand_ins[0]->radius, kDefaultLinkRadius, 1e-12);
+  ASSERT_EQ(model->warnings().size(), 3u);
+  for (const char* expected : {"link 'a_dist': <collision> mesh 'a_dist.stl' not read",
+                               "link 'a_dist': <collision> box of size 0 x 0.01 x 0.01 skipped",
+                               "link 'palm': <collision> mesh 'package://bodies/palm.stl' not read"}) {
+    EXPECT_TRUE(std::any_of(model->warnings().begin(), model->warnings().end(), [&](const std::string& w) {
+      return w.rfind(expected, 0) == 0;
+    })) << expected;
+  }
+  for (const CollisionBody& b : model->bodies()) {
+    EXPECT_NE(b.link, "arm") << "above the palm";
+    EXPECT_NE(b.link, "spare_link") << "below a joint of no finger";
+    EXPECT_NE(b.link, "c_prox") << "finger c gives its link_radius: capsules only";
   }
 }
 

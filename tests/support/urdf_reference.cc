@@ -22,6 +22,8 @@
 namespace grasp::testing {
 
 struct UrdfReference::Chains {
+  urdf::ModelInterfaceSharedPtr model;
+  std::string palm_link;
   std::vector<KDL::Chain> chains;
   std::vector<std::vector<std::string>> joints;  // the movable joints of each chain, in order
 };
@@ -60,6 +62,8 @@ UrdfReference::UrdfReference(const std::string& urdf_xml, const std::string& pal
   const urdf::ModelInterfaceSharedPtr model = urdf::parseURDF(urdf_xml);
   if (!model) throw std::runtime_error("urdf reference: the URDF does not parse");
   if (!model->getLink(palm_link)) throw std::runtime_error("urdf reference: no link '" + palm_link + "'");
+  chains_->model = model;
+  chains_->palm_link = palm_link;
   std::set<std::string> seen;
   for (const Finger& f : fingers_) {
     std::vector<urdf::JointConstSharedPtr> up;  // tip to palm
@@ -142,6 +146,64 @@ double UrdfReference::LimitViolation(const std::map<std::string, double>& q) con
   for (const auto& [name, range] : limits_)
     worst = std::max({worst, range.first - q.at(name), q.at(name) - range.second});
   return worst;
+}
+
+std::vector<UrdfReference::Collision> UrdfReference::Collisions(
+    const Eigen::Isometry3d& X_WP, const std::map<std::string, double>& q) const {
+  // Each link's frame in world, down the tree from the palm link.
+  std::map<std::string, KDL::Frame> frames;
+  std::set<std::string> on_palm;
+  const KDL::Frame palm(KDL::Rotation(X_WP(0, 0), X_WP(0, 1), X_WP(0, 2), X_WP(1, 0), X_WP(1, 1), X_WP(1, 2),
+                                      X_WP(2, 0), X_WP(2, 1), X_WP(2, 2)),
+                        KDL::Vector(X_WP(0, 3), X_WP(1, 3), X_WP(2, 3)));
+  struct Open {
+    urdf::LinkConstSharedPtr link;
+    KDL::Frame frame;
+    bool rigid;  // on the palm
+  };
+  std::vector<Open> open{{chains_->model->getLink(chains_->palm_link), palm, true}};
+  while (!open.empty()) {
+    const auto [link, frame, rigid] = open.back();
+    open.pop_back();
+    frames[link->name] = frame;
+    if (rigid) on_palm.insert(link->name);
+    for (const urdf::JointSharedPtr& j : link->child_joints) {
+      double value = 0.0;
+      if (j->type != urdf::Joint::FIXED) {
+        if (std::find(joints_.begin(), joints_.end(), j->name) == joints_.end()) continue;  // no finger's
+        value = q.at(j->name);
+      }
+      open.push_back({chains_->model->getLink(j->child_link_name), frame * SegmentOf(*j).pose(value),
+                      rigid && j->type == urdf::Joint::FIXED});
+    }
+  }
+  std::vector<Collision> out;
+  for (const auto& [name, frame] : frames) {
+    for (const urdf::CollisionSharedPtr& c : chains_->model->getLink(name)->collision_array) {
+      Collision r;
+      r.link = name;
+      r.on_palm = on_palm.count(name) > 0;
+      const KDL::Frame X = frame * FrameOf(c->origin);
+      for (int a = 0; a < 3; ++a) {
+        r.X_WB.translation()[a] = X.p[a];
+        for (int b = 0; b < 3; ++b) r.X_WB.linear()(a, b) = X.M(a, b);
+      }
+      if (const auto sphere = std::dynamic_pointer_cast<urdf::Sphere>(c->geometry)) {
+        r.kind = "sphere";
+        r.size.x() = sphere->radius;
+      } else if (const auto box = std::dynamic_pointer_cast<urdf::Box>(c->geometry)) {
+        r.kind = "box";
+        r.size << box->dim.x, box->dim.y, box->dim.z;
+      } else if (const auto cylinder = std::dynamic_pointer_cast<urdf::Cylinder>(c->geometry)) {
+        r.kind = "cylinder";
+        r.size << cylinder->radius, cylinder->length, 0.0;
+      } else {
+        r.kind = "mesh";
+      }
+      out.push_back(r);
+    }
+  }
+  return out;
 }
 
 namespace {

@@ -49,6 +49,21 @@ class UrdfReference {
   /// The largest amount by which any joint of joints() lies outside its URDF limits (0 inside).
   [[nodiscard]] double LimitViolation(const std::map<std::string, double>& q) const;
 
+  /// One <collision> element of a link on the hand, placed in world.
+  struct Collision {
+    std::string link;
+    std::string kind;  ///< "sphere", "box", "cylinder" or "mesh"
+    /// box: the edge lengths; sphere: (radius, 0, 0); cylinder: (radius, length, 0); mesh: 0.
+    Eigen::Vector3d size = Eigen::Vector3d::Zero();
+    Eigen::Isometry3d X_WB = Eigen::Isometry3d::Identity();  ///< its <origin> frame in world
+    bool on_palm = false;  ///< its link hangs from the palm link through fixed joints only
+  };
+  /// Every <collision> of the links on the hand — the palm link and the links below it through
+  /// fixed joints and the movable joints of joints() — link by link (by name), each link's in
+  /// its URDF order, for the palm link at X_WP and joint values by name (KDL's segment poses).
+  [[nodiscard]] std::vector<Collision> Collisions(const Eigen::Isometry3d& X_WP,
+                                                  const std::map<std::string, double>& q) const;
+
  private:
   struct Chains;
   std::unique_ptr<Chains> chains_;

@@ -67,6 +67,30 @@ struct Finger {
   double link_radius = kDefaultLinkRadius;
 };
 
+/// What a collision body is: a URDF <collision> primitive, or a capsule (the finger's link capsule
+/// standing in for a mesh whose file is not available).
+enum class BodyShape { kSphere, kBox, kCylinder, kCapsule };
+
+/// A rigid collision body of the hand, on the frame of the movable joint whose child link carries
+/// it (J_i moved by θ_i: the URDF child link frame of joint i), or on the palm link L.
+struct CollisionBody {
+  std::string link;  ///< the URDF link it belongs to
+  int joint = -1;    ///< index into HandModel::joints(), or -1: the palm link L
+  /// X_JB: the body's frame in the joint's child frame (or L); the URDF <origin>, fixed joints
+  /// folded in. Cylinders and capsules lie along the body's z, centred on its origin.
+  Eigen::Isometry3d X_JB = Eigen::Isometry3d::Identity();
+  BodyShape shape = BodyShape::kSphere;
+  double radius = 0.0;                             ///< sphere, cylinder, capsule (m)
+  double length = 0.0;                             ///< cylinder, capsule: along z (m; a capsule's may be 0)
+  Eigen::Vector3d size = Eigen::Vector3d::Zero();  ///< box: full edge lengths (m)
+  /// A capsule standing in for a mesh that could not be read (HandModel::warnings says which).
+  bool stand_in = false;
+};
+
+/// The largest collision body edge, radius or length a hand may have (m), and the most bodies.
+inline constexpr double kMaxBodySize = 2.0;
+inline constexpr int kMaxCollisionBodies = 1024;
+
 /// A coupling θ_joint = multiplier · θ_source + offset (a URDF <mimic> or a manifest entry).
 struct JointCoupling {
   std::string joint;
@@ -86,6 +110,11 @@ struct HandModelSpec {
   std::vector<JointCoupling> couplings;
   /// X_LF: the paper's palm frame in the palm link frame.
   Eigen::Isometry3d X_LF = Eigen::Isometry3d::Identity();
+  /// The hand's collision bodies (none: the fingers' link capsules only, collision.h).
+  std::vector<CollisionBody> bodies;
+  /// What the builder of the spec could not honour (a mesh not available, a malformed
+  /// <collision>), each a sentence for the operator.
+  std::vector<std::string> warnings;
 };
 
 class HandModel {
@@ -114,6 +143,10 @@ class HandModel {
   [[nodiscard]] double characteristic_length() const { return characteristic_length_; }
   /// The most movable joints of any finger (sizes per-call workspaces).
   [[nodiscard]] int max_chain_length() const { return max_chain_length_; }
+  /// The collision bodies, palm first, then by joint (HandModelSpec::bodies).
+  [[nodiscard]] const std::vector<CollisionBody>& bodies() const { return bodies_; }
+  /// HandModelSpec::warnings.
+  [[nodiscard]] const std::vector<std::string>& warnings() const { return warnings_; }
 
   /// Index of the finger or joint with that name, or -1.
   [[nodiscard]] int FindFinger(const std::string& name) const;
@@ -144,6 +177,8 @@ class HandModel {
   double straight_finger_length_ = 0.0;
   double characteristic_length_ = 0.0;
   int max_chain_length_ = 0;
+  std::vector<CollisionBody> bodies_;
+  std::vector<std::string> warnings_;
 };
 
 using HandModelPtr = std::shared_ptr<const HandModel>;

@@ -9,6 +9,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <vector>
 
 #include "grasp/hand_model.h"
 
@@ -31,6 +32,14 @@ struct FingerKinematics {
 /// (size model.num_joints(); only the finger's own entries are read). No allocation.
 void ComputeFingerKinematics(const HandModel& model, int finger, const Eigen::VectorXd& theta,
                              FingerKinematics& out);
+
+/// The child frame of every joint in L at joint angles `theta` (size num_joints): J_i moved by θ_i,
+/// the frame that carries joint i's collision bodies (hand_model.h). X_LJ is resized.
+void JointFrames(const HandModel& model, const Eigen::VectorXd& theta, std::vector<Eigen::Isometry3d>& X_LJ);
+/// A collision body's frame in world at palm pose X_WL, from JointFrames' X_LJ.
+[[nodiscard]] Eigen::Isometry3d BodyPose(const Eigen::Isometry3d& X_WL,
+                                         const std::vector<Eigen::Isometry3d>& X_LJ,
+                                         const CollisionBody& body);
 
 /// Fingertip position only, p_LT (m).
 [[nodiscard]] Eigen::Vector3d FingertipPosition(const HandModel& model, int finger,

@@ -2,8 +2,9 @@
 
 // Loading a hand from URDF text plus a manifest (the core side of the proto's HandDescription).
 //
-// Only kinematics are read: links, joints (origin, axis, limits, <mimic>). Visuals, collisions and
-// meshes are ignored.
+// Read: links, joints (origin, axis, limits, <mimic>) and each hand link's <collision> boxes,
+// cylinders and spheres (HandModel::bodies). Visuals are ignored; a <collision> mesh is never opened:
+// it is a warning (HandModel::warnings) and the link's capsule stands in for it.
 //
 // URDF text may come from untrusted clients, so LoadHand is safe for any byte string: it returns a
 // valid model or throws std::invalid_argument, in time and memory bounded by the caps below.
@@ -22,6 +23,7 @@
 
 #include <Eigen/Geometry>
 #include <cstddef>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -46,7 +48,10 @@ struct FingerDescription {
   std::string name;
   std::string tip_link;
   Eigen::Vector3d tip_offset = Eigen::Vector3d::Zero();
-  double link_radius = kDefaultLinkRadius;  ///< m (Finger::link_radius)
+  /// m (Finger::link_radius). Given: the finger's link capsules of this radius are its collision
+  /// bodies, whatever its URDF says; unset: its links' URDF <collision> primitives, capsules of
+  /// kDefaultLinkRadius where they have none.
+  std::optional<double> link_radius;
 };
 
 /// Limits that replace a joint's URDF <limit> (for files whose limits are known to be wrong).
