@@ -47,7 +47,7 @@ HandDescription FromProto(const v1::HandDescription& d, std::string urdf_text) {
   out.palm_link = d.palm_link();
   for (const v1::FingerDescription& f : d.fingers())
     out.fingers.push_back({f.name(), f.tip_link(), FromProto(f.tip_offset()),
-                           f.has_link_radius() ? f.link_radius() : kDefaultLinkRadius});
+                           f.has_link_radius() ? std::optional<double>(f.link_radius()) : std::nullopt});
   for (const v1::JointCoupling& c : d.couplings())
     out.couplings.push_back({c.joint(), c.source_joint(), c.multiplier(), c.offset()});
   for (const v1::JointLimit& l : d.joint_limits())
@@ -315,6 +315,31 @@ void HandInfoToProto(const HandModel& model, const std::string& source, v1::Hand
     for (int j : f.chain) fi->add_joints(model.joints()[j].name);
     fi->set_link_radius(f.link_radius);
   }
+  for (const CollisionBody& b : model.bodies()) {
+    v1::CollisionBodyInfo* bi = info->add_bodies();
+    bi->set_link(b.link);
+    if (b.joint >= 0) bi->set_joint(model.joints()[b.joint].name);
+    *bi->mutable_pose() = ToProto(b.X_JB);
+    switch (b.shape) {
+      case BodyShape::kSphere:
+        bi->set_shape(v1::BODY_SHAPE_SPHERE);
+        break;
+      case BodyShape::kBox:
+        bi->set_shape(v1::BODY_SHAPE_BOX);
+        break;
+      case BodyShape::kCylinder:
+        bi->set_shape(v1::BODY_SHAPE_CYLINDER);
+        break;
+      case BodyShape::kCapsule:
+        bi->set_shape(v1::BODY_SHAPE_CAPSULE);
+        break;
+    }
+    bi->set_radius(b.radius);
+    bi->set_length(b.length);
+    if (b.shape == BodyShape::kBox) *bi->mutable_size() = ToProto(b.size);
+    bi->set_stand_in(b.stand_in);
+  }
+  for (const std::string& w : model.warnings()) info->add_warnings(w);
   for (const Joint& j : model.joints()) {
     v1::JointInfo* ji = info->add_joints();
     ji->set_name(j.name);

@@ -599,7 +599,15 @@ std::optional<int> LoadResources(const Options& o, grasp::wire::HandRegistry& ha
 void LogServing(const Options& o, const Listener& listener, const grasp::wire::HandRegistry& hands,
                 const grasp::server::ServiceConfig& config) {
   std::string ids;
-  for (const auto& e : hands.List()) ids += (ids.empty() ? "" : ",") + e.model->id();
+  for (const auto& e : hands.List()) {
+    ids += (ids.empty() ? "" : ",") + e.model->id();
+    for (const std::string& w : e.model->warnings())
+      grasp::server::LogLine("hand_warning")
+          .Add("hand", e.model->id())
+          .Add("source", e.source)
+          .Add("warning", w)
+          .Warn();
+  }
   grasp::server::LogLine("serving")
       .Add("listen", o.listen)
       .Add("port", listener.port)

@@ -217,6 +217,33 @@ TEST_F(Service, ListHandsAndHealth) {
   EXPECT_EQ(hands.hands(2).id(), "dclaw");
   EXPECT_EQ(hands.hands(2).joints_size(), 9);
   EXPECT_NE(hands.hands(2).source().find("dclaw.hand.json"), std::string::npos);
+  // Collision bodies: none for the built-in hands (no URDF); the D'Claw's 27 <collision> boxes and,
+  // for each finger link whose collision is a mesh (not read), its link capsule, each warned of
+  // in ListHands and in graspd's log.
+  EXPECT_EQ(hands.hands(0).bodies_size(), 0);
+  EXPECT_EQ(hands.hands(0).warnings_size(), 0);
+  const v1::HandInfo& dclaw = hands.hands(2);
+  int boxes = 0, stand_ins = 0;
+  for (const v1::CollisionBodyInfo& b : dclaw.bodies()) {
+    EXPECT_FALSE(b.link().empty());
+    if (b.shape() == v1::BODY_SHAPE_BOX) {
+      ++boxes;
+      EXPECT_GT(b.size().x() * b.size().y() * b.size().z(), 0.0) << b.link();
+    }
+    if (b.stand_in()) {
+      ++stand_ins;
+      EXPECT_EQ(b.shape(), v1::BODY_SHAPE_CAPSULE);
+      EXPECT_FALSE(b.joint().empty()) << "a stand-in is a finger link's";
+    }
+  }
+  EXPECT_EQ(boxes, 27);
+  EXPECT_EQ(stand_ins, 3);
+  ASSERT_EQ(dclaw.warnings_size(), 4);
+  for (const std::string& w : dclaw.warnings()) {
+    EXPECT_NE(w.find("mesh"), std::string::npos) << w;
+    EXPECT_NE(server_->log().find(w.substr(0, 30)), std::string::npos) << "graspd's log lacks: " << w;
+  }
+  EXPECT_NE(server_->log().find("hand_warning"), std::string::npos);
 }
 
 TEST_F(Service, RequestIdIsEchoed) {
