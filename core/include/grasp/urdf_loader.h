@@ -51,7 +51,7 @@ struct FingerDescription {
   /// m (Finger::link_radius). Given: the finger's link capsules of this radius are its collision
   /// bodies, whatever its URDF says; unset: its links' URDF <collision> primitives, capsules of
   /// kDefaultLinkRadius where they have none.
-  std::optional<double> link_radius;
+  std::optional<double> link_radius = std::nullopt;
 };
 
 /// Limits that replace a joint's URDF <limit> (for files whose limits are known to be wrong).
