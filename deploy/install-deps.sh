@@ -28,6 +28,7 @@ packages=(
   libssl-dev                       # SHA-256 of inline hand descriptions (libcrypto, already under gRPC)
   librsvg2-bin                     # rsvg-convert: graspctl render --png (and the test of it)
   liborocos-kdl-dev                # KDL: the reference IK of one benchmark (graspplan_ik_bench) only
+  libfcl-dev                       # FCL: the reference of the closed-form distances (tests only)
 )
 
 # --lint: buf, the protobuf linter of the buf_lint test, which npm has and Debian does not: npm from

@@ -23,6 +23,7 @@ if(GRASP_BUILD_TESTS)
   add_executable(core_tests
     core/dexterity_test.cc
     core/evaluate_test.cc
+    core/fcl_distance_test.cc
     core/grasp_problem_test.cc
     core/grasp_quality_test.cc
     core/hand_model_test.cc
@@ -37,7 +38,9 @@ if(GRASP_BUILD_TESTS)
     core/urdf_hostile_test.cc
     core/urdf_loader_test.cc
     core/validate_test.cc)
-  target_link_libraries(core_tests PRIVATE grasp::core grasp_test_support GTest::gtest_main)
+  # FCL (the collision library MoveIt uses) is the reference of the closed-form distances.
+  find_package(fcl REQUIRED)
+  target_link_libraries(core_tests PRIVATE grasp::core grasp_test_support GTest::gtest_main fcl)
   target_compile_definitions(core_tests PRIVATE GRASP_SHARED_DIR="${GRASP_SHARED_DIR}")
   # White-box tests of the NLP read the core's private headers (no solver header among them).
   target_include_directories(core_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/src)
