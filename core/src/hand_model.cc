@@ -181,34 +181,33 @@ void ValidateBodies(const std::vector<CollisionBody>& bodies, int num_joints, co
   GRASP_CHECK_ARG(bodies.size() <= static_cast<size_t>(kMaxCollisionBodies),
                   "hand '" << id << "': expected at most " << kMaxCollisionBodies << " collision bodies, got "
                            << bodies.size());
-  const auto size_ok = [](double v, bool zero_ok) {
-    return std::isfinite(v) && (zero_ok ? v >= 0.0 : v > 0.0) && v <= kMaxBodySize;
-  };
   for (const CollisionBody& b : bodies) {
     const std::string where = "hand '" + id + "': collision body of link '" + b.link + "'";
     GRASP_CHECK_ARG(b.joint >= -1 && b.joint < num_joints, where << ": no joint " << b.joint);
     GRASP_CHECK_ARG(AllFinite(b.X_JB) && IsRotation(b.X_JB.linear()) && Bounded(b.X_JB.translation()),
                     where << ": not a finite rigid placement within " << kMaxLength << " m");
-    bool ok = true;
-    switch (b.shape) {
-      case BodyShape::kSphere:
-        ok = size_ok(b.radius, false);
-        break;
-      case BodyShape::kBox:
-        ok = size_ok(b.size.x(), false) && size_ok(b.size.y(), false) && size_ok(b.size.z(), false);
-        break;
-      case BodyShape::kCylinder:
-        ok = size_ok(b.radius, false) && size_ok(b.length, false);
-        break;
-      case BodyShape::kCapsule:
-        ok = size_ok(b.radius, false) && size_ok(b.length, true);
-        break;
-    }
-    GRASP_CHECK_ARG(ok, where << ": expected sizes > 0 and at most " << kMaxBodySize << " m");
+    GRASP_CHECK_ARG(BodySizesUsable(b), where << ": expected sizes > 0 and at most " << kMaxBodySize << " m");
   }
 }
 
 }  // namespace
+
+bool BodySizesUsable(const CollisionBody& body) {
+  const auto usable = [](double v, bool zero_ok) {
+    return std::isfinite(v) && (zero_ok ? v >= 0.0 : v > 0.0) && v <= kMaxBodySize;
+  };
+  switch (body.shape) {
+    case BodyShape::kSphere:
+      return usable(body.radius, false);
+    case BodyShape::kBox:
+      return usable(body.size.x(), false) && usable(body.size.y(), false) && usable(body.size.z(), false);
+    case BodyShape::kCylinder:
+      return usable(body.radius, false) && usable(body.length, false);
+    case BodyShape::kCapsule:
+      return usable(body.radius, false) && usable(body.length, true);
+  }
+  return false;
+}
 
 std::shared_ptr<const HandModel> HandModel::Create(HandModelSpec spec) {
   GRASP_CHECK_ARG(!spec.id.empty(), "hand: expected an id, got an empty one");

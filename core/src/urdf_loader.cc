@@ -675,11 +675,7 @@ class SpecFromUrdf {
       default:
         return std::string("of an unknown geometry");
     }
-    const auto usable = [](double v) { return std::isfinite(v) && v > 0.0 && v <= kMaxBodySize; };
-    const bool sizes = b.shape == BodyShape::kBox
-                           ? usable(b.size.x()) && usable(b.size.y()) && usable(b.size.z())
-                           : usable(b.radius) && (b.shape != BodyShape::kCylinder || usable(b.length));
-    if (!sizes)
+    if (!BodySizesUsable(b))
       return what.str() + " skipped: expected sizes > 0 and at most " + std::to_string(kMaxBodySize) + " m";
     if (!b.X_JB.matrix().allFinite()) return what.str() + " skipped: its origin is not a finite pose";
     spec_.bodies.push_back(b);

@@ -91,6 +91,10 @@ struct CollisionBody {
 inline constexpr double kMaxBodySize = 2.0;
 inline constexpr int kMaxCollisionBodies = 1024;
 
+/// Whether a body's sizes are usable: each finite, > 0 and at most kMaxBodySize (a capsule's
+/// length may be 0). The loader skips a URDF primitive without them; HandModel::Create refuses one.
+[[nodiscard]] bool BodySizesUsable(const CollisionBody& body);
+
 /// A coupling θ_joint = multiplier · θ_source + offset (a URDF <mimic> or a manifest entry).
 struct JointCoupling {
   std::string joint;
