@@ -1,4 +1,5 @@
 add_library(grasp_core
+  src/body_distance.cc
   src/builtin_hands.cc
   src/collision.cc
   src/contact_jacobian.cc

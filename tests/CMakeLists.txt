@@ -21,6 +21,7 @@ if(GRASP_BUILD_TESTS)
   include(GoogleTest)
   # Core tests link the core and GoogleTest only: no gRPC, protobuf or Ipopt header reaches them.
   add_executable(core_tests
+    core/body_distance_test.cc
     core/dexterity_test.cc
     core/evaluate_test.cc
     core/fcl_distance_test.cc

@@ -4,11 +4,10 @@
 #include <cmath>
 #include <limits>
 
+#include "segment_search.h"
+
 namespace grasp {
 namespace {
-
-// Bisections of a segment's closest approach to a box or capsule: 2^-64, below double precision.
-constexpr int kBisections = 64;
 
 Eigen::Vector3d Direction(const Eigen::Vector3d& v) {
   const double n = v.norm();
@@ -102,16 +101,13 @@ SegmentApproach SegmentDistance(const ObjectShape& shape, const Eigen::Vector3d&
   if (shape.kind == ObjectShape::Kind::kSphere) {
     out.s = ClosestParameter(a, b, shape.a);
   } else {
-    // The signed distance of a convex shape is convex along the segment, so its derivative
-    // ∇sd(P(s))·(b − a) is nondecreasing: bisection on its sign finds the minimiser to the last
-    // bits of s (a search on the values alone would stop at √ε, where the values near the
-    // minimum no longer differ, and the gradient there would be noisy at that level).
+    // The signed distance of a convex shape is convex along the segment (segment_search.h).
     const Eigen::Vector3d ab = b - a;
     // A box's in its own frame (the segment turned once, not every point).
     const bool box = shape.kind == ObjectShape::Kind::kBox;
     const Eigen::Vector3d a_B = box ? Eigen::Vector3d(shape.X_WB.inverse() * a) : a;
     const Eigen::Vector3d ab_B = box ? Eigen::Vector3d(shape.X_WB.linear().transpose() * ab) : ab;
-    const auto slope = [&](double s) {
+    out.s = SegmentMinimiser([&](double s) {
       Eigen::Vector3d g;
       if (box) {
         (void)BoxDistance(shape.half_size, a_B + s * ab_B, &g);
@@ -119,20 +115,7 @@ SegmentApproach SegmentDistance(const ObjectShape& shape, const Eigen::Vector3d&
       }
       (void)SignedDistance(shape, a + s * ab, &g);
       return g.dot(ab);
-    };
-    if (slope(0.0) >= 0.0) {
-      out.s = 0.0;
-    } else if (slope(1.0) <= 0.0) {
-      out.s = 1.0;
-    } else {
-      double lo = 0.0, hi = 1.0;
-      for (int i = 0; i < kBisections && hi - lo > 0.0; ++i) {
-        const double mid = 0.5 * (lo + hi);
-        if (mid <= lo || mid >= hi) break;
-        (slope(mid) < 0.0 ? lo : hi) = mid;
-      }
-      out.s = 0.5 * (lo + hi);
-    }
+    });
   }
   out.distance = SignedDistance(shape, a + out.s * (b - a), &out.gradient);
   return out;
