@@ -113,26 +113,52 @@ void GraspProblem::AssignVariables() {
   sigma0_ = q0_ + static_cast<int>(active_.size());
 }
 
-// One row per link capsule (its checked part non-empty) and shape.
+// One row per link capsule (its checked part non-empty) and shape; with bodies, one per body and
+// shape, and the capsule rows of the distal links that touch the object.
 void GraspProblem::BuildObjectRows(const ObjectConstraint& object) {
   GRASP_CHECK_LOGIC(object.contacting.size() == model_.fingers().size(), "contacting has the wrong size");
   object_ = object.object;
   clearance_ = object.clearance;
   inv_length_ = 1.0 / model_.characteristic_length();
   capsules_ = LinkCapsules(model_);
-  for (size_t c = 0; c < capsules_.size(); ++c) {
+  const int num_shapes = static_cast<int>(object_->shapes.size());
+  const auto add_capsule = [&](int c) {
     const double exempt = ExemptFraction(model_, capsules_[c], object.contacting[capsules_[c].finger]);
-    if (exempt >= 1.0) continue;
-    for (size_t s = 0; s < object_->shapes.size(); ++s)
-      object_rows_.push_back({static_cast<int>(c), static_cast<int>(s), exempt, {}});
+    if (exempt >= 1.0) return;
+    std::vector<int> slots;
+    for (int v : model_.fingers()[capsules_[c].finger].variables)
+      if (x_of_var_[v] >= 0) slots.push_back(x_of_var_[v]);
+    for (int s = 0; s < num_shapes; ++s)
+      object_rows_.push_back({c, -1, s, exempt, slots, {}, {}, Eigen::Vector3d::Zero()});
+  };
+  body_rows_ = object.bodies && !model_.bodies().empty();
+  if (body_rows_) {
+    const auto& joints = model_.joints();
+    std::vector<char> touching(joints.size(), 0);  // the joints that carry a touching distal link
+    for (size_t f = 0; f < model_.fingers().size(); ++f)
+      if (object.contacting[f]) touching[model_.fingers()[f].chain.back()] = 1;
+    for (int b = 0; b < static_cast<int>(model_.bodies().size()); ++b) {
+      const int joint = model_.bodies()[b].joint;
+      if (joint >= 0 && touching[joint]) continue;
+      std::vector<int> slots;  // the active variables of the joint and its ancestors
+      for (int a = joint; a >= 0; a = joints[a].parent)
+        if (x_of_var_[joints[a].variable] >= 0) slots.push_back(x_of_var_[joints[a].variable]);
+      std::sort(slots.begin(), slots.end());
+      slots.erase(std::unique(slots.begin(), slots.end()), slots.end());
+      for (int s = 0; s < num_shapes; ++s)
+        object_rows_.push_back({-1, b, s, 0.0, slots, {}, {}, Eigen::Vector3d::Zero()});
+    }
+    for (int c = 0; c < static_cast<int>(capsules_.size()); ++c)
+      if (object.contacting[capsules_[c].finger] && capsules_[c].distal(model_)) add_capsule(c);
+  } else {
+    for (int c = 0; c < static_cast<int>(capsules_.size()); ++c) add_capsule(c);
   }
   fk_all_.assign(model_.fingers().size(), FingerKinematics(model_));
-  // The palm position and rotation move every row; a finger's variable only its finger's rows.
+  // The palm position and rotation move every row; a variable only the rows of what it moves.
   rows_of_slot_.assign(sigma0_, {});
   for (int r = 0; r < num_object_rows(); ++r) {
     for (int j = 0; j < q0_; ++j) rows_of_slot_[j].push_back(r);
-    for (int v : model_.fingers()[capsules_[object_rows_[r].capsule].finger].variables)
-      if (x_of_var_[v] >= 0) rows_of_slot_[x_of_var_[v]].push_back(r);
+    for (int slot : object_rows_[r].slots) rows_of_slot_[slot].push_back(r);
   }
   grad_plus_.resize(sigma0_);
   grad_minus_.resize(sigma0_);
@@ -287,8 +313,7 @@ void GraspProblem::Pack(const PalmPoint& point, double* x) {
   Update(x);
   EvaluateObject(x);
   for (int r = 0; r < num_object_rows(); ++r) {
-    const double margin = (object_rows_[r].hit.distance - capsules_[object_rows_[r].capsule].radius - clearance_);
-    x[sigma0_ + r] = std::max(kStartSlack, margin * inv_length_);
+    x[sigma0_ + r] = std::max(kStartSlack, ObjectMargin(r) * inv_length_);
   }
 }
 
@@ -310,6 +335,7 @@ void GraspProblem::Update(const double* x) {
   have_x_ = true;
   for (size_t i = 0; i < active_.size(); ++i) q_[active_[i]] = x[q0_ + i];
   model_.JointPositions(q_, theta_);
+  if (body_rows_) JointFrames(model_, theta_, X_LJ_);
   // Only the fingers whose joints moved are computed again (a finite-difference column of the
   // object Hessian moves one finger); every target's finger from fk_all_ when there is one.
   const auto& fingers = model_.fingers();
@@ -503,8 +529,7 @@ void GraspProblem::ObjectStructure(Entries& e) const {
   for (int r = 0; r < num_object_rows(); ++r) {
     const int row = b.equalities.first + r;
     for (int c = 0; c < (free_orientation() ? 6 : 3); ++c) e.emplace_back(row, c);
-    for (int v : model_.fingers()[capsules_[object_rows_[r].capsule].finger].variables)
-      if (x_of_var_[v] >= 0) e.emplace_back(row, x_of_var_[v]);
+    for (int slot : object_rows_[r].slots) e.emplace_back(row, slot);
     e.emplace_back(row, sigma0_ + r);
   }
   for (int r = 0; r < num_object_rows(); ++r) e.emplace_back(b.inequalities.first + r, sigma0_ + r);
@@ -515,8 +540,7 @@ void GraspProblem::ObjectValues(const double* x, double* g) {
   EvaluateObject(x);
   const Block& b = blocks_[kObject];
   for (int r = 0; r < num_object_rows(); ++r) {
-    const double margin = object_rows_[r].hit.distance - capsules_[object_rows_[r].capsule].radius - clearance_;
-    g[b.equalities.first + r] = margin * inv_length_ - x[sigma0_ + r];
+    g[b.equalities.first + r] = ObjectMargin(r) * inv_length_ - x[sigma0_ + r];
     g[b.inequalities.first + r] = 1.0 - x[sigma0_ + r];
   }
 }
@@ -529,8 +553,7 @@ int GraspProblem::ObjectJacobian(const double* x, double* values) {
     grad_plus_.setZero();
     AddObjectGradient(r, 1.0, grad_plus_);
     for (int c = 0; c < (free_orientation() ? 6 : 3); ++c) values[e++] = grad_plus_[c];
-    for (int v : model_.fingers()[capsules_[object_rows_[r].capsule].finger].variables)
-      if (x_of_var_[v] >= 0) values[e++] = grad_plus_[x_of_var_[v]];
+    for (int slot : object_rows_[r].slots) values[e++] = grad_plus_[slot];
     values[e++] = -1.0;
   }
   for (int r = 0; r < num_object_rows(); ++r) values[e++] = -1.0;
@@ -542,6 +565,15 @@ void GraspProblem::EvaluateObject(const double* x, const std::vector<int>* rows)
   const int count = rows != nullptr ? static_cast<int>(rows->size()) : num_object_rows();
   for (int i = 0; i < count; ++i) {
     ObjectRow& row = object_rows_[rows != nullptr ? (*rows)[i] : i];
+    if (row.capsule < 0) {
+      const CollisionBody& body = model_.bodies()[row.body];
+      Eigen::Isometry3d X_WL = Eigen::Isometry3d::Identity();
+      X_WL.linear() = R_;
+      X_WL.translation() = p;
+      row.body_hit = BodyDistance(PlaceBody(body, BodyPose(X_WL, X_LJ_, body)), object_->shapes[row.shape]);
+      row.p_L = R_.transpose() * (row.body_hit.p_body - p);
+      continue;
+    }
     const LinkCapsule& c = capsules_[row.capsule];
     const FingerKinematics& fk = fk_all_[c.finger];
     const CentreLine line = CheckedCentreLine(p + R_ * ChainPoint(fk, c.from), p + R_ * ChainPoint(fk, c.to), row.exempt);
@@ -562,6 +594,10 @@ Eigen::Vector3d GraspProblem::ChainPointDerivative(int f, int k, int c) const {
 // ∂d_r/∂x = n · ∂P/∂x at the closest point, n the shape's unit gradient there.
 void GraspProblem::AddObjectGradient(int r, double weight, Eigen::Ref<Eigen::VectorXd> out) const {
   const ObjectRow& row = object_rows_[r];
+  if (row.capsule < 0) {
+    AddBodyGradient(row, weight * inv_length_ * row.body_hit.normal, out);
+    return;
+  }
   const LinkCapsule& c = capsules_[row.capsule];
   const FingerKinematics& fk = fk_all_[c.finger];
   const double alpha = row.hit.s * (1.0 - row.exempt);
@@ -582,6 +618,35 @@ void GraspProblem::AddObjectGradient(int r, double weight, Eigen::Ref<Eigen::Vec
         (1.0 - alpha) * ChainPointDerivative(c.finger, c.from, k) + alpha * ChainPointDerivative(c.finger, c.to, k);
     out[slot] += j.multiplier * n_L.dot(dP);
   }
+}
+
+// A body's row: d_r is the body's distance, and by the envelope theorem ∂d_r/∂x = n · ∂p_body/∂x,
+// p_body held on the body (body_distance.h); a joint a among the body's joint and its ancestors
+// moves it by w_a × (p_body − o_a) per radian (revolute) or w_a per metre (prismatic).
+void GraspProblem::AddBodyGradient(const ObjectRow& row, const Eigen::Vector3d& n,
+                                   Eigen::Ref<Eigen::VectorXd> out) const {
+  out.head<3>() += n;
+  if (free_orientation()) {
+    const Eigen::Vector3d n_ref = R_ref_.transpose() * n;
+    for (int i = 0; i < 3; ++i) out[3 + i] += n_ref.dot(RotationDerivative(v_, w_, i, row.p_L));
+  }
+  const Eigen::Vector3d n_L = R_.transpose() * n;
+  const auto& joints = model_.joints();
+  for (int a = model_.bodies()[row.body].joint; a >= 0; a = joints[a].parent) {
+    const Joint& j = joints[a];
+    const int slot = x_of_var_[j.variable];
+    if (slot < 0) continue;
+    const Eigen::Vector3d w = X_LJ_[a].linear() * j.axis_J;
+    const Eigen::Vector3d dP =
+        j.type == JointType::kPrismatic ? w : Eigen::Vector3d(w.cross(row.p_L - X_LJ_[a].translation()));
+    out[slot] += j.multiplier * n_L.dot(dP);
+  }
+}
+
+double GraspProblem::ObjectMargin(int r) const {
+  const ObjectRow& row = object_rows_[r];
+  if (row.capsule < 0) return row.body_hit.distance - clearance_;
+  return row.hit.distance - capsules_[row.capsule].radius - clearance_;
 }
 
 // Σ_r λ_r ∇²d_r/ℓ by central differences of the exact gradients, symmetrised.

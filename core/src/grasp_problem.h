@@ -9,14 +9,16 @@
 //   dexterity rows (2 per joint):  t + (θ_i − θ_m,i)/Δθ_i ≤ 1,  t − (θ_i − θ_m,i)/Δθ_i ≤ 1
 //   step rows (2 per active variable, only with a step bound b about q_ref, for streams):
 //                                  ±(q_v − q_ref,v)/b ≤ 1
-//   object rows (with an object: 1 per link capsule and shape, collision.h), each with a slack σ_r
-//   in x (after q_a, before t):    (d_r(x) − radius_r − clearance)/ℓ − σ_r = 0,  1 − σ_r ≤ 1
+//   object rows (with an object: 1 per link capsule and shape, collision.h, or per collision body
+//   and shape, ObjectConstraint::bodies), each with a slack σ_r in x (after q_a, before t):
+//                                  (d_r(x) − radius_r − clearance)/ℓ − σ_r = 0,  1 − σ_r ≤ 1
 //   approach row (free orientation, PlanOptions::approach), with a slack σ_a after the object ones:
 //                                  dᵀ R(v) b_L − cos α − σ_a = 0,  1 − σ_a ≤ 1
 //   (d the cone's unit direction, b_L the palm's approach axis in L, α the cone's half-angle)
 //   region rows (PlanOptions::palm_region, 2 per axis):  ±(p_WL,a − c_a)/h_a ≤ 1
 //   (c the box's centre, h its half-size)
-//   where d_r is the signed distance of capsule r's checked centre line to shape r and ℓ the hand's
+//   where d_r is the signed distance of capsule r's checked centre line to shape r (a body's row:
+//   d_r − radius_r is the body's distance to the shape, body_distance.h) and ℓ the hand's
 //   characteristic length. The slack keeps every inequality row linear (the distance is not);
 //   d_r's gradient is exact (object.h: the envelope theorem), its second derivatives central
 //   differences of that gradient.
@@ -37,6 +39,7 @@
 #include <utility>
 #include <vector>
 
+#include "grasp/body_distance.h"
 #include "grasp/collision.h"
 #include "grasp/inverse_kinematics.h"
 #include "grasp/kinematics.h"
@@ -55,10 +58,14 @@ namespace grasp {
 
 /// What keeps the links outside the object: the object (non-empty), the least clearance every
 /// capsule must keep (m) and which fingers touch it at their tip (model order, collision.h).
+/// With `bodies` and a hand that has collision bodies (hand_model.h), each body and shape makes the
+/// row instead of the capsules (body_distance.h), but for the distal link of a finger that touches
+/// the object: its capsule's row, whose tip end is exempt, stands in for that link's bodies.
 struct ObjectConstraint {
   const GraspObject* object = nullptr;
   double clearance = 0.0;
   std::vector<bool> contacting;
+  bool bodies = false;
 };
 
 /// Where the palm may be (PlanOptions::palm_region, PlanOptions::approach), in the problem's terms.
@@ -193,11 +200,20 @@ class GraspProblem {
   void AddObjectGradient(int r, double weight, Eigen::Ref<Eigen::VectorXd> out) const;
 
   struct ObjectRow {
-    int capsule = 0;  // into capsules_
+    int capsule = -1;  // into capsules_, or -1: a body's row
+    int body = -1;     // into model_.bodies()
     int shape = 0;
     double exempt = 0.0;  // the tip end's exempt fraction
-    SegmentApproach hit;  // at the last EvaluateObject
+    std::vector<int> slots;  // the x slots of the active variables that move it, in Jacobian order
+    SegmentApproach hit;     // at the last EvaluateObject (a capsule's row)
+    BodyApproach body_hit;   // at the last EvaluateObject (a body's row)
+    Eigen::Vector3d p_L = Eigen::Vector3d::Zero();  // body_hit.p_body in L
   };
+  /// The margin d_r − radius_r − clearance of object row r (m, after EvaluateObject).
+  [[nodiscard]] double ObjectMargin(int r) const;
+  /// Adds n · ∂p_body/∂x (n in world) of a body's row: p_body held on the body, moved by the palm
+  /// pose and by the joint that carries the body and its ancestors.
+  void AddBodyGradient(const ObjectRow& row, const Eigen::Vector3d& n, Eigen::Ref<Eigen::VectorXd> out) const;
 
   const HandModel& model_;
   Eigen::Matrix3d R_ref_;
@@ -233,6 +249,8 @@ class GraspProblem {
   std::vector<LinkCapsule> capsules_;
   std::vector<ObjectRow> object_rows_;
   std::vector<FingerKinematics> fk_all_;  // every finger's, with an object
+  bool body_rows_ = false;                // some object row is a body's
+  std::vector<Eigen::Isometry3d> X_LJ_;   // every joint's child frame (kinematics.h), with body rows
   Eigen::VectorXd grad_plus_, grad_minus_, x_shift_;
   std::vector<std::vector<int>> rows_of_slot_;  // the object rows that depend on x slot j < sigma0_
   Eigen::MatrixXd fd_hessian_;

@@ -50,14 +50,16 @@ HandModelPtr CoupledHand() {
 // tip end): their Jacobian is the envelope theorem's, their Hessian a difference of it.
 // With `palm`, the region rows and (free orientation only) the approach row and its slack too.
 // With `step` > 0, the step rows about a random reference posture too.
+// With `bodies`, the object rows are the hand's collision bodies' (ObjectConstraint::bodies).
 void CheckProblem(const HandModel& hand, std::mt19937_64& rng, double orientation_bound = 0.0,
-                  const GraspObject* object = nullptr, const PalmConstraint* palm = nullptr, double step = 0.0) {
+                  const GraspObject* object = nullptr, const PalmConstraint* palm = nullptr,
+                  double step = 0.0, bool bodies = false) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::vector<FingerTarget> targets;
   for (int f = 0; f < static_cast<int>(hand.fingers().size()); ++f)
     targets.push_back({f, Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.1});
   const Eigen::Matrix3d R = testing::RandomRotation(rng);
-  ObjectConstraint constraint{object, 0.002, std::vector<bool>(hand.fingers().size(), true)};
+  ObjectConstraint constraint{object, 0.002, std::vector<bool>(hand.fingers().size(), true), bodies};
   GraspProblemOptions options;
   options.orientation_bound = orientation_bound;
   options.object = object != nullptr ? &constraint : nullptr;
@@ -69,8 +71,18 @@ void CheckProblem(const HandModel& hand, std::mt19937_64& rng, double orientatio
   const int n = problem.num_x(), m = problem.num_g();
   ASSERT_EQ(problem.num_step_rows() > 0, step > 0.0);
   ASSERT_EQ(problem.free_orientation(), orientation_bound > 0.0);
-  const int capsules = static_cast<int>(LinkCapsules(hand).size());
-  ASSERT_EQ(problem.num_object_rows(), object != nullptr ? capsules * static_cast<int>(object->shapes.size()) : 0);
+  // Every finger touches: with bodies, each body not on a distal link and each distal capsule.
+  int per_shape = static_cast<int>(LinkCapsules(hand).size());
+  if (bodies) {
+    std::set<int> distal_joints;
+    for (const Finger& f : hand.fingers()) distal_joints.insert(f.chain.back());
+    per_shape = 0;
+    for (const CollisionBody& b : hand.bodies()) per_shape += distal_joints.count(b.joint) == 0 ? 1 : 0;
+    for (const LinkCapsule& c : LinkCapsules(hand))
+      per_shape += c.distal(hand) && c.length > 2.0 * c.radius ? 1 : 0;
+  }
+  ASSERT_EQ(problem.num_object_rows(),
+            object != nullptr ? per_shape * static_cast<int>(object->shapes.size()) : 0);
   const int approach_rows = palm != nullptr && palm->approach && orientation_bound > 0.0 ? 1 : 0;
   ASSERT_EQ(problem.num_approach_rows(), approach_rows);
   ASSERT_EQ(problem.num_region_rows(), palm != nullptr && palm->region ? 6 : 0);
@@ -166,6 +178,41 @@ TEST(GraspProblem, ObjectRowDerivativesMatchCentralDifferences) {
   for (const double bound : {0.0, 0.7}) {
     CheckProblem(*MakeBh3Hand(), rng, bound, &object);
     CheckProblem(*CoupledHand(), rng, bound, &object);
+  }
+}
+
+HandModelPtr UrdfHand(const char* id, const char* urdf, const char* palm,
+                      std::initializer_list<const char*> tips) {
+  HandDescription d;
+  d.id = id;
+  d.urdf = testing::ReadFile(testing::SharedPath(urdf));
+  d.palm_link = palm;
+  for (const char* tip : tips) d.fingers.push_back({tip, tip, Eigen::Vector3d::Zero()});
+  return LoadHand(d);
+}
+
+// The object rows of the hands' own collision bodies (ObjectConstraint::bodies): the Allegro hand's
+// boxes and the Shadow hand's boxes, spheres and cylinders (and its coupled joints), against a
+// sphere, a turned box and a capsule about the hand, fixed and free orientation.
+TEST(GraspProblem, BodyRowDerivativesMatchCentralDifferences) {
+  std::mt19937_64 rng(38);
+  GraspObject object;
+  object.shapes.push_back(ObjectShape::Sphere(Eigen::Vector3d(0.05, -0.02, 0.1), 0.04));
+  Eigen::Isometry3d X_WB = Eigen::Isometry3d::Identity();
+  X_WB.linear() = testing::RandomRotation(rng);
+  X_WB.translation() << -0.03, 0.02, 0.05;
+  object.shapes.push_back(ObjectShape::Box(X_WB, Eigen::Vector3d(0.06, 0.03, 0.05)));
+  object.shapes.push_back(
+      ObjectShape::Capsule(Eigen::Vector3d(0.04, 0.04, -0.04), Eigen::Vector3d(-0.02, 0.05, 0.1), 0.02));
+  const HandModelPtr allegro = UrdfHand("allegro", "hands/allegro_hand/allegro_hand_right.urdf", "base_link",
+                                        {"link_3.0_tip", "link_7.0_tip", "link_11.0_tip", "link_15.0_tip"});
+  const HandModelPtr shadow = UrdfHand("shadow", "hands/shadow_hand/shadow_hand_right.urdf", "palm",
+                                       {"fftip", "mftip", "rftip", "lftip", "thtip"});
+  ASSERT_GT(allegro->bodies().size(), 10u);
+  ASSERT_GT(shadow->bodies().size(), 20u);
+  for (const double bound : {0.0, 0.7}) {
+    CheckProblem(*allegro, rng, bound, &object, nullptr, 0.0, true);
+    CheckProblem(*shadow, rng, bound, &object, nullptr, 0.0, true);
   }
 }
 
