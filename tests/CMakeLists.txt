@@ -114,7 +114,7 @@ if(GRASP_BUILD_TESTS AND GRASP_BUILD_SERVICE)
   # (hands/reference_optimum_test.cc).
   add_executable(hands_tests hands/real_hands_test.cc hands/reference_optimum_test.cc)
   target_link_libraries(hands_tests PRIVATE grasp::wire grasp_test_support grasp_urdf_reference PkgConfig::NLOPT
-                                            GTest::gtest_main)
+                                            fcl GTest::gtest_main)
   target_compile_definitions(hands_tests PRIVATE GRASP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
   grasp_target_warnings(hands_tests)
   gtest_discover_tests(hands_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "grasp/body_distance.h"
+
 namespace grasp {
 namespace {
 
@@ -91,18 +93,57 @@ std::vector<WorldCapsule> WorldCapsules(const HandModel& model, const Eigen::Iso
   return out;
 }
 
+namespace {
+
+// The bodies' part of FingerClearances: each body against each shape, into the entry of every
+// finger whose chain holds the body's joint (the palm's, the last, when none does).
+void AddBodyClearances(const HandModel& model, const Eigen::Isometry3d& X_WL, const Eigen::VectorXd& theta,
+                       const GraspObject& object, const std::vector<bool>& contacting,
+                       std::vector<FingerClearance>& out) {
+  const auto& fingers = model.fingers();
+  std::vector<std::vector<int>> fingers_of_joint(model.joints().size());
+  for (int f = 0; f < static_cast<int>(fingers.size()); ++f)
+    for (int joint : fingers[f].chain) fingers_of_joint[joint].push_back(f);
+  std::vector<char> touching(model.joints().size(), 0);
+  for (size_t f = 0; f < fingers.size(); ++f)
+    if (contacting[f]) touching[fingers[f].chain.back()] = 1;
+  std::vector<Eigen::Isometry3d> X_LJ;
+  JointFrames(model, theta, X_LJ);
+  const int palm = static_cast<int>(fingers.size());
+  for (int b = 0; b < static_cast<int>(model.bodies().size()); ++b) {
+    const CollisionBody& body = model.bodies()[b];
+    if (body.joint >= 0 && touching[body.joint]) continue;
+    const PlacedBody placed = PlaceBody(body, BodyPose(X_WL, X_LJ, body));
+    for (int s = 0; s < static_cast<int>(object.shapes.size()); ++s) {
+      const BodyApproach hit = BodyDistance(placed, object.shapes[s]);
+      const std::vector<int> none{palm};
+      for (int f :
+           body.joint >= 0 && !fingers_of_joint[body.joint].empty() ? fingers_of_joint[body.joint] : none) {
+        FingerClearance& entry = out[f];
+        if (hit.distance < entry.clearance) entry = {hit.distance, -1, b, s, hit.p_body};
+      }
+    }
+  }
+}
+
+}  // namespace
+
 std::vector<FingerClearance> FingerClearances(const HandModel& model, const Eigen::Isometry3d& X_WL,
                                               const Eigen::VectorXd& theta, const GraspObject& object,
-                                              const std::vector<bool>& contacting) {
-  std::vector<FingerClearance> out(model.fingers().size());
+                                              const std::vector<bool>& contacting, bool bodies) {
+  const bool with_bodies = bodies && !model.bodies().empty();
+  std::vector<FingerClearance> out(model.fingers().size() + (with_bodies ? 1 : 0));
+  if (with_bodies) AddBodyClearances(model, X_WL, theta, object, contacting, out);
   const std::vector<LinkCapsule> capsules = LinkCapsules(model);
   const std::vector<CapsuleApproach> approaches = CapsuleApproaches(model, capsules, X_WL, theta, object, contacting);
   for (size_t i = 0; i < capsules.size(); ++i) {
+    if (with_bodies && !(contacting[capsules[i].finger] && capsules[i].distal(model))) continue;
     const CapsuleApproach& approach = approaches[i];
     FingerClearance& f = out[capsules[i].finger];
     if (approach.clearance < f.clearance) {
       f.clearance = approach.clearance;
       f.capsule = static_cast<int>(i);
+      f.body = -1;
       f.shape = approach.shape;
       f.p_W = approach.nearest;
     }

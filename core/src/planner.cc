@@ -178,6 +178,7 @@ std::vector<bool> ContactingFingers(const HandModel& model, const std::vector<Fi
 struct ObjectCheck {
   const GraspObject* object = nullptr;
   double clearance = 0.0;
+  bool bodies = false;  // PlanOptions::collision_bodies
 };
 
 // Gauss–Newton with minimum-norm steps at a fixed palm position: removes the last bit of contact
@@ -237,7 +238,7 @@ Candidate Evaluate(const HandModel& model, const Eigen::Matrix3d& R_WL,
   if (q_ref != nullptr && (c.q - *q_ref).cwiseAbs().maxCoeff() > step * (1.0 + 1e-9)) c.valid = false;
   if (c.valid && object.object != nullptr && !object.object->empty()) {
     for (const FingerClearance& f : FingerClearances(model, X_WL, model.JointPositions(c.q), *object.object,
-                                                     ContactingFingers(model, targets)))
+                                                     ContactingFingers(model, targets), object.bodies))
       c.margin = std::min(c.margin, f.clearance - object.clearance);
     if (std::isnan(c.margin)) c.valid = false;
   }
@@ -345,7 +346,8 @@ class MultiStartSearch {
         random_(spec.options.seed),
         q_ref_(StepReference(spec.options)),
         fit_(!penalty_ && FixesPosture(model_, spec.targets, !penalty_ && spec.orientation_bound > 0.0)),
-        object_constraint_{spec.object.object, spec.object.clearance, ContactingFingers(model_, spec.targets)},
+        object_constraint_{spec.object.object, spec.object.clearance, ContactingFingers(model_, spec.targets),
+                           spec.object.bodies},
         palm_constraint_(MakePalmConstraint(model_, spec.options)),
         problem_(model_, spec.X_WL_start.linear(), spec.targets, model_.MidRangeVariables(),
                  GraspProblemOptions{
@@ -680,7 +682,8 @@ PlanContext MakeContext(const HandModel& model, const PlanRequest& request, Cloc
   p.human = request.human.has_value();
   p.free = !p.human || (options.orientation == Orientation::kFree && options.max_orientation_change > 0.0);
   p.bound = !p.human ? kMaxOrientationChange : p.free ? options.max_orientation_change : 0.0;
-  if (!request.object.empty()) p.object = {&request.object, options.object_clearance};
+  if (!request.object.empty())
+    p.object = {&request.object, options.object_clearance, options.collision_bodies};
   // The palm's approach axis turns at most p.bound from the human palm's: a cone beyond that is a
   // contradiction in the request (with the orientation fixed, every finger could reach and the
   // answer would still be UNREACHABLE), refused before any search.
@@ -867,7 +870,7 @@ void AssembleAnswer(const PlanContext& p, const Candidate& best, std::optional<T
   bool clear = true;
   if (p.object.object != nullptr) {
     result.clearances = FingerClearances(model, result.X_WL, result.theta, *p.object.object,
-                                         ContactingFingers(model, p.targets));
+                                         ContactingFingers(model, p.targets), p.object.bodies);
     for (size_t k = 0; k < p.targets.size(); ++k)
       result.fingers[k].clearance = result.clearances[p.targets[k].finger].clearance;
     for (const FingerClearance& c : result.clearances)
@@ -1179,14 +1182,20 @@ void MessageObject(const PlanContext& p, const PlanResult& result, std::ostrings
   for (size_t f = 0; f < result.clearances.size(); ++f)
     if (result.clearances[f].clearance < result.clearances[deepest].clearance) deepest = static_cast<int>(f);
   const FingerClearance& c = result.clearances[deepest];
+  const int num_fingers = static_cast<int>(model.fingers().size());
+  const std::string who = deepest < num_fingers ? model.fingers()[deepest].name : std::string("palm");
   if (c.clearance < p.object.clearance - kClearanceTolerance) {
-    const LinkCapsule link = LinkCapsules(model)[c.capsule];
-    msg << "; " << (c.clearance < 0.0 ? "into" : "nearer") << " the object: " << model.fingers()[deepest].name
-        << "'s link from joint '" << model.joints()[model.fingers()[deepest].chain[link.from]].name << "' by "
-        << (p.object.clearance - c.clearance) << " m at " << Point(c.p_W) << ", object.shapes["
+    msg << "; " << (c.clearance < 0.0 ? "into" : "nearer") << " the object: " << who;
+    if (c.body >= 0) {
+      msg << "'s link '" << model.bodies()[c.body].link << "'";
+    } else {
+      const LinkCapsule link = LinkCapsules(model)[c.capsule];
+      msg << "'s link from joint '" << model.joints()[model.fingers()[deepest].chain[link.from]].name << "'";
+    }
+    msg << " by " << (p.object.clearance - c.clearance) << " m at " << Point(c.p_W) << ", object.shapes["
         << c.shape << "]";
   } else {
-    msg << "; least clearance " << c.clearance << " m (" << model.fingers()[deepest].name << ")";
+    msg << "; least clearance " << c.clearance << " m (" << who << ")";
   }
   for (size_t k = 0; k < p.targets.size(); ++k) {
     const double signed_distance = SignedDistance(*p.object.object, p.targets[k].p_WC);

@@ -1,6 +1,12 @@
 // The six real robot hands of the shared folder, loaded from the project's manifests
 // (tests/data/hands/*.hand.json) exactly as graspd --hands-dir loads them.
 
+#include <fcl/geometry/shape/box.h>
+#include <fcl/geometry/shape/capsule.h>
+#include <fcl/geometry/shape/cylinder.h>
+#include <fcl/geometry/shape/sphere.h>
+#include <fcl/narrowphase/collision.h>
+#include <fcl/narrowphase/collision_object.h>
 #include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
 
@@ -839,6 +845,142 @@ TEST_P(RealHand, CollisionBodiesAreTheUrdfsPrimitives) {
   std::cout << GetParam() << ": " << primitives << " URDF primitives, " << stand_ins << " stand-in capsules, "
             << model->warnings().size() << " warnings" << std::endl;
   EXPECT_GT(primitives + stand_ins, 0);
+}
+
+// The object's shapes each made smaller by `by` on every side (a box's half edges, a sphere's and a
+// capsule's radius), as FCL collision objects: a body that collides with none of them reaches at
+// most `by` into the object.
+std::vector<fcl::CollisionObject<double>> ErodedShapes(const GraspObject& object, double by) {
+  std::vector<fcl::CollisionObject<double>> out;
+  for (const ObjectShape& s : object.shapes) {
+    Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+    switch (s.kind) {
+      case ObjectShape::Kind::kSphere:
+        X.translation() = s.a;
+        out.emplace_back(std::make_shared<fcl::Sphere<double>>(s.radius - by), X);
+        break;
+      case ObjectShape::Kind::kBox:
+        out.emplace_back(std::make_shared<fcl::Box<double>>(2.0 * (s.half_size.array() - by).matrix()),
+                         s.X_WB);
+        break;
+      case ObjectShape::Kind::kCapsule:
+        X.translation() = 0.5 * (s.a + s.b);
+        X.linear() =
+            Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), s.b - s.a).toRotationMatrix();
+        out.emplace_back(std::make_shared<fcl::Capsule<double>>(s.radius - by, (s.b - s.a).norm()), X);
+        break;
+    }
+  }
+  return out;
+}
+
+// Whether every URDF primitive (the reference's collisions: its own KDL poses, no core code) but
+// those of `skip` keeps out of the object to within `depth` by FCL's collision test; and how many
+// primitives that measured.
+std::pair<bool, int> UrdfPrimitivesOutside(const testing::UrdfReference& ref, const HandModel& model,
+                                           const GraspObject& object, const Eigen::Isometry3d& X_WL,
+                                           const Eigen::VectorXd& theta, const std::set<std::string>& skip,
+                                           double depth, std::string* which = nullptr) {
+  const std::vector<fcl::CollisionObject<double>> shapes = ErodedShapes(object, depth);
+  int measured = 0;
+  for (const testing::UrdfReference::Collision& c : ref.Collisions(X_WL, ByName(model, theta))) {
+    if (c.kind == "mesh" || skip.count(c.link) > 0) continue;
+    ++measured;
+    std::shared_ptr<fcl::CollisionGeometry<double>> g;
+    if (c.kind == "box") g = std::make_shared<fcl::Box<double>>(c.size);
+    if (c.kind == "sphere") g = std::make_shared<fcl::Sphere<double>>(c.size.x());
+    if (c.kind == "cylinder") g = std::make_shared<fcl::Cylinder<double>>(c.size.x(), c.size.y());
+    const fcl::CollisionObject<double> body(g, c.X_WB);
+    for (const fcl::CollisionObject<double>& shape : shapes) {
+      fcl::CollisionRequest<double> request;
+      fcl::CollisionResult<double> result;
+      if (fcl::collide(&body, &shape, request, result) > 0) {
+        if (which != nullptr) *which = c.link + " (" + c.kind + ")";
+        return {false, measured};
+      }
+    }
+  }
+  return {true, measured};
+}
+
+// The links of the contacting fingers' distal links: their bodies touch the object at the contact,
+// and their capsule (its tip end exempt) stands in for them (PlanOptions::collision_bodies).
+std::set<std::string> TouchingLinks(const HandModel& model, const PlanRequest& request) {
+  std::set<std::string> out;
+  for (const ContactPoint& c : request.contacts) {
+    const int distal = model.fingers()[model.FindFinger(c.finger)].chain.back();
+    for (const CollisionBody& b : model.bodies())
+      if (b.joint == distal) out.insert(b.link);
+  }
+  return out;
+}
+
+// With PlanOptions::collision_bodies, on random cases with an object through the contacts: every
+// OPTIMAL answer keeps each URDF primitive but the touching distal links' outside the object to
+// within 0.1 mm (FCL on the reference's own poses; meshes are not measured: their stand-in capsules
+// are the core's own); where the generating posture is clear of those primitives and of the link
+// capsules (ReferenceClearance: the touching distal capsules among them), the answer is OPTIMAL and
+// at least as dexterous in all but 2 % of those cases. The capsule-only answers of the same cases
+// are counted for comparison: some of them put a URDF primitive into the object.
+TEST_P(RealHand, CollisionBodiesKeepTheUrdfPrimitivesOut) {
+  const HandModelPtr model = hand();
+  ASSERT_NE(model, nullptr);
+  const testing::UrdfReference& ref = Reference(GetParam());
+  std::mt19937_64 rng(3800 + std::hash<std::string>{}(GetParam()) % 1000);
+  const int cases = testing::kSanitized ? 2 : 12;
+  int optimal = 0, colliding = 0, clear = 0, clear_met = 0, capsule_optimal = 0, capsule_through = 0,
+      measured = 0;
+  for (int i = 0; i < cases; ++i) {
+    testing::RandomCase c = testing::MakeObjectCase(*model, rng, i % 2 == 0);
+    const std::string what = std::string(GetParam()) + " case " + std::to_string(i);
+    const std::set<std::string> skip = TouchingLinks(*model, c.request);
+    const Eigen::VectorXd theta0 = model->JointPositions(c.q);
+    const bool generating_clear =
+        UrdfPrimitivesOutside(ref, *model, c.request.object, c.X_WL, theta0, skip, 0.0).first &&
+        testing::ReferenceClearance(*model, c.request, c.X_WL, theta0).least >= 0.0;
+    const PlanResult capsules = PlanGrasp(*model, c.request);
+    if (capsules.status == PlanStatus::kOptimal) {
+      ++capsule_optimal;
+      capsule_through +=
+          UrdfPrimitivesOutside(ref, *model, c.request.object, capsules.X_WL, capsules.theta, skip, 1e-4)
+                  .first
+              ? 0
+              : 1;
+    }
+    c.request.options.collision_bodies = true;
+    const PlanResult r = PlanGrasp(*model, c.request);
+    colliding += r.status == PlanStatus::kColliding ? 1 : 0;
+    clear += generating_clear ? 1 : 0;
+    if (r.status == PlanStatus::kOptimal) {
+      ++optimal;
+      std::string which;
+      const auto [outside, n] =
+          UrdfPrimitivesOutside(ref, *model, c.request.object, r.X_WL, r.theta, skip, 1e-4, &which);
+      measured = std::max(measured, n);
+      EXPECT_TRUE(outside) << what << ": " << which << " into the object; " << r.message;
+      if (optimal == 1) {  // the check itself sees a primitive in the object: a ball at each one's origin
+        for (const testing::UrdfReference::Collision& body :
+             ref.Collisions(r.X_WL, ByName(*model, r.theta))) {
+          if (body.kind == "mesh" || skip.count(body.link) > 0) continue;
+          GraspObject ball;
+          ball.shapes.push_back(ObjectShape::Sphere(body.X_WB.translation(), 0.002));
+          EXPECT_FALSE(UrdfPrimitivesOutside(ref, *model, ball, r.X_WL, r.theta, skip, 1e-4).first)
+              << body.link;
+        }
+      }
+      EXPECT_EQ(r.clearances.size(), model->fingers().size() + (model->bodies().empty() ? 0 : 1)) << what;
+      for (const FingerClearance& f : r.clearances) EXPECT_GE(f.clearance, -1e-6) << what;
+      ExpectSoundByTheUrdf(GetParam(), *model, c.request, r, what);
+    }
+    if (generating_clear && r.status == PlanStatus::kOptimal && r.dexterity >= c.dexterity - 1e-9)
+      ++clear_met;
+  }
+  std::cout << GetParam() << " with collision bodies, " << cases << " cases: " << optimal << " OPTIMAL, "
+            << colliding << " COLLIDING (up to " << measured
+            << " URDF primitives measured); the generating posture clear in " << clear << ", of which "
+            << clear_met << " OPTIMAL at least as dexterous; with capsules only " << capsule_optimal
+            << " OPTIMAL, " << capsule_through << " of them with a primitive into the object" << std::endl;
+  EXPECT_GE(clear_met, clear - clear / 50) << GetParam();
 }
 
 // A URDF written here with what the real hands lack: primitives on links hung by fixed joints

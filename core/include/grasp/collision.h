@@ -83,15 +83,23 @@ struct CapsuleApproach {
 struct FingerClearance {
   double clearance = std::numeric_limits<double>::infinity();  ///< m; +∞ without an object
   int capsule = -1;                                             ///< index into LinkCapsules
+  int body = -1;  ///< index into HandModel::bodies() when a collision body has it (capsule −1)
   int shape = -1;
-  Eigen::Vector3d p_W = Eigen::Vector3d::Zero();  ///< the centre-line point nearest the object
+  /// The centre-line point nearest the object (a body's: the body's point nearest it).
+  Eigen::Vector3d p_W = Eigen::Vector3d::Zero();
 };
 
 /// Per finger of the model (model order), at palm pose X_WL and joints theta (size num_joints);
 /// `contacting` (size num_fingers) says whose tip end is exempt.
-[[nodiscard]] std::vector<FingerClearance> FingerClearances(const HandModel& model, const Eigen::Isometry3d& X_WL,
-                                                            const Eigen::VectorXd& theta, const GraspObject& object,
-                                                            const std::vector<bool>& contacting);
+///
+/// With `bodies` and a hand that has collision bodies, the hand's bodies instead (body_distance.h),
+/// as the planning problem's rows have them (grasp_problem.h: ObjectConstraint::bodies): a finger's
+/// entry is the least over the bodies of the joints of its chain, but a contacting finger's distal
+/// link, whose capsule (its tip end exempt) stands in for its bodies; and there is one entry more,
+/// after the fingers': the palm's, the bodies no finger's chain moves (+∞ when there are none).
+[[nodiscard]] std::vector<FingerClearance> FingerClearances(
+    const HandModel& model, const Eigen::Isometry3d& X_WL, const Eigen::VectorXd& theta,
+    const GraspObject& object, const std::vector<bool>& contacting, bool bodies = false);
 
 /// The checked centre line of every capsule in world (a, b after the exemption), for pictures.
 struct WorldCapsule {

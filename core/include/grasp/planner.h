@@ -85,6 +85,12 @@ struct PlanOptions {
   /// With an object: the least distance every link capsule must keep from it (m, 0 to
   /// kMaxObjectClearance; 0 = it may touch).
   double object_clearance = 0.0;
+  /// With an object and a hand that has collision bodies (HandModel::bodies: its URDF's): keep
+  /// those bodies, the palm's among them, outside it instead of the link capsules, in the NLP and in
+  /// every check of the answer (collision.h: FingerClearances with bodies; a contacting finger's
+  /// distal link keeps its capsule, whose tip end is exempt). The answer's clearances then have one
+  /// entry more, the palm's. Not yet on the wire.
+  bool collision_bodies = false;
   /// Up to this many distinct grasps (1 to kMaxGrasps): the answer and up to max_grasps − 1
   /// PlanResult::alternatives, each OPTIMAL like the answer (on every contact, within limits,
   /// clear of the object), ranked by DXT. More than 1: the interior-point fast path refines every
