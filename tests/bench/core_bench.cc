@@ -20,6 +20,7 @@
 #include "grasp/planner.h"
 #include "grasp/pre_grasp.h"
 #include "manifest_hands.h"
+#include "object_reference.h"
 #include "test_util.h"
 
 namespace grasp {
@@ -225,6 +226,31 @@ void BM_PlanRealHand(benchmark::State& state, const char* id, Solver solver) {
   state.counters["optimal_fraction"] = plans > 0 ? static_cast<double>(optimal) / plans : 0.0;
 }
 
+// What an object costs on a real hand: its seeded random cases with an object through the contacts
+// (object_reference.h: MakeObjectCase), planned without the object (kNone), with it and the link
+// capsules (kCapsules) or with it and the hand's URDF collision bodies (kBodies), the default solver.
+enum class ObjectGeometry { kNone, kCapsules, kBodies };
+void BM_PlanRealHandObject(benchmark::State& state, const char* id, ObjectGeometry geometry) {
+  const HandModelPtr hand = testing::ManifestHands().Find(id);
+  static std::map<std::string, std::vector<PlanRequest>> cases;
+  static std::map<std::string, size_t> cursor;
+  std::vector<PlanRequest>& requests = cases[id];
+  if (requests.empty()) {
+    std::mt19937_64 rng(7100);
+    for (int i = 0; i < 40; ++i) requests.push_back(testing::MakeObjectCase(*hand, rng, i % 2 == 0).request);
+  }
+  size_t& i = cursor[std::string(id) + std::to_string(static_cast<int>(geometry))];
+  int optimal = 0, plans = 0;
+  for (auto _ : state) {
+    PlanRequest request = requests[i++ % requests.size()];
+    if (geometry == ObjectGeometry::kNone) request.object.shapes.clear();
+    request.options.collision_bodies = geometry == ObjectGeometry::kBodies;
+    optimal += PlanGrasp(*hand, request).status == PlanStatus::kOptimal;
+    ++plans;
+  }
+  state.counters["optimal_fraction"] = plans > 0 ? static_cast<double>(optimal) / plans : 0.0;
+}
+
 // Warm sequences on a real hand, from its first random case.
 void BM_PlanRealHandWarm(benchmark::State& state, const char* id, Solver solver) {
   const HandModelPtr hand = testing::ManifestHands().Find(id);
@@ -321,6 +347,18 @@ BENCHMARK_CAPTURE(BM_PlanRandom, penalty, Solver::kPenalty)
       ->Name("PlanGrasp/" #id "/ipopt/warm")                                  \
       ->Unit(benchmark::kMicrosecond)
 GRASP_REAL_HAND_BENCHMARK(allegro);
+#define GRASP_OBJECT_BENCHMARK(id)                                                        \
+  BENCHMARK_CAPTURE(BM_PlanRealHandObject, id##_none, #id, ObjectGeometry::kNone)         \
+      ->Name("PlanGrasp/" #id "/object/none")                                             \
+      ->Unit(benchmark::kMillisecond);                                                    \
+  BENCHMARK_CAPTURE(BM_PlanRealHandObject, id##_capsules, #id, ObjectGeometry::kCapsules) \
+      ->Name("PlanGrasp/" #id "/object/capsules")                                         \
+      ->Unit(benchmark::kMillisecond);                                                    \
+  BENCHMARK_CAPTURE(BM_PlanRealHandObject, id##_bodies, #id, ObjectGeometry::kBodies)     \
+      ->Name("PlanGrasp/" #id "/object/bodies")                                           \
+      ->Unit(benchmark::kMillisecond)
+GRASP_OBJECT_BENCHMARK(allegro);
+GRASP_OBJECT_BENCHMARK(leap);
 GRASP_REAL_HAND_WARM_BENCHMARK(allegro);
 GRASP_REAL_HAND_WARM_BENCHMARK(shadow);
 GRASP_REAL_HAND_BENCHMARK(leap);
