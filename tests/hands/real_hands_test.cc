@@ -927,7 +927,10 @@ TEST_P(RealHand, CollisionBodiesKeepTheUrdfPrimitivesOut) {
   ASSERT_NE(model, nullptr);
   const testing::UrdfReference& ref = Reference(GetParam());
   std::mt19937_64 rng(3800 + std::hash<std::string>{}(GetParam()) % 1000);
-  const int cases = testing::kSanitized ? 2 : 12;
+  // Under a sanitizer a plan with the bodies takes minutes on the larger hands: one Allegro case
+  // only, without the capsule comparison (the body code's own tests run there in full).
+  if (testing::kSanitized && std::string(GetParam()) != "allegro") GTEST_SKIP() << "too slow under a sanitizer";
+  const int cases = testing::kSanitized ? 1 : 12;
   int optimal = 0, colliding = 0, clear = 0, clear_met = 0, capsule_optimal = 0, capsule_through = 0,
       measured = 0;
   for (int i = 0; i < cases; ++i) {
@@ -938,7 +941,7 @@ TEST_P(RealHand, CollisionBodiesKeepTheUrdfPrimitivesOut) {
     const bool generating_clear =
         UrdfPrimitivesOutside(ref, *model, c.request.object, c.X_WL, theta0, skip, 0.0).first &&
         testing::ReferenceClearance(*model, c.request, c.X_WL, theta0).least >= 0.0;
-    const PlanResult capsules = PlanGrasp(*model, c.request);
+    const PlanResult capsules = testing::kSanitized ? PlanResult{} : PlanGrasp(*model, c.request);
     if (capsules.status == PlanStatus::kOptimal) {
       ++capsule_optimal;
       capsule_through +=
