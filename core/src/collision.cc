@@ -104,21 +104,19 @@ void AddBodyClearances(const HandModel& model, const Eigen::Isometry3d& X_WL, co
   std::vector<std::vector<int>> fingers_of_joint(model.joints().size());
   for (int f = 0; f < static_cast<int>(fingers.size()); ++f)
     for (int joint : fingers[f].chain) fingers_of_joint[joint].push_back(f);
-  std::vector<char> touching(model.joints().size(), 0);
-  for (size_t f = 0; f < fingers.size(); ++f)
-    if (contacting[f]) touching[fingers[f].chain.back()] = 1;
+  const std::vector<bool> touching = TouchingDistalJoints(model, contacting);
   std::vector<Eigen::Isometry3d> X_LJ;
   JointFrames(model, theta, X_LJ);
-  const int palm = static_cast<int>(fingers.size());
+  const std::vector<int> palm{static_cast<int>(fingers.size())};
   for (int b = 0; b < static_cast<int>(model.bodies().size()); ++b) {
     const CollisionBody& body = model.bodies()[b];
     if (body.joint >= 0 && touching[body.joint]) continue;
     const PlacedBody placed = PlaceBody(body, BodyPose(X_WL, X_LJ, body));
+    const std::vector<int>& entries =
+        body.joint >= 0 && !fingers_of_joint[body.joint].empty() ? fingers_of_joint[body.joint] : palm;
     for (int s = 0; s < static_cast<int>(object.shapes.size()); ++s) {
       const BodyApproach hit = BodyDistance(placed, object.shapes[s]);
-      const std::vector<int> none{palm};
-      for (int f :
-           body.joint >= 0 && !fingers_of_joint[body.joint].empty() ? fingers_of_joint[body.joint] : none) {
+      for (int f : entries) {
         FingerClearance& entry = out[f];
         if (hit.distance < entry.clearance) entry = {hit.distance, -1, b, s, hit.p_body};
       }
@@ -127,6 +125,13 @@ void AddBodyClearances(const HandModel& model, const Eigen::Isometry3d& X_WL, co
 }
 
 }  // namespace
+
+std::vector<bool> TouchingDistalJoints(const HandModel& model, const std::vector<bool>& contacting) {
+  std::vector<bool> touching(model.joints().size(), false);
+  for (size_t f = 0; f < model.fingers().size(); ++f)
+    if (contacting[f]) touching[model.fingers()[f].chain.back()] = true;
+  return touching;
+}
 
 std::vector<FingerClearance> FingerClearances(const HandModel& model, const Eigen::Isometry3d& X_WL,
                                               const Eigen::VectorXd& theta, const GraspObject& object,

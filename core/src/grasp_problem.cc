@@ -134,9 +134,7 @@ void GraspProblem::BuildObjectRows(const ObjectConstraint& object) {
   body_rows_ = object.bodies && !model_.bodies().empty();
   if (body_rows_) {
     const auto& joints = model_.joints();
-    std::vector<char> touching(joints.size(), 0);  // the joints that carry a touching distal link
-    for (size_t f = 0; f < model_.fingers().size(); ++f)
-      if (object.contacting[f]) touching[model_.fingers()[f].chain.back()] = 1;
+    const std::vector<bool> touching = TouchingDistalJoints(model_, object.contacting);
     for (int b = 0; b < static_cast<int>(model_.bodies().size()); ++b) {
       const int joint = model_.bodies()[b].joint;
       if (joint >= 0 && touching[joint]) continue;

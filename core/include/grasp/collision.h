@@ -89,6 +89,12 @@ struct FingerClearance {
   Eigen::Vector3d p_W = Eigen::Vector3d::Zero();
 };
 
+/// Per joint of the model: whether it carries a contacting finger's distal link (the last joint of
+/// its chain), whose capsule stands in for its collision bodies when the bodies are checked
+/// (FingerClearances with bodies; grasp_problem.h: ObjectConstraint::bodies).
+[[nodiscard]] std::vector<bool> TouchingDistalJoints(const HandModel& model,
+                                                     const std::vector<bool>& contacting);
+
 /// Per finger of the model (model order), at palm pose X_WL and joints theta (size num_joints);
 /// `contacting` (size num_fingers) says whose tip end is exempt.
 ///
